@@ -15,12 +15,14 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import pytest
 
 from gripkit.collect.dataset import open_dataset
 from gripkit.collect.protocol import load_materials, load_protocol
 from gripkit.collect.session import CollectionRequest, run_collection
 from gripkit.collect.validate import validate_dataset
+from gripkit.control.baselines import contact_area_px
 from gripkit.drivers.base import SafeState
 from gripkit.errors import GripperFault, SensorError
 from gripkit.sim.catalog import get_object
@@ -50,7 +52,8 @@ def collect_in_process(out: Path, material: str = "wood", trials: int = 1, **rig
     preset = load_materials()[material]
     rig = build_sim_rig(preset.sim_object, seed=1, **rig_options)
     try:
-        run_collection(rig, CollectionRequest(material=material, out=out, trials=trials, seed=7))
+        run_collection(rig, CollectionRequest(material=material, out=out, trials=trials, seed=7),
+                       place_object=rig.simulation.world.reset)
     finally:
         rig.close()
 
@@ -162,6 +165,19 @@ def test_other_materials(material: str, tmp_path: Path) -> None:
             # no slippage opening: no label, and each frame's target is its own opening minus 1.5 mm
             assert sub["labels_mm"] is None and sub["target_rule"] == "empty_displacement"
             assert [f["target_mm"] for f in sub["frames"]] == [[w[0] - 1.5, w[1] - 1.5] for w in widths]
+
+
+def test_every_trial_grasps_the_object(two_wood_trials: Path) -> None:
+    """Opening both grippers between trials drops the simulated object; the CLI puts it back, as the operator
+    does. Without that every trial after the first recorded empty fingers under slippage labels."""
+    for trial in ("trial_001", "trial_002"):
+        folder = two_wood_trials / trial
+        references = [cv2.imread(str(folder / f"reference_{a}.png"))[:, :, ::-1] for a in (1, 2)]
+        sub = json.loads(next(folder.glob("sub_1_*/frames.json")).read_text())
+        first = sub["frames"][0]  # both grippers at the initial width, inside the 40 mm block
+        for agent in (1, 2):
+            image = cv2.imread(str(next(folder.glob("sub_1_*")) / first["files"][agent - 1]))[:, :, ::-1]
+            assert contact_area_px(image, references[agent - 1]) >= 300, (trial, agent)
 
 
 def test_presets_match_the_simulated_slip_openings() -> None:

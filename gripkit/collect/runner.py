@@ -108,8 +108,12 @@ class SlippageRunner:
         protocol: Protocol,
         *,
         progress: ProgressCallback | None = None,
+        place_object: Callable[[], None] | None = None,
     ) -> None:
         self.rig = rig
+        self.place_object = place_object
+        """Puts the object back between the open fingers before each grasp: on a simulated rig the world's
+        reset (a dropped object stays dropped otherwise); None on hardware, where it rests on the rig's support."""
         self.writer = writer
         self.protocol = protocol
         self.progress = progress
@@ -167,6 +171,8 @@ class SlippageRunner:
         self.rig.clock.sleep(self.protocol.motion.settle_after_grasp_s)
         for agent, sensor in enumerate(self.rig.sensors, start=1):
             trial.write_reference(agent, sensor.capture_reference(self.protocol.reference_frames))
+        if self.place_object is not None and plan.material != EMPTY_MATERIAL:
+            self.place_object()
         if plan.material != EMPTY_MATERIAL:
             self._move_both(plan.initial_width_mm, self.protocol.motion.grasp_speed_mm_s)
             self.rig.clock.sleep(self.protocol.motion.settle_after_grasp_s)

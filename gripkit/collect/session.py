@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import secrets
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -50,7 +51,11 @@ def prepare(request: CollectionRequest) -> tuple[Protocol, MaterialPreset]:
 
 
 def run_collection(
-    rig: Rig, request: CollectionRequest, *, progress: ProgressCallback | None = None
+    rig: Rig,
+    request: CollectionRequest,
+    *,
+    progress: ProgressCallback | None = None,
+    place_object: Callable[[], None] | None = None,
 ) -> CollectionResult:
     """Run `request.trials` trials on `rig`; on any failure or Ctrl-C the grippers go to the rig's safe state."""
     protocol, preset = prepare(request)
@@ -62,7 +67,7 @@ def run_collection(
         writer = DatasetWriter.resume(request.out, rig=rig.describe(), protocol=protocol, clock=rig.clock)
     else:
         writer = DatasetWriter.create(request.out, rig=rig.describe(), protocol=protocol, clock=rig.clock)
-    runner = SlippageRunner(rig, writer, protocol, progress=progress)
+    runner = SlippageRunner(rig, writer, protocol, progress=progress, place_object=place_object)
     written: list[str] = []
     try:
         for _ in range(request.trials):

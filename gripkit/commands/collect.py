@@ -62,7 +62,10 @@ def collect(
         rig = open_rig(rig_file=rig_file, sim=sim, sim_object=object_name, realtime=realtime, seed=seed or 0)
         try:
             with _Display(quiet) as display:
-                result = run_collection(rig, request, progress=display.update)
+                # On the simulated rig the world puts the object back between the fingers before each grasp,
+                # as the operator does: a dropped object would otherwise stay dropped for every later trial.
+                place = rig.simulation.world.reset if rig.simulation is not None else None
+                result = run_collection(rig, request, progress=display.update, place_object=place)
         except KeyboardInterrupt:
             raise Interrupted(
                 f"collection stopped by the user; grippers in the '{rig.safe_state.value}' safe state; "
