@@ -301,7 +301,7 @@ def test_ctrl_c_while_a_sub_trial_folder_is_being_created_still_validates(
     """A Ctrl-C is raised between any two bytecodes: here after `.sub_2.partial/` and its journal exist but
     before the sub-trial writer is returned, so the runner has nothing to abort. finish() must still leave
     folders and trial.json in agreement."""
-    import gripkit.collect.dataset as dataset_module
+    import gripkit.collect.dataset.trial_writer as trial_writer_module
 
     writer = new_writer(tmp_path, protocol)
     trial = begin(writer)
@@ -310,7 +310,7 @@ def test_ctrl_c_while_a_sub_trial_folder_is_being_created_still_validates(
     def ctrl_c(*_args: object) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(dataset_module, "_PairSink", ctrl_c)
+    monkeypatch.setattr(trial_writer_module, "PairSink", ctrl_c)
     with pytest.raises(KeyboardInterrupt):
         trial.begin_sub_trial(2, 2, 19.5)
     assert (trial.path / ".sub_2.partial" / "frames.jsonl").is_file()

@@ -1,0 +1,77 @@
+"""Durable file writes and checked JSON reads for the dataset folder: fsync of files and folders, atomic
+replacement (a file is the old one or the whole new one, even after kill -9 or power loss), and JSON parsing
+whose failures are one-line `DataError`s naming the file."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from ...errors import DataError
+
+
+def io_error(path: Path, exc: OSError) -> DataError:
+    """The one-line error for a write that failed (ENOSPC, EACCES ...), naming the file."""
+    return DataError(f"cannot write {path}: {exc.strerror or exc}")
+
+
+def fsync_dir(folder: Path) -> None:
+    """Make a rename or a new file inside `folder` durable (the writer and the LeTac importer use it)."""
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_fsynced(path: Path, data: bytes) -> None:
+    """Write a new file and fsync it (the folder entry is made durable by the caller's `fsync_dir`)."""
+    with open(path, "wb") as handle:
+        handle.write(data)
+        handle.flush()
+        os.fsync(handle.fileno())
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write a file so that it is either the old one or the whole new one, even after kill -9 or power loss."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        write_fsynced(tmp, data)
+        os.replace(tmp, path)
+        fsync_dir(path.parent)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise io_error(path, exc) from None
+
+
+def json_bytes(data: Any) -> bytes:
+    """The bytes of every JSON file of the dataset: indent 1, no NaN, one trailing newline."""
+    return (json.dumps(data, indent=1, allow_nan=False) + "\n").encode()
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    write_atomic(path, json_bytes(data))
+
+
+def read_json(path: Path) -> Any:
+    """Parse a JSON file of the dataset; a missing or broken one is a `DataError` naming it."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise DataError(f"{path}: missing") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: cannot read ({exc})") from None
+    except json.JSONDecodeError as exc:
+        raise DataError(f"{path}: broken JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
+
+
+def read_json_object(path: Path, what: str) -> dict[str, Any]:
+    """`read_json` for a file that must hold one JSON object (trial.json, frames.json ...)."""
+    data = read_json(path)
+    if not isinstance(data, dict):
+        raise DataError(f"{path}: not {what} (a JSON object), got {type(data).__name__}")
+    return data

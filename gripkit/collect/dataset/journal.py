@@ -1,0 +1,61 @@
+"""The journal of a sub-trial in flight (`.sub_k.partial/frames.jsonl`): a header line, then one JSON line per
+pair, appended only after both of the pair's PNGs are fsynced. What it lists is what survives a kill."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from ...errors import DataError
+from ..frame_record import FrameRecord
+from .fsio import fsync_dir, io_error
+from .names import JOURNAL_FILE
+from .records import SubTrialHeader
+
+
+def start_journal(folder: Path, header: SubTrialHeader) -> int:
+    """Create `folder` (the sub-trial's `.partial` folder) and its journal with the header line; return the
+    journal's file descriptor, open for appending."""
+    journal = folder / JOURNAL_FILE
+    try:
+        folder.mkdir()
+        fd = os.open(journal, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    except OSError as exc:
+        raise io_error(journal, exc) from None
+    try:
+        os.write(fd, (json.dumps(header.to_json()) + "\n").encode())
+        fsync_dir(folder.parent)
+    except OSError as exc:
+        os.close(fd)
+        raise io_error(journal, exc) from None
+    return fd
+
+
+def journal_line(record: FrameRecord) -> bytes:
+    """The line that says a pair is on disk."""
+    return (json.dumps(record.to_json(), allow_nan=False) + "\n").encode()
+
+
+def read_journal(path: Path) -> tuple[dict[str, Any] | None, list[FrameRecord]]:
+    """The header and the pairs of a sub-trial journal; a torn last line (killed mid-write) is ignored."""
+    try:
+        lines = path.read_bytes().splitlines()
+    except FileNotFoundError:
+        return None, []
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read ({exc})") from None
+    header: dict[str, Any] | None = None
+    records: list[FrameRecord] = []
+    for number, line in enumerate(lines):
+        try:
+            entry = json.loads(line)
+            if number == 0:
+                header = dict(entry)
+            else:
+                records.append(FrameRecord.from_json(entry))
+        except (ValueError, KeyError, TypeError):
+            if number < len(lines) - 1:
+                raise DataError(f"{path}: broken line {number + 1}") from None
+    return header, records

@@ -1,0 +1,67 @@
+"""The names of the dataset folder: format identity, file names, and the folder-name patterns of trials and
+sub-trials (complete, interrupted, in flight). Pure: nothing here touches the disk."""
+
+from __future__ import annotations
+
+import re
+
+FORMAT = "gripkit-slippage"
+AGENTS = 2
+"""The writer records the bi-manual rig; an imported dataset may have one agent (`gripkit.collect.letac`)."""
+VERSION = 2
+READABLE_VERSIONS = (1, 2)
+"""Format 1 stored each gripper's own final opening as its label; it is read and relabelled by the rule."""
+
+DATASET_FILE = "dataset.json"
+TRIAL_FILE = "trial.json"
+FRAMES_FILE = "frames.json"
+JOURNAL_FILE = "frames.jsonl"
+LOCK_FILE = ".lock"
+TRIAL_STATUSES = ("in_progress", "complete", "interrupted")
+
+TRIAL_NAME = re.compile(r"^trial_(\d{3,})$")
+COMPLETE_SUB = re.compile(r"^sub_(\d+)_slip_(-?\d+\.\d\d)mm$")
+INTERRUPTED_SUB = re.compile(r"^sub_(\d+)_interrupted(?:_(\d+))?$")
+PARTIAL_SUB = re.compile(r"^\.sub_(\d+)\.partial$")
+PARTIAL_TRIAL = re.compile(r"^\.trial_(\d{3,})\.partial$")
+
+
+def trial_folder_name(number: int) -> str:
+    """trial_001, trial_002, ...: numbered across the whole dataset (3 digits, more if needed)."""
+    return f"trial_{number:03d}"
+
+
+def partial_trial_folder_name(number: int) -> str:
+    """Where a trial's folder is staged until its first trial.json is in it."""
+    return f".{trial_folder_name(number)}.partial"
+
+
+def complete_folder_name(index: int, slip_label_mm: float) -> str:
+    """A complete sub-trial: its index (1-based) and its measured slippage opening S (2 decimals)."""
+    return f"sub_{index}_slip_{slip_label_mm:.2f}mm"
+
+
+def interrupted_folder_name(index: int) -> str:
+    return f"sub_{index}_interrupted"
+
+
+def partial_folder_name(index: int) -> str:
+    """A sub-trial in flight (or killed): PNGs and the journal."""
+    return f".sub_{index}.partial"
+
+
+def reference_file_name(agent: int) -> str:
+    """Sensor `agent`'s no-contact reference frame of a trial."""
+    return f"reference_{agent}.png"
+
+
+def trial_number(name: str) -> int | None:
+    """The number of a trial folder name, None for any other name."""
+    match = TRIAL_NAME.match(name)
+    return int(match.group(1)) if match else None
+
+
+def sub_trial_index(name: str) -> int | None:
+    """The index of a sub-trial folder name (complete, interrupted or partial), None for any other name."""
+    match = COMPLETE_SUB.match(name) or INTERRUPTED_SUB.match(name) or PARTIAL_SUB.match(name)
+    return int(match.group(1)) if match else None

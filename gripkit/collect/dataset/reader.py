@@ -1,0 +1,241 @@
+"""Reading a dataset folder back: `open_dataset` → `Dataset` → `Trial` → `SubTrial`, for every readable format
+version, with labels and targets by the rule (`gripkit.collect.labels`). Folders are the truth: a trial the
+index lacks, a `.partial` sub-trial and an in-progress trial that a kill left are read as interrupted data.
+The metadata is shown as stored (`meta`), so that a reader of a hand-edited file sees what is there."""
+
+from __future__ import annotations
+
+from difflib import get_close_matches
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ...errors import DataError
+from .. import labels as _labels
+from ..frame_record import FrameRecord
+from ..protocol import EMPTY_MATERIAL, Protocol
+from .folders import sub_trial_folders, trial_numbers_on_disk
+from .fsio import read_json, read_json_object
+from .journal import read_journal
+from .names import (
+    AGENTS,
+    DATASET_FILE,
+    FORMAT,
+    FRAMES_FILE,
+    JOURNAL_FILE,
+    PARTIAL_SUB,
+    READABLE_VERSIONS,
+    TRIAL_FILE,
+    TRIAL_STATUSES,
+    reference_file_name,
+    sub_trial_index,
+    trial_folder_name,
+    trial_number,
+)
+from .png import load_png
+from .rigcheck import agent_count, identity, table_or_empty
+
+
+class SubTrial:
+    """One sub-trial folder as read back: its frames.json (or the journal of one a kill left behind)."""
+
+    def __init__(self, trial: Trial, path: Path) -> None:
+        self.trial = trial
+        self.path = path
+        self.folder = path.name
+        self.partial = bool(PARTIAL_SUB.match(path.name))
+        if (path / FRAMES_FILE).exists():
+            meta = read_json_object(path / FRAMES_FILE, "a sub-trial description")
+            try:
+                self.frames = [FrameRecord.from_json(f) for f in meta["frames"]]
+            except (KeyError, TypeError, ValueError) as exc:
+                raise DataError(f"{path / FRAMES_FILE}: malformed frames ({exc})") from None
+        else:
+            header, self.frames = read_journal(path / JOURNAL_FILE)
+            meta = {**(header or {}), "status": "interrupted", "labels_mm": None}
+        if self.partial:
+            meta["status"] = "interrupted"
+        self.meta: dict[str, Any] = meta
+        self.status = str(meta.get("status"))
+        self.active_agent = meta.get("active_agent")
+        self.agents = self.frames[0].agents if self.frames else agent_count(trial.dataset.meta.get("rig")) or AGENTS
+        labels = meta.get("labels_mm")
+        try:
+            self.index = int(meta.get("sub_trial") or sub_trial_index(path.name) or 0)
+            if labels is not None:  # either format: a number per agent (format 2: all equal to S)
+                [float(labels[str(agent)]) for agent in range(1, self.agents + 1)]
+            slip = None
+            if self.status == "complete" and trial.material != EMPTY_MATERIAL:
+                slip = _labels.stored_slip_opening_mm(labels, self.active_agent)
+        except (KeyError, TypeError, ValueError) as exc:
+            where = path / FRAMES_FILE if (path / FRAMES_FILE).exists() else path / JOURNAL_FILE
+            raise DataError(f"{where}: malformed sub_trial or labels_mm ({type(exc).__name__}: {exc})") from None
+        self.measured_slip_opening_mm: float | None = slip
+        """S: the sub-trial's measured slippage opening (None: interrupted, or `empty`)."""
+        self.labels_mm: tuple[float, ...] | None = None if slip is None else (slip,) * self.agents
+        """Every agent's label, by the rule (a format-1 stationary label is replaced by S)."""
+        self._targets: np.ndarray | None = None
+
+    @property
+    def targets_mm(self) -> np.ndarray | None:
+        """(frames, agents) float64: the terminal target of each frame for each agent in mm, by the rule of
+        `gripkit.collect.labels` whatever the format version; None for an interrupted or in-flight sub-trial."""
+        if self._targets is None:
+            openings = [r.measured_opening_mm for r in self.frames]
+            self._targets = _labels.sub_trial_targets_mm(
+                self.trial.material, self.status == "complete", openings, self.measured_slip_opening_mm
+            )
+        return None if self._targets is None else self._targets.copy()
+
+    def load_images(self, index: int) -> tuple[np.ndarray, ...]:
+        """The RGB images of frame `index`, one per agent (sensor 1, sensor 2; one image for a one-sensor set)."""
+        for record in self.frames:
+            if record.index == index:
+                return tuple(load_png(self.path / name) for name in record.files)
+        raise DataError(f"{self.path}: no frame {index} (frames 0..{len(self.frames) - 1})")
+
+
+class Trial:
+    """One trial folder as read back."""
+
+    def __init__(self, dataset: Dataset, path: Path) -> None:
+        self.dataset = dataset
+        self.path = path
+        self.name = path.name
+        self.number = trial_number(path.name) or 0
+        meta = read_json_object(path / TRIAL_FILE, "a trial description")
+        self.meta: dict[str, Any] = meta
+        self.material = str(meta.get("material"))
+        self.status = str(meta.get("status"))
+
+    def sub_trials(self) -> list[SubTrial]:
+        """Complete, interrupted and in-flight sub-trials, by index."""
+        return [SubTrial(self, folder) for folder in sub_trial_folders(self.path, partial=True)]
+
+    def load_reference(self, agent: int) -> np.ndarray:
+        """The no-contact reference frame of sensor `agent` for this trial, RGB."""
+        return load_png(self.path / reference_file_name(agent))
+
+
+class Dataset:
+    """A dataset folder as read back: dataset.json and the trial folders on disk."""
+
+    def __init__(self, root: Path, meta: dict[str, Any]) -> None:
+        self.root = root
+        self.meta = meta
+
+    @property
+    def protocol(self) -> Protocol:
+        if self.source is not None:
+            raise DataError(f"{self.root}: an imported dataset ({self.source}) was not recorded with a protocol")
+        return Protocol.from_dict(self.meta.get("protocol"), str(self.root / DATASET_FILE))
+
+    @property
+    def version(self) -> int:
+        return int(self.meta["version"])
+
+    @property
+    def source(self) -> str | None:
+        """Where an imported dataset came from ("letac-mpc import"); None for one gripkit recorded."""
+        source = self.meta.get("source")
+        return None if source is None else str(source)
+
+    @property
+    def agents(self) -> int:
+        """How many agents (gripper and sensor) each frame holds: 2 on this rig, 1 for a one-sensor import."""
+        count = agent_count(self.meta.get("rig"))
+        if count is None:
+            raise DataError(f"{self.root / DATASET_FILE}: the rig must describe one or two agents")
+        return count
+
+    def trial_names(self) -> list[str]:
+        numbers = sorted(n for n in trial_numbers_on_disk(self.root) if (self.root / trial_folder_name(n)).is_dir())
+        return [trial_folder_name(n) for n in numbers]
+
+    def trials(self) -> list[Trial]:
+        """Every trial folder, by number (folders are the truth: the index may lag behind after a kill)."""
+        return [Trial(self, self.root / name) for name in self.trial_names()]
+
+    def trial(self, name: str | int) -> Trial:
+        """A trial by "trial_012", "012", "12" or 12; an unknown one is a `DataError` naming near matches."""
+        text = str(name).strip()
+        digits = text.removeprefix("trial_")
+        wanted = trial_folder_name(int(digits)) if digits.isdigit() else text
+        names = self.trial_names()
+        if wanted in names:
+            return Trial(self, self.root / wanted)
+        near = get_close_matches(wanted, names, n=3, cutoff=0.6)
+        hint = f"; near: {', '.join(near)}" if near else ""
+        span = f"{names[0]}..{names[-1]}" if names else "none"
+        raise DataError(f"{self.root}: no trial {text!r} (trials: {span}){hint}")
+
+    def info(self) -> dict[str, Any]:
+        """Counts for a summary: trials per material and status, sub-trials and pairs per status, bytes."""
+        materials: dict[str, dict[str, int]] = {}
+        sub_trials = {"complete": 0, "interrupted": 0}
+        pairs = {"complete": 0, "interrupted": 0}
+        for trial in self.trials():
+            counts = materials.setdefault(trial.material, {s: 0 for s in TRIAL_STATUSES})
+            counts[trial.status] = counts.get(trial.status, 0) + 1
+            for sub in trial.sub_trials():
+                kind = "complete" if sub.status == "complete" else "interrupted"
+                sub_trials[kind] += 1
+                pairs[kind] += len(sub.frames)
+        size = sum(p.stat().st_size for p in self.root.rglob("*") if p.is_file())
+        protocol = table_or_empty(self.meta.get("protocol"))
+        rig = table_or_empty(self.meta.get("rig"))
+        agents = rig.get("agents") if isinstance(rig.get("agents"), list) else []
+        return {
+            "root": str(self.root),
+            "format": self.meta.get("format"),
+            "version": self.meta.get("version"),
+            "labels": labels_note(self.meta.get("version")),
+            "source": self.source,
+            "created": self.meta.get("created"),
+            "protocol": {"name": protocol.get("name"), "version": protocol.get("version"),
+                         "sha256": self.meta.get("protocol_sha256")},
+            "simulated": bool(rig.get("simulated")),
+            "agents": [{"agent": i, **identity(a)} for i, a in enumerate(agents, start=1)],
+            "trials": sum(sum(c.values()) for c in materials.values()),
+            "materials": materials,
+            "sub_trials": sub_trials,
+            "pairs": pairs,
+            "bytes": size,
+        }
+
+
+def labels_note(version: Any) -> str:
+    """How the labels a reader returns relate to the files, for `dataset info`."""
+    rule = (
+        "every agent's target is the sub-trial's measured slippage opening; empty: each frame's opening "
+        f"{_labels.EMPTY_TARGET_DISPLACEMENT_MM:+g} mm"
+    )
+    if version == 1:
+        return f"format 1, relabelled on load (the files give the stationary gripper its own opening): {rule}"
+    return f"as stored: {rule}"
+
+
+def open_dataset(root: Path) -> Dataset:
+    """Open a dataset folder for reading; a missing folder or one that is not a dataset is a `DataError`."""
+    root = Path(root)
+    if not root.is_dir():
+        raise DataError(f"{root}: no such dataset folder")
+    return Dataset(root, read_dataset_meta(root))
+
+
+def read_dataset_meta(root: Path) -> dict[str, Any]:
+    """dataset.json of `root`, checked to be a gripkit dataset of a readable version with a trial index."""
+    path = root / DATASET_FILE
+    if not path.exists():
+        raise DataError(f"{root}: not a gripkit dataset (no {DATASET_FILE})")
+    meta = read_json(path)
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        found = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
+        raise DataError(f"{path}: not a gripkit dataset (format {found!r}, expected {FORMAT!r})")
+    if isinstance(meta.get("version"), bool) or meta.get("version") not in READABLE_VERSIONS:
+        readable = " and ".join(str(v) for v in READABLE_VERSIONS)
+        raise DataError(f"{path}: dataset format version {meta.get('version')!r}, this gripkit reads {readable}")
+    if not isinstance(meta.get("trials"), list):
+        raise DataError(f"{path}: trials must be a list")
+    return meta
