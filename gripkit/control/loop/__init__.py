@@ -1,0 +1,56 @@
+"""The closed loop on the rig: read both sensors, encode, plan and command each gripper at the controller's rate.
+
+A run goes through the phases start, approach (unless the approach speed is 0), grasp and hold; `run.py` runs
+them, each on the one tick skeleton of `schedule.py`. Everything callers use is importable from here.
+"""
+
+from .approach import APPROACH_LEAD_PERIODS, APPROACH_RATE_HZ, APPROACH_TIMEOUT_MARGIN_S, ApproachReport
+from .judge import GraspCriteria, TactileContact
+from .moves import clamp_command_mm
+from .phases import ControlLoopError, Ending, Outcome, Phase
+from .result import LatencyStats, LoopResult
+from .run import ClosedLoop, run_closed_loop, run_loop
+from .schedule import PARTS
+from .settings import (
+    BASELINE_RATE_HZ,
+    DEFAULT_APPROACH_SPEED_MM_S,
+    DEFAULT_GRASP_TIMEOUT_S,
+    DEFAULT_HOLD_S,
+    FRAME_TIMEOUT_S,
+    LoopSettings,
+)
+from .start import REFERENCE_FRAMES, START_TIMEOUT_MARGIN_S
+from .step import ControllerFactory
+from .ticklog import TickRecord
+from .truth import GroundTruthReport
+
+__all__ = [
+    "APPROACH_LEAD_PERIODS",
+    "APPROACH_RATE_HZ",
+    "APPROACH_TIMEOUT_MARGIN_S",
+    "BASELINE_RATE_HZ",
+    "DEFAULT_APPROACH_SPEED_MM_S",
+    "DEFAULT_GRASP_TIMEOUT_S",
+    "DEFAULT_HOLD_S",
+    "FRAME_TIMEOUT_S",
+    "PARTS",
+    "REFERENCE_FRAMES",
+    "START_TIMEOUT_MARGIN_S",
+    "ApproachReport",
+    "ClosedLoop",
+    "ControlLoopError",
+    "ControllerFactory",
+    "Ending",
+    "GraspCriteria",
+    "GroundTruthReport",
+    "LatencyStats",
+    "LoopResult",
+    "LoopSettings",
+    "Outcome",
+    "Phase",
+    "TactileContact",
+    "TickRecord",
+    "clamp_command_mm",
+    "run_closed_loop",
+    "run_loop",
+]

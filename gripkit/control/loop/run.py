@@ -1,0 +1,238 @@
+"""A whole run: start, approach, grasp and hold; the safe state on any fault; the result.
+
+Watchdog (every phase): a device error, a gripper fault (a major gFLT), a tick that ends more than the overrun
+margin after its period, a non-finite target, a log that cannot be written, or Ctrl-C → `rig.go_safe()` at
+once, then one line (`ControlLoopError`, or `Interrupted`) naming the tick, the phase and the cause. A run
+that ends normally leaves each gripper on its last command (holding).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import IO, Any
+
+from ...clock import Clock
+from ...drivers.base import Rig
+from ...errors import GripkitError, Interrupted
+from ..baselines import OpeningController
+from .approach import ApproachReport, ApproachStep, approach_period_s, run_approach
+from .grasp import GraspStep
+from .judge import GraspCriteria, GraspJudge, TactileContact, verdict
+from .phases import ControlLoopError, Ending
+from .result import LoopResult, TickStats
+from .schedule import TickGrid, TickRunner
+from .settings import (
+    DEFAULT_APPROACH_SPEED_MM_S,
+    DEFAULT_GRASP_TIMEOUT_S,
+    DEFAULT_HOLD_S,
+    FRAME_TIMEOUT_S,
+    LoopSettings,
+    check_force,
+    start_widths_mm,
+)
+from .start import open_to_start
+from .step import ControllerFactory, ControllerStep, bound_by_the_rig, build_controller, controller_period_s
+from .ticklog import TickLog, TickRecord, end_json, error_json, start_json
+from .truth import TruthObserver
+
+
+def run_closed_loop(
+    rig: Rig,
+    controller: OpeningController | ControllerFactory,
+    *,
+    rate_hz: float | None = None,
+    duration_s: float = DEFAULT_HOLD_S,
+    log: str | Path | IO[str] | None = None,
+    start_width_mm: float | None = None,
+    approach_speed_mm_s: float = DEFAULT_APPROACH_SPEED_MM_S,
+    grasp_timeout_s: float = DEFAULT_GRASP_TIMEOUT_S,
+    force_pct: float | None = None,
+    overrun_margin_s: float | None = None,
+    frame_timeout_s: float = FRAME_TIMEOUT_S,
+    criteria: GraspCriteria | None = None,
+    on_tick: Callable[[TickRecord], None] | None = None,
+    log_meta: dict[str, Any] | None = None,
+) -> LoopResult:
+    """`run_loop` with the settings as keywords (see `LoopSettings`)."""
+    settings = LoopSettings(
+        rate_hz=rate_hz,
+        duration_s=duration_s,
+        start_width_mm=start_width_mm,
+        approach_speed_mm_s=approach_speed_mm_s,
+        grasp_timeout_s=grasp_timeout_s,
+        force_pct=force_pct,
+        overrun_margin_s=overrun_margin_s,
+        frame_timeout_s=frame_timeout_s,
+        criteria=criteria or GraspCriteria(),
+    )
+    return run_loop(rig, controller, settings, log=log, on_tick=on_tick, log_meta=log_meta)
+
+
+def run_loop(
+    rig: Rig,
+    controller: OpeningController | ControllerFactory,
+    settings: LoopSettings,
+    *,
+    log: str | Path | IO[str] | None = None,
+    on_tick: Callable[[TickRecord], None] | None = None,
+    log_meta: dict[str, Any] | None = None,
+) -> LoopResult:
+    """Open to the start width, approach, grasp with `controller`, hold for `settings.duration_s`, and report.
+
+    `controller` is an `OpeningController`, or a factory called with each sensor's no-contact reference frame
+    once they are taken. `log` is the tick log (a path, an open text stream, or None); `on_tick` is called with
+    every tick's record once it is logged; `log_meta` is added to the log's header. Raises `ControlLoopError`
+    (or `Interrupted` on Ctrl-C) after putting the grippers in the safe state.
+    """
+    starts = start_widths_mm(rig, settings.start_width_mm)
+    check_force(rig, settings.force_pct)
+    tick_log = TickLog(log)
+    try:
+        loop = ClosedLoop(rig, settings, clock=rig.clock, log=tick_log, on_tick=on_tick)
+        return loop.run(controller, starts, log_meta or {})
+    finally:
+        tick_log.close()
+
+
+class ClosedLoop:
+    """One run on `rig`: its phases in order, the safe state on any fault, and the result."""
+
+    def __init__(
+        self,
+        rig: Rig,
+        settings: LoopSettings,
+        *,
+        clock: Clock,
+        log: TickLog,
+        on_tick: Callable[[TickRecord], None] | None = None,
+    ) -> None:
+        self.rig = rig
+        self.settings = settings
+        self.clock = clock
+        self.log = log
+        self.truth = None if rig.ground_truth is None else TruthObserver(rig.ground_truth)
+        self.runner = TickRunner(
+            rig.sensors, clock, log, truth=self.truth, on_tick=on_tick, frame_timeout_s=settings.frame_timeout_s
+        )
+
+    def run(
+        self, controller: OpeningController | ControllerFactory, starts: tuple[float, float], log_meta: dict[str, Any]
+    ) -> LoopResult:
+        if isinstance(controller, OpeningController):
+            controller_period_s(controller, self.settings.rate_hz)  # refuse a wrong rate before anything moves
+        runner = self.runner
+        try:
+            result = self._phases(controller, starts, log_meta)
+        except KeyboardInterrupt:
+            problems = self.rig.go_safe()
+            message = self._stopped_line("stopped by the user (Ctrl-C)", problems)
+            self.log.write_quietly(error_json(runner.tick, runner.phase, message))
+            raise Interrupted(message) from None
+        except BaseException as exc:
+            problems = self.rig.go_safe()
+            cause = " ".join(str(exc).split()) or type(exc).__name__
+            message = self._stopped_line(cause, problems)
+            self.log.write_quietly(error_json(runner.tick, runner.phase, message))
+            if isinstance(exc, GripkitError):
+                raise ControlLoopError(message, cause=exc, tick=runner.tick) from exc
+            raise
+        result = replace(result, log_path=self.log.path)
+        self.log.write(end_json(result.to_json()))
+        return result
+
+    def _phases(
+        self, controller: OpeningController | ControllerFactory, starts: tuple[float, float], log_meta: dict[str, Any]
+    ) -> LoopResult:
+        rig, settings, runner, clock = self.rig, self.settings, self.runner, self.clock
+        runner.statuses, references = open_to_start(rig, starts, settings.force_pct)
+        controller = build_controller(controller, references)
+        period_s = controller_period_s(controller, settings.rate_hz)
+        bound_by_the_rig(controller, rig)
+        approach_s = approach_period_s(period_s)
+        contact = TactileContact(references)
+        self.log.write(
+            start_json(
+                settings,
+                controller=controller.name,
+                period_s=period_s,
+                start_width_mm=starts,
+                start_openings_mm=[status.opening_mm for status in runner.statuses],
+                overrun_margin_s=settings.margin_s(period_s),
+                approach_period_s=approach_s,
+                approach_margin_s=settings.margin_s(approach_s),
+                rig=rig.describe(),
+                clock_start_s=clock.now(),
+            )
+            | log_meta
+        )
+        approach: ApproachReport | None = None
+        if settings.approaching:
+            grid = TickGrid(clock, approach_s, settings.margin_s(approach_s), first_tick=0)
+            step = ApproachStep(
+                rig.grippers, contact, settings.criteria, runner.statuses,
+                speed_mm_s=settings.approach_speed_mm_s, force_pct=settings.force_pct, clock=clock, grid=grid,
+            )
+            approach, ending = run_approach(runner, step, grid)
+            if ending is not None:
+                return self._result(controller, period_s, starts, ending, approach, None, None)
+        grid = TickGrid(clock, period_s, settings.margin_s(period_s), first_tick=runner.tick + 1)
+        judge = GraspJudge(
+            settings.criteria, t0_s=grid.t0, hold_s=settings.duration_s, grasp_timeout_s=settings.grasp_timeout_s
+        )
+        with ControllerStep(controller) as controller_step:
+            grasp = GraspStep(
+                rig.grippers, controller_step, contact, judge, runner.statuses,
+                period_s=period_s, force_pct=settings.force_pct, clock=clock, log=self.log, truth=self.truth,
+            )
+            runner.run(grid, grasp)
+        assert grasp.ending is not None
+        return self._result(controller, period_s, starts, grasp.ending, approach, grasp, grid)
+
+    def _result(
+        self,
+        controller: OpeningController,
+        period_s: float,
+        starts: tuple[float, float],
+        ending: Ending,
+        approach: ApproachReport | None,
+        grasp: GraspStep | None,
+        grid: TickGrid | None,
+    ) -> LoopResult:
+        judge = None if grasp is None else grasp.judge
+        held_s = 0.0 if judge is None else judge.held_s(self.clock.now())
+        truth = None if self.truth is None else self.truth.report()
+        success, outcome = verdict(ending, truth, self.settings.criteria)
+        stats = TickStats() if grasp is None else grasp.stats
+        statuses = self.runner.statuses
+        return LoopResult(
+            controller=controller.name,
+            rate_hz=1.0 / period_s,
+            hold_requested_s=self.settings.duration_s,
+            start_width_mm=starts,
+            success=success,
+            outcome=outcome,
+            stable_grasp=judge is not None and judge.stable_after_s is not None,
+            time_to_stable_grasp_s=None if judge is None else judge.stable_after_s,
+            held_s=held_s,
+            final_openings_mm=(statuses[0].opening_mm, statuses[1].opening_mm),
+            opening_difference_mm=None if judge is None else judge.opening_difference_mm,
+            ticks=stats.ticks,
+            missed_ticks=0 if grid is None else grid.missed,
+            achieved_rate_hz=stats.achieved_rate_hz,
+            latency=stats.latency(),
+            repeated_frames=(stats.repeated_frames[0], stats.repeated_frames[1]),
+            ground_truth=truth,
+            approach=approach,
+        )
+
+    def _stopped_line(self, cause: str, problems: Sequence[str]) -> str:
+        tick = self.runner.tick
+        where = "before the first tick" if tick < 0 else f"at tick {tick}"
+        safe = self.rig.safe_state.value
+        line = f"closed loop {where} ({self.runner.phase}): {cause}; grippers put in the '{safe}' safe state"
+        if problems:
+            line += f" except: {'; '.join(' '.join(p.split()) for p in problems)}"
+        return line
+

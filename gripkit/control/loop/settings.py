@@ -1,0 +1,87 @@
+"""What a run is asked to do (`LoopSettings`), its defaults, and the checks of it against the rig's limits."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from ...drivers.base import Rig
+from ...errors import LimitError, UsageError
+from .judge import GraspCriteria
+
+DEFAULT_HOLD_S = 15.0
+"""The paper's success criterion holds the grasp for 15 s."""
+DEFAULT_GRASP_TIMEOUT_S = 30.0
+BASELINE_RATE_HZ = 25.0
+"""The contact-area baselines' default rate: the GelSight Mini's frame rate (LeTac ran its camera-bound
+loops at 25-60 Hz; faster than the sensor only re-reads the same frame)."""
+FRAME_TIMEOUT_S = 0.25
+"""A sensor that delivers no fresh frame for this long has stalled (about 6 frames of a Mini)."""
+DEFAULT_APPROACH_SPEED_MM_S = 20.0
+"""The 2F-85's slowest speed (a 2F-140 is raised to its own 30 mm/s): 0.8 mm per approach tick at 25 Hz."""
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """One run's settings, checked on construction (those that need the rig: `start_widths_mm`, `check_force`).
+
+    `rate_hz` None runs at 1/controller.dt, and any other rate is refused when the controller is known (the
+    weights and the baselines' constants are made for their period). `start_width_mm` None starts at each
+    gripper's maximum opening; `approach_speed_mm_s` 0 skips the approach; `overrun_margin_s` None allows one
+    period (of the phase's ticks); `force_pct` None leaves each gripper's force setting alone.
+    """
+
+    rate_hz: float | None = None
+    duration_s: float = DEFAULT_HOLD_S
+    """The hold: how long a stable grasp must last."""
+    start_width_mm: float | None = None
+    approach_speed_mm_s: float = DEFAULT_APPROACH_SPEED_MM_S
+    grasp_timeout_s: float = DEFAULT_GRASP_TIMEOUT_S
+    force_pct: float | None = None
+    overrun_margin_s: float | None = None
+    frame_timeout_s: float = FRAME_TIMEOUT_S
+    criteria: GraspCriteria = field(default_factory=GraspCriteria)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise UsageError(f"the hold duration must be a positive number of seconds, got {self.duration_s}")
+        if not (math.isfinite(self.grasp_timeout_s) and self.grasp_timeout_s > 0):
+            raise UsageError(f"the grasp timeout must be a positive number of seconds, got {self.grasp_timeout_s}")
+        if not self.frame_timeout_s > 0:
+            raise UsageError(f"the frame timeout must be > 0 s, got {self.frame_timeout_s}")
+        speed = self.approach_speed_mm_s
+        if not (math.isfinite(speed) and speed >= 0):
+            raise UsageError(f"the approach speed must be >= 0 mm/s (0: no approach), got {speed}")
+
+    @property
+    def approaching(self) -> bool:
+        return self.approach_speed_mm_s > 0
+
+    def margin_s(self, period_s: float) -> float:
+        """How late a tick of this period may end before the watchdog stops the run."""
+        return period_s if self.overrun_margin_s is None else float(self.overrun_margin_s)
+
+
+def start_widths_mm(rig: Rig, start_width_mm: float | None) -> tuple[float, float]:
+    """Each gripper's start opening: the one asked for (checked against its limits), else its maximum."""
+    widths = []
+    for gripper in rig.grippers:
+        lim = gripper.limits
+        width = lim.max_opening_mm if start_width_mm is None else float(start_width_mm)
+        if not (math.isfinite(width) and lim.min_opening_mm <= width <= lim.max_opening_mm):
+            raise LimitError(
+                f"{gripper.name}: start width {width:g} mm is outside its limits "
+                f"{lim.min_opening_mm:g}..{lim.max_opening_mm:g} mm"
+            )
+        widths.append(width)
+    return widths[0], widths[1]
+
+
+def check_force(rig: Rig, force_pct: float | None) -> None:
+    if force_pct is None:
+        return
+    for gripper in rig.grippers:
+        if not (math.isfinite(force_pct) and 0 <= force_pct <= gripper.limits.max_force_pct):
+            raise LimitError(
+                f"{gripper.name}: force {force_pct:g} % is outside its limit 0..{gripper.limits.max_force_pct:g} %"
+            )
