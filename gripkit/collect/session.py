@@ -70,9 +70,10 @@ def run_collection(
     runner = SlippageRunner(rig, writer, protocol, progress=progress, place_object=place_object)
     written: list[str] = []
     try:
-        for _ in range(request.trials):
-            plan = _plan(writer.next_trial_number, writer.next_first_active_agent, seed, request, preset, protocol)
-            written.append(runner.run_trial(plan))
+        with writer:  # the dataset's lock is given back when the session ends, however it ends
+            for _ in range(request.trials):
+                plan = _plan(writer.next_trial_number, writer.next_first_active_agent, seed, request, preset, protocol)
+                written.append(runner.run_trial(plan))
     finally:
         problems = rig.go_safe()
         if problems:
