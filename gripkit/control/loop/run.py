@@ -2,8 +2,8 @@
 
 Watchdog (every phase): a device error, a gripper fault (a major gFLT), a tick that ends more than the overrun
 margin after its period, a non-finite target, a log that cannot be written, or Ctrl-C → `rig.go_safe()` at
-once, then one line (`ControlLoopError`, or `Interrupted`) naming the tick, the phase and the cause. A run
-that ends normally leaves each gripper on its last command (holding).
+once, then one line (`ControlLoopError`, or `Interrupted`) naming the tick, the phase and the cause; minor
+gFLT warnings are only logged. A run that ends normally leaves each gripper on its last command (holding).
 """
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
 """The loop's side of the controller: building it, its period, and one step that returns targets, plan and the
 time spent encoding.
 
-`OpeningController.step` returns targets only, so `ControllerStep` is the one place that reads the plan the
-controller keeps and times its frames → features stage.
+`OpeningController.step` returns targets only; `ControllerStep` is the one place that reads the plan the
+controller keeps and times its frames → features stage (by wrapping that stage for the run), so nothing else in
+the loop reaches into a controller.
 """
 
 from __future__ import annotations
@@ -85,9 +86,10 @@ class ControllerStep:
 
     def __enter__(self) -> ControllerStep:
         encoder = getattr(self.controller, "encoder", None)
-        owners = [(encoder, "encode"), (encoder, "encode_batch")] if encoder is not None else [
-            (self.controller, "contact_areas")
-        ]
+        if encoder is not None:
+            owners = [(encoder, "encode"), (encoder, "encode_batch")]
+        else:
+            owners = [(self.controller, "contact_areas")]
         for owner, name in owners:
             call = getattr(owner, name, None)
             if callable(call) and hasattr(owner, "__dict__") and name not in vars(owner):
