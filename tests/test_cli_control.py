@@ -97,7 +97,7 @@ def test_two_agent_grasps_holds_and_reports_json(weights: dict[str, Path], tmp_p
     assert records[-1] == {"type": "end", "result": report}
 
 
-def test_a_baseline_needs_no_weights_and_prints_a_table_and_a_default_log(tmp_path: Path) -> None:
+def test_a_baseline_needs_no_weights_and_writes_no_log_unless_asked(tmp_path: Path) -> None:
     result = gripkit(
         "run-controller", "--controller", "pd", *SIM, "--duration", "1", "--grasp-timeout", "1", cwd=tmp_path
     )
@@ -105,10 +105,16 @@ def test_a_baseline_needs_no_weights_and_prints_a_table_and_a_default_log(tmp_pa
     for row in ("run-controller: pd at 25 Hz", "success", "approach", "first contact at", "time to stable grasp",
                 "slip during hold", "ticks (missed)", "tick latency median / p99", "rate achieved"):
         assert row in result.stdout, result.stdout
-    logs = list(tmp_path.glob("control-*.jsonl"))
-    assert len(logs) == 1
-    records = read_log(logs[0])
+    assert list(tmp_path.iterdir()) == [], "nothing dropped into the current folder"
+    log = tmp_path / "pd.jsonl"
+    args = ("run-controller", "--controller", "pd", *SIM, "--duration", "1", "--grasp-timeout", "1", "--log", str(log))
+    assert gripkit(*args).returncode == 0
+    records = read_log(log)
     assert records[0]["controller"] == "pd" and records[0]["period_s"] == 0.04 and records[-1]["type"] == "end"
+    again = gripkit(*args)
+    assert again.returncode == 2 and "already exists; pass --force" in again.stderr, again.stderr
+    assert read_log(log) == records, "the refused run left the log alone"
+    assert gripkit(*args, "--force").returncode == 0
 
 
 def test_a_sim_object_starts_5_mm_wider_than_it_and_the_approach_hands_over(
@@ -194,8 +200,8 @@ def test_misbehaving_weights_through_the_cli_stay_inside_the_limits(
 @pytest.mark.parametrize(
     ("args", "fragments"),
     [
-        (("--controller", "two-agent", "--sim"), ("'two-agent' needs a weights file", "--weights")),
-        (("--controller", "single", "--sim"), ("'single' needs a weights file",)),
+        (("--controller", "two-agent"), ("'two-agent' needs a weights file on a real rig", "--weights", "--sim")),
+        (("--controller", "single"), ("'single' needs a weights file on a real rig",)),
         (("--controller", "three-agent", "--sim"), ("--controller 'three-agent'", "two-agent, single, pd")),
         (("--controller", "pd", "--sim", "--object", "nope"), ("unknown object 'nope'", "wood_block")),
         (("--controller", "pd", "--object", "wood_block"), ("--object needs --sim",)),

@@ -97,7 +97,8 @@ def test_plot_writes_a_png_that_decodes(dataset: Path, weights: Path, tmp_path: 
     result = gripkit("replay", "1", "--dataset", dataset, "--weights", weights, "--plot", predicted)
     assert result.returncode == 0, result.stderr
     assert f"plot written to {predicted}" in result.stdout
-    assert cv2.imread(str(plain)).shape == (480, 1200, 3)
+    # a simulated trial without --weights runs the shipped demo weights: both plots have the error panel
+    assert cv2.imread(str(plain)).shape == (680, 1200, 3)
     assert cv2.imread(str(predicted)).shape == (680, 1200, 3), "a second panel for the error"
 
 

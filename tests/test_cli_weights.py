@@ -72,8 +72,9 @@ def test_init_refuses_bad_options(tmp_path: Path) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("")
     one_line_error(run("init", "--kind", "single", "--out", str(blocker / "W.npz")), f"{blocker} is not a folder")
-    one_line_error(run("init", "--kind", "single", "--out", str(tmp_path)), f"{tmp_path}: it is a folder")
-    one_line_error(run("init", "--kind", "single", "--out", ""), "it is a folder")
+    one_line_error(run("init", "--kind", "single", "--out", str(tmp_path)), f"{tmp_path} is a folder")
+    one_line_error(run("init", "--kind", "single", "--out", ""), "is a folder")
+    one_line_error(run("init", "--kind", "single", "--out", str(tmp_path / "W.txt")), "must end in .npz")
     one_line_error(run("init", "--kind", "single", "--out", str(tmp_path / "S.npz"), "--seed", "-1"), "--seed")
     one_line_error(run("init", "--out", str(tmp_path / "W.npz")), "--kind")
     assert not list(tmp_path.glob(".*.tmp"))

@@ -100,8 +100,9 @@ def test_the_table_in_the_terminal_and_the_demo_weights_note(capsys: pytest.Capt
     code, out, err = run_cli(capsys, "--sim", "--objects", "coffee_bean_bag", "--controllers", "single", "--runs",
                              "1", "--jobs", "1", "--vary", "none", *SHORT)
     assert code == 0
-    assert err.strip().splitlines() == ["gripkit: note: single: the untrained `gripkit weights init` demo weights "
-                                        "(no weights given, and trained demo weights do not ship yet)"]
+    assert err.strip().splitlines() == ["gripkit: note: no weights given: single runs the shipped demo weights "
+                                        "(trained on simulated frames by scripts/build_demo_weights.py; they will "
+                                        "not transfer to a real Mini)"]
     assert "single-agent MPC" in out and "coffee_bean_bag" in out and "(7/10)" in out
 
 

@@ -14,7 +14,6 @@ the controller takes over.
 from __future__ import annotations
 
 import sys
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -59,9 +58,8 @@ def run_controller(
         help="Close at this speed (mm/s, within the limits) until each gripper first touches, then hand over "
         "to the controller; 0 = no approach.",
     ),
-    log: Path | None = typer.Option(
-        None, "--log", help="Tick log, JSON lines (default: ./control-<UTC time>.jsonl)."
-    ),
+    log: Path | None = typer.Option(None, "--log", help="Write the tick log here, JSON lines (default: none)."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --log."),
     json_output: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
     realtime: bool = typer.Option(False, "--realtime", help="With --sim: run the simulation on the wall clock."),
     grasp_timeout: float = typer.Option(30.0, "--grasp-timeout", help="Give up if no stable grasp by then (s)."),
@@ -73,6 +71,7 @@ def run_controller(
     from ..control.loop import run_closed_loop
     from ..errors import UsageError
     from ..rig import open_rig
+    from ._outputs import check_output_file
     from ._signals import stop_signals_as_interrupt
 
     if controller not in CONTROLLERS:
@@ -87,8 +86,14 @@ def run_controller(
         raise UsageError(f"--rate must be > 0 Hz, got {rate:g}")
     if not approach_speed >= 0:
         raise UsageError(f"--approach-speed must be >= 0 mm/s (0: no approach), got {approach_speed:g}")
+    if weights is None and controller in LEARNED and sim:
+        from ..control.shipped import announce_demo, demo_weights_path
+
+        weights = demo_weights_path(controller)
+        announce_demo([controller])
     bundle = _load_weights(weights, controller)
-    log_path = log or Path(f"control-{datetime.now(UTC):%Y%m%d-%H%M%S}.jsonl")
+    if log is not None:
+        check_output_file(log, "--log", force=force)
     with stop_signals_as_interrupt():
         rig = open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object, realtime=realtime)
         try:
@@ -109,7 +114,7 @@ def run_controller(
                 duration_s=duration,
                 start_width_mm=start_width,
                 approach_speed_mm_s=approach_speed,
-                log=log_path,
+                log=log,
                 grasp_timeout_s=grasp_timeout,
                 on_tick=None if json_output else _Progress(duration).update,
                 log_meta=meta,
@@ -140,7 +145,8 @@ def _load_weights(path: Path | None, controller: str):  # noqa: ANN202 - Weights
 
     if path is None:
         if controller in LEARNED:
-            raise ConfigError(f"controller {controller!r} needs a weights file: pass --weights W.npz")
+            raise ConfigError(f"controller {controller!r} needs a weights file on a real rig: pass --weights W.npz "
+                              "(the shipped demo weights are trained on simulated frames and run only with --sim)")
         return None
     return load_weights(path)
 
@@ -259,5 +265,5 @@ def _print_table(result) -> None:  # noqa: ANN001 - LoopResult
     table.add_row("tick latency median / p99", f"{total.median_ms:.2f} / {total.p99_ms:.2f} ms")
     table.add_row("  of which encode+plan+command", f"{control.median_ms:.2f} / {control.p99_ms:.2f} ms")
     table.add_row("repeated frames (agent 1 / 2)", f"{result.repeated_frames[0]} / {result.repeated_frames[1]}")
-    table.add_row("log", str(result.log_path))
+    table.add_row("log", str(result.log_path) if result.log_path else "none (--log FILE writes one)")
     Console().print(table)

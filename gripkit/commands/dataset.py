@@ -114,13 +114,16 @@ def pack(
         False, "--include-interrupted", help="Also pack interrupted sub-trials (marked in /index/interrupted)."
     ),
     as_json: bool = _JSON,
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --out."),
 ) -> None:
     """Pack a validated dataset into one HDF5 file for training (chunked, lossless, all metadata)."""
     import h5py
 
     from ..collect.pack import pack_dataset
+    from ._outputs import check_output_file
 
     target = out if out is not None else folder.resolve().parent / f"{folder.resolve().name}.h5"
+    check_output_file(target, "--out", force=force)
     written = pack_dataset(folder, target, include_interrupted=include_interrupted)
     with h5py.File(written, "r") as h5:
         pairs = int(h5["index/frame"].shape[0])

@@ -32,8 +32,9 @@ def evaluate(
     controllers: str = typer.Option(DEFAULT_CONTROLLERS, "--controllers", help="Controllers, comma-separated."),
     runs: int = typer.Option(10, "--runs", help="Runs per object and controller."),
     weights: Path | None = typer.Option(None, "--weights", "-w", help="Two-agent weights for two-agent (default: "
-                                        "the untrained `weights init` demo bundle)."),
-    single_weights: Path | None = typer.Option(None, "--single-weights", help="Single-agent weights for single."),
+                                        "the shipped demo weights, trained on simulated frames)."),
+    single_weights: Path | None = typer.Option(None, "--single-weights", help="Single-agent weights for single "
+                                               "(default: the shipped demo weights)."),
     seed: int = typer.Option(0, "--seed", help="Base seed: run k of an object draws the same for every controller."),
     jobs: int = typer.Option(os.cpu_count() or 1, "--jobs", "-j", help="Runs in parallel (worker processes)."),
     vary: str = typer.Option("all", "--vary", help="What each run varies: all, none, or some of object, grasp, "
@@ -48,8 +49,10 @@ def evaluate(
     force: bool = typer.Option(False, "--force", help="Overwrite existing --markdown / --traces files."),
 ) -> None:
     """Grasp-and-hold runs of each controller on each object on the simulated rig; success by the world's truth."""
+    from ..control.shipped import announce_demo, demo_weights_path
     from ..errors import Interrupted, UsageError
     from ..evaluate.plan import Settings, check_weights, make_specs, parse_controllers, parse_names
+    from ..evaluate.runs import LEARNED
     from ..sim.catalog import load_catalog
     from ..sim.variation import parse_vary
 
@@ -63,18 +66,20 @@ def evaluate(
     if not hold > 0 or not grasp_timeout > 0:
         raise UsageError(f"--hold and --grasp-timeout must be > 0 s, got {hold:g} and {grasp_timeout:g}")
     catalog_names = [name for name, obj in load_catalog().objects.items() if not obj.is_empty]
+    chosen = parse_controllers(controllers)
+    given = {"two-agent": weights, "single": single_weights}
+    demo = [kind for kind in LEARNED if kind in chosen and given[kind] is None]
+    given.update({kind: demo_weights_path(kind) for kind in demo})
     settings = Settings(
         objects=parse_names(objects, catalog_names, "object"),
-        controllers=parse_controllers(controllers),
+        controllers=chosen,
         runs=runs, seed=seed, parts=parse_vary(vary), hold_s=hold, grasp_timeout_s=grasp_timeout, jobs=jobs,
-        weights=check_weights(parse_controllers(controllers), {"two-agent": weights, "single": single_weights}),
+        weights=check_weights(chosen, given),
     )
     outputs = [p for p in (markdown_file, traces_file) if p is not None]
     _check_outputs(outputs, traces_file, force)
-    demo = [k for k, v in settings.weights.items() if v is None]
     if demo:
-        sys.stderr.write(f"gripkit: note: {' and '.join(demo)}: the untrained `gripkit weights init` demo weights "
-                         "(no weights given, and trained demo weights do not ship yet)\n")
+        announce_demo(demo)
     specs = make_specs(settings)
     wall = time.perf_counter()
     batch = _run(specs, settings.jobs)

@@ -22,7 +22,8 @@ def register(app: typer.Typer) -> None:
 def replay(
     trial: str = typer.Argument(..., help="The trial: trial_012, 012 or 12.", show_default=False),
     dataset: Path = typer.Option(Path("dataset"), "--dataset", "-d", help="Dataset folder."),
-    weights: Path | None = typer.Option(None, "--weights", "-w", help="Weights file (.npz) to run over the frames."),
+    weights: Path | None = typer.Option(None, "--weights", "-w", help="Weights file (.npz) to run over the frames "
+                                   "(default for a simulated trial: the shipped demo weights)."),
     plot: Path | None = typer.Option(None, "--plot", help="Draw openings, labels, slip and predictions to FILE.png."),
     on_rig: bool = typer.Option(False, "--on-rig", help="Replay the recorded openings on the grippers."),
     sim: bool = typer.Option(False, "--sim", help="With --on-rig: the simulated rig."),
@@ -34,6 +35,7 @@ def replay(
         None, "--out", "-o", help="With --on-rig: folder for the fresh frames (default: ./replay/TRIAL)."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print machine-readable JSON instead of a table."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot."),
 ) -> None:
     """Summarise a recorded trial; optionally run a controller over it, plot it, or replay it on a rig."""
     from ..collect.dataset import open_dataset
@@ -50,7 +52,7 @@ def replay(
     if sim_object is not None and not sim:
         raise UsageError("--object names a simulated object: add --sim")
     if plot is not None:
-        _check_plot_path(plot)
+        _check_plot_path(plot, force)
 
     recorded = open_dataset(dataset).trial(trial)
     out = out or Path("replay") / recorded.name
@@ -62,7 +64,12 @@ def replay(
             if not sim_object:
                 raise UsageError(f"{recorded.name} was not recorded on the simulated rig: name one with --object")
     summary = replay_summary(recorded)
-    predictions = predict_over_trial(recorded, weights) if weights is not None else None
+    if weights is not None:
+        predictions = predict_over_trial(recorded, weights)
+    elif recorded.meta.get("sim_object") and not on_rig:
+        predictions = _demo_predictions(recorded)
+    else:
+        predictions = None
     rig_result = _replay_on_rig(recorded, sim, sim_object, rig_file, out) if on_rig else None
     if plot is not None:
         plot_trial(recorded, plot, predictions=predictions, rig_result=rig_result)
@@ -83,16 +90,29 @@ def replay(
     _print(recorded, summary, predictions, rig_result, plot)
 
 
-def _check_plot_path(plot: Path) -> None:
+def _demo_predictions(recorded: Trial) -> TrialPredictions | None:
+    """A trial recorded on the simulated rig is run through the shipped demo weights when none are given (a
+    trial from a real rig is not: they were trained on simulated frames). They are an extra here, so a trial
+    they cannot run over is still summarised, with a warning."""
+    from ..control.shipped import announce_demo, demo_weights_path
+    from ..errors import GripkitError
+    from ..replay import predict_over_trial
+
+    path = demo_weights_path("two-agent")  # the simulated rig always has both agents
+    announce_demo(["two-agent"])
+    try:
+        return predict_over_trial(recorded, path)
+    except GripkitError as exc:
+        sys.stderr.write(f"gripkit: warning: the demo weights did not run over {recorded.name}: {exc}\n")
+        return None
+
+
+def _check_plot_path(plot: Path, force: bool) -> None:
     """Refuse a --plot that could not be written before any frame is encoded or any gripper moves."""
     from ..errors import UsageError
+    from ._outputs import check_output_file
 
-    if plot.suffix.lower() != ".png":
-        raise UsageError(f"--plot {plot} must end in .png")
-    if not plot.parent.is_dir():
-        raise UsageError(f"--plot {plot}: folder {plot.parent} does not exist")
-    if plot.is_dir():
-        raise UsageError(f"--plot {plot} is a folder")
+    check_output_file(plot, "--plot", force=force, suffix=".png")
     existed = plot.exists()
     try:
         with open(plot, "ab"):

@@ -34,13 +34,16 @@ def weights_init(
     kind: str = typer.Option(..., "--kind", help="two-agent or single."),
     out: Path = typer.Option(..., "--out", help="Weights file to write (.npz)."),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the encoder's random (unused by the cost) features."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --out."),
 ) -> None:
     """Write a demo weights bundle: the paper's MPC constants and a contact encoder; not trained."""
     from ..control.weights import KINDS, init_weights, save_weights
     from ..errors import UsageError
+    from ._outputs import check_output_file
 
     if kind not in KINDS:
         raise UsageError(f"--kind {kind!r} is not one of {', '.join(KINDS)}")
+    check_output_file(out, "--out", force=force, suffix=".npz")
     path = save_weights(out, init_weights(kind, seed=seed))
     typer.echo(f"wrote {kind} weights to {path}")
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..control.shipped import weights_label
 from ..errors import ConfigError, UsageError
 from ..sim.variation import VaryPart
 from .runs import CONTROLLERS, LEARNED, RunSpec
@@ -34,20 +35,22 @@ class Settings:
     grasp_timeout_s: float
     jobs: int
     weights: dict[str, str | None]
-    """Weights file per learned controller asked for; None: the untrained `weights init` demo bundle."""
+    """Weights file per learned controller asked for; None: the untrained `weights init` bundle, built in the run
+    (what the library falls back to; `gripkit evaluate` always names a file, the shipped demo weights by default)."""
 
     def to_json(self) -> dict[str, Any]:
         return {
             "objects": list(self.objects), "controllers": list(self.controllers), "runs": self.runs,
             "seed": self.seed, "vary": sorted(p.value for p in self.parts), "hold_s": self.hold_s,
             "grasp_timeout_s": self.grasp_timeout_s, "jobs": self.jobs,
-            "weights": {k: v if v is not None else "demo (gripkit weights init, untrained)"
+            "weights": {k: v if v is not None else "untrained (gripkit weights init)"
                         for k, v in self.weights.items()},
         }
 
     def describe(self) -> list[str]:
         """A few lines for the markdown report."""
-        weights = ", ".join(f"{k}: {v or 'the untrained weights init demo bundle'}" for k, v in self.weights.items())
+        weights = ", ".join(f"{k}: {weights_label(v) if v else 'untrained (gripkit weights init)'}"
+                            for k, v in self.weights.items())
         vary = ", ".join(sorted(p.value for p in self.parts)) or "none (the catalog's fixed values)"
         return [
             f"Successes in {self.runs} simulated runs per cell (the paper's in 10 real trials in brackets): a stable "

@@ -1,0 +1,26 @@
+"""The one rule for every file a command writes: checked before anything runs, never overwritten unasked.
+
+A trained bundle, a pack or a tick log can be weeks of work; a typo in `--out` must not replace it. Parent
+folders are not created either: a missing folder is more often a mistyped path than a wish.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..errors import UsageError
+
+
+def check_output_file(path: Path, option: str, *, force: bool, suffix: str | None = None) -> None:
+    """Refuse `path` (given as `option`) if it is a folder, its folder does not exist, it has the wrong suffix,
+    or it exists and `force` is not set."""
+    if path.is_dir():
+        raise UsageError(f"{option} {path} is a folder, not a file")
+    if suffix is not None and path.suffix.lower() != suffix:
+        raise UsageError(f"{option} {path} must end in {suffix}")
+    if path.parent.exists() and not path.parent.is_dir():
+        raise UsageError(f"{option} {path}: {path.parent} is not a folder")
+    if not path.parent.is_dir():
+        raise UsageError(f"{option} {path}: folder {path.parent} does not exist (gripkit does not create it)")
+    if (path.exists() or path.is_symlink()) and not force:
+        raise UsageError(f"{option} {path} already exists; pass --force to overwrite it")

@@ -1,0 +1,69 @@
+"""Rebuild the demo weights that ship in `gripkit/control/demo/` from a seed, with gripkit's own commands.
+
+    python scripts/build_demo_weights.py                      # collect, train both kinds, install
+    python scripts/build_demo_weights.py --work /tmp/demo --no-install
+
+Collects `--trials` trials of each training material on the simulated rig (`gripkit collect --sim`), trains a
+two-agent and a single-agent model on them (`gripkit train`, backbone `small`, one torch thread so that the
+same seed gives the same weights), and copies the bundles into the package. Every step is a CLI command, so
+what this script does is what a user can do by hand. Needs the `train` extra (torch).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+MATERIALS = ("wood", "gel", "foam", "hard_rubber", "empty")
+"""The four training blocks and `empty`: the paper's training materials. Evaluation uses other objects."""
+KINDS = {"two-agent": "two_agent.npz", "single": "single.npz"}
+PACKAGE_DIR = Path(__file__).resolve().parent.parent / "gripkit" / "control" / "demo"
+TRAIN_ARGS = ("--backbone", "small", "--image-px", "64", "--lr", "1e-3", "--threads", "1")
+"""64 px and a larger rate than the paper's 112 px / 1e-4: the simulated frames' contact band survives the
+downscale, and it trains in minutes on a laptop CPU (README, "Training")."""
+
+
+def gripkit(work: Path, *args: str) -> None:
+    """Run a gripkit command in the work folder (so that the model card names datasets, not this machine's paths)."""
+    print(f"$ (cd {work} && gripkit {' '.join(args)})", flush=True)
+    subprocess.run([sys.executable, "-m", "gripkit", *args], check=True, cwd=work)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--work", type=Path, default=Path("demo-weights-build"), help="Folder for data and runs.")
+    parser.add_argument("--trials", type=int, default=16, help="Trials per material.")
+    parser.add_argument("--epochs", type=int, default=60)
+    parser.add_argument("--seed", type=int, default=0, help="Seeds collection (seed + material index) and training.")
+    parser.add_argument("--kinds", default="two-agent,single")
+    parser.add_argument("--no-install", action="store_true", help="Leave the bundles in --work.")
+    args = parser.parse_args()
+    kinds = [k for k in args.kinds.split(",") if k]
+    unknown = [k for k in kinds if k not in KINDS]
+    if unknown:
+        parser.error(f"unknown kind(s) {', '.join(unknown)}; use {', '.join(KINDS)}")
+    args.work = args.work.resolve()
+    args.work.mkdir(parents=True, exist_ok=True)
+    datasets = []
+    for i, material in enumerate(MATERIALS):
+        if not (args.work / material).exists():
+            gripkit(args.work, "collect", "--sim", "--material", material, "--trials", str(args.trials),
+                    "--seed", str(args.seed + i), "--out", material, "--quiet")
+        datasets.append(material)
+    for kind in kinds:
+        bundle = args.work / KINDS[kind]
+        if not bundle.exists():
+            gripkit(args.work, "train", *datasets, "--kind", kind, *TRAIN_ARGS, "--epochs", str(args.epochs),
+                    "--seed", str(args.seed), "--out", KINDS[kind])
+        if not args.no_install:
+            PACKAGE_DIR.mkdir(exist_ok=True)
+            shutil.copyfile(bundle, PACKAGE_DIR / KINDS[kind])
+            print(f"installed {PACKAGE_DIR / KINDS[kind]}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
