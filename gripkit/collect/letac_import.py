@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError
+from ..interrupts import check_stop, deferred_stop
 from . import labels as rule
 from .dataset import (
     DATASET_FILE,
@@ -97,19 +98,23 @@ def import_letac(src: Path, out: Path, *, force: bool = False, progress: Progres
     except OSError as exc:
         raise DataError(f"cannot write {out}: {exc.strerror or exc} (creating a folder in {out.parent})") from None
     total = sum(len(f.frames) for t in kept for f in t.folders)
-    try:
-        with ThreadPoolExecutor(max_workers=2, thread_name_prefix="gripkit-import") as pool:  # waits on failure
-            writer = _Writer(tmp, total, pool, progress)
-            entries = [writer.write_trial(number, trial) for number, trial in enumerate(kept, start=1)]
-            dataset = _dataset_json(source.root, source.labels_from, writer, entries, skipped)
-            writer.write_json(tmp / DATASET_FILE, dataset)
-        fsync_dir(tmp)
-        _move_into_place(tmp, out, force)
-    except _WriteFailed as exc:
-        doing = exc.doing or f"writing {exc.path.relative_to(tmp)}"
-        raise DataError(f"cannot write {out}: {exc.reason} ({doing}); nothing was left at {out}") from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)  # gone after the rename; a failed import leaves nothing
+    # A stop signal is only recorded while the frames are written and checked after each one, so the
+    # staging folder is always removed (see gripkit.interrupts).
+    with deferred_stop():
+        try:
+            with ThreadPoolExecutor(max_workers=2, thread_name_prefix="gripkit-import") as pool:  # waits on failure
+                writer = _Writer(tmp, total, pool, progress)
+                entries = [writer.write_trial(number, trial) for number, trial in enumerate(kept, start=1)]
+                dataset = _dataset_json(source.root, source.labels_from, writer, entries, skipped)
+                writer.write_json(tmp / DATASET_FILE, dataset)
+            fsync_dir(tmp)
+            check_stop()
+            _move_into_place(tmp, out, force)
+        except _WriteFailed as exc:
+            doing = exc.doing or f"writing {exc.path.relative_to(tmp)}"
+            raise DataError(f"cannot write {out}: {exc.reason} ({doing}); nothing was left at {out}") from None
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)  # gone after the rename; a failed import leaves nothing
     width, height = writer.frame_size or (0, 0)
     return ImportSummary(
         out=out, trials=len(kept), sub_trials=sum(len(t.folders) for t in kept), frames=writer.written,
@@ -186,6 +191,7 @@ class _Writer:
         self._mkdir(path)
         jobs = [(path / r.files[0], f) for r, f in zip(records, folder.frames, strict=True)]
         for shape in self._pool.map(lambda job: self._convert(*job), jobs):
+            check_stop()
             self._check_size(shape, folder)
             self.written += 1
             if self.progress is not None:

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError
+from ..interrupts import check_stop, deferred_stop
 from .dataset import SubTrial, Trial, open_dataset
 from .validate import check_dataset
 
@@ -74,24 +75,29 @@ def pack_dataset(root: Path, out: Path, *, include_interrupted: bool = False) ->
     dataset = open_dataset(root)
     tmp = out.with_name(f".{out.name}.tmp")
     index = _Index(dataset.agents)
-    try:
-        with h5py.File(tmp, "w") as h5, ThreadPoolExecutor(max_workers=2) as pool:
-            h5.attrs["format"] = PACK_FORMAT
-            h5.attrs["version"] = PACK_VERSION
-            h5.attrs["agents"] = dataset.agents
-            h5.attrs["dataset_version"] = dataset.version
-            h5.attrs["dataset_json"] = json.dumps(dataset.meta)
-            trials = h5.create_group("trials")
-            for trial in dataset.trials():
-                _pack_trial(trials, trial, pool, index, include_interrupted)
-            index.write(h5.create_group("index"))
-        with open(tmp, "rb") as handle:
-            os.fsync(handle.fileno())
-        os.replace(tmp, out)
-    except OSError as exc:
-        raise DataError(f"cannot write {out}: {exc.strerror or exc}") from None
-    finally:
-        tmp.unlink(missing_ok=True)  # gone after the rename; a failed pack leaves nothing behind
+    # A stop signal is only recorded while h5py works (raised there, it can be swallowed by a weakref
+    # callback and the pack would finish); each frame checks it, and the temporary file always goes.
+    with deferred_stop():
+        try:
+            check_stop()
+            with h5py.File(tmp, "w") as h5, ThreadPoolExecutor(max_workers=2) as pool:
+                h5.attrs["format"] = PACK_FORMAT
+                h5.attrs["version"] = PACK_VERSION
+                h5.attrs["agents"] = dataset.agents
+                h5.attrs["dataset_version"] = dataset.version
+                h5.attrs["dataset_json"] = json.dumps(dataset.meta)
+                trials = h5.create_group("trials")
+                for trial in dataset.trials():
+                    _pack_trial(trials, trial, pool, index, include_interrupted)
+                index.write(h5.create_group("index"))
+            with open(tmp, "rb") as handle:
+                os.fsync(handle.fileno())
+            check_stop()
+            os.replace(tmp, out)
+        except OSError as exc:
+            raise DataError(f"cannot write {out}: {exc.strerror or exc}") from None
+        finally:
+            tmp.unlink(missing_ok=True)  # gone after the rename; a failed or stopped pack leaves nothing behind
     return out
 
 
@@ -167,6 +173,7 @@ def _pack_sub_trial(parent: Any, trial: Trial, sub: SubTrial, pool: ThreadPoolEx
     count, agents = len(sub.frames), index.agents
     images: list[Any] = []
     for position, shots in enumerate(pool.map(sub.load_images, [r.index for r in sub.frames])):
+        check_stop()
         if not images:
             images = [_image_dataset(group, f"images_{k}", (count, *shots[0].shape)) for k in range(1, agents + 1)]
         for dataset, shot in zip(images, shots, strict=True):

@@ -4,12 +4,28 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import typer
 
 _DIR = typer.Argument(..., help="The dataset folder (the --out of `gripkit collect`).", show_default=False)
 _JSON = typer.Option(False, "--json", help="Print machine-readable JSON instead of text.")
+
+
+@contextmanager
+def _stopped_cleanly(message: str) -> Iterator[None]:
+    """Ctrl-C, SIGTERM or SIGHUP stop the block at once (the code inside removes its temporary files) and
+    end the command with exit 130 and `message`."""
+    from ..errors import Interrupted
+    from ._signals import stop_signals_as_interrupt
+
+    try:
+        with stop_signals_as_interrupt():
+            yield
+    except KeyboardInterrupt:
+        raise Interrupted(message) from None
 
 
 def register(app: typer.Typer) -> None:
@@ -31,7 +47,8 @@ def info(folder: Path = _DIR, as_json: bool = _JSON) -> None:
 
     from ..collect.dataset import open_dataset
 
-    summary = open_dataset(folder).info()
+    with _stopped_cleanly(f"reading {folder} stopped by the user"):
+        summary = open_dataset(folder).info()
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
         return
@@ -73,7 +90,8 @@ def validate(
     """Check every file and label against the layout and the protocol; exit 1 if anything is inconsistent."""
     from ..collect.validate import check_dataset
 
-    report = check_dataset(folder)
+    with _stopped_cleanly(f"validation of {folder} stopped by the user"):
+        report = check_dataset(folder)
     counts = (
         f"{report.trials} trials, {report.sub_trials} sub-trials, {report.pairs} pairs, "
         f"{report.images} images checked"
@@ -124,7 +142,8 @@ def pack(
 
     target = out if out is not None else folder.resolve().parent / f"{folder.resolve().name}.h5"
     check_output_file(target, "--out", force=force)
-    written = pack_dataset(folder, target, include_interrupted=include_interrupted)
+    with _stopped_cleanly(f"packing stopped by the user; nothing written at {target}"):
+        written = pack_dataset(folder, target, include_interrupted=include_interrupted)
     with h5py.File(written, "r") as h5:
         pairs = int(h5["index/frame"].shape[0])
         trials = len(h5["trials"])
@@ -152,7 +171,8 @@ def import_letac(
 
     progress = _ImportProgress() if sys.stderr.isatty() and not as_json else None
     try:
-        summary = run(src, out, force=force, progress=progress)
+        with _stopped_cleanly(f"import stopped by the user; nothing written at {out}"):
+            summary = run(src, out, force=force, progress=progress)
     finally:
         if progress is not None:
             progress.stop()

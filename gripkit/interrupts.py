@@ -1,0 +1,59 @@
+"""A stop request (Ctrl-C, SIGTERM, SIGHUP) that cannot be lost on the way to the command that must stop.
+
+Python runs a signal handler between two bytecodes of the main thread. When those happen to belong to a
+weakref callback or a `__del__` (h5py closes its objects through one), the `KeyboardInterrupt` the handler
+raises is printed as "Exception ignored in: …" and dropped, and the command runs to its end and exits 0.
+So the handler also records the signal: long loops call `check_stop()` at safe points, the command's signal
+scope re-raises on its way out, and inside `deferred_stop()` the handler only records, so nothing is raised
+inside a library's internals at all. Library code calls these freely: outside a signal scope nothing is ever
+recorded and `check_stop()` costs one attribute read.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+
+class _State:
+    signum: int | None = None
+    deferred: int = 0
+
+
+_state = _State()
+
+
+def request_stop(signum: int) -> None:
+    """What a stop signal's handler does: remember it, and raise at once unless a deferred block runs."""
+    if _state.signum is None:
+        _state.signum = signum
+    if not _state.deferred:
+        raise KeyboardInterrupt
+
+
+def stop_requested() -> int | None:
+    """The first stop signal received in the current scope, or None."""
+    return _state.signum
+
+
+def check_stop() -> None:
+    """Raise `KeyboardInterrupt` if a stop was requested (a safe point of a long loop)."""
+    if _state.signum is not None:
+        raise KeyboardInterrupt
+
+
+def clear_stop() -> None:
+    """Forget a recorded stop (a new signal scope starts)."""
+    _state.signum = None
+
+
+@contextmanager
+def deferred_stop() -> Iterator[None]:
+    """While the block runs a stop signal is only recorded; the block calls `check_stop()` where it may stop,
+    and a stop that came is raised as the block ends."""
+    _state.deferred += 1
+    try:
+        yield
+    finally:
+        _state.deferred -= 1
+    check_stop()

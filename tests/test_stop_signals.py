@@ -1,0 +1,122 @@
+"""Ctrl-C and SIGTERM stop the long dataset commands at once: exit 130, one line, no temporary file or
+folder, no output. Real subprocesses, real signals, a dataset recorded by `gripkit collect --sim`."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from gripkit.cli import main
+from gripkit.commands._signals import stop_signals_as_interrupt
+from tests.test_letac_import import tree  # noqa: F401 - the fixture
+
+GRIPKIT = [sys.executable, "-m", "gripkit"]
+
+
+@pytest.fixture(scope="module")
+def wood(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("stop") / "wood"
+    main(["collect", "--sim", "--material", "wood", "--trials", "3", "--quiet", "--out", str(out)])
+    return out
+
+
+def _wait_for(path: Path, process: subprocess.Popen, seconds: float = 120.0) -> None:
+    deadline = time.monotonic() + seconds
+    while not path.exists():
+        assert process.poll() is None, f"ended before {path.name} appeared: {process.communicate()}"
+        assert time.monotonic() < deadline, f"{path.name} never appeared"
+        time.sleep(0.02)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("after_s", [0.3, 1.5])
+def test_pack_stops_on_the_first_signal_and_leaves_nothing(wood: Path, tmp_path: Path, signum, after_s) -> None:
+    out = tmp_path / "wood.h5"
+    tmp = tmp_path / ".wood.h5.tmp"
+    process = subprocess.Popen(
+        [*GRIPKIT, "dataset", "pack", str(wood), "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    _wait_for(tmp, process)  # validation is over: h5py is writing
+    time.sleep(after_s)
+    assert process.poll() is None, "the pack ended before the signal: make the dataset larger"
+    process.send_signal(signum)
+    stdout, stderr = process.communicate(timeout=120)
+    assert process.returncode == 130, (stdout, stderr)
+    assert stdout == ""
+    assert stderr.splitlines() == [f"gripkit: error: packing stopped by the user; nothing written at {out}"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_validate_stops_on_sigterm_with_exit_130(wood: Path) -> None:
+    process = subprocess.Popen(
+        [*GRIPKIT, "dataset", "validate", str(wood)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    time.sleep(1.5)  # past the imports, inside the check
+    assert process.poll() is None
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130
+    assert stderr.splitlines() == [f"gripkit: error: validation of {wood} stopped by the user"]
+
+
+_SIGNAL_ON_THIRD_FRAME = """
+import os, signal, sys
+from gripkit.collect import letac_import
+convert, started = letac_import._Writer._convert, []
+def converting(self, png, frame):
+    started.append(png)
+    if len(started) == 3:
+        os.kill(os.getpid(), signal.SIG{name})
+    return convert(self, png, frame)
+letac_import._Writer._convert = converting
+from gripkit.cli import main
+main(sys.argv[1:])
+"""
+
+
+@pytest.mark.parametrize("name", ["INT", "TERM"])
+def test_import_letac_stops_mid_import_and_removes_its_staging_folder(tree: Path, tmp_path: Path, name) -> None:  # noqa: F811
+    out = tmp_path / "ds"
+    result = subprocess.run(
+        [sys.executable, "-c", _SIGNAL_ON_THIRD_FRAME.replace("{name}", name), "dataset", "import-letac",
+         str(tree), "--out", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert result.returncode == 130, result
+    assert result.stderr.splitlines() == [f"gripkit: error: import stopped by the user; nothing written at {out}"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["letac"]
+
+
+class _SignalsOnCollection:
+    """Sends SIGINT from a garbage-collection callback: Python prints the KeyboardInterrupt raised there as
+    "Exception ignored" and drops it, as when h5py closes an object through a weakref callback."""
+
+    def __del__(self) -> None:
+        signal.raise_signal(signal.SIGINT)
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_a_stop_swallowed_by_a_finaliser_is_raised_again_as_the_scope_ends() -> None:
+    reached_the_end = False
+    with pytest.raises(KeyboardInterrupt), stop_signals_as_interrupt():
+        _SignalsOnCollection()  # dropped at once: the interrupt is raised inside __del__ and swallowed
+        reached_the_end = True
+    assert reached_the_end  # the swallowed one did not stop the block; the scope's end did
+
+
+def test_an_ignored_signal_stays_ignored() -> None:
+    previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        with stop_signals_as_interrupt():
+            os.kill(os.getpid(), signal.SIGHUP)
+            time.sleep(0.01)
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, previous)
