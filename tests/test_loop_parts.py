@@ -115,6 +115,10 @@ def test_a_gripper_out_of_contact_for_a_window_loses_the_grasp() -> None:
     _, ending = judge_ticks(judge, lambda t: [True, t < 1.5], lambda t: [40.0, 40.0])
     assert ending is not None and ending.outcome is Outcome.GRASP_LOST
     assert ending.text == "grasp lost: agent 2 out of contact after 1.40 s of hold"
+    # evaluate's loop: the watch only hands over to the hold, the world's truth judges what follows
+    judge = GraspJudge(GraspCriteria(), t0_s=0.0, hold_s=5.0, grasp_timeout_s=3.0, end_on_contact_loss=False)
+    _, ending = judge_ticks(judge, lambda t: [True, t < 1.5], lambda t: [40.0, 40.0])
+    assert ending is not None and ending.outcome is Outcome.HELD
 
 
 def report(**changes: Any) -> GroundTruthReport:

@@ -163,15 +163,15 @@ def run_one(spec: RunSpec) -> RunResult:
     try:
         rig = build_sim_rig(spec.object_name, seed=spec.seed, variation=variation)
         try:
-            from ..control.loop import run_closed_loop
+            from ..control.loop import LoopSettings, run_loop
 
             limits = [g.limits for g in rig.grippers]
             start_mm = variation.start_width_mm(max(lim.min_opening_mm for lim in limits),
                                                 min(lim.max_opening_mm for lim in limits))
-            result = run_closed_loop(
-                rig, _controller(spec, limits), duration_s=spec.hold_s + HOLD_MARGIN_S, start_width_mm=start_mm,
-                grasp_timeout_s=spec.grasp_timeout_s, on_tick=recorder,
-            )
+            # The loop's contact watch decides only the hand-over to the hold; the world's truth judges the rest.
+            settings = LoopSettings(duration_s=spec.hold_s + HOLD_MARGIN_S, start_width_mm=start_mm,
+                                    grasp_timeout_s=spec.grasp_timeout_s, end_on_contact_loss=False)
+            result = run_loop(rig, _controller(spec, limits), settings, on_tick=recorder)
         finally:
             rig.close()
     except _Decided as stop:

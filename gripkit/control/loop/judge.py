@@ -95,8 +95,12 @@ class GraspJudge:
     """The controller's phases, tick by tick: grasp until stable (or the grasp timeout), then hold for the hold
     time unless the grasp is lost. Times are on the rig's clock; `t0_s` is the controller's first tick."""
 
-    def __init__(self, criteria: GraspCriteria, *, t0_s: float, hold_s: float, grasp_timeout_s: float) -> None:
+    def __init__(
+        self, criteria: GraspCriteria, *, t0_s: float, hold_s: float, grasp_timeout_s: float,
+        end_on_contact_loss: bool = True,
+    ) -> None:
         self.criteria = criteria
+        self.end_on_contact_loss = end_on_contact_loss
         self.watch = GraspWatch(criteria)
         self.t0_s = t0_s
         self.hold_s = hold_s
@@ -120,7 +124,7 @@ class GraspJudge:
         assert self.hold_start_s is not None
         self._differences_mm.append(abs(openings_mm[0] - openings_mm[1]))
         lost = self.watch.lost(now_s, contact)
-        if lost is not None:
+        if lost is not None and self.end_on_contact_loss:
             return Ending.grasp_lost(lost, now_s - self.hold_start_s)
         if now_s - self.hold_start_s >= self.hold_s - 1e-9:
             return Ending.held()

@@ -179,7 +179,8 @@ class ClosedLoop:
                 return self._result(controller, period_s, starts, ending, approach, None, None)
         grid = TickGrid(clock, period_s, settings.margin_s(period_s), first_tick=runner.tick + 1)
         judge = GraspJudge(
-            settings.criteria, t0_s=grid.t0, hold_s=settings.duration_s, grasp_timeout_s=settings.grasp_timeout_s
+            settings.criteria, t0_s=grid.t0, hold_s=settings.duration_s, grasp_timeout_s=settings.grasp_timeout_s,
+            end_on_contact_loss=settings.end_on_contact_loss,
         )
         with ControllerStep(controller) as controller_step:
             grasp = GraspStep(

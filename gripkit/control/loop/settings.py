@@ -41,6 +41,9 @@ class LoopSettings:
     overrun_margin_s: float | None = None
     frame_timeout_s: float = FRAME_TIMEOUT_S
     criteria: GraspCriteria = field(default_factory=GraspCriteria)
+    end_on_contact_loss: bool = True
+    """False: a gripper the contact watch sees out of contact does not end the hold. `gripkit evaluate` runs so,
+    as the world's truth judges there and the watch only decides the hand-over to the hold."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
