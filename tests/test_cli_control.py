@@ -146,7 +146,7 @@ def test_approach_speed_0_hands_the_start_opening_to_the_controller(
         capsys, "run-controller", "--controller", "pd", *SIM, "--approach-speed", "0", "--duration", "1",
         "--grasp-timeout", "0.5", "--log", str(log), "--json",
     )
-    assert code == 0, err
+    assert code in (0, 10), err  # held, or no stable grasp in the short time-out: its own exit code
     assert json.loads(out)["approach"] is None
     records = read_log(log)
     ticks = [r for r in records if r["type"] == "tick"]
@@ -180,7 +180,7 @@ def test_misbehaving_weights_through_the_cli_stay_inside_the_limits(
         capsys, "run-controller", "--weights", str(path), *SIM, "--duration", "1", "--grasp-timeout", "2",
         "--log", str(log), "--json",
     )
-    assert code == 0, err
+    assert code in (0, 10, 11, 13), err  # whatever the wild weights did to the grasp, the run ended normally
     records = read_log(log)
     limits = [a["gripper"]["limits"] for a in records[0]["rig"]["agents"]]
     before = records[0]["start_openings_mm"]
@@ -331,3 +331,27 @@ def test_weights_trained_on_other_sensors_warn_and_run(weights: dict[str, Path],
                      str(tmp_path / "log.jsonl"))
     assert result.returncode == 0, result.stderr
     assert "trained with sensors AAAA-AAAA, BBBB-BBBB; this rig has SIM1-0001, SIM2-0002" in result.stderr
+
+
+def test_each_outcome_has_its_own_exit_code() -> None:
+    from types import SimpleNamespace
+
+    from gripkit.commands.control import RunExit, run_exit_code
+    from gripkit.control.loop import Outcome
+
+    def code(success: bool, ending: Outcome) -> RunExit:
+        return run_exit_code(SimpleNamespace(success=success, ending=ending))
+
+    assert code(True, Outcome.HELD) is RunExit.HELD and int(RunExit.HELD) == 0
+    assert code(False, Outcome.HELD) is RunExit.CONTRADICTED  # the world dropped what the loop held
+    assert code(False, Outcome.NO_STABLE_GRASP) is RunExit.NO_STABLE_GRASP
+    assert code(False, Outcome.GRASP_LOST) is RunExit.GRASP_LOST
+    assert code(False, Outcome.APPROACH_SAFE_MINIMUM) is code(False, Outcome.APPROACH_TIMED_OUT) is RunExit.NO_CONTACT
+    assert len({int(c) for c in RunExit}) == len(RunExit) and not {int(c) for c in RunExit} & {1, 2, 3, 4, 5, 6, 130}
+
+
+def test_a_failed_grasp_exits_non_zero_with_the_json_still_on_stdout(tmp_path: Path) -> None:
+    result = gripkit("run-controller", "--controller", "pd", *SIM, "--grasp-timeout", "0.2", "--json")
+    assert result.returncode == 10, result.stderr
+    assert json.loads(result.stdout)["outcome"].startswith("no stable grasp")
+    assert result.stderr.strip().splitlines() == ["gripkit: run-controller: no stable grasp within 0.2 s (exit 10)"]

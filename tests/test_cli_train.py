@@ -97,7 +97,7 @@ def test_the_bundle_runs_in_weights_info_replay_and_run_controller(
         capsys, "run-controller", "--weights", str(trained), "--sim", "--object", "wood_block", "--duration", "1",
         "--grasp-timeout", "3", "--log", str(tmp_path / "run.jsonl"), "--json",
     )
-    assert code in (0, 1), err  # the verdict of a 2-epoch model is not the point: it ran the trained bundle
+    assert code in (0, 10, 11, 12, 13), err  # a 2-epoch model's verdict is not the point: it ran the bundle
     result = json.loads(out)
     assert result["controller"] == "two-agent"
 

@@ -14,6 +14,7 @@ the controller takes over.
 from __future__ import annotations
 
 import sys
+from enum import IntEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -127,6 +128,36 @@ def run_controller(
         typer.echo(json.dumps(result.to_json(), allow_nan=False))
     else:
         _print_table(result)
+    code = run_exit_code(result)
+    if code is not RunExit.HELD:
+        sys.stderr.write(f"gripkit: run-controller: {result.outcome} (exit {int(code)})\n")
+        raise typer.Exit(int(code))
+
+
+class RunExit(IntEnum):
+    """run-controller's exit code per outcome (faults and bad input keep gripkit's usual codes 2-5, 130)."""
+
+    HELD = 0
+    NO_STABLE_GRASP = 10
+    GRASP_LOST = 11
+    NO_CONTACT = 12
+    """The approach reached the safe minimum or timed out without touching."""
+    CONTRADICTED = 13
+    """The loop held, but the simulated world's truth says dropped, damaged or slipped."""
+
+
+def run_exit_code(result) -> RunExit:  # noqa: ANN001 - LoopResult, imported lazily
+    from ..control.loop import Outcome
+
+    if result.success:
+        return RunExit.HELD
+    return {
+        Outcome.HELD: RunExit.CONTRADICTED,
+        Outcome.NO_STABLE_GRASP: RunExit.NO_STABLE_GRASP,
+        Outcome.GRASP_LOST: RunExit.GRASP_LOST,
+        Outcome.APPROACH_SAFE_MINIMUM: RunExit.NO_CONTACT,
+        Outcome.APPROACH_TIMED_OUT: RunExit.NO_CONTACT,
+    }[result.ending]
 
 
 def sim_start_width_mm(object_width_mm: float, limits: Sequence[GripperLimits]) -> float:

@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from .approach import ApproachReport
+from .phases import Outcome
 from .schedule import PARTS
 from .ticklog import TickRecord
 from .truth import GroundTruthReport
@@ -72,6 +73,9 @@ class LoopResult:
     start_width_mm: tuple[float, float]
     success: bool
     outcome: str
+    """The outcome line: the loop's ending and, on a simulated rig, what the ground truth contradicts."""
+    ending: Outcome
+    """How the loop itself ended (`outcome` says it in words)."""
     stable_grasp: bool
     time_to_stable_grasp_s: float | None
     """From the controller's first tick, i.e. after the approach (whose duration is in `approach`)."""

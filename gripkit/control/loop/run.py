@@ -214,6 +214,7 @@ class ClosedLoop:
             start_width_mm=starts,
             success=success,
             outcome=outcome,
+            ending=ending.outcome,
             stable_grasp=judge is not None and judge.stable_after_s is not None,
             time_to_stable_grasp_s=None if judge is None else judge.stable_after_s,
             held_s=held_s,
