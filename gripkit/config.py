@@ -195,14 +195,16 @@ def _gripper(table: dict[str, Any], where: str, source: Path) -> GripperConfig:
     tcp_text = table.get("tcp")
     if (port is None) == (tcp_text is None):
         raise ConfigError(f"{source}: {where} needs exactly one of port = \"/dev/...\" or tcp = \"HOST:PORT\"")
-    if port is not None and (not isinstance(port, str) or not port):
-        raise ConfigError(f"{source}: {where}.port must be a device path, got {port!r}")
+    if port is not None:
+        check_device_path(port, f"{source}: {where}.port")
     tcp = None
     if tcp_text is not None:
         tcp = parse_host_port(tcp_text, f"{source}: {where}.tcp")
     serial = table.get("serial")
     if serial is not None and not isinstance(serial, str):
         raise ConfigError(f"{source}: {where}.serial must be a string, got {serial!r}")
+    if serial:
+        _no_control_characters(serial, f"{source}: {where}.serial", "a serial")
     defaults = default_limits(model)
     stroke = GRIPPER_MODELS[model]
     limits_values = {
@@ -239,10 +241,25 @@ def _sensor(table: dict[str, Any], where: str, source: Path) -> SensorConfig:
     serial = table.get("serial")
     if not isinstance(serial, str) or not serial:
         raise ConfigError(f"{source}: {where}.serial is missing (the sensor's serial, e.g. \"28J3-CWXU\")")
+    _no_control_characters(serial, f"{source}: {where}.serial", "a serial")
     path = table.get("path")
-    if path is not None and not isinstance(path, str):
-        raise ConfigError(f"{source}: {where}.path must be a device path, got {path!r}")
+    if path is not None:
+        check_device_path(path, f"{source}: {where}.path")
     return SensorConfig(serial=serial, path=path)
+
+
+def check_device_path(text: object, where: str) -> None:
+    """A device path is a non-empty string without control characters: a NUL byte would reach the OS as an
+    "embedded null byte" ValueError, other control characters are a paste gone wrong."""
+    if not isinstance(text, str) or not text:
+        raise ConfigError(f"{where} must be a device path, got {text!r}")
+    _no_control_characters(text, where, "a device path")
+
+
+def _no_control_characters(text: str, where: str, what: str) -> None:
+    bad = next((c for c in text if ord(c) < 32 or ord(c) == 127), None)
+    if bad is not None:
+        raise ConfigError(f"{where} {text!r} contains the control character {bad!r}; {what} has none")
 
 
 def parse_host_port(text: object, where: str) -> tuple[str, int]:

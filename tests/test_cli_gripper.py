@@ -222,7 +222,7 @@ def test_a_timeout_that_is_not_positive_moves_nothing(sim: SimGripper, timeout: 
     assert gripkit("gripper", "activate", *sim.connection()).returncode == 0
     assert gripkit("gripper", "move", "--width", "60", *sim.connection()).returncode == 0
     result = gripkit("gripper", "move", "--width", "30", "--timeout", timeout, *sim.connection())
-    assert_one_line_failure(result, 2, f"--timeout {float(timeout)} s must be a positive number")
+    assert_one_line_failure(result, 2, f"--timeout {float(timeout)}: must be a number > 0 and <= 600 s")
     assert abs(status_json(sim)["width_mm"] - 60.0) < 0.4
 
 

@@ -239,8 +239,15 @@ def _number(low: float | None = None, high: float | None = None, *, low_open: bo
     return _Field("number", low, high, low_open)
 
 
-_POSITIVE = _number(0, low_open=True)
 _SETTLE = _number(0, 60)
+_SPEED = _number(0, 250, low_open=True)
+"""No Robotiq 2F is faster (a 2F-140: 250 mm/s); the rig's limits then apply."""
+_WIDTH = _number(0, 300, low_open=True)
+"""No 2F opens wider (a 2F-140: 140 mm); the rig's limits then apply."""
+_STEP = _number(0, 50, low_open=True)
+_MOVE_TIMEOUT = _number(0, 600, low_open=True)
+"""A motion may take up to ten minutes to be declared stuck: a larger time-out never fires."""
+_FRAME_TIMEOUT = _number(0, 60, low_open=True)
 
 _TOP_SPEC: dict[str, _Field] = {
     "name": _Field("string"),
@@ -258,25 +265,25 @@ _SECTION_SPECS: dict[str, tuple[type, dict[str, _Field]]] = {
     "motion": (
         Motion,
         {
-            "grasp_speed_mm_s": _POSITIVE,
-            "step_speed_mm_s": _POSITIVE,
-            "return_speed_mm_s": _POSITIVE,
+            "grasp_speed_mm_s": _SPEED,
+            "step_speed_mm_s": _SPEED,
+            "return_speed_mm_s": _SPEED,
             "force_pct": _number(0, 100, low_open=True),
             "stationary_relax_mm": _number(0, 10),
             "pregrasp_margin_mm": _number(0, 100),
             "settle_after_grasp_s": _SETTLE,
             "settle_after_step_s": _SETTLE,
             "settle_between_sub_trials_s": _SETTLE,
-            "move_timeout_s": _POSITIVE,
-            "frame_timeout_s": _POSITIVE,
+            "move_timeout_s": _MOVE_TIMEOUT,
+            "frame_timeout_s": _FRAME_TIMEOUT,
         },
     ),
     "empty": (
         EmptyRoutine,
         {
-            "start_width_mm": _POSITIVE,
-            "closing_step_mm": _POSITIVE,
-            "floor_width_mm": _number(0),
+            "start_width_mm": _WIDTH,
+            "closing_step_mm": _STEP,
+            "floor_width_mm": _number(0, 300),
             "stop_on_contact": _Field("bool"),
         },
     ),
@@ -284,8 +291,8 @@ _SECTION_SPECS: dict[str, tuple[type, dict[str, _Field]]] = {
 
 _MATERIAL_SPEC: dict[str, _Field] = {
     "description": _Field("string"),
-    "initial_width_mm": _POSITIVE,
-    "slip_opening_mm": _POSITIVE,
+    "initial_width_mm": _WIDTH,
+    "slip_opening_mm": _WIDTH,
     "sim_object": _Field("string", required=False),
     "provisional": _Field("bool", required=False),
 }

@@ -42,8 +42,13 @@ def collect(
     from ..config import load_rig_file
     from ..errors import Interrupted, UsageError
     from ..rig import open_rig, resolve_rig_file
+    from ._numbers import SEED, TRIALS, WIDTH_MM, check
     from ._signals import stop_signals_as_interrupt
 
+    check("--trials", trials, TRIALS)
+    check("--seed", seed, SEED)
+    check("--initial-width", initial_width, WIDTH_MM)
+    check("--slip-width", slip_width, WIDTH_MM)
     if (initial_width is None) != (slip_width is None):
         raise UsageError("give both --initial-width and --slip-width, or neither")
     request = CollectionRequest(

@@ -110,6 +110,7 @@ def calibrate(
     from ..errors import LimitError
 
     _check_timeout(timeout)
+    _check_link(slave_id, baud)
     model, limits = _envelope(model, port, tcp, slave_id)
     stroke_mm = model_profile(model).stroke_mm
     if (limits.min_opening_mm > 0 or limits.max_opening_mm < stroke_mm) and not full_stroke:
@@ -159,6 +160,7 @@ def open_(
     timeout: float = TIMEOUT,
 ) -> None:
     """Open the fingers fully."""
+    _check_link(slave_id, baud)
     width = _envelope(model, port, tcp, slave_id)[1].max_opening_mm
     _move(width, speed, force, port, tcp, slave_id, baud, model, no_wait, timeout)
 
@@ -176,6 +178,7 @@ def close(
     timeout: float = TIMEOUT,
 ) -> None:
     """Close the fingers (they stop on an object at the force setting)."""
+    _check_link(slave_id, baud)
     width = _envelope(model, port, tcp, slave_id)[1].min_opening_mm
     _move(width, speed, force, port, tcp, slave_id, baud, model, no_wait, timeout)
 
@@ -226,6 +229,7 @@ def _move(
 ) -> None:
     if not no_wait:
         _check_timeout(timeout)
+    _check_link(slave_id, baud)
     _check_request(width, speed, force, *_envelope(model, port, tcp, slave_id))
     with _connect(port, tcp, slave_id, baud, model) as gripper:
         current = gripper.move(width, speed_mm_s=speed, force_pct=force)
@@ -264,9 +268,11 @@ def _whole_envelope(model: str) -> GripperLimits:
 
 def _rig_gripper(port: str | None, tcp: str | None, slave_id: int) -> tuple[Path, GripperConfig] | None:
     """The rig file (--rig, else ./gripkit.toml if present) and its entry for this gripper, if it names it."""
-    from ..config import DEFAULT_RIG_FILE, load_rig_file, parse_host_port
+    from ..config import DEFAULT_RIG_FILE, check_device_path, load_rig_file, parse_host_port
     from ..errors import UsageError
 
+    if port is not None:
+        check_device_path(port, "--port")
     explicit = bool(_rig_file)
     path = _rig_file[0] if explicit else DEFAULT_RIG_FILE
     if not explicit and not path.is_file():
@@ -299,13 +305,19 @@ def _check_request(
 
 
 def _check_timeout(timeout: float) -> None:
-    """A wait needs a positive time-out: checked before anything is sent, so a bad one moves nothing."""
-    import math
+    """A wait needs a positive, finite time-out: checked before anything is sent, so a bad one moves nothing."""
+    from ._numbers import WAIT_S, check
 
-    from ..errors import UsageError
+    check("--timeout", timeout, WAIT_S)
 
-    if not (math.isfinite(timeout) and timeout > 0):
-        raise UsageError(f"--timeout {timeout} s must be a positive number of seconds")
+
+def _check_link(slave_id: int, baud: int) -> None:
+    """The rig file's ranges for the link settings, before any port is opened (a baud rate of 0 divided by
+    zero in the driver; a negative one read as a missing adapter)."""
+    from ._numbers import BAUD, SLAVE_ID, check
+
+    check("--slave-id", slave_id, SLAVE_ID)
+    check("--baud", baud, BAUD)
 
 
 def _connect(
@@ -316,6 +328,7 @@ def _connect(
     from ..drivers.robotiq import CalibrationStore, RobotiqGripper, calibration_key
     from ..errors import UsageError
 
+    _check_link(slave_id, baud)
     if (port is None) == (tcp is None):
         raise UsageError(
             "name the gripper with either --port PORT or --tcp HOST:PORT (see `gripkit devices`)"

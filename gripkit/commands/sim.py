@@ -46,18 +46,15 @@ def sim_gripper(
     from ..errors import UsageError
     from ..sim.gripper_model import ElasticObject, GripperModel
     from ..sim.robotiq_emulator import RobotiqEmulator
+    from ._numbers import SLAVE_ID, STIFFNESS_N_MM, TCP_PORT, Span, check
 
     profile = model_profile(model)
-    if not 1 <= slave_id <= 247:
-        raise UsageError(f"--slave-id {slave_id} is outside 1..247")
-    if object_width is not None and not 0 < object_width < profile.stroke_mm:
-        raise UsageError(
-            f"--object-width {object_width} mm must be between 0 and the {profile.stroke_mm:g} mm stroke"
-        )
-    if stiffness <= 0:
-        raise UsageError(f"--stiffness {stiffness} N/mm must be positive")
-    if tcp is not None and not 0 <= tcp <= 65535:
-        raise UsageError(f"--tcp {tcp} is not a TCP port number")
+    check("--slave-id", slave_id, SLAVE_ID)
+    check("--object-width", object_width, Span(0, profile.stroke_mm, "mm (the stroke)", low_open=True))
+    if object_width is not None and object_width == profile.stroke_mm:
+        raise UsageError(f"--object-width {object_width!r}: must be less than the {profile.stroke_mm:g} mm stroke")
+    check("--stiffness", stiffness, STIFFNESS_N_MM)
+    check("--tcp", tcp, TCP_PORT)
     if object_name is not None and object_width is not None:
         raise UsageError("give --object or --object-width, not both")
     clock = RealClock()
@@ -118,7 +115,11 @@ def sim_snapshot(
     seed: int = typer.Option(0, "--seed", help="Seed of the sensors' noise."),
 ) -> None:
     """Write both simulated sensors' frames side by side, with both grippers at one opening around an object."""
+    from ..sim.rig import sim_limits
     from ..sim.snapshot import write_snapshot
+    from ._numbers import SEED, Span, check
 
+    check("--width", width, Span(0, sim_limits().max_opening_mm, "mm (the simulated 2F-85's stroke)"))
+    check("--seed", seed, SEED)
     path = write_snapshot(object_name, width, out, seed=seed)
     typer.echo(str(path))

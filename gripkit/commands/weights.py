@@ -39,8 +39,10 @@ def weights_init(
     """Write a demo weights bundle: the paper's MPC constants and a contact encoder; not trained."""
     from ..control.weights import KINDS, init_weights, save_weights
     from ..errors import UsageError
+    from ._numbers import SEED, check
     from ._outputs import check_output_file
 
+    check("--seed", seed, SEED)
     if kind not in KINDS:
         raise UsageError(f"--kind {kind!r} is not one of {', '.join(KINDS)}")
     check_output_file(out, "--out", force=force, suffix=".npz")

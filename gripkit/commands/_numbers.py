@@ -1,0 +1,82 @@
+"""Range checks of the numbers typed on the command line, worded like the checks of the files.
+
+click turns `nan`, `inf` and `1e300` into floats and any run of digits into an int without complaint, so
+an option that is only tested for `> 0` lets through values that divide by zero, overflow, or make a command
+run for ever. Every numeric option states its sane range here, is checked before anything opens or moves,
+and a bad value is one line naming the option, the value and the range.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..errors import UsageError
+
+
+@dataclass(frozen=True)
+class Span:
+    """An allowed range: `low`..`high`, with `low` itself excluded when `low_open`; `integer` refuses fractions."""
+
+    low: float
+    high: float
+    unit: str = ""
+    low_open: bool = False
+    integer: bool = False
+
+    def describe(self) -> str:
+        noun = "a whole number" if self.integer else "a number"
+        unit = f" {self.unit}" if self.unit else ""
+        if self.low_open:
+            return f"{noun} > {_show(self.low)} and <= {_show(self.high)}{unit}"
+        return f"{noun} in {_show(self.low)}..{_show(self.high)}{unit}"
+
+    def accepts(self, value: float) -> bool:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return False
+        if isinstance(value, float) and not math.isfinite(value):
+            return False
+        if self.integer and value != int(value):
+            return False
+        above = value > self.low if self.low_open else value >= self.low
+        return above and value <= self.high
+
+
+def _show(bound: float) -> str:
+    """A bound as typed: 1000000, not 1e+06; 0.5 as 0.5."""
+    return str(int(bound)) if float(bound).is_integer() and abs(bound) < 1e15 else f"{bound:g}"
+
+
+def check_range(
+    option: str, value: float | None, low: float, high: float, unit: str = "", *, low_open: bool = False,
+    integer: bool = False,
+) -> None:
+    """Raise `UsageError` "OPTION VALUE: must be … in LOW..HIGH UNIT" unless `value` is None or within the range."""
+    if value is None:
+        return
+    span = Span(low, high, unit, low_open, integer)
+    if not span.accepts(value):
+        raise UsageError(f"{option} {value!r}: must be {span.describe()}")
+
+
+SLAVE_ID = Span(1, 247, integer=True)
+"""Modbus RTU slave addresses (the rig file's range)."""
+BAUD = Span(1200, 1_000_000, "baud", integer=True)
+"""The rig file's range: below 1200 no RS-485 adapter runs, above 1 Mbaud no Robotiq does."""
+SEED = Span(0, 2**32 - 1, integer=True)
+"""numpy's seeds: non-negative and 32-bit."""
+WAIT_S = Span(0, 600, "s", low_open=True)
+"""A wait for activation, motion or a grasp: a positive time of at most ten minutes."""
+TCP_PORT = Span(0, 65535, integer=True)
+WIDTH_MM = Span(0, 300, "mm")
+"""Any opening a 2F-85 or 2F-140 (140 mm stroke) could be asked for, with room; the model's limits follow."""
+STIFFNESS_N_MM = Span(0, 10_000, "N/mm", low_open=True)
+"""From foam (0.1 N/mm) to wood and steel parts (10^4 N/mm is far stiffer than the gel in series with it)."""
+TRIALS = Span(1, 10_000, integer=True)
+LOOP_RATE_HZ = Span(1, 60, "Hz")
+"""A loop reading GelSight frames (25 fps on a Mini): LeTac-MPC ran its camera-bound loops at 25-60 Hz."""
+
+
+def check(option: str, value: float | None, span: Span) -> None:
+    """`check_range` with a named range of this module."""
+    check_range(option, value, span.low, span.high, span.unit, low_open=span.low_open, integer=span.integer)

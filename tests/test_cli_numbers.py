@@ -1,0 +1,155 @@
+"""Every number on the command line is range-checked before anything opens or moves: a bad value (zero,
+negative, NaN, infinite, absurdly large) is one line naming the option and its allowed range, exit 2, never an
+internal error, a device error or a run that never ends. Files are held to the same ranges."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from gripkit.cli import main
+from gripkit.collect.protocol import load_materials, load_protocol
+from gripkit.commands._numbers import LOOP_RATE_HZ, Span, check, check_range
+from gripkit.config import load_rig_file
+from gripkit.errors import ConfigError, UsageError
+from tests.test_protocol import BUILTIN_TEXT, MATERIALS_TEXT, replace_line, variant
+
+NOWHERE = ["--port", "/dev/gripkit-no-such-port"]
+"""A port that does not exist: a check that came after opening it would say so instead."""
+
+
+def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
+    try:
+        main(list(args))
+        code = 0
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    return code, capsys.readouterr().err
+
+
+BAD = [
+    # gripper: every command's link settings, time-out and request
+    (["gripper", "status", *NOWHERE, "--baud", "0"], "--baud 0: must be a whole number in 1200..1000000 baud"),
+    (["gripper", "status", *NOWHERE, "--baud", "-5"], "--baud -5: must be a whole number in 1200..1000000 baud"),
+    (["gripper", "status", *NOWHERE, "--baud", "99999999999999999999"], "--baud 99999999999999999999: must"),
+    (["gripper", "activate", *NOWHERE, "--baud", "300"], "--baud 300: must be a whole number in 1200..1000000"),
+    (["gripper", "activate", *NOWHERE, "--timeout", "1e300"], "--timeout 1e+300: must be a number > 0 and <= 600 s"),
+    (["gripper", "activate", *NOWHERE, "--timeout", "nan"], "--timeout nan: must be a number > 0 and <= 600 s"),
+    (["gripper", "calibrate", *NOWHERE, "--timeout", "0"], "--timeout 0.0: must be a number > 0 and <= 600 s"),
+    (["gripper", "calibrate", *NOWHERE, "--baud", "0"], "--baud 0: must"),
+    (["gripper", "move", "--width", "30", *NOWHERE, "--timeout", "inf"], "--timeout inf: must"),
+    (["gripper", "move", "--width", "30", *NOWHERE, "--baud", "0"], "--baud 0: must"),
+    (["gripper", "move", "--width", "nan", *NOWHERE], "opening nan mm is outside the limits 0..85 mm"),
+    (["gripper", "move", "--width", "30", "--speed", "inf", *NOWHERE], "speed inf mm/s is outside the limit"),
+    (["gripper", "move", "--width", "30", "--force", "-1", *NOWHERE], "force -1.0 % is outside the limit"),
+    (["gripper", "open", *NOWHERE, "--slave-id", "0"], "--slave-id 0: must be a whole number in 1..247"),
+    (["gripper", "close", *NOWHERE, "--baud", "0"], "--baud 0: must"),
+    (["gripper", "status", "--port", "/dev/tty\x00USB0"], "--port '/dev/tty\\x00USB0' contains the control character"),
+    # sim
+    (["sim", "gripper", "--stiffness", "nan"], "--stiffness nan: must be a number > 0 and <= 10000 N/mm"),
+    (["sim", "gripper", "--stiffness", "0"], "--stiffness 0.0: must be a number > 0 and <= 10000 N/mm"),
+    (["sim", "gripper", "--object-width", "inf"], "--object-width inf: must be a number > 0 and <= 85 mm"),
+    (["sim", "gripper", "--slave-id", "248"], "--slave-id 248: must be a whole number in 1..247"),
+    (["sim", "gripper", "--tcp", "70000"], "--tcp 70000: must be a whole number in 0..65535"),
+    (["sim", "snapshot", "--object", "wood_block", "--width", "38", "--out", "s.png", "--seed", "-1"],
+     "--seed -1: must be a whole number in 0..4294967295"),
+    (["sim", "snapshot", "--object", "wood_block", "--width", "nan", "--out", "s.png"],
+     "--width nan: must be a number in 0..85 mm"),
+    # collect
+    (["collect", "--sim", "--material", "wood", "--seed", "-1"], "--seed -1: must be a whole number in 0..4294967295"),
+    (["collect", "--sim", "--material", "wood", "--trials", "100000000"], "--trials 100000000: must be a whole number"),
+    (["collect", "--sim", "--material", "wood", "--initial-width", "1e300", "--slip-width", "40"],
+     "--initial-width 1e+300: must be a number in 0..300 mm"),
+    (["collect", "--sim", "--material", "wood", "--initial-width", "38", "--slip-width", "nan"],
+     "--slip-width nan: must be a number in 0..300 mm"),
+    # weights
+    (["weights", "init", "--kind", "single", "--out", "w.npz", "--seed", "99999999999"], "--seed 99999999999: must"),
+]
+
+
+@pytest.mark.parametrize(("argv", "message"), BAD, ids=[" ".join(a) for a, _ in BAD])
+def test_a_bad_number_is_one_line_naming_the_option_and_its_range(
+    capsys, tmp_path: Path, monkeypatch, argv: list[str], message: str
+) -> None:
+    monkeypatch.chdir(tmp_path)  # no ./gripkit.toml, and nothing written where the tests run
+    code, err = run(capsys, *argv)
+    assert code == 2, err
+    assert err.count("\n") == 1 and err.startswith("gripkit: error: ")
+    assert message in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_range_check_refuses_what_click_lets_through() -> None:
+    check_range("--rate", 25.0, 1, 60, "Hz")
+    check_range("--rate", None, 1, 60, "Hz")
+    for bad in (0.0, -1.0, 1e6, float("nan"), float("inf"), True):
+        with pytest.raises(UsageError, match=r"^--rate .*: must be a number in 1\.\.60 Hz$"):
+            check("--rate", bad, LOOP_RATE_HZ)
+    with pytest.raises(UsageError, match="must be a whole number in 1..3"):
+        check("--n", 1.5, Span(1, 3, integer=True))
+    with pytest.raises(UsageError, match=r"must be a number > 0 and <= 0\.5 s$"):
+        check_range("--t", 0, 0, 0.5, "s", low_open=True)
+
+
+RIG = """
+[agent1.gripper]
+port = {port}
+[agent1.sensor]
+serial = {serial}
+[agent2.gripper]
+port = "/dev/ttyUSB1"
+[agent2.sensor]
+serial = "B"
+"""
+
+
+@pytest.mark.parametrize(
+    ("port", "serial", "message"),
+    [
+        ('"/dev/ttyUSB0\\u0000x"', '"A"', "agent1.gripper.port '/dev/ttyUSB0\\x00x' contains the control character"),
+        ('"/dev/tty\\u001bUSB0"', '"A"', "agent1.gripper.port '/dev/tty\\x1bUSB0' contains the control character"),
+        ('"/dev/ttyUSB0"', '"A\\u0000"', "agent1.sensor.serial 'A\\x00' contains the control character"),
+    ],
+)
+def test_a_control_character_in_a_rig_file_is_refused(tmp_path: Path, port: str, serial: str, message: str) -> None:
+    path = tmp_path / "rig.toml"
+    path.write_text(RIG.format(port=port, serial=serial))
+    with pytest.raises(ConfigError) as info:
+        load_rig_file(path)
+    assert message in str(info.value)
+
+
+def test_a_nul_in_the_rig_file_port_is_one_line_from_the_gripper_command(tmp_path: Path, capsys) -> None:
+    path = tmp_path / "rig.toml"
+    path.write_text(RIG.format(port='"/dev/ttyUSB0\\u0000x"', serial='"A"'))
+    code, err = run(capsys, "gripper", "--rig", str(path), "status", "--port", "/dev/ttyUSB1")
+    assert code == 2 and err.count("\n") == 1
+    assert "contains the control character '\\x00'" in err
+
+
+@pytest.mark.parametrize(
+    ("key", "line", "message"),
+    [
+        ("move_timeout_s", "move_timeout_s = 1e300", "motion.move_timeout_s must be a number > 0 and <= 600"),
+        ("frame_timeout_s", "frame_timeout_s = 1e300", "motion.frame_timeout_s must be a number > 0 and <= 60"),
+        ("step_speed_mm_s", "step_speed_mm_s = 1e9", "motion.step_speed_mm_s must be a number > 0 and <= 250"),
+        ("start_width_mm", "start_width_mm = inf", "empty.start_width_mm must be a number > 0 and <= 300"),
+        ("closing_step_mm", "closing_step_mm = 1e9", "empty.closing_step_mm must be a number > 0 and <= 50"),
+    ],
+)
+def test_a_protocol_number_beyond_its_sane_range_is_refused(tmp_path: Path, key: str, line: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message.replace(".", r"\.")):
+        load_protocol(variant(tmp_path, key, line))
+
+
+def test_a_material_width_beyond_any_gripper_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "m.toml"
+    path.write_text(replace_line(MATERIALS_TEXT, "initial_width_mm", "initial_width_mm = 1e300"))
+    with pytest.raises(ConfigError, match=r"initial_width_mm must be a number > 0 and <= 300"):
+        load_materials(path)
+
+
+def test_the_built_in_protocol_still_loads() -> None:
+    assert load_protocol(None).motion.move_timeout_s == 5.0
+    assert "move_timeout_s" in BUILTIN_TEXT
