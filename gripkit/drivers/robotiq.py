@@ -232,7 +232,7 @@ class RobotiqGripper(Gripper):
         _check_slave_id(slave_id)
         quiet_pymodbus_logging()
         where = f"gripper {name!r} at tcp {host}:{port} (RTU framing, slave id {slave_id})"
-        client = ModbusTcpClient(
+        client = _NoDelayTcpClient(
             host, port=port, framer=FramerType.RTU, timeout=timeout_s, retries=0, reconnect_delay=0, name=name
         )
         gripper = cls(
@@ -440,7 +440,15 @@ class RobotiqGripper(Gripper):
             counts -= 1
         while counts < 255 and opening(counts) > self.limits.max_opening_mm:
             counts += 1
-        return max(0, min(255, counts))
+        counts = max(0, min(255, counts))
+        low, high = self.limits.min_opening_mm, self.limits.max_opening_mm
+        if not low <= opening(counts) <= high:  # limits narrower than one count: no count lies inside them
+            step = self.profile.stroke_mm / (self.calibration.counts_closed - self.calibration.counts_open)
+            raise LimitError(
+                f"{self._where}: no position count lies inside the limits {low:g}..{high:g} mm (one count is "
+                f"{step:.2f} mm of opening); widen them"
+            )
+        return counts
 
     def _require_activated(self) -> None:
         raw = self._last
@@ -591,6 +599,24 @@ class _PromptSerialClient(ModbusSerialClient):
         except OSError:
             self.close()
             raise ConnectionException(str(self)) from None
+
+
+class _NoDelayTcpClient(ModbusTcpClient):
+    """pymodbus's TCP client with Nagle's algorithm off on every socket it opens (it reopens after failures).
+
+    A request is one small write. After a reply is lost, the peer delays its ACK of the unanswered request
+    (delayed ACK, up to 40 ms on Linux), and Nagle holds the retry until that ACK comes: the retry reached the
+    gripper after the reply timeout and the exchange failed, although one attempt in three had been lost.
+    """
+
+    def connect(self) -> bool:
+        connected = super().connect()
+        if connected and self.socket is not None:
+            try:
+                self.socket.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            except OSError:
+                pass  # not a TCP socket after all: nothing to switch off
+        return connected
 
 
 # ---------------------------------------------------------------------------------- connect errors

@@ -6,7 +6,8 @@ It serves over a pseudo-terminal (`serve_pty`, the path pyserial opens like /dev
 framing (`serve_tcp`, like a UR tool port). Its asyncio loop runs in a background thread, one per emulator,
 so several emulators (the two grippers of a rig) can run in one process.
 
-Fault injection for tests: drop, corrupt or delay replies, go silent, and raise a gFLT fault in the model.
+Fault injection for tests: drop, corrupt, delay or misaddress replies, lose requests, go silent, and raise a
+gFLT fault in the model.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from ..drivers.robotiq_codec import (
     FC_READ_WRITE,
     STATUS_ADDRESS,
     STATUS_REGISTERS,
+    append_crc,
     encode_command,
 )
 from ..errors import DeviceError
@@ -48,6 +50,8 @@ class RobotiqEmulator:
         self._lock = threading.Lock()
         self._drop = 0
         self._corrupt = 0
+        self._misaddress = 0
+        self._lose = 0
         self._delay_s = 0.0
         self._silent = False
         self._requests = 0
@@ -187,6 +191,25 @@ class RobotiqEmulator:
         with self._lock:
             self._corrupt += count
 
+    def misaddress_replies(self, count: int = 1) -> None:
+        """Send the next `count` replies from another slave id (with a valid CRC), as a second slave on the bus
+        answering out of turn would: the driver must not take them for this gripper's."""
+        with self._lock:
+            self._misaddress += count
+
+    def lose_requests(self, count: int = 1) -> None:
+        """Ignore the next `count` requests addressed to this slave: nothing lands and nothing is answered, as
+        when a request is garbled on the wire (unlike `drop_replies`, where the request still takes effect)."""
+        with self._lock:
+            self._lose += count
+
+    def clear_injections(self) -> None:
+        """Forget every pending reply or request fault and answer promptly again (a raised gFLT stays)."""
+        with self._lock:
+            self._drop = self._corrupt = self._misaddress = self._lose = 0
+            self._delay_s = 0.0
+            self._silent = False
+
     def delay_replies(self, seconds: float) -> None:
         """Answer every request `seconds` late (0 restores prompt replies)."""
         with self._lock:
@@ -247,6 +270,9 @@ class RobotiqEmulator:
             first_call = set_values is not None or function_code != FC_READ_WRITE
             if first_call and not silent:
                 self._requests += 1
+                if self._lose:
+                    self._lose -= 1
+                    silent = True
         if silent:
             return ExcCodes.DEVICE_FAILURE  # nothing lands; the (exception) reply is suppressed
         if first_call and delay_s:
@@ -278,6 +304,9 @@ class RobotiqEmulator:
             if self._corrupt:
                 self._corrupt -= 1
                 return data[:-1] + bytes([data[-1] ^ 0xFF])
+            if self._misaddress:
+                self._misaddress -= 1
+                return append_crc(bytes([self.slave_id % 247 + 1]) + data[1:-2])
         return data
 
     @staticmethod
