@@ -119,6 +119,9 @@ class MaterialPreset:
     slip_opening_mm: float
     sim_object: str | None = None
     provisional: bool = False
+    grasp_check: bool = True
+    """Confirm contact on both grippers before a trial records (`collect.grasp`); false only for a material
+    nothing can confirm (no gOBJ stop, no visible imprint)."""
     source: str = field(default="", compare=False)
 
 
@@ -295,6 +298,7 @@ _MATERIAL_SPEC: dict[str, _Field] = {
     "slip_opening_mm": _WIDTH,
     "sim_object": _Field("string", required=False),
     "provisional": _Field("bool", required=False),
+    "grasp_check": _Field("bool", required=False),
 }
 
 

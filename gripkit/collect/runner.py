@@ -21,6 +21,7 @@ import numpy as np
 from ..drivers.base import GripperStatus, ObjectState, Rig, TactileFrame
 from ..errors import DeviceError, GripkitError, LimitError
 from .dataset import DatasetWriter, FrameRecord, SubTrialWriter, TrialWriter
+from .grasp import confirm_grasp
 from .labels import expected_slip
 from .protocol import EMPTY_MATERIAL, MaterialPreset, Protocol, draw_trial_widths, sub_trial_active_agent
 
@@ -42,6 +43,8 @@ class TrialPlan:
     initial_width_mm: float
     slip_opening_mm: float
     first_active_agent: int
+    grasp_check: bool = True
+    """Confirm contact on both grippers after the grasp (the material preset's `grasp_check`)."""
 
     def active_agent(self, sub_trial: int) -> int:
         """Roles swap every sub-trial, starting from the trial's first active agent."""
@@ -95,6 +98,7 @@ def plan_trial(
         initial_width_mm=initial,
         slip_opening_mm=slip,
         first_active_agent=first_active_agent,
+        grasp_check=preset.grasp_check,
     )
 
 
@@ -169,13 +173,19 @@ class SlippageRunner:
             start = pregrasp_opening_mm(self.rig, self.protocol, plan)
         self._move_both(start, self.protocol.motion.return_speed_mm_s)
         self.rig.clock.sleep(self.protocol.motion.settle_after_grasp_s)
+        references = []
         for agent, sensor in enumerate(self.rig.sensors, start=1):
-            trial.write_reference(agent, sensor.capture_reference(self.protocol.reference_frames))
+            references.append(sensor.capture_reference(self.protocol.reference_frames))
+            trial.write_reference(agent, references[-1])
         if self.place_object is not None and plan.material != EMPTY_MATERIAL:
             self.place_object()
         if plan.material != EMPTY_MATERIAL:
             self._move_both(plan.initial_width_mm, self.protocol.motion.grasp_speed_mm_s)
             self.rig.clock.sleep(self.protocol.motion.settle_after_grasp_s)
+            if plan.grasp_check:
+                statuses = [self._status(1), self._status(2)]
+                confirm_grasp(self.rig, references, statuses, plan.material, plan.initial_width_mm,
+                              frame_timeout_s=self.protocol.motion.frame_timeout_s)
 
     def _slip_sub_trial(self, plan: TrialPlan, trial_name: str, index: int, active: int, sub: SubTrialWriter) -> None:
         pairs = self.protocol.pairs_per_sub_trial
