@@ -16,7 +16,7 @@ import struct
 from dataclasses import dataclass
 from enum import StrEnum
 
-from ..errors import LimitError, UsageError
+from ..errors import DeviceError, LimitError, UsageError
 
 COMMAND_ADDRESS = 1000
 STATUS_ADDRESS = 2000
@@ -347,8 +347,10 @@ def _check_byte(name: str, value: int) -> None:
 
 
 # ----------------------------------------------------------------------------------------- frames
-class FrameError(ValueError):
-    """A byte string that is not the expected Modbus-RTU frame (length, function code or CRC)."""
+class FrameError(DeviceError, ValueError):
+    """A byte string that is not the expected Modbus-RTU frame (length, function code or CRC).
+
+    A `DeviceError` (what a device sent, or what reached it, is garbage) and still a `ValueError`, as it was."""
 
 
 def _pack_registers(values: list[int]) -> bytes:
@@ -370,6 +372,11 @@ def _open_frame(frame: bytes, function_code: int, length: int | None = None) -> 
     return frame[0], frame[2:-2]
 
 
+def _need(body: bytes, length: int, frame: bytes) -> None:
+    if len(body) < length:
+        raise FrameError(f"frame too short for its function code: {frame.hex(' ')}")
+
+
 def build_write_request(slave_id: int, address: int, values: list[int]) -> bytes:
     """FC16 write multiple registers request."""
     body = struct.pack(">BBHHB", slave_id, FC_WRITE_MULTIPLE, address, len(values), 2 * len(values))
@@ -379,6 +386,7 @@ def build_write_request(slave_id: int, address: int, values: list[int]) -> bytes
 def parse_write_request(frame: bytes) -> tuple[int, int, list[int]]:
     """(slave id, address, values) of an FC16 request."""
     slave_id, body = _open_frame(frame, FC_WRITE_MULTIPLE)
+    _need(body, 5, frame)
     address, count, byte_count = struct.unpack(">HHB", body[:5])
     if byte_count != 2 * count or len(body) != 5 + byte_count:
         raise FrameError(f"FC16 request byte count {byte_count} does not match {count} registers")
@@ -446,6 +454,7 @@ def build_read_write_request(
 def parse_read_write_request(frame: bytes) -> tuple[int, int, int, int, list[int]]:
     """(slave id, read address, read count, write address, values) of an FC23 request."""
     slave_id, body = _open_frame(frame, FC_READ_WRITE)
+    _need(body, 9, frame)
     read_address, read_count, write_address, write_count, byte_count = struct.unpack(">HHHHB", body[:9])
     if byte_count != 2 * write_count or len(body) != 9 + byte_count:
         raise FrameError(f"FC23 request byte count {byte_count} does not match {write_count} registers")
