@@ -67,7 +67,7 @@ def test_corrupt_png_body(root: Path) -> None:
     data = bytearray((root / PNG).read_bytes())
     data[60:200] = bytes(140)  # inside the image data; the file still ends with its IEND chunk
     (root / PNG).write_bytes(bytes(data))
-    assert problems(root) == [f"{PNG}: PNG does not decode (corrupt)"]
+    assert problems(root) == [f"{PNG}: damaged PNG (chunk 'IDAT' fails its CRC)"]
 
 
 def test_not_a_png(root: Path) -> None:

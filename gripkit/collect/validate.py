@@ -36,6 +36,8 @@ from .dataset import (
     reference_file_name,
     trial_folder_name,
 )
+from .dataset.links import links_leaving
+from .dataset.png_check import png_problem
 from .labels import expected_slip
 from .protocol import EMPTY_MATERIAL, Protocol, sub_trial_active_agent
 from .validate_targets import SubTrialLabels, folder_slip_opening_mm, interrupted_label_problems, label_problems
@@ -131,6 +133,10 @@ class _Checker:
     # ---- the dataset ----------------------------------------------------------------------------------
 
     def run(self) -> Report:
+        for link, target in links_leaving(self.root):  # before anything is read through one
+            self.problem(link, f"symbolic link to {target}, outside the dataset folder (not followed)")
+        if self.report.problems:
+            return self.report
         meta = self._check_dataset_json()
         if meta is not None:
             summaries = self._check_root_entries()
@@ -610,6 +616,9 @@ def _image_shape(path: Path) -> tuple[int, ...] | str:
         return "not a PNG file"
     if not data.endswith(_PNG_END):
         return "truncated PNG (no end chunk)"
+    problem = png_problem(data)  # before decoding: bounded memory, and libpng stays silent
+    if problem is not None:
+        return problem
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if image is None:
         return "PNG does not decode (corrupt)"

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, UsageError, one_line
+from .npz_guard import check_archive
 
 KINDS = ("single", "two-agent")
 SCALARS = ("dt", "Q_v", "Q_a", "P", "eps")
@@ -115,6 +116,7 @@ def load_weights(path: str | Path) -> WeightsBundle:
         raise ConfigError(f"{where} is a folder, not a .npz file")
     if not path.is_file():
         raise ConfigError(f"{where} does not exist")
+    check_archive(path, where)  # declared sizes first: numpy allocates whatever a header asks for
     try:
         archive = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:

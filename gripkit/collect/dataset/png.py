@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ...errors import DataError
+from .png_check import png_problem
 
 _PNG_PARAMS: list[int] = []  # filled on first use: cv2 is imported lazily
 
@@ -33,10 +34,13 @@ def load_png(path: Path) -> np.ndarray:
     import cv2
 
     try:
-        data = np.frombuffer(Path(path).read_bytes(), np.uint8)
+        raw = Path(path).read_bytes()
     except OSError as exc:  # read ourselves: cv2.imread would print its own warning line for a missing file
         raise DataError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+    problem = png_problem(raw)  # before decoding: bounded memory, and libpng stays silent
+    if problem is not None:
+        raise DataError(f"{path}: {problem}")
+    image = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR)
     if image is None:
         raise DataError(f"{path}: not a decodable PNG")
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)

@@ -18,6 +18,7 @@ from ..protocol import EMPTY_MATERIAL, Protocol
 from .folders import sub_trial_folders, trial_numbers_on_disk
 from .fsio import read_json, read_json_object
 from .journal import read_journal
+from .links import first_link_leaving
 from .names import (
     AGENTS,
     DATASET_FILE,
@@ -221,6 +222,9 @@ def open_dataset(root: Path) -> Dataset:
     root = Path(root)
     if not root.is_dir():
         raise DataError(f"{root}: no such dataset folder")
+    leaving = first_link_leaving(root)  # pack, train, replay and info read through the reader: none follows one
+    if leaving is not None:
+        raise DataError(f"{leaving}; not followed (run `gripkit dataset validate`)")
     return Dataset(root, read_dataset_meta(root))
 
 
