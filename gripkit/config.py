@@ -103,11 +103,13 @@ def default_limits(model: str) -> GripperLimits:
 def load_rig_file(path: Path) -> RigConfig:
     """Read and check a rig file; `ConfigError` names the file and key of the first problem."""
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")  # TOML is UTF-8, whatever the locale says
     except FileNotFoundError:
         raise ConfigError(f"rig file {path} does not exist (draft one with `gripkit devices --write-rig`)") from None
     except OSError as exc:
         raise ConfigError(f"rig file {path} cannot be read: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"rig file {path} is not UTF-8 text (byte {exc.start}), so it is not TOML") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
