@@ -6,14 +6,15 @@ would take tens of seconds to get there, so the loop closes the distance first a
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 from ...clock import Clock
 from ...drivers.base import Gripper, GripperStatus, ObjectState, TactileFrame
 from .judge import GraspCriteria, TactileContact, reports_contact
-from .moves import Moves, clamp_command_mm, unfaulted
+from .moves import Moves, clamp_command_mm, move_call, unfaulted
+from .pair import BothGrippers
 from .phases import Ending, Phase
 from .schedule import TickGrid, TickRunner
 from .ticklog import TickRecord, event_json
@@ -70,7 +71,8 @@ class ApproachStep:
     where the fingers are) and only watched from then on; the others are commanded one period further along a
     ramp at their approach speed, never more than `APPROACH_LEAD_PERIODS` of travel past the opening they
     reported, and clamped like every command. Done when both touched, when an untouched gripper's ramp reached
-    its safe minimum and the gripper got there, or after the travel time plus `APPROACH_TIMEOUT_MARGIN_S`."""
+    its safe minimum and the gripper got there, or after the travel time plus `APPROACH_TIMEOUT_MARGIN_S`.
+    Each tick's two exchanges (stop, status or move) go out at once through `both` (in series without it)."""
 
     phase = Phase.APPROACH
 
@@ -85,8 +87,10 @@ class ApproachStep:
         force_pct: float | None,
         clock: Clock,
         grid: TickGrid,
+        both: BothGrippers | None = None,
     ) -> None:
         self.grippers = grippers
+        self._both = both or BothGrippers(parallel=False)
         self._contact = contact
         self._criteria = criteria
         self._force_pct = force_pct
@@ -110,24 +114,23 @@ class ApproachStep:
 
     def command(self, planned: _Areas, statuses: Sequence[GripperStatus]) -> Moves:
         period_s = self._grid.period_s
-        after = list(statuses)
         targets: list[float | None] = []
         commands: list[float | None] = []
         sent_speeds: list[float | None] = []
-        events: list[tuple[str, dict[str, Any]]] = []
+        calls: list[Callable[[], GripperStatus]] = []
+        touching = []
         for i, (gripper, status) in enumerate(zip(self.grippers, statuses, strict=True)):
             area = planned.areas_px[i]
-            if self.touch_mm[i] is None and (reports_contact(status) or area >= self._criteria.approach_contact_px):
+            touches = self.touch_mm[i] is None and (
+                reports_contact(status) or area >= self._criteria.approach_contact_px
+            )
+            touching.append(touches)
+            if touches:
                 self.touch_by[i] = "gOBJ" if reports_contact(status) else "tactile"
-                after[i] = unfaulted(gripper, gripper.stop())
-                self.touch_mm[i] = after[i].opening_mm
-                events.append(("first_contact", {
-                    "agent": i + 1, "by": self.touch_by[i], "contact_px": area, "opening_mm": self.touch_mm[i],
-                    "time_s": self._clock.now() - self._grid.t0,
-                }))
+                calls.append(_unfaulted(gripper, gripper.stop))
             elif self.touch_mm[i] is not None:  # stopped at first contact: watched, not commanded
-                after[i] = unfaulted(gripper, gripper.status())
-            if self.touch_mm[i] is not None:
+                calls.append(_unfaulted(gripper, gripper.status))
+            if touches or self.touch_mm[i] is not None:
                 targets.append(None)
                 commands.append(None)
                 sent_speeds.append(None)
@@ -136,11 +139,21 @@ class ApproachStep:
             target = self._ramp_mm[i] - speed * period_s
             ahead = max(target, status.opening_mm - APPROACH_LEAD_PERIODS * speed * period_s)
             command = clamp_command_mm(gripper, ahead, status.opening_mm, period_s)
-            after[i] = gripper.move(command, speed_mm_s=speed, force_pct=self._force_pct)
-            self._ramp_mm[i] = command
+            calls.append(move_call(gripper, command, speed, self._force_pct))
             targets.append(target)
             commands.append(command)
             sent_speeds.append(speed)
+        after = self._both.run(calls)
+        events: list[tuple[str, dict[str, Any]]] = []
+        for i, touches in enumerate(touching):
+            if commands[i] is not None:
+                self._ramp_mm[i] = commands[i]
+            if touches:
+                self.touch_mm[i] = after[i].opening_mm
+                events.append(("first_contact", {
+                    "agent": i + 1, "by": self.touch_by[i], "contact_px": planned.areas_px[i],
+                    "opening_mm": self.touch_mm[i], "time_s": self._clock.now() - self._grid.t0,
+                }))
         self._statuses = after
         return Moves(
             openings_mm=[s.opening_mm for s in statuses],
@@ -172,6 +185,10 @@ class ApproachStep:
             ]
             self.ending = Ending.approach_timed_out(self.timeout_s, untouched)
         return self.ending is not None
+
+
+def _unfaulted(gripper: Gripper, read: Callable[[], GripperStatus]) -> Callable[[], GripperStatus]:
+    return lambda: unfaulted(gripper, read())
 
 
 def run_approach(runner: TickRunner, step: ApproachStep, grid: TickGrid) -> tuple[ApproachReport, Ending | None]:

@@ -16,7 +16,8 @@ from ...clock import Clock
 from ...drivers.base import Gripper, GripperStatus, TactileFrame
 from ...errors import UsageError
 from .judge import GraspJudge, TactileContact, reports_contact
-from .moves import Moves, clamp_command_mm, speed_over_mm_s
+from .moves import Moves, clamp_command_mm, move_call, speed_over_mm_s
+from .pair import BothGrippers
 from .phases import Ending, Phase
 from .result import TickStats
 from .step import ControllerStep, StepOutput
@@ -26,7 +27,8 @@ from .truth import TruthObserver
 
 class GraspStep:
     """One controller tick: targets from the controller, each clamped to the gripper's limits and one period's
-    travel from the opening it reported last, sent with `move()` at the speed that reaches it in one period."""
+    travel from the opening it reported last, sent with `move()` at the speed that reaches it in one period;
+    both moves go out at once through `both` (in series without it)."""
 
     def __init__(
         self,
@@ -41,8 +43,10 @@ class GraspStep:
         clock: Clock,
         log: TickLog,
         truth: TruthObserver | None,
+        both: BothGrippers | None = None,
     ) -> None:
         self.grippers = grippers
+        self._both = both or BothGrippers(parallel=False)
         self.controller_step = controller_step
         self.judge = judge
         self.stats = TickStats()
@@ -76,13 +80,15 @@ class GraspStep:
             name = self.controller_step.controller.name
             raise UsageError(f"controller {name!r} returned {targets.shape} targets, expected 2")
         period_s = self._period_s
-        commands, speeds, after = [], [], []
+        commands, speeds = [], []
         for gripper, target, before in zip(self.grippers, targets, statuses, strict=True):
             command = clamp_command_mm(gripper, float(target), before.opening_mm, period_s)
-            speed = speed_over_mm_s(gripper, abs(command - before.opening_mm), period_s)
-            after.append(gripper.move(command, speed_mm_s=speed, force_pct=self._force_pct))
             commands.append(command)
-            speeds.append(speed)
+            speeds.append(speed_over_mm_s(gripper, abs(command - before.opening_mm), period_s))
+        after = self._both.run([
+            move_call(gripper, command, speed, self._force_pct)
+            for gripper, command, speed in zip(self.grippers, commands, speeds, strict=True)
+        ])
         self._statuses = after
         openings, velocities = self._fed
         self._previous_mm, self._commands_mm = openings, np.array(commands)
@@ -114,3 +120,4 @@ class GraspStep:
                 self._truth.mark_hold()
             self._log.write(event_json("stable_grasp", record.tick, time_s=judge.stable_after_s))
         return self.ending is not None
+

@@ -6,6 +6,7 @@ Whatever a controller or the approach ramp asks for, `clamp_command_mm` has the 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,6 +43,13 @@ def speed_over_mm_s(gripper: Gripper, distance_mm: float, period_s: float) -> fl
     """The speed that covers `distance_mm` in one period, inside what the gripper can and may do."""
     floor = gripper.min_speed_mm_s if gripper.min_speed_mm_s > 0 else 0.01 * gripper.limits.max_speed_mm_s
     return min(max(distance_mm / period_s, floor), gripper.limits.max_speed_mm_s)
+
+
+def move_call(
+    gripper: Gripper, opening_mm: float, speed_mm_s: float, force_pct: float | None
+) -> Callable[[], GripperStatus]:
+    """One gripper's move of a tick, to be sent beside the other's (`BothGrippers.run`)."""
+    return lambda: gripper.move(opening_mm, speed_mm_s=speed_mm_s, force_pct=force_pct)
 
 
 def unfaulted(gripper: Gripper, status: GripperStatus) -> GripperStatus:

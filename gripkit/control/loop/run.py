@@ -1,5 +1,8 @@
 """A whole run: start, approach, grasp and hold; the safe state on any fault; the result.
 
+Both grippers are commanded at once each tick (`pair.BothGrippers`; `parallel_commands=False` sends them in
+series, agent 1 first).
+
 Watchdog (every phase): a device error, a gripper fault (a major gFLT), a tick that ends more than the overrun
 margin after its period, a non-finite target, a log that cannot be written, or Ctrl-C → `rig.go_safe()` at
 once, then one line (`ControlLoopError`, or `Interrupted`) naming the tick, the phase and the cause; minor
@@ -20,6 +23,7 @@ from ..baselines import OpeningController
 from .approach import ApproachReport, ApproachStep, approach_period_s, run_approach
 from .grasp import GraspStep
 from .judge import GraspCriteria, GraspJudge, TactileContact, verdict
+from .pair import BothGrippers
 from .phases import ControlLoopError, Ending
 from .result import LoopResult, TickStats
 from .schedule import TickGrid, TickRunner
@@ -54,6 +58,7 @@ def run_closed_loop(
     criteria: GraspCriteria | None = None,
     on_tick: Callable[[TickRecord], None] | None = None,
     log_meta: dict[str, Any] | None = None,
+    parallel_commands: bool = True,
 ) -> LoopResult:
     """`run_loop` with the settings as keywords (see `LoopSettings`)."""
     settings = LoopSettings(
@@ -67,7 +72,9 @@ def run_closed_loop(
         frame_timeout_s=frame_timeout_s,
         criteria=criteria or GraspCriteria(),
     )
-    return run_loop(rig, controller, settings, log=log, on_tick=on_tick, log_meta=log_meta)
+    return run_loop(
+        rig, controller, settings, log=log, on_tick=on_tick, log_meta=log_meta, parallel_commands=parallel_commands
+    )
 
 
 def run_loop(
@@ -78,20 +85,23 @@ def run_loop(
     log: str | Path | IO[str] | None = None,
     on_tick: Callable[[TickRecord], None] | None = None,
     log_meta: dict[str, Any] | None = None,
+    parallel_commands: bool = True,
 ) -> LoopResult:
     """Open to the start width, approach, grasp with `controller`, hold for `settings.duration_s`, and report.
 
     `controller` is an `OpeningController`, or a factory called with each sensor's no-contact reference frame
     once they are taken. `log` is the tick log (a path, an open text stream, or None); `on_tick` is called with
-    every tick's record once it is logged; `log_meta` is added to the log's header. Raises `ControlLoopError`
+    every tick's record once it is logged; `log_meta` is added to the log's header; `parallel_commands` sends
+    each tick's two commands at once (True) or agent 1's, then agent 2's. Raises `ControlLoopError`
     (or `Interrupted` on Ctrl-C) after putting the grippers in the safe state.
     """
     starts = start_widths_mm(rig, settings.start_width_mm)
     check_force(rig, settings.force_pct)
     tick_log = TickLog(log)
     try:
-        loop = ClosedLoop(rig, settings, clock=rig.clock, log=tick_log, on_tick=on_tick)
-        return loop.run(controller, starts, log_meta or {})
+        with BothGrippers(parallel_commands) as both:
+            loop = ClosedLoop(rig, settings, clock=rig.clock, log=tick_log, on_tick=on_tick, both=both)
+            return loop.run(controller, starts, log_meta or {})
     finally:
         tick_log.close()
 
@@ -107,8 +117,10 @@ class ClosedLoop:
         clock: Clock,
         log: TickLog,
         on_tick: Callable[[TickRecord], None] | None = None,
+        both: BothGrippers | None = None,
     ) -> None:
         self.rig = rig
+        self.both = both or BothGrippers(parallel=False)
         self.settings = settings
         self.clock = clock
         self.log = log
@@ -173,6 +185,7 @@ class ClosedLoop:
             step = ApproachStep(
                 rig.grippers, contact, settings.criteria, runner.statuses,
                 speed_mm_s=settings.approach_speed_mm_s, force_pct=settings.force_pct, clock=clock, grid=grid,
+                both=self.both,
             )
             approach, ending = run_approach(runner, step, grid)
             if ending is not None:
@@ -186,6 +199,7 @@ class ClosedLoop:
             grasp = GraspStep(
                 rig.grippers, controller_step, contact, judge, runner.statuses,
                 period_s=period_s, force_pct=settings.force_pct, clock=clock, log=self.log, truth=self.truth,
+                both=self.both,
             )
             runner.run(grid, grasp)
         assert grasp.ending is not None
