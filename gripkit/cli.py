@@ -6,6 +6,7 @@ that `gripkit --help` stays fast.
 
 from __future__ import annotations
 
+import logging
 import sys
 
 import typer
@@ -52,8 +53,38 @@ def fail(message: str, exit_code: int) -> None:
     raise SystemExit(exit_code)
 
 
+class _WarningLine(logging.Formatter):
+    """gripkit's warnings (`log.warning` in the packages) as one line `gripkit: warning: …`, like its errors;
+    without a handler Python prints only the bare message."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        return f"gripkit: {record.levelname.lower()}: {' '.join(record.getMessage().split())}"
+
+
+class _StderrHandler(logging.StreamHandler):
+    """Writes to `sys.stderr` as it is when a record comes, not as it was when the handler was made."""
+
+    @property  # type: ignore[override]
+    def stream(self):  # noqa: ANN201
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value) -> None:  # noqa: ANN001
+        pass
+
+
+def _log_warnings_as_lines() -> None:
+    logger = logging.getLogger("gripkit")
+    if not any(isinstance(h, _StderrHandler) for h in logger.handlers):
+        handler = _StderrHandler()
+        handler.setFormatter(_WarningLine())
+        handler.setLevel(logging.WARNING)
+        logger.addHandler(handler)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, never show a traceback."""
+    _log_warnings_as_lines()
     try:
         result = app(args=argv, standalone_mode=False)
     except GripkitError as exc:

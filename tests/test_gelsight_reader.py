@@ -204,7 +204,8 @@ def test_reader_keeps_only_the_latest_frame(full_frame: tuple[bytes, np.ndarray]
             source.feed(encoded)
         wait_until(lambda: sensor.frames_received == 7 and source.pending() == 0, "the fed frames")
         wait_until(lambda: sensor.read_next(first.counter).counter == 5, "the last frame")
-        assert sensor.dropped_frames == 3  # frames 2, 3 and 4 were overwritten unread: no backlog, no lag
+        assert sensor.skipped_frames == 3  # frames 2, 3 and 4 were overwritten unread: no backlog, no lag
+        assert sensor.dropped_frames == 0  # and none of them was lost
         again = sensor.read_latest()
         assert again.counter == 5 and sensor.duplicate_frames == 1
         with pytest.raises(SensorError, match=SERIAL):

@@ -397,7 +397,7 @@ def test_retries_recover_from_dropped_and_corrupted_replies(bench: Bench) -> Non
 def test_too_many_lost_replies_fail_the_exchange(bench: Bench) -> None:
     gripper = bench.active(retries=1)
     bench.emulator.drop_replies(2)
-    with pytest.raises(DeviceTimeout, match="status read failed after 2 attempts"):
+    with pytest.raises(DeviceTimeout, match="status read failed after 2 attempts: the gripper stopped answering"):
         gripper.status()
     assert gripper.link_state is LinkState.OPERATIONAL  # one failed exchange is not a faulted link
     assert gripper.status().activated

@@ -60,7 +60,8 @@ def test_reads_count_duplicates_and_drops() -> None:
     clock.advance(5 * PERIOD)
     skipped = sensor.read_latest()
     assert skipped.counter == first.counter + 5
-    assert sensor.dropped_frames == 4
+    assert sensor.skipped_frames == 4  # overwritten unread, as a latest-frame reader means to
+    assert sensor.dropped_frames == 0  # none was lost
 
 
 def test_injected_drops_and_duplicates() -> None:
@@ -75,7 +76,8 @@ def test_injected_drops_and_duplicates() -> None:
     assert not any(c % 3 == 0 for c in counters)
     never_delivered = [k for k in range(counters[0] + 1, counters[-1]) if k % 3 == 0]
     assert len(never_delivered) >= 3
-    assert sensor.dropped_frames == len(never_delivered)  # each shows as a counter gap
+    assert sensor.dropped_frames == len(never_delivered)  # lost: the device delivered nothing in those slots
+    assert sensor.skipped_frames == 0  # read_next read every frame that came
     for _ in range(6):  # read_latest waits past a dropped slot rather than return a stale frame
         clock.advance(PERIOD)
         latest = sensor.read_latest()

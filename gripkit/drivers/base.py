@@ -205,7 +205,8 @@ class TactileSensor(ABC):
     @property
     @abstractmethod
     def dropped_frames(self) -> int:
-        """Frames the device delivered that no read returned (counter gaps)."""
+        """Frames really lost in this run: failed or undecodable reads, slots the device delivered nothing in.
+        Frames overwritten unread between two reads (a latest-frame reader's counter gaps) are not lost."""
 
     @property
     @abstractmethod

@@ -351,23 +351,32 @@ class FrameDecoder:
 
 
 class ReadStats:
-    """Counts what reads of a latest-frame sensor returned: counter gaps (dropped) and repeats (duplicates)."""
+    """Counts what reads of a latest-frame sensor returned.
+
+    A latest-frame reader returns the newest frame, so the frames that arrived between two reads were
+    skipped on purpose (`skipped`: at 25 fps and one read per gripper step that is most of them, 1044 over
+    five trials); they are not lost. `lost` counts only frames that really went missing: reads of the camera
+    that failed or did not decode after the warm-up, and slots the device delivered nothing in (as told by
+    `returned(…, lost_between=…)`). `duplicates` counts reads that returned a frame again."""
 
     def __init__(self) -> None:
-        self.dropped = 0
+        self.skipped = 0
+        self.lost = 0
         self.duplicates = 0
         self._last: int | None = None
 
-    def returned(self, counter: int) -> None:
+    def returned(self, counter: int, lost_between: Callable[[int, int], int] | None = None) -> None:
         if self._last is not None:
             if counter <= self._last:
                 self.duplicates += 1
             else:
-                self.dropped += counter - self._last - 1
+                missing = lost_between(self._last, counter) if lost_between is not None else 0
+                self.lost += missing
+                self.skipped += counter - self._last - 1 - missing
         self._last = counter if self._last is None else max(self._last, counter)
 
     def restart(self) -> None:
-        """A new run: the next read starts the count afresh (frames before it are not counted as dropped)."""
+        """A new run: the next read starts the count afresh (frames before it are not counted)."""
         self._last = None
 
 
@@ -393,7 +402,12 @@ class SensorBookkeeping:
 
     @property
     def dropped_frames(self) -> int:
-        return self._stats.dropped
+        return self._stats.lost
+
+    @property
+    def skipped_frames(self) -> int:
+        """Frames overwritten unread between two reads: a latest-frame reader's design, not a loss."""
+        return self._stats.skipped
 
     @property
     def duplicate_frames(self) -> int:
@@ -503,6 +517,8 @@ class GelSightMini(SensorBookkeeping, TactileSensor):
             if image is None:
                 failures += 1
                 self.failed_reads += 1
+                if seen >= self._warmup:
+                    self._stats.lost += 1  # a frame the camera was due to deliver that nobody can read
                 if failures >= self._max_failed:
                     with self._new_frame:
                         self._error = (f"{self._where}: {failures} reads failed in a row "

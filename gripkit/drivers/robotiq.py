@@ -28,6 +28,7 @@ import os
 import select
 import socket
 import threading
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import replace
 from enum import StrEnum
@@ -48,6 +49,7 @@ from ..errors import (
     GripperFault,
     LimitError,
     UsageError,
+    one_line,
 )
 from .base import Gripper, GripperLimits, GripperStatus, ObjectState
 from .robotiq_codec import (
@@ -108,6 +110,10 @@ def quiet_pymodbus_logging() -> None:
     logger = logging.getLogger("pymodbus")
     if logger.level == logging.NOTSET:
         logger.setLevel(logging.CRITICAL)
+
+
+_SILENT = "no reply"
+_GARBLED = "garbled reply (bytes, but no valid frame)"
 
 
 class LinkState(StrEnum):
@@ -259,6 +265,12 @@ class RobotiqGripper(Gripper):
             status = self._read_status()
         except DeviceTimeout:
             self._client.close()
+            if self._received():
+                raise DeviceTimeout(
+                    f"{self._where}: bytes came back but never a valid reply (bad CRC or garbled frames: check "
+                    "the RS-485 wiring and termination, the baud rate, and that no other device shares the bus); "
+                    "run `gripkit devices`"
+                ) from None
             raise DeviceTimeout(f"{self._where}: nothing answered ({hint}); run `gripkit devices`") from None
         except BaseException:
             self._client.close()
@@ -518,18 +530,22 @@ class RobotiqGripper(Gripper):
             return self._exchange_locked(what, call, function_code)
 
     def _exchange_locked(self, what: str, call: Callable[[], Any], function_code: int) -> list[int]:
-        problem = "no reply"
+        problems: list[str] = []
         for _ in range(self.retries + 1):
             self._drain_stale_input()
+            before = self._received()
             try:
                 reply = call()
             except (ModbusException, OSError) as exc:
-                problem = "no reply" if "No response" in str(exc) else f"connection problem: {exc}"
+                if "No response" not in str(exc):
+                    problems.append(f"connection problem: {one_line(exc)}")
+                else:
+                    problems.append(_GARBLED if self._received() > before else _SILENT)
                 continue
             if reply.isError():
-                problem = f"exception reply {reply}"
+                problems.append(f"exception reply {reply}")
             elif reply.function_code != function_code or len(reply.registers) < STATUS_REGISTERS:
-                problem = "a reply that does not match the request"
+                problems.append("a reply that does not match the request")
             else:
                 self._failures = 0
                 self._link = LinkState.OPERATIONAL
@@ -538,10 +554,33 @@ class RobotiqGripper(Gripper):
         if self._failures >= FAILED_EXCHANGES_TO_FAULT and self._link is LinkState.OPERATIONAL:
             self._link = LinkState.FAULTED
             self._client.close()  # the next exchange reconnects from scratch
-        raise DeviceTimeout(
-            f"{self._where}: {what} failed after {self.retries + 1} attempts "
-            f"({problem}; link {self._link.value})"
-        )
+        raise DeviceTimeout(f"{self._where}: {self._failure_line(what, problems)}")
+
+    def _received(self) -> int:
+        return int(getattr(self._client, "bytes_received", 0))
+
+    def _failure_line(self, what: str, problems: list[str]) -> str:
+        """What went wrong in the attempts of one exchange, said as what happened (not as a link state)."""
+        attempts = len(problems)
+        tally = ", ".join(f"{n}× {p}" for p, n in Counter(problems).items()) if len(set(problems)) > 1 else ""
+        failed = f"{what} failed after {attempts} attempt{'s' if attempts > 1 else ''}"
+        if set(problems) == {_SILENT}:
+            said = (
+                f"{failed}: the gripper stopped answering (no reply to any; it had answered before: check its "
+                "power, cable and adapter)" if self._last is not None else f"{failed}: no reply"
+            )
+        elif _GARBLED in problems:
+            said = (
+                f"{failed}: replies came back garbled (bad CRC, or not a frame for slave id {self._slave_id}: "
+                "check the RS-485 wiring and termination and the baud rate)"
+            )
+        else:
+            said = f"{failed}: {problems[-1]}"
+        if tally:
+            said += f" [{tally}]"
+        if self._link is LinkState.FAULTED:
+            said += f"; {self._failures} exchanges in a row failed: the link is reopened on the next request"
+        return said
 
     def _drain_stale_input(self) -> None:
         """Throw away late replies to earlier attempts (RTU has no transaction id to tell them apart).
@@ -588,7 +627,15 @@ class _PromptSerialClient(ModbusSerialClient):
     is enough (0.4 ms instead of 2.5 ms per FC23 over a pty).
     """
 
+    bytes_received = 0
+    """Every byte read, framed or not: tells a garbled reply (bad CRC) from none at all."""
+
     def recv(self, size: int | None) -> bytes:
+        data = self._recv(size)
+        self.bytes_received += len(data)
+        return data
+
+    def _recv(self, size: int | None) -> bytes:
         port = self.socket
         if size is not None or port is None or not hasattr(port, "fileno"):
             return super().recv(size)
@@ -608,6 +655,14 @@ class _NoDelayTcpClient(ModbusTcpClient):
     (delayed ACK, up to 40 ms on Linux), and Nagle holds the retry until that ACK comes: the retry reached the
     gripper after the reply timeout and the exchange failed, although one attempt in three had been lost.
     """
+
+    bytes_received = 0
+    """Every byte read, framed or not: tells a garbled reply (bad CRC) from none at all."""
+
+    def recv(self, size: int | None) -> bytes:
+        data = super().recv(size)
+        self.bytes_received += len(data)
+        return data
 
     def connect(self) -> bool:
         connected = super().connect()

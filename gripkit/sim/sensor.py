@@ -105,6 +105,12 @@ class SimTactileSensor(SensorBookkeeping, TactileSensor):
     def _is_dropped(self, k: int) -> bool:
         return bool(self._drop_every) and k % self._drop_every == 0
 
+    def _dropped_between(self, after: int, before: int) -> int:
+        """Slots strictly between two returned frames in which the device delivered nothing (lost frames)."""
+        if not self._drop_every:
+            return 0
+        return sum(1 for k in range(after + 1, before) if self._is_dropped(k))
+
     def _next_new_slot(self, after_k: int, horizon_s: float) -> int | None:
         """The first slot after `after_k` that delivers a frame newer than `after_k`, if one exists by `horizon_s`."""
         k = after_k + 1
@@ -222,7 +228,7 @@ class SimTactileSensor(SensorBookkeeping, TactileSensor):
 
     def _deliver(self, k: int) -> TactileFrame:
         frame, truth = self._render(k)
-        self._stats.returned(k)
+        self._stats.returned(k, lost_between=self._dropped_between)
         self._last_truth = truth
         return frame
 
