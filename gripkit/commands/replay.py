@@ -24,7 +24,9 @@ def replay(
     dataset: Path = typer.Option(Path("dataset"), "--dataset", "-d", help="Dataset folder."),
     weights: Path | None = typer.Option(None, "--weights", "-w", help="Weights file (.npz) to run over the frames "
                                    "(default for a simulated trial: the shipped demo weights)."),
-    plot: Path | None = typer.Option(None, "--plot", help="Draw openings, labels, slip and predictions to FILE.png."),
+    plot: Path | None = typer.Option(None, "--plot", help="Draw openings, labels, slip, predictions, velocities, "
+                                     "currents and frames to FILE (.png, .pdf or .svg)."),
+    dpi: int = typer.Option(100, "--dpi", help="With --plot: resolution of a .png (and of images in .pdf/.svg)."),
     on_rig: bool = typer.Option(False, "--on-rig", help="Replay the recorded openings on the grippers."),
     sim: bool = typer.Option(False, "--sim", help="With --on-rig: the simulated rig."),
     sim_object: str | None = typer.Option(
@@ -40,7 +42,8 @@ def replay(
     """Summarise a recorded trial; optionally run a controller over it, plot it, or replay it on a rig."""
     from ..collect.dataset import open_dataset
     from ..errors import UsageError
-    from ..replay import check_replay_out_dir, check_replayable_on_rig, plot_trial, predict_over_trial, replay_summary
+    from ..replay import check_replay_out_dir, check_replayable_on_rig, predict_over_trial, replay_summary
+    from ..trial_plot import plot_trial
 
     if not on_rig:
         given = [name for name, value in (("--sim", sim), ("--object", sim_object), ("--rig", rig_file),
@@ -52,7 +55,7 @@ def replay(
     if sim_object is not None and not sim:
         raise UsageError("--object names a simulated object: add --sim")
     if plot is not None:
-        _check_plot_path(plot, force)
+        _check_plot_path(plot, force, dpi)
 
     recorded = open_dataset(dataset).trial(trial)
     out = out or Path("replay") / recorded.name
@@ -72,7 +75,7 @@ def replay(
         predictions = None
     rig_result = _replay_on_rig(recorded, sim, sim_object, rig_file, out) if on_rig else None
     if plot is not None:
-        plot_trial(recorded, plot, predictions=predictions, rig_result=rig_result)
+        plot_trial(recorded, plot, predictions=predictions, rig_result=rig_result, dpi=dpi)
 
     if as_json:
         document = {
@@ -107,20 +110,12 @@ def _demo_predictions(recorded: Trial) -> TrialPredictions | None:
         return None
 
 
-def _check_plot_path(plot: Path, force: bool) -> None:
+def _check_plot_path(plot: Path, force: bool, dpi: int) -> None:
     """Refuse a --plot that could not be written before any frame is encoded or any gripper moves."""
-    from ..errors import UsageError
-    from ._outputs import check_output_file
+    from ..figures import check_dpi, check_plot_file
 
-    check_output_file(plot, "--plot", force=force, suffix=".png")
-    existed = plot.exists()
-    try:
-        with open(plot, "ab"):
-            pass
-    except OSError as exc:
-        raise UsageError(f"--plot {plot} cannot be written: {exc.strerror or exc}") from None
-    if not existed:
-        plot.unlink(missing_ok=True)
+    check_dpi(dpi)
+    check_plot_file(plot, "--plot", force=force)
 
 
 def _replay_on_rig(
