@@ -60,3 +60,13 @@ def test_a_missing_demo_file_is_one_line(
                                   "wood_block", "--log", str(tmp_path / "x.jsonl"))
     assert_one_line_error(code, err, "shipped single demo weights are missing", "build_demo_weights.py")
     assert not (tmp_path / "x.jsonl").exists()
+
+
+def test_sim_trained_weights_on_a_real_rig_warn_before_anything_opens(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)  # no gripkit.toml: the run stops at the rig, after the warning
+    code, _, err = run_in_process(capsys, "run-controller", "--weights", str(demo_weights_path("two-agent")))
+    warning, error = err.strip().splitlines()
+    assert warning.startswith("gripkit: warning: ") and "trained on simulated frames only" in warning
+    assert code == 2 and error.startswith("gripkit: error: no rig to run on")

@@ -93,6 +93,9 @@ def run_controller(
         weights = demo_weights_path(controller)
         announce_demo([controller])
     bundle = _load_weights(weights, controller)
+    if bundle is not None and not sim and bundle.model_card.get("simulated_data"):
+        sys.stderr.write(f"gripkit: warning: {weights} was trained on simulated frames only; on a real rig it "
+                         "sees images it never learnt from (train on frames from this rig)\n")
     if log is not None:
         check_output_file(log, "--log", force=force)
     with stop_signals_as_interrupt():
