@@ -11,8 +11,22 @@ import sys
 
 import typer
 
-from . import __version__
-from .commands import collect, control, dataset, devices, evaluate, gripper, replay, sim, train, weights
+from . import __version__, completion, help_format
+from .commands import (
+    collect,
+    control,
+    dataset,
+    devices,
+    doctor,
+    evaluate,
+    gripper,
+    plot,
+    replay,
+    setup,
+    sim,
+    train,
+    weights,
+)
 from .errors import GripkitError
 
 app = typer.Typer(
@@ -21,7 +35,7 @@ app = typer.Typer(
     "(two Robotiq 2F grippers, two GelSight Mini sensors).",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
-    add_completion=False,
+    add_completion=True,
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 
@@ -41,8 +55,11 @@ def _root(
     """Drive, simulate, record and control a bi-manual tactile grasping rig."""
 
 
-for _module in (devices, gripper, sim, collect, dataset, train, weights, control, replay, evaluate):
+for _module in (devices, gripper, sim, collect, dataset, train, weights, control, replay, evaluate, plot, setup,
+                doctor):
     _module.register(app)
+completion.attach(app)
+help_format.show_flags_as_flags()
 
 
 def fail(message: str, exit_code: int) -> None:
@@ -86,7 +103,7 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, never show a traceback."""
     _log_warnings_as_lines()
     try:
-        result = app(args=argv, standalone_mode=False)
+        result = app(args=argv, standalone_mode=False, prog_name="gripkit")  # completion: _GRIPKIT_COMPLETE
     except GripkitError as exc:
         fail(str(exc), exc.exit_code)
     except (typer.Abort, KeyboardInterrupt):

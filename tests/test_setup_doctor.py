@@ -1,0 +1,181 @@
+"""`gripkit setup udev`, `gripkit doctor` against a fake /sys and /dev, shell completion and flag help."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gripkit.cli import main
+from gripkit.completion import materials, object_list, objects, ports_under, trials
+from gripkit.doctor import Host, run_checks
+from gripkit.errors import UsageError
+from gripkit.udev import LATENCY_RULE, udev_rules, write_rules
+
+BY_ID = "usb-FTDI_USB-RS485_Cable_FT1A2B3C-if00-port0"
+MINI = "usb-GelSight_Inc_GelSight_Mini_R0B_28J3-CWXU_28J3CWXU-video-index0"
+MINI_2 = "usb-GelSight_Inc_GelSight_Mini_R0B_28J3-ABCD_28J3ABCD-video-index0"
+
+
+def run(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, str, str]:
+    try:
+        main([str(a) for a in args])
+        code = 0
+    except SystemExit as exited:
+        code = int(exited.code or 0)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_rules_set_the_latency_timer_and_name_each_device_by_serial() -> None:
+    text = udev_rules([("/dev/ttyUSB0", "FT1A2B3C"), ("/dev/ttyUSB1", 'bad"serial')],
+                      [("28J3-CWXU", f"/dev/v4l/by-id/{MINI}")])
+    lines = text.splitlines()
+    assert LATENCY_RULE in lines and 'ATTR{latency_timer}="1"' in LATENCY_RULE
+    assert ('SUBSYSTEM=="tty", ATTRS{idVendor}=="0403", ATTRS{serial}=="FT1A2B3C", '
+            'SYMLINK+="gripkit-gripper-FT1A2B3C"') in lines
+    assert ('SUBSYSTEM=="video4linux", ENV{ID_SERIAL}=="GelSight_Inc_GelSight_Mini_R0B_28J3-CWXU_28J3CWXU", '
+            'ATTR{index}=="0", SYMLINK+="gripkit-mini-28J3-CWXU"') in lines
+    assert not any('bad"serial' in line for line in lines if not line.startswith("#")), "no quote inside a rule"
+    assert "no FTDI adapter was plugged in" in udev_rules([], [])
+
+
+def test_the_system_rules_folder_needs_root_and_says_both_ways_out(tmp_path: Path) -> None:
+    with pytest.raises(UsageError, match=r"needs root: rerun with sudo .* --out FILE"):
+        write_rules("x\n", Path("/etc/udev/rules.d/99-gripkit.rules"), force=False, euid=1000)
+    target = tmp_path / "99-gripkit.rules"
+    write_rules("rules\n", target, force=False, euid=1000)
+    assert target.read_text() == "rules\n"
+    with pytest.raises(UsageError, match="already exists; pass --force"):
+        write_rules("new\n", target, force=False, euid=1000)
+    write_rules("new\n", target, force=True, euid=1000)
+    assert target.read_text() == "new\n"
+
+
+def test_setup_udev_prints_or_writes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(capsys, "setup", "udev", "--dry-run")
+    assert code == 0 and LATENCY_RULE in out.splitlines()
+    code, out, _ = run(capsys, "setup", "udev", "--out", tmp_path / "g.rules")
+    assert code == 0 and LATENCY_RULE in (tmp_path / "g.rules").read_text() and "sudo cp" in out
+    code, _, err = run(capsys, "setup", "udev", "--out", tmp_path / "missing" / "g.rules")
+    assert code == 2 and err.count("\n") == 1 and "does not exist" in err
+
+
+def fake_machine(root: Path, *, latency: str = "1", minis: tuple[str, ...] = (MINI, MINI_2)) -> None:
+    for tty, value in (("ttyUSB0", latency), ("ttyUSB1", "1")):
+        (root / "sys/bus/usb-serial/devices" / tty).mkdir(parents=True)
+        (root / "sys/bus/usb-serial/devices" / tty / "latency_timer").write_text(f"{value}\n")
+        (root / "dev" / tty).parent.mkdir(parents=True, exist_ok=True)
+        (root / "dev" / tty).write_text("")
+    (root / "dev/serial/by-id").mkdir(parents=True)
+    os.symlink("../../ttyUSB0", root / "dev/serial/by-id" / BY_ID)
+    (root / "dev/v4l/by-id").mkdir(parents=True)
+    for number, mini in enumerate(minis):
+        (root / f"dev/video{2 * number}").write_text("")
+        os.symlink(f"../../video{2 * number}", root / "dev/v4l/by-id" / mini)
+
+
+def rig_file(path: Path, calibrated_serial: str = "GR-1") -> Path:
+    path.write_text(f"""
+[agent1.gripper]
+port = "/dev/serial/by-id/{BY_ID}"
+serial = "{calibrated_serial}"
+[agent1.sensor]
+serial = "28J3-CWXU"
+[agent2.gripper]
+port = "/dev/ttyUSB1"
+[agent2.sensor]
+serial = "28J3-ABCD"
+""")
+    return path
+
+
+def test_doctor_on_a_well_set_up_machine_says_ok_on_every_line(tmp_path: Path) -> None:
+    fake_machine(tmp_path / "root")
+    calibration = tmp_path / "calibration.json"
+    counts = {"counts_open": 3, "counts_closed": 230}
+    calibration.write_text(json.dumps({"version": 1, "grippers": {"GR-1": counts, "/dev/ttyUSB1:9": counts}}))
+    rig = rig_file(tmp_path / "rig.toml")
+    host = Host(root=tmp_path / "root", groups=frozenset({"dialout", "video", "users"}), root_user=False,
+                calibration_file=calibration)
+    checks = run_checks(host, rig)
+    assert all(c.ok for c in checks), [c.line() for c in checks]
+    names = [c.name for c in checks]
+    assert names[:4] == ["group dialout", "group video", "ttyUSB0 latency timer", "ttyUSB1 latency timer"]
+    assert "agent 1 gripper calibration" in names and "agent 2 sensor" in names
+
+
+def test_doctor_names_each_problem_with_its_fix(tmp_path: Path) -> None:
+    fake_machine(tmp_path / "root", latency="16", minis=(MINI,))
+    host = Host(root=tmp_path / "root", groups=frozenset({"dialout"}), root_user=False,
+                calibration_file=tmp_path / "none.json")
+    lines = {c.name: c.line() for c in run_checks(host, rig_file(tmp_path / "rig.toml")) if not c.ok}
+    assert "sudo usermod -aG video $USER" in lines["group video"]
+    assert "16 ms" in lines["ttyUSB0 latency timer"] and "echo 1 | sudo tee" in lines["ttyUSB0 latency timer"]
+    assert "gripkit gripper calibrate --port /dev/serial/by-id/" in lines["agent 1 gripper calibration"]
+    assert "28J3-ABCD not found" in lines["agent 2 sensor"]
+    assert set(lines) == {"group video", "ttyUSB0 latency timer", "agent 1 gripper calibration",
+                          "agent 2 gripper calibration", "agent 2 sensor"}
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[agent1\n")
+    (check,) = [c for c in run_checks(host, bad) if c.name == "rig file"]
+    assert not check.ok and "not valid TOML" in check.detail
+    empty = Host(root=tmp_path / "nothing", groups=frozenset(), root_user=False, calibration_file=tmp_path / "n")
+    assert "none found under" in next(c.line() for c in run_checks(empty, bad) if c.name == "FTDI adapters")
+
+
+def test_doctor_exits_1_with_a_problem_and_prints_one_line_per_check(tmp_path: Path,
+                                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run(capsys, "doctor", "--rig", tmp_path / "missing.toml")
+    assert code == 1 and err == ""
+    lines = out.splitlines()
+    assert all(line.startswith(("ok ", "problem ")) for line in lines[:-1]) and "problem(s)" in lines[-1]
+    assert any("gripkit devices --write-rig" in line for line in lines)
+
+
+def test_completers(tmp_path: Path) -> None:
+    assert {"wood", "gel", "foam", "hard_rubber", "empty"} <= set(materials(None, ""))  # type: ignore[arg-type]
+    assert "banana" in objects("ba") and all(name.startswith("p") for name in objects("p"))
+    assert "banana,pvc_pipe" in object_list("banana,pv")
+    (tmp_path / "ds" / "trial_001").mkdir(parents=True)
+    (tmp_path / "ds" / "trial_002").mkdir()
+    (tmp_path / "ds" / "dataset.json").write_text("{}")
+
+    class Ctx:
+        params = {"dataset": str(tmp_path / "ds")}
+
+    assert trials(Ctx(), "") == ["trial_001", "trial_002"]  # type: ignore[arg-type]
+    (tmp_path / "by-id").mkdir()
+    (tmp_path / "by-id" / BY_ID).write_text("")
+    assert str(tmp_path / "by-id" / BY_ID) in ports_under(tmp_path / "by-id", str(tmp_path))
+
+
+def complete(words: str) -> list[str]:
+    env = {**os.environ, "_GRIPKIT_COMPLETE": "complete_bash", "COMP_WORDS": words,
+           "COMP_CWORD": str(len(words.split()) - (0 if words.endswith(" ") else 1))}
+    result = subprocess.run([sys.executable, "-m", "gripkit.cli"], env=env, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    return result.stdout.split()
+
+
+def test_the_shell_completes_materials_objects_and_trials(tmp_path: Path) -> None:
+    assert "hard_rubber" in complete("gripkit collect --material ")
+    assert complete("gripkit run-controller --object pv") == ["pvc_pipe"]
+    (tmp_path / "trial_007").mkdir()
+    assert complete(f"gripkit replay --dataset {tmp_path} ") == ["trial_007"]
+    assert "--install-completion" in subprocess.run([sys.executable, "-m", "gripkit.cli", "--help"],
+                                                    capture_output=True, text=True).stdout
+
+
+def test_help_shows_flags_as_flags_within_80_columns() -> None:
+    for command in (["replay"], ["plot"], ["doctor"], ["setup", "udev"], ["devices"]):
+        result = subprocess.run([sys.executable, "-m", "gripkit.cli", *command, "--help"], capture_output=True,
+                                text=True, env={**os.environ, "COLUMNS": "80", "TERM": "dumb"})
+        assert result.returncode == 0, result.stderr
+        assert "<bool>" not in result.stdout, result.stdout
+        assert max(len(line) for line in result.stdout.splitlines()) <= 80
+        assert "--force" in result.stdout or "--json" in result.stdout or "--dry-run" in result.stdout
