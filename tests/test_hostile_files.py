@@ -110,10 +110,11 @@ def test_frames_up_to_the_cap_still_decode(tmp_path: Path) -> None:
 def test_validate_refuses_a_real_20000_square_png_in_bounded_memory(root: Path) -> None:  # noqa: F811
     (root / PNG).write_bytes(_png(20000, 20000))  # 5 MB on disk, 1.2 GB decoded
     code = (
-        "import resource, sys\n"
+        "import sys\n"
         "from gripkit.collect.validate import validate_dataset\n"
         "print(*validate_dataset(sys.argv[1]), sep='\\n')\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)\n"
+        # VmHWM, not ru_maxrss: Linux carries the forking parent's peak into ru_maxrss across exec
+        "print(next(int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmHWM')) // 1024)\n"
     )
     result = subprocess.run([sys.executable, "-c", code, str(root)], capture_output=True, text=True, timeout=120)
     *found, peak_mb = result.stdout.splitlines()
