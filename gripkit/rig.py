@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 from .clock import Clock, RealClock
 from .config import DEFAULT_RIG_FILE, GripperConfig, RigConfig, load_rig_file
-from .drivers.base import Gripper, Rig, SafeState, TactileSensor
+from .drivers.base import Gripper, GripperLimits, Rig, SafeState, TactileSensor
 from .errors import UsageError
 
 if TYPE_CHECKING:
@@ -49,11 +49,31 @@ def open_rig(
     if sim:
         from .sim.rig import build_sim_rig
 
-        return build_sim_rig(
-            sim_object or "foam_block", realtime=realtime, seed=seed, safe_state=safe_state or SafeState.HOLD
-        )
+        if rig_file is None:
+            return build_sim_rig(
+                sim_object or "foam_block", realtime=realtime, seed=seed, safe_state=safe_state or SafeState.HOLD
+            )
+        config = load_rig_file(rig_file)  # a rehearsal in simulation under the lab's own limits and safe state
+        return build_sim_rig(sim_object or "foam_block", realtime=realtime, seed=seed,
+                             safe_state=safe_state or config.safe_state, limits=sim_limits_from(config))
     config = load_rig_file(resolve_rig_file(rig_file))
     return open_real_rig(config, safe_state=safe_state)
+
+
+def sim_limits_from(config: RigConfig) -> tuple[GripperLimits, GripperLimits]:
+    """A rig file's limits for the simulated rig's grippers, which are 2F-85s: a file for other models or
+    with limits past the simulated stroke is refused rather than silently clipped."""
+    from .sim.rig import SIM_MODEL, sim_limits
+
+    stroke = sim_limits().max_opening_mm
+    for agent, cfg in enumerate(config.grippers, start=1):
+        if cfg.model != SIM_MODEL:
+            raise UsageError(f"{config.source}: agent {agent}'s gripper is a {cfg.model}; the simulated rig has "
+                             f"{SIM_MODEL} grippers, so it cannot rehearse this rig file")
+        if cfg.limits.max_opening_mm > stroke:
+            raise UsageError(f"{config.source}: agent {agent}'s max_opening_mm {cfg.limits.max_opening_mm:g} is past "
+                             f"the simulated {SIM_MODEL}'s {stroke:g} mm stroke")
+    return config.grippers[0].limits, config.grippers[1].limits
 
 
 def open_real_rig(config: RigConfig, *, clock: Clock | None = None, safe_state: SafeState | None = None) -> Rig:

@@ -26,7 +26,9 @@ def test_a_grasp_on_nothing_stops_the_trial_before_it_records(tmp_path: Path, ar
     out = tmp_path / "ds"
     result = gripkit("collect", "--sim", *args, "--trials", "2", "--out", str(out), "-q")
     assert result.returncode == 3, why
-    assert_one_line_error(result, "agent 1 gripper", "nothing between agent 1's fingers", "px changed", "--initial-width")
+    assert_one_line_error(
+        result, "agent 1 gripper", "nothing between agent 1's fingers", "px changed", "--initial-width"
+    )
     trial = json.loads((out / "trial_001" / "trial.json").read_text())
     assert trial["status"] == "interrupted" and trial["sub_trials"] == []
     assert not (out / "trial_002").exists(), "the session stops at the first unconfirmed grasp"
@@ -51,6 +53,9 @@ def test_a_material_nothing_can_confirm_records_with_the_check_off(tmp_path: Pat
 
 def test_grasp_check_must_be_a_bool(tmp_path: Path) -> None:
     presets = tmp_path / "m.toml"
-    presets.write_text('[wood]\ndescription = "w"\ninitial_width_mm = 38.3\nslip_opening_mm = 39.9\ngrasp_check = "no"\n')
+    presets.write_text(
+        '[wood]\ndescription = "w"\ninitial_width_mm = 38.3\nslip_opening_mm = 39.9\ngrasp_check = "no"\n'
+    )
     with pytest.raises(ConfigError, match="grasp_check"):
         load_materials(presets)
+

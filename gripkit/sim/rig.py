@@ -55,7 +55,7 @@ def build_sim_rig(
     clock: Clock | None = None,
     seed: int = 0,
     safe_state: SafeState = SafeState.HOLD,
-    limits: GripperLimits | None = None,
+    limits: GripperLimits | tuple[GripperLimits, GripperLimits] | None = None,
     variation: RunVariation | None = None,
 ) -> Rig:
     """Assemble the simulated rig around the named catalog object, grippers activated; the caller must `close()` it.
@@ -68,6 +68,7 @@ def build_sim_rig(
         if variation.obj.name != obj.name:
             raise UsageError(f"the variation is of {variation.obj.name}, not of {obj.name}")
         obj, gel = variation.obj, variation.gel
+    per_agent = limits if isinstance(limits, tuple) else (limits or sim_limits(),) * 2
     clock = clock or (RealClock() if realtime else SimClock())
     world = World(None if obj.is_empty else obj, clock, seed=seed, gel=gel)
     emulators: list[RobotiqEmulator] = []
@@ -82,7 +83,7 @@ def build_sim_rig(
             emulators.append(emulator)
             grippers.append(
                 RobotiqGripper.open_tcp(
-                    host, port, model=SIM_MODEL, name=f"agent {agent} gripper", limits=limits or sim_limits(),
+                    host, port, model=SIM_MODEL, name=f"agent {agent} gripper", limits=per_agent[agent - 1],
                     clock=clock, serial=f"SIM-GRIPPER-{agent}", timeout_s=SIM_LINK_TIMEOUT_S,
                 )
             )
