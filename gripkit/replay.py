@@ -31,7 +31,6 @@ import numpy as np
 from .collect.dataset import FRAMES_FILE, FrameRecord, SubTrial, Trial, encode_png, rig_difference, write_atomic
 from .drivers.base import Rig
 from .errors import DataError, GripkitError, Interrupted, UsageError
-from .plot import Figure, Line, Panel, Separator, Span, save_png
 
 AGENTS = (1, 2)
 """The rig's agents; a one-sensor dataset (an import) has agent 1 only: see `_agents`."""
@@ -568,95 +567,3 @@ def _finite_mean(values: np.ndarray) -> float | None:
 def _number(value: Any) -> float | None:
     value = float(value)
     return value if math.isfinite(value) else None
-
-
-# ---- the figure ---------------------------------------------------------------------------------------------
-
-_AGENT_COLOURS = {1: (31, 119, 180), 2: (255, 127, 14)}
-_PREDICTION_COLOURS = {1: (23, 190, 207), 2: (214, 39, 40)}
-_RIG_COLOURS = {1: (148, 103, 189), 2: (140, 86, 75)}
-_ZERO = (150, 150, 150)
-
-
-def plot_trial(
-    trial: Trial,
-    path: Path,
-    *,
-    predictions: TrialPredictions | None = None,
-    rig_result: RigReplayResult | None = None,
-) -> Path:
-    """Every gripper's openings over the trial's frames, each frame's target (the label) dashed, slip frames
-    shaded, sub-trials separated.
-
-    With predictions: the predicted target per frame, and its error in a second panel. With a rig replay: the
-    replayed openings, and their difference from the recording in a panel of its own.
-    """
-    frames = trial_frames(trial)
-    agents = _agents(trial)
-    x = list(range(len(frames)))
-    nan_pair = (math.nan, math.nan)
-    frame_targets = _targets_of(frames, len(agents))
-    lines = []
-    for agent in agents:
-        i, colour = agent - 1, _AGENT_COLOURS[agent]
-        lines.append(Line(f"agent {agent} opening", x, [f.record.measured_opening_mm[i] for f in frames], colour))
-        labels = [float(t[i]) for t in frame_targets]
-        lines.append(Line(f"agent {agent} target", x, labels, colour, dashed=True, thickness=1))
-    extra_panels = []
-    if predictions is not None:
-        targets, errors = predictions.target_mm, predictions.error_mm
-        for agent in agents:
-            colour = _PREDICTION_COLOURS[agent]
-            lines.append(Line(f"agent {agent} predicted", x, list(targets[:, agent - 1]), colour, thickness=1))
-        error_lines = [Line(f"agent {a} error", x, list(errors[:, a - 1]), _PREDICTION_COLOURS[a]) for a in agents]
-        extra_panels.append(Panel("prediction - label (mm)", [_zero_line(x), *error_lines]))
-    if rig_result is not None:
-        by_frame = {(f.sub_trial, f.frame): f for f in rig_result.frames}
-        rows = [by_frame.get((f.sub.index, f.record.index)) for f in frames]
-        replayed = [r.opening_mm if r else nan_pair for r in rows]
-        differences = [r.opening_error_mm if r else nan_pair for r in rows]
-        for agent in AGENTS:
-            colour = _RIG_COLOURS[agent]
-            lines.append(
-                Line(f"agent {agent} on rig", x, [o[agent - 1] for o in replayed], colour, dashed=True, thickness=1)
-            )
-        rig_lines = [Line(f"agent {a} on rig", x, [d[a - 1] for d in differences], _RIG_COLOURS[a]) for a in AGENTS]
-        extra_panels.append(Panel("rig - recording (mm)", [_zero_line(x), *rig_lines]))
-    spans = [
-        Span(start - 0.5, stop + 0.5, _AGENT_COLOURS[agent], f"agent {agent} slip")
-        for agent in agents
-        for start, stop in _runs([f.record.slip[agent - 1] for f in frames])
-    ]
-    separators = [
-        Separator(k - 0.5, f"sub {f.sub.index}, agent {f.sub.active_agent} active")
-        for k, f in enumerate(frames)
-        if k == 0 or f.sub is not frames[k - 1].sub
-    ]
-    title = f"{trial.name}  {trial.material}"
-    if predictions is not None:
-        title += f"  {predictions.kind} controller {Path(predictions.weights).name}"
-    figure = Figure(
-        panels=[Panel("opening (mm)", lines, spans, height_weight=2.0), *extra_panels],
-        title=title,
-        x_label="frame (sub-trials in order)",
-        separators=separators,
-        x_limits=(-0.5, max(len(frames) - 0.5, 0.5)),
-        size=(1200, 480 + 200 * len(extra_panels)),
-    )
-    save_png(figure, path)
-    return path
-
-
-def _zero_line(x: list[int]) -> Line:
-    return Line("", x, [0.0] * len(x), _ZERO, thickness=1)
-
-
-def _runs(flags: list[bool]) -> list[tuple[int, int]]:
-    """(first, last) index of each run of consecutive true flags."""
-    runs: list[tuple[int, int]] = []
-    for k, flag in enumerate(flags):
-        if flag and runs and runs[-1][1] == k - 1:
-            runs[-1] = (runs[-1][0], k)
-        elif flag:
-            runs.append((k, k))
-    return runs

@@ -23,12 +23,12 @@ from gripkit.drivers.base import SafeState
 from gripkit.errors import ConfigError, DataError, Interrupted, SensorError, UsageError
 from gripkit.replay import (
     bundle_agent_order,
-    plot_trial,
     predict_over_trial,
     replay_on_rig,
     replay_summary,
 )
 from gripkit.sim.rig import build_sim_rig, sim_limits
+from gripkit.trial_plot import plot_trial
 from tests.dataset_builder import downgrade_to_v1, small_protocol
 
 PAIRS = 8

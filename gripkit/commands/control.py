@@ -72,6 +72,7 @@ def run_controller(
     from ..control.loop import run_closed_loop
     from ..errors import UsageError
     from ..rig import open_rig
+    from ._numbers import LOOP_RATE_HZ, WAIT_S, WIDTH_MM, Span, check
     from ._outputs import check_output_file
     from ._signals import stop_signals_as_interrupt
 
@@ -83,8 +84,11 @@ def run_controller(
         raise UsageError("--realtime needs --sim (a real rig always runs on the wall clock)")
     if rate is not None and controller in LEARNED:
         raise UsageError(f"--rate is for the baselines; a {controller} controller runs at its weights' 1/dt")
-    if rate is not None and not rate > 0:
-        raise UsageError(f"--rate must be > 0 Hz, got {rate:g}")
+    check("--rate", rate, LOOP_RATE_HZ)
+    hold_s = Span(0, 24 * 3600, "s", low_open=True)  # up to a day: a hold may be an endurance test
+    for option, value, span in (("--duration", duration, hold_s), ("--grasp-timeout", grasp_timeout, WAIT_S),
+                                ("--start-width", start_width, WIDTH_MM)):
+        check(option, value, span)
     if not approach_speed >= 0:
         raise UsageError(f"--approach-speed must be >= 0 mm/s (0: no approach), got {approach_speed:g}")
     if weights is None and controller in LEARNED and sim:
