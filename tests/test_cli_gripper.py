@@ -44,7 +44,8 @@ def assert_one_line_failure(
 ) -> None:
     assert result.returncode == exit_code, result.stderr
     assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
+    # the no-limits warning of a gripper no rig file names may come first; the failure is one line
+    lines = [line for line in result.stderr.strip().splitlines() if not line.startswith("gripkit: warning: ")]
     assert len(lines) == 1, result.stderr
     assert lines[0].startswith("gripkit: error: ")
     for fragment in fragments:
@@ -112,6 +113,10 @@ def test_activate_move_open_close_and_status(sim: SimGripper) -> None:
 
     closed = gripkit("gripper", "close", "--speed", "150", *sim.connection())
     assert closed.returncode == 0 and closed.stdout.startswith("width 0.0 mm, at_target")
+    # no rig file names this gripper: one warning line, before it moves, that nothing limits it
+    assert closed.stderr.startswith("gripkit: warning: no rig file names the gripper at ") and "--rig" in closed.stderr
+    assert len(closed.stderr.strip().splitlines()) == 1
+    assert "0..85 mm of a 2F-85" in activated.stderr  # activation says what it will sweep
     opened = gripkit("gripper", "open", "--speed", "150", *sim.connection())
     assert opened.returncode == 0 and opened.stdout.startswith("width 85.0 mm, at_target")
 

@@ -47,6 +47,7 @@ def test_rig_file_limits_protect_the_sensors(tmp_path: Path) -> None:
         assert gripkit("gripper", "activate", "--port", sim.address).returncode == 0
         closed = gripkit("gripper", "--rig", str(rig), "close", "--speed", "150", "--port", sim.address)
         assert closed.returncode == 0, closed.stderr
+        assert "no opening limit" not in closed.stderr, "the rig file names it: its limits apply, no warning"
         assert 10.0 <= width_of(closed.stdout) < 10.4, "close stops at the rig's safe minimum (rounded inward)"
         opened = gripkit("gripper", "--rig", str(rig), "open", "--speed", "150", "--port", sim.address)
         assert 69.5 < width_of(opened.stdout) <= 70.0

@@ -62,7 +62,8 @@ SPEED = typer.Option(None, "--speed", help="Finger speed in mm/s (default: half 
 FORCE = typer.Option(None, "--force", help="Force setting in percent 0..100 (default 25).")
 NO_WAIT = typer.Option(False, "--no-wait", help="Send the command and return without waiting for the motion.")
 
-_SWEEP_WARNING = "activation sweeps the fingers fully open and fully closed: keep hands and objects clear"
+_SWEEP_WARNING = ("activation sweeps the fingers fully open and fully closed ({stroke}), whatever the limits: "
+                  "keep hands, objects and the sensors' gels clear")
 
 
 @gripper_app.command("activate")
@@ -85,7 +86,7 @@ def activate(
             typer.echo(f"already active: left alone ({_summary(before)})")
             return
         if reset or not before.fault_major:  # a latched fault without --reset is refused: nothing sweeps
-            _note(_SWEEP_WARNING)
+            _note(_SWEEP_WARNING.format(stroke=f"0..{gripper.profile.stroke_mm:g} mm of a {gripper.model}"))
         status = gripper.activate(timeout, reset=reset)
         typer.echo(f"activated ({_summary(status)})")
 
@@ -231,6 +232,10 @@ def _move(
         _check_timeout(timeout)
     _check_link(slave_id, baud)
     _check_request(width, speed, force, *_envelope(model, port, tcp, slave_id))
+    if _rig_gripper(port, tcp, slave_id) is None:  # once per command, before anything moves
+        _warn(f"no rig file names the gripper at {port or tcp}, so no opening limit keeps its fingers off the "
+              "sensors (`close` presses them together); add it to ./gripkit.toml (`gripkit devices --write-rig "
+              "gripkit.toml`) or pass --rig FILE")
     with _connect(port, tcp, slave_id, baud, model) as gripper:
         current = gripper.move(width, speed_mm_s=speed, force_pct=force)
         if not no_wait:
@@ -358,4 +363,9 @@ def _summary(current: GripperStatus) -> str:
 
 def _note(message: str) -> None:
     sys.stderr.write(f"gripkit: note: {message}\n")
+    sys.stderr.flush()
+
+
+def _warn(message: str) -> None:
+    sys.stderr.write(f"gripkit: warning: {message}\n")
     sys.stderr.flush()
