@@ -31,12 +31,13 @@ from __future__ import annotations
 
 import os
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .drivers.base import GripperLimits, SafeState
 from .errors import ConfigError, LimitError
+from .lift import LiftConfig, parse_lift
 
 DEFAULT_RIG_FILE = Path("gripkit.toml")
 
@@ -88,6 +89,8 @@ class RigConfig:
     safe_state: SafeState
     grippers: tuple[GripperConfig, GripperConfig]
     sensors: tuple[SensorConfig, SensorConfig]
+    lift: LiftConfig = field(default_factory=LiftConfig)
+    """How this rig lifts the held object before the sub-trials (`gripkit.lift`)."""
 
 
 def default_limits(model: str) -> GripperLimits:
@@ -119,9 +122,9 @@ def load_rig_file(path: Path) -> RigConfig:
 
 def parse_rig(data: dict[str, Any], source: Path) -> RigConfig:
     """Check a parsed rig file; kept apart from reading so tests can build rigs from dicts."""
-    unknown = set(data) - {"rig", "agent1", "agent2"}
+    unknown = set(data) - {"rig", "agent1", "agent2", "lift"}
     if unknown:
-        raise ConfigError(f"{source}: unknown section {sorted(unknown)[0]!r} (allowed: rig, agent1, agent2)")
+        raise ConfigError(f"{source}: unknown section {sorted(unknown)[0]!r} (allowed: rig, agent1, agent2, lift)")
     rig = _table(data, "rig", source, required=False)
     _no_unknown(rig, {"safe_state"}, "rig", source)
     safe_text = rig.get("safe_state", "hold")
@@ -152,7 +155,8 @@ def parse_rig(data: dict[str, Any], source: Path) -> RigConfig:
         )
     if sensors[0].serial == sensors[1].serial:
         raise ConfigError(f"{source}: agent1.sensor and agent2.sensor both name serial {sensors[0].serial}")
-    return RigConfig(source, safe_state, (grippers[0], grippers[1]), (sensors[0], sensors[1]))
+    lift = parse_lift(_table(data, "lift", source, required=False), source)
+    return RigConfig(source, safe_state, (grippers[0], grippers[1]), (sensors[0], sensors[1]), lift)
 
 
 def _table(data: dict[str, Any], key: str, source: Path, prefix: str = "", *, required: bool = True) -> dict:

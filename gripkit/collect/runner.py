@@ -13,6 +13,7 @@ The runner only sees a `Rig` and the dataset writer; it never knows whether the 
 from __future__ import annotations
 
 import math
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -102,6 +103,13 @@ def plan_trial(
     )
 
 
+class Lift(typing.Protocol):
+    """How a rig lifts the held object between grasp and sub-trials (`gripkit.lift.LiftStep`)."""
+
+    def lift(self) -> None: ...
+    def lower(self) -> None: ...
+
+
 class SlippageRunner:
     """Runs trials of the slippage routine on a rig, writing through a `DatasetWriter`."""
 
@@ -113,9 +121,13 @@ class SlippageRunner:
         *,
         progress: ProgressCallback | None = None,
         place_object: Callable[[], None] | None = None,
+        lift: Lift | None = None,
     ) -> None:
         self.rig = rig
         self.place_object = place_object
+        self.lift = lift
+        """Lifts the grasped object before the sub-trials and lowers it after them (`gripkit.lift`); None on the
+        simulated rig, whose world lifts the object once the grasp carries it."""
         """Puts the object back between the open fingers before each grasp: on a simulated rig the world's
         reset (a dropped object stays dropped otherwise); None on hardware, where it rests on the rig's support."""
         self.writer = writer
@@ -162,6 +174,8 @@ class SlippageRunner:
             _quietly(lambda: trial.finish("interrupted", reason))
             raise
         trial.finish("complete")
+        if self.lift is not None and plan.material != EMPTY_MATERIAL:
+            self.lift.lower()  # the trial is written and complete; a failure here stops the session
         return trial.name
 
     # ---- the routine --------------------------------------------------------------------------------------
@@ -186,6 +200,8 @@ class SlippageRunner:
                 statuses = [self._status(1), self._status(2)]
                 confirm_grasp(self.rig, references, statuses, plan.material, plan.initial_width_mm,
                               frame_timeout_s=self.protocol.motion.frame_timeout_s)
+            if self.lift is not None:
+                self.lift.lift()
 
     def _slip_sub_trial(self, plan: TrialPlan, trial_name: str, index: int, active: int, sub: SubTrialWriter) -> None:
         pairs = self.protocol.pairs_per_sub_trial

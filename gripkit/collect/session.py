@@ -14,7 +14,7 @@ from pathlib import Path
 from ..drivers.base import Rig
 from .dataset import DatasetWriter, check_destination
 from .protocol import MaterialPreset, Protocol, get_material, load_materials, load_protocol
-from .runner import ProgressCallback, SlippageRunner, TrialPlan, check_plan, plan_trial
+from .runner import Lift, ProgressCallback, SlippageRunner, TrialPlan, check_plan, plan_trial
 
 
 @dataclass(frozen=True)
@@ -56,6 +56,7 @@ def run_collection(
     *,
     progress: ProgressCallback | None = None,
     place_object: Callable[[], None] | None = None,
+    lift: Lift | None = None,
 ) -> CollectionResult:
     """Run `request.trials` trials on `rig`; on any failure or Ctrl-C the grippers go to the rig's safe state."""
     protocol, preset = prepare(request)
@@ -67,7 +68,7 @@ def run_collection(
         writer = DatasetWriter.resume(request.out, rig=rig.describe(), protocol=protocol, clock=rig.clock)
     else:
         writer = DatasetWriter.create(request.out, rig=rig.describe(), protocol=protocol, clock=rig.clock)
-    runner = SlippageRunner(rig, writer, protocol, progress=progress, place_object=place_object)
+    runner = SlippageRunner(rig, writer, protocol, progress=progress, place_object=place_object, lift=lift)
     written: list[str] = []
     try:
         with writer:  # the dataset's lock is given back when the session ends, however it ends

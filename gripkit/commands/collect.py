@@ -57,20 +57,26 @@ def collect(
         protocol_path=protocol, materials_path=materials,
     )
     _, preset = prepare(request)
+    lift = None
     if not sim:
+        from ..lift import LiftStep
+
         rig_file = resolve_rig_file(rig_file)
-        load_rig_file(rig_file)  # a broken rig file is reported before the widths are asked for
+        config = load_rig_file(rig_file)  # a broken rig file is reported before the widths are asked for
+        lift = LiftStep(config.lift)  # the simulated rig's world lifts the object itself
     if not sim and initial_width is None and material != "empty":
         request = _ask_measurements(request, preset)
     object_name = sim_object or preset.sim_object
     with stop_signals_as_interrupt():
         rig = open_rig(rig_file=rig_file, sim=sim, sim_object=object_name, realtime=realtime, seed=seed or 0)
         try:
+            if lift is not None:  # after the devices are found, before anything moves
+                lift.check_usable(interactive=sys.stdin.isatty())
             with _Display(quiet) as display:
                 # On the simulated rig the world puts the object back between the fingers before each grasp,
                 # as the operator does: a dropped object would otherwise stay dropped for every later trial.
                 place = rig.simulation.world.reset if rig.simulation is not None else None
-                result = run_collection(rig, request, progress=display.update, place_object=place)
+                result = run_collection(rig, request, progress=display.update, place_object=place, lift=lift)
         except KeyboardInterrupt:
             raise Interrupted(
                 f"collection stopped by the user; grippers in the '{rig.safe_state.value}' safe state; "
