@@ -61,7 +61,7 @@ def test_validate_passes_a_clean_dataset_with_notes(root: Path) -> None:
     result = gripkit("dataset", "validate", root)
     assert result.returncode == 0, result.stdout + result.stderr
     assert result.stdout.splitlines() == [
-        "ok: 3 trials, 9 sub-trials, 42 pairs, 88 images checked; 2 note(s) on interrupted data (-v lists them)"
+        "ok: 3 trials, 9 sub-trials, 42 pairs, 88 images checked; 2 note(s) (-v lists them)"
     ]
     verbose = gripkit("dataset", "validate", root, "-v").stdout.splitlines()
     assert verbose[0] == f"note: {root}/trial_003: interrupted: interrupted by the user (Ctrl-C)"
@@ -80,7 +80,7 @@ def test_validate_names_each_problem_and_exits_nonzero(root: Path) -> None:
         f"{root}/trial_002/trial.json: broken JSON (Expecting property name enclosed in double quotes at line 1 "
         "column 2)",
         f"{png}: truncated PNG (no end chunk)",
-        "2 problem(s): 3 trials, 9 sub-trials, 42 pairs, 88 images checked; 2 note(s) on interrupted data "
+        "2 problem(s): 3 trials, 9 sub-trials, 42 pairs, 88 images checked; 2 note(s) "
         "(-v lists them)",
     ]
     report = json.loads(gripkit("dataset", "validate", root, "--json").stdout)

@@ -59,3 +59,22 @@ def test_grasp_check_must_be_a_bool(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="grasp_check"):
         load_materials(presets)
 
+
+
+def test_validate_flags_complete_sub_trials_that_show_no_contact(tmp_path: Path) -> None:
+    """A presets file that turns the grasp check off records a grasp on nothing as complete; validate then says
+    so per sub-trial and agent, and exits 1."""
+    presets = tmp_path / "m.toml"
+    presets.write_text('[wood]\ndescription = "w"\ninitial_width_mm = 38.3\nslip_opening_mm = 39.9\n'
+                       'sim_object = "wood_block"\ngrasp_check = false\n')
+    out = tmp_path / "ds"
+    made = gripkit("collect", "--sim", "--material", "wood", "--materials", str(presets), "--object", "empty",
+                   "--trials", "1", "--out", str(out), "-q")
+    assert made.returncode == 0, made.stderr
+    result = gripkit("dataset", "validate", str(out))
+    assert result.returncode == 1
+    flagged = [line for line in result.stdout.splitlines() if "no frame shows contact" in line]
+    assert len(flagged) == 8 and all("was anything held?" in line for line in flagged)  # 4 sub-trials × 2 agents
+    good = tmp_path / "good"
+    assert gripkit("collect", "--sim", "--material", "wood", "--trials", "1", "--out", str(good), "-q").returncode == 0
+    assert gripkit("dataset", "validate", str(good)).returncode == 0

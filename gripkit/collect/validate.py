@@ -38,8 +38,10 @@ from .dataset import (
 )
 from .dataset.links import links_leaving
 from .dataset.png_check import png_problem
+from .grasp import GRASP_MIN_PX
 from .labels import expected_slip
 from .protocol import EMPTY_MATERIAL, Protocol, sub_trial_active_agent
+from .validate_contact import contact_findings, unconfirmed_materials
 from .validate_targets import SubTrialLabels, folder_slip_opening_mm, interrupted_label_problems, label_problems
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -143,7 +145,22 @@ class _Checker:
             self._check_index(meta, summaries)
             self._check_alternation(summaries)
             self._check_images()
+            self._check_contact()
         return self.report
+
+    def _check_contact(self) -> None:
+        """Complete sub-trials that show no contact on a gripper (`validate_contact`)."""
+        if self.imported:
+            return
+        unconfirmed = unconfirmed_materials()
+        for name, meta in sorted(self.trial_meta.items()):
+            for folder, agent, largest in contact_findings(self.root / name, meta):
+                what = (f"no frame shows contact on agent {agent} (no gOBJ stop; at most {largest} px changed "
+                        f"against the reference, {GRASP_MIN_PX} needed): was anything held?")
+                if meta.get("material") in unconfirmed:
+                    self.note(folder, what + f" ({meta.get('material')} cannot be confirmed)")
+                else:
+                    self.problem(folder, what)
 
     def _check_dataset_json(self) -> dict[str, Any] | None:
         path = self.root / DATASET_FILE

@@ -85,7 +85,9 @@ def info(folder: Path = _DIR, as_json: bool = _JSON) -> None:
 def validate(
     folder: Path = _DIR,
     as_json: bool = _JSON,
-    verbose: bool = typer.Option(False, "--verbose", "-v", help="Also list the notes on interrupted data."),
+    verbose: bool = typer.Option(
+        False, "--verbose", "-v", help="Also list the notes (interrupted data, grasps that cannot be confirmed)."
+    ),
 ) -> None:
     """Check every file and label against the layout and the protocol; exit 1 if anything is inconsistent."""
     from ..collect.validate import check_dataset
@@ -117,7 +119,7 @@ def validate(
         if verbose:
             for note in report.notes:
                 typer.echo(f"note: {folder / note.path}: {note.what}")
-        notes = f"; {len(report.notes)} note(s) on interrupted data" if report.notes else ""
+        notes = f"; {len(report.notes)} note(s)" if report.notes else ""
         hint = " (-v lists them)" if report.notes and not verbose else ""
         verdict = "ok" if report.ok else f"{len(report.problems)} problem(s)"
         typer.echo(f"{verdict}: {counts}{notes}{hint}")
