@@ -54,16 +54,28 @@ def test_pack_stops_on_the_first_signal_and_leaves_nothing(wood: Path, tmp_path:
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
+_SIGNAL_MID_VALIDATE = """
+import os, signal, sys
+from gripkit.collect import validate
+shape, seen = validate._image_shape, []
+def signalling(path):
+    seen.append(path)
+    if len(seen) == 5:
+        os.kill(os.getpid(), signal.SIGTERM)
+    return shape(path)
+validate._image_shape = signalling
+from gripkit.cli import main
+main(sys.argv[1:])
+"""
+
+
 def test_validate_stops_on_sigterm_with_exit_130(wood: Path) -> None:
-    process = subprocess.Popen(
-        [*GRIPKIT, "dataset", "validate", str(wood)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
-    time.sleep(1.5)  # past the imports, inside the check
-    assert process.poll() is None
-    process.send_signal(signal.SIGTERM)
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130
-    assert stderr.splitlines() == [f"gripkit: error: validation of {wood} stopped by the user"]
+    """SIGTERM while the images are checked (sent from the fifth image, so neither a fast machine nor a slow
+    one can let validate finish first or be signalled before it starts)."""
+    result = subprocess.run([sys.executable, "-c", _SIGNAL_MID_VALIDATE, "dataset", "validate", str(wood)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 130, result
+    assert result.stderr.splitlines() == [f"gripkit: error: validation of {wood} stopped by the user"]
 
 
 _SIGNAL_ON_THIRD_FRAME = """
