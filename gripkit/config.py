@@ -36,15 +36,12 @@ from pathlib import Path
 from typing import Any
 
 from .drivers.base import GripperLimits, SafeState
+from .drivers.robotiq_codec import PROFILES
 from .errors import ConfigError, LimitError
 from .lift import LiftConfig, parse_lift
 
 DEFAULT_RIG_FILE = Path("gripkit.toml")
 
-GRIPPER_MODELS = {"2F-85": 85.0, "2F-140": 140.0}
-"""Stroke in mm of each supported model."""
-
-MODEL_MAX_SPEED_MM_S = {"2F-85": 150.0, "2F-140": 250.0}
 
 _GRIPPER_KEYS = {
     "port", "tcp", "slave_id", "baud", "model", "serial",
@@ -97,8 +94,8 @@ def default_limits(model: str) -> GripperLimits:
     """Conservative limits for a model: full stroke, a third of the top speed, half force."""
     return GripperLimits(
         min_opening_mm=0.0,
-        max_opening_mm=GRIPPER_MODELS[model],
-        max_speed_mm_s=MODEL_MAX_SPEED_MM_S[model] / 3,
+        max_opening_mm=PROFILES[model].stroke_mm,
+        max_speed_mm_s=PROFILES[model].max_speed_mm_s / 3,
         max_force_pct=50.0,
     )
 
@@ -195,8 +192,8 @@ def _integer(table: dict[str, Any], key: str, where: str, source: Path, default:
 def _gripper(table: dict[str, Any], where: str, source: Path) -> GripperConfig:
     _no_unknown(table, _GRIPPER_KEYS, where, source)
     model = table.get("model", "2F-85")
-    if not isinstance(model, str) or model not in GRIPPER_MODELS:
-        raise ConfigError(f"{source}: {where}.model must be one of {', '.join(GRIPPER_MODELS)}, got {model!r}")
+    if not isinstance(model, str) or model not in PROFILES:
+        raise ConfigError(f"{source}: {where}.model must be one of {', '.join(PROFILES)}, got {model!r}")
     port = table.get("port")
     tcp_text = table.get("tcp")
     if (port is None) == (tcp_text is None):
@@ -212,7 +209,7 @@ def _gripper(table: dict[str, Any], where: str, source: Path) -> GripperConfig:
     if serial:
         _no_control_characters(serial, f"{source}: {where}.serial", "a serial")
     defaults = default_limits(model)
-    stroke = GRIPPER_MODELS[model]
+    stroke = PROFILES[model].stroke_mm
     limits_values = {
         key: _number(table, key, where, source, getattr(defaults, key))
         for key in ("min_opening_mm", "max_opening_mm", "max_speed_mm_s", "max_force_pct")
@@ -222,10 +219,10 @@ def _gripper(table: dict[str, Any], where: str, source: Path) -> GripperConfig:
             f"{source}: {where}.max_opening_mm {limits_values['max_opening_mm']:g} exceeds the {model} "
             f"stroke of {stroke:g} mm"
         )
-    if limits_values["max_speed_mm_s"] > MODEL_MAX_SPEED_MM_S[model]:
+    if limits_values["max_speed_mm_s"] > PROFILES[model].max_speed_mm_s:
         raise ConfigError(
             f"{source}: {where}.max_speed_mm_s {limits_values['max_speed_mm_s']:g} exceeds the {model} "
-            f"top speed of {MODEL_MAX_SPEED_MM_S[model]:g} mm/s"
+            f"top speed of {PROFILES[model].max_speed_mm_s:g} mm/s"
         )
     try:
         limits = GripperLimits(**limits_values)
