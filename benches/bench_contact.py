@@ -19,7 +19,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gripkit.clock import SimClock  # noqa: E402
-from gripkit.control.baselines import ContactArea  # noqa: E402
+from gripkit.control.contact_area import ContactArea  # noqa: E402
 from gripkit.control.loop import GraspCriteria  # noqa: E402
 from gripkit.sim.catalog import load_catalog  # noqa: E402
 from gripkit.sim.sensor import SimTactileSensor  # noqa: E402

@@ -16,11 +16,10 @@ from gripkit.control.baselines import (
     ContactAreaPD,
     LearnedMPCController,
     OpeningController,
-    contact_area_px,
-    contact_mask,
     make_controller,
     rescaled_constants,
 )
+from gripkit.control.contact_area import contact_area_px, contact_mask
 from gripkit.control.encoder import TactileEncoder, demo_encoder_onnx
 from gripkit.control.mpc import TactileMPC
 from gripkit.control.weights import init_weights

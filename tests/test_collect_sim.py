@@ -22,7 +22,7 @@ from gripkit.collect.dataset import open_dataset
 from gripkit.collect.protocol import load_materials, load_protocol
 from gripkit.collect.session import CollectionRequest, run_collection
 from gripkit.collect.validate import validate_dataset
-from gripkit.control.baselines import contact_area_px
+from gripkit.control.contact_area import contact_area_px
 from gripkit.drivers.base import SafeState
 from gripkit.errors import GripperFault, SensorError
 from gripkit.sim.catalog import get_object

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..control.baselines import contact_area_px
+from ..control.contact_area import contact_area_px
 from ..drivers.base import GripperStatus, ObjectState, Rig
 from ..errors import DeviceError
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from ...drivers.base import GripperStatus, ObjectState
 from ...errors import UsageError
-from ..baselines import ContactArea
+from ..contact_area import ContactArea
 from .phases import Ending, Outcome, Phase
 from .truth import GroundTruthReport
 
