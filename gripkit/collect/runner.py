@@ -125,11 +125,11 @@ class SlippageRunner:
     ) -> None:
         self.rig = rig
         self.place_object = place_object
+        """Puts the object back between the open fingers before each grasp: on a simulated rig the world's
+        reset (a dropped object stays dropped otherwise); None on hardware, where it rests on the rig's support."""
         self.lift = lift
         """Lifts the grasped object before the sub-trials and lowers it after them (`gripkit.lift`); None on the
         simulated rig, whose world lifts the object once the grasp carries it."""
-        """Puts the object back between the open fingers before each grasp: on a simulated rig the world's
-        reset (a dropped object stays dropped otherwise); None on hardware, where it rests on the rig's support."""
         self.writer = writer
         self.protocol = protocol
         self.progress = progress
@@ -155,7 +155,7 @@ class SlippageRunner:
         )
         sub: SubTrialWriter | None = None
         try:
-            self._open_and_take_references(plan, trial)
+            self._start_trial(plan, trial)
             for index in range(1, self.protocol.sub_trials + 1):
                 active = plan.active_agent(index)
                 sub = trial.begin_sub_trial(index, active, plan.slip_opening_mm)
@@ -180,7 +180,8 @@ class SlippageRunner:
 
     # ---- the routine --------------------------------------------------------------------------------------
 
-    def _open_and_take_references(self, plan: TrialPlan, trial: TrialWriter) -> None:
+    def _start_trial(self, plan: TrialPlan, trial: TrialWriter) -> None:
+        """Open, take the references, place the object, grasp, confirm the grasp, lift."""
         if plan.material == EMPTY_MATERIAL:
             start = self.protocol.empty.start_width_mm
         else:
