@@ -1,9 +1,13 @@
-"""Shared fixtures: paths to the team's shared reference data, and a real full disk."""
+"""Shared fixtures: paths to the team's shared reference data, a real full disk, and simulated rigs."""
 
 import subprocess
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
+
+from gripkit.drivers.base import Rig
 
 REPO = Path(__file__).resolve().parents[1]
 LETAC_SAMPLE = REPO.parent / "shared" / "data" / "letac-sample"
@@ -29,3 +33,21 @@ def tiny_disk(tmp_path: Path):
         yield mount
     finally:
         subprocess.run(["umount", "-l", str(mount)], check=False)
+
+
+@pytest.fixture
+def make_rig() -> Iterator[Callable[..., Rig]]:
+    """Simulated rigs (seed 1) around the wood block unless another object is named, closed after the test: the
+    closed loop's tests, serial and parallel."""
+    from gripkit.sim.rig import build_sim_rig
+
+    rigs: list[Rig] = []
+
+    def build(object_name: str = "wood_block", **options: Any) -> Rig:
+        rig = build_sim_rig(object_name, seed=1, **options)
+        rigs.append(rig)
+        return rig
+
+    yield build
+    for rig in rigs:
+        rig.close()

@@ -37,10 +37,10 @@ def gripkit(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[
     )
 
 
-def run_in_process(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+def run_in_process(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, str, str]:
     """The CLI entry point in this process: (exit code, stdout, stderr)."""
     try:
-        main(list(args))
+        main([str(a) for a in args])
         code = 0
     except SystemExit as exited:
         code = int(exited.code or 0)

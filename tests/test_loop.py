@@ -30,7 +30,6 @@ from gripkit.control.mpc import TactileMPC
 from gripkit.control.weights import init_weights
 from gripkit.drivers.base import GripperLimits, ObjectState, Rig, SafeState
 from gripkit.errors import DataError, DeviceError, GripperFault, Interrupted, LimitError, SensorError, UsageError
-from gripkit.sim.rig import build_sim_rig
 
 OBJECT = "wood_block"  # 40 mm wide and rigid: contact is unambiguous, a grasp settles within ~2 s
 START_MM = 42.0
@@ -39,18 +38,6 @@ NO_APPROACH = {"approach_speed_mm_s": 0.0}
 """For the tests of the controller's ticks that count them from the first: the approach is tested on its own."""
 
 
-@pytest.fixture
-def make_rig() -> Callable[..., Rig]:
-    rigs: list[Rig] = []
-
-    def build(object_name: str = OBJECT, **options: Any) -> Rig:
-        rig = build_sim_rig(object_name, seed=1, **options)
-        rigs.append(rig)
-        return rig
-
-    yield build
-    for rig in rigs:
-        rig.close()
 
 
 def read_log(path: Path) -> list[dict[str, Any]]:

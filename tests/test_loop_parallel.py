@@ -7,7 +7,6 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import pytest
 
@@ -15,11 +14,9 @@ from gripkit.control.loop import ControlLoopError, run_closed_loop
 from gripkit.control.loop.pair import BothGrippers
 from gripkit.drivers.base import Rig, SafeState
 from gripkit.errors import DeviceError, GripperFault
-from gripkit.sim.rig import build_sim_rig
 from tests.test_loop import (
     HOLD_S,
     NO_APPROACH,
-    OBJECT,
     START_MM,
     assert_safe_state,
     assert_stopped_by_error,
@@ -28,20 +25,6 @@ from tests.test_loop import (
     read_log,
     ticks_of,
 )
-
-
-@pytest.fixture
-def make_rig() -> Callable[..., Rig]:
-    rigs: list[Rig] = []
-
-    def build(object_name: str = OBJECT, **options: Any) -> Rig:
-        rig = build_sim_rig(object_name, seed=1, **options)
-        rigs.append(rig)
-        return rig
-
-    yield build
-    for rig in rigs:
-        rig.close()
 
 
 # ------------------------------------------------------------------------------ the two-call runner

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gripkit.cli import main
 from gripkit.run_log import read_run_log
 from gripkit.run_plot import run_figure, run_series
+from tests.test_cli_control import run_in_process as run
 
 
 def tick(n: int, t: float, phase: str, opening: float, *, plan: bool = True, truth: bool = True) -> dict:
@@ -44,14 +44,6 @@ EVENTS = [{"type": "event", "event": "first_contact", "tick": 1, "agent": 1},
 END = {"type": "end", "result": {"ending": "held"}}
 
 
-def run(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, str, str]:
-    try:
-        main([str(a) for a in args])
-        code = 0
-    except SystemExit as exited:
-        code = int(exited.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_series_are_the_logged_values(tmp_path: Path) -> None:

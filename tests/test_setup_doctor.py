@@ -10,25 +10,17 @@ from pathlib import Path
 
 import pytest
 
-from gripkit.cli import main
 from gripkit.completion import materials, object_list, objects, ports_under, trials
 from gripkit.doctor import Host, run_checks
 from gripkit.errors import UsageError
 from gripkit.udev import LATENCY_RULE, udev_rules, write_rules
+from tests.test_cli_control import run_in_process as run
 
 BY_ID = "usb-FTDI_USB-RS485_Cable_FT1A2B3C-if00-port0"
 MINI = "usb-GelSight_Inc_GelSight_Mini_R0B_28J3-CWXU_28J3CWXU-video-index0"
 MINI_2 = "usb-GelSight_Inc_GelSight_Mini_R0B_28J3-ABCD_28J3ABCD-video-index0"
 
 
-def run(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, str, str]:
-    try:
-        main([str(a) for a in args])
-        code = 0
-    except SystemExit as exited:
-        code = int(exited.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_rules_set_the_latency_timer_and_name_each_device_by_serial() -> None:

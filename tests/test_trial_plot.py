@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gripkit.cli import main
 from gripkit.collect.dataset import DatasetWriter, open_dataset
 from gripkit.errors import UsageError
 from gripkit.trial_plot import plot_trial, trial_figure, trial_series
 from tests.dataset_builder import RIG, small_protocol, write_trial
+from tests.test_cli_control import run_in_process as run
 
 PAIRS = 4
 MAGIC = {".png": b"\x89PNG\r\n\x1a\n", ".pdf": b"%PDF", ".svg": b"<svg"}
@@ -32,14 +32,6 @@ def frames_json(dataset: Path) -> list[dict]:
     return [json.loads(p.read_text()) for p in sorted((dataset / "trial_001").glob("sub_*/frames.json"))]
 
 
-def run(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, str, str]:
-    try:
-        main([str(a) for a in args])
-        code = 0
-    except SystemExit as exited:
-        code = int(exited.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def lines_of(figure, axes_label: str) -> dict:  # noqa: ANN001 - a matplotlib Figure
