@@ -31,8 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from gripkit.control.baselines import LearnedMPCController, make_controller  # noqa: E402
+from gripkit.control.demo_weights import init_weights  # noqa: E402
 from gripkit.control.loop import LatencyStats, run_closed_loop  # noqa: E402
-from gripkit.control.weights import init_weights  # noqa: E402
 from gripkit.sim.rig import build_sim_rig  # noqa: E402
 
 OBJECT = "wood_block"

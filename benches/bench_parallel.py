@@ -29,9 +29,9 @@ from _timing import p99, timed  # noqa: E402
 from bench_loop import FixedEmbedding  # noqa: E402
 
 from gripkit.control.baselines import LearnedMPCController, make_controller  # noqa: E402
+from gripkit.control.demo_weights import init_weights  # noqa: E402
 from gripkit.control.loop import run_closed_loop  # noqa: E402
 from gripkit.control.loop.pair import BothGrippers  # noqa: E402
-from gripkit.control.weights import init_weights  # noqa: E402
 from gripkit.sim.rig import build_sim_rig  # noqa: E402
 
 WIRE_S = 0.0026

@@ -20,9 +20,10 @@ from gripkit.control.baselines import (
     rescaled_constants,
 )
 from gripkit.control.contact_area import contact_area_px, contact_mask
-from gripkit.control.encoder import TactileEncoder, demo_encoder_onnx
+from gripkit.control.demo_encoder import demo_encoder_onnx
+from gripkit.control.demo_weights import init_weights
+from gripkit.control.encoder import TactileEncoder
 from gripkit.control.mpc import TactileMPC
-from gripkit.control.weights import init_weights
 from gripkit.drivers.base import GripperLimits
 from gripkit.errors import ConfigError, UsageError
 

@@ -24,8 +24,9 @@ import gripkit.commands.control as control_command
 import gripkit.rig as rig_module
 from gripkit.cli import main
 from gripkit.commands.control import sim_start_width_mm
+from gripkit.control.demo_weights import init_weights
 from gripkit.control.loop import DEFAULT_APPROACH_SPEED_MM_S
-from gripkit.control.weights import init_weights, save_weights
+from gripkit.control.weights import save_weights
 from gripkit.drivers.base import GripperLimits, ObjectState, Rig
 
 SIM = ("--sim", "--object", "wood_block", "--start-width", "42")

@@ -19,7 +19,8 @@ from pathlib import Path
 import pytest
 
 from gripkit.cli import main
-from gripkit.control.weights import init_weights, save_weights
+from gripkit.control.demo_weights import init_weights
+from gripkit.control.weights import save_weights
 from gripkit.evaluate.judge import Outcome
 from gripkit.evaluate.plan import Settings, make_specs, run_seed
 from gripkit.evaluate.pool import run_all

@@ -24,7 +24,9 @@ from hypothesis import strategies as st
 
 from gripkit.collect.protocol import load_materials, load_protocol
 from gripkit.config import load_rig_file
-from gripkit.control.weights import KNOWN, init_weights, load_weights, save_weights
+from gripkit.control.bundle import KNOWN
+from gripkit.control.demo_weights import init_weights
+from gripkit.control.weights import load_weights, save_weights
 from gripkit.errors import GripkitError
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from gripkit.control.baselines import LearnedMPCController, make_controller
+from gripkit.control.demo_weights import init_weights
 from gripkit.control.encoder import TactileEncoder
 from gripkit.control.loop import (
     ControlLoopError,
@@ -27,7 +28,6 @@ from gripkit.control.loop import (
     run_closed_loop,
 )
 from gripkit.control.mpc import TactileMPC
-from gripkit.control.weights import init_weights
 from gripkit.drivers.base import GripperLimits, ObjectState, Rig, SafeState
 from gripkit.errors import DataError, DeviceError, GripperFault, Interrupted, LimitError, SensorError, UsageError
 

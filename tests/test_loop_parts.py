@@ -16,13 +16,13 @@ import pytest
 
 from gripkit.clock import SimClock
 from gripkit.control.baselines import make_controller
+from gripkit.control.demo_weights import init_weights
 from gripkit.control.loop import ControlLoopError, Ending, GraspCriteria, LoopSettings, Outcome, Phase
 from gripkit.control.loop.judge import GraspJudge, verdict
 from gripkit.control.loop.schedule import TickGrid
 from gripkit.control.loop.step import ControllerStep
 from gripkit.control.loop.ticklog import TickLog, error_json
 from gripkit.control.loop.truth import GroundTruthReport, TruthObserver
-from gripkit.control.weights import init_weights
 from gripkit.errors import UsageError
 
 BLANK = [np.zeros((240, 320, 3), np.uint8)] * 2

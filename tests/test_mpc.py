@@ -8,6 +8,8 @@ import math
 import numpy as np
 import pytest
 
+from gripkit.control.bundle_checks import check_bundle
+from gripkit.control.demo_weights import init_weights
 from gripkit.control.mpc import (
     CLOSED_FORM,
     OSQP,
@@ -17,7 +19,7 @@ from gripkit.control.mpc import (
     TactileMPC,
     load_mpc,
 )
-from gripkit.control.weights import check_bundle, init_weights, save_weights
+from gripkit.control.weights import save_weights
 from gripkit.drivers.base import GripperLimits
 from gripkit.errors import ConfigError, UsageError
 

@@ -13,14 +13,11 @@ import onnx
 import pytest
 from onnx import TensorProto, external_data_helper, helper, numpy_helper
 
-from gripkit.control.encoder import demo_encoder_onnx
-from gripkit.control.weights import (
-    PAPER_CONSTANTS,
-    check_bundle,
-    init_weights,
-    load_weights,
-    save_weights,
-)
+from gripkit.control.bundle import PAPER_CONSTANTS
+from gripkit.control.bundle_checks import check_bundle
+from gripkit.control.demo_encoder import demo_encoder_onnx
+from gripkit.control.demo_weights import init_weights
+from gripkit.control.weights import load_weights, save_weights
 from gripkit.errors import ConfigError
 
 

@@ -1,7 +1,7 @@
 """`gripkit weights ...`: write a demo weights bundle, or show what a weights file holds.
 
 `weights init` writes a complete, valid but untrained bundle (the paper's MPC constants and a hand-built
-contact encoder, see `gripkit.control.weights.init_weights`); `weights info` checks a file as the
+contact encoder, see `gripkit.control.demo_weights.init_weights`); `weights info` checks a file as the
 controller would (loads it, builds its MPC and runs its encoder once) and prints its model card and array
 shapes.
 """
@@ -37,7 +37,9 @@ def weights_init(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --out."),
 ) -> None:
     """Write a demo weights bundle: the paper's MPC constants and a contact encoder; not trained."""
-    from ..control.weights import KINDS, init_weights, save_weights
+    from ..control.bundle import KINDS
+    from ..control.demo_weights import init_weights
+    from ..control.weights import save_weights
     from ..errors import UsageError
     from ._numbers import SEED, check
     from ._outputs import check_output_file
@@ -57,9 +59,10 @@ def weights_info(path: Path = typer.Argument(..., help="Weights file (.npz).")) 
 
     import numpy as np
 
+    from ..control.bundle import BOUNDS
     from ..control.encoder import TactileEncoder
     from ..control.mpc import TactileMPC
-    from ..control.weights import BOUNDS, load_weights
+    from ..control.weights import load_weights
 
     bundle = load_weights(path)
     TactileMPC(bundle)  # refuses weights whose QP cannot be built, as run-controller and replay would

@@ -209,8 +209,9 @@ def _since(t: float | None, origin: float | None) -> float | None:
 
 def _controller(spec: RunSpec, limits):  # noqa: ANN001, ANN202 - an OpeningController or the loop's factory
     from ..control.baselines import make_controller
+    from ..control.demo_weights import init_weights
     from ..control.loop import BASELINE_RATE_HZ
-    from ..control.weights import init_weights, load_weights
+    from ..control.weights import load_weights
 
     kind = spec.controller
     if kind in LEARNED:

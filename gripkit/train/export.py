@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..control.encoder import INPUT_NAME, OUTPUT_NAME, TactileEncoder
-from ..control.weights import WeightsBundle, save_weights
+from ..control.bundle import INPUT_NAME, OUTPUT_NAME, WeightsBundle
+from ..control.encoder import TactileEncoder
+from ..control.weights import save_weights
 from ..errors import TrainingError
 from .features import file_digest
 from .model import Encoder
