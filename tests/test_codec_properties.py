@@ -18,8 +18,10 @@ from gripkit.clock import SimClock
 from gripkit.drivers import robotiq_codec as codec
 from gripkit.drivers.base import GripperLimits
 from gripkit.drivers.robotiq import RobotiqGripper
+from gripkit.drivers.robotiq_link import ModbusLink
 from gripkit.drivers.robotiq_codec import Calibration, Command, Status
 from gripkit.errors import GripkitError, LimitError
+from tests import rtu_frames as rtu
 
 FAST = settings(derandomize=True, max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -32,12 +34,12 @@ statuses = st.builds(
     kFLT=st.integers(0, 15), gPR=bytes_, gPO=bytes_, gCU=bytes_,
 )
 PARSERS = (
-    codec.parse_write_request,
-    codec.parse_write_response,
-    codec.parse_read_request,
-    codec.parse_read_response,
-    lambda frame: codec.parse_read_response(frame, codec.FC_READ_WRITE),
-    codec.parse_read_write_request,
+    rtu.parse_write_request,
+    rtu.parse_write_response,
+    rtu.parse_read_request,
+    rtu.parse_read_response,
+    lambda frame: rtu.parse_read_response(frame, codec.FC_READ_WRITE),
+    rtu.parse_read_write_request,
 )
 
 
@@ -74,14 +76,14 @@ def test_the_crc_catches_every_single_bit_error(body: bytes, data: st.DataObject
 @given(st.integers(1, 247), commands, statuses)
 def test_frames_built_are_frames_parsed(slave_id: int, command: Command, status: Status) -> None:
     values = codec.encode_command(command)
-    request = codec.build_read_write_request(slave_id, codec.STATUS_ADDRESS, 3, codec.COMMAND_ADDRESS, values)
-    assert codec.parse_read_write_request(request) == (slave_id, codec.STATUS_ADDRESS, 3, codec.COMMAND_ADDRESS,
+    request = rtu.build_read_write_request(slave_id, codec.STATUS_ADDRESS, 3, codec.COMMAND_ADDRESS, values)
+    assert rtu.parse_read_write_request(request) == (slave_id, codec.STATUS_ADDRESS, 3, codec.COMMAND_ADDRESS,
                                                        values)
-    reply = codec.build_read_response(slave_id, codec.encode_status(status), codec.FC_READ_WRITE)
-    got_id, got = codec.parse_read_response(reply, codec.FC_READ_WRITE)
+    reply = rtu.build_read_response(slave_id, codec.encode_status(status), codec.FC_READ_WRITE)
+    got_id, got = rtu.parse_read_response(reply, codec.FC_READ_WRITE)
     assert got_id == slave_id and codec.decode_status(got) == status
-    write = codec.build_write_request(slave_id, codec.COMMAND_ADDRESS, values)
-    assert codec.parse_write_request(write) == (slave_id, codec.COMMAND_ADDRESS, values)
+    write = rtu.build_write_request(slave_id, codec.COMMAND_ADDRESS, values)
+    assert rtu.parse_write_request(write) == (slave_id, codec.COMMAND_ADDRESS, values)
 
 
 def _frame_like() -> st.SearchStrategy[bytes]:
@@ -114,9 +116,10 @@ limits_strategy = st.builds(
 def test_an_accepted_opening_is_sent_as_a_count_inside_the_limits(
     limits: GripperLimits, where: float, ends: tuple[int, int]
 ) -> None:
+    link = ModbusLink(None, where="gripper 'p'", slave_id=9, retries=0)  # never exchanges: no client needed
     gripper = RobotiqGripper(
-        None, where="gripper 'p'", key="p", slave_id=9, profile=codec.model_profile("2F-85"), name="p", limits=limits,
-        calibration=Calibration(*ends), clock=SimClock(), retries=0, serial=None,
+        link, key="p", profile=codec.model_profile("2F-85"), name="p", limits=limits,
+        calibration=Calibration(*ends), clock=SimClock(), serial=None,
     )
     opening = limits.min_opening_mm + where * (limits.max_opening_mm - limits.min_opening_mm)
     try:

@@ -32,16 +32,15 @@ from gripkit.drivers.robotiq_codec import (
     PROFILES,
     Calibration,
     Command,
-    FrameError,
     counts_to_opening_mm,
     decode_command,
-    parse_read_write_request,
     rfr_to_force_pct,
     rsp_to_speed_mm_s,
 )
 from gripkit.errors import DeviceTimeout, GripkitError, GripperFault, LimitError
 from gripkit.sim.gripper_model import GripperModel
 from gripkit.sim.robotiq_emulator import RobotiqEmulator
+from tests.rtu_frames import FrameError, parse_read_write_request
 
 SEED = 20240610
 BENCHES = 4
@@ -335,7 +334,7 @@ def test_the_tcp_link_sends_each_request_at_once_also_after_a_reconnect() -> Non
         host, port = emulator.serve_tcp()
         with RobotiqGripper.open_tcp(host, port, clock=clock, timeout_s=TIMEOUT_S, retries=0) as gripper:
             for _ in range(2):
-                sock = gripper._client.socket
+                sock = gripper._link.client.socket
                 assert sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY) == 1
-                gripper._client.close()  # what the driver does to a faulted link; the next exchange reconnects
+                gripper._link.client.close()  # what the driver does to a faulted link; the next exchange reconnects
                 gripper.status()

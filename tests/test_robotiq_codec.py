@@ -7,8 +7,9 @@ import itertools
 import pytest
 
 from gripkit.drivers import robotiq_codec as codec
-from gripkit.drivers.robotiq_codec import Calibration, Command, FaultClass, FrameError, Status
+from gripkit.drivers.robotiq_codec import Calibration, Command, FaultClass, Status
 from gripkit.errors import LimitError, UsageError
+from tests import rtu_frames as rtu
 
 PROFILE_85 = codec.model_profile("2F-85")
 PROFILE_140 = codec.model_profile("2F-140")
@@ -123,15 +124,15 @@ def test_short_or_oversized_register_lists_are_rejected() -> None:
     ],
 )
 def test_fc16_reference_requests(command: Command, expected: str) -> None:
-    built = codec.build_write_request(9, codec.COMMAND_ADDRESS, codec.encode_command(command))
+    built = rtu.build_write_request(9, codec.COMMAND_ADDRESS, codec.encode_command(command))
     assert built == frame(expected)
-    slave_id, address, values = codec.parse_write_request(frame(expected))
+    slave_id, address, values = rtu.parse_write_request(frame(expected))
     assert (slave_id, address, codec.decode_command(values)) == (9, 1000, command)
 
 
 def test_fc16_reference_reply() -> None:
-    assert codec.build_write_response(9, 1000, 3) == frame("09 10 03 E8 00 03 01 30")
-    assert codec.parse_write_response(frame("09 10 03 E8 00 03 01 30")) == (9, 1000, 3)
+    assert rtu.build_write_response(9, 1000, 3) == frame("09 10 03 E8 00 03 01 30")
+    assert rtu.parse_write_response(frame("09 10 03 E8 00 03 01 30")) == (9, 1000, 3)
 
 
 @pytest.mark.parametrize(
@@ -139,8 +140,8 @@ def test_fc16_reference_reply() -> None:
     [(codec.FC_READ_INPUT, "09 04 07 D0 00 03 B1 CE"), (codec.FC_READ_HOLDING, "09 03 07 D0 00 03 04 0E")],
 )
 def test_read_reference_requests(function_code: int, expected: str) -> None:
-    assert codec.build_read_request(9, 2000, 3, function_code) == frame(expected)
-    assert codec.parse_read_request(frame(expected)) == (9, function_code, 2000, 3)
+    assert rtu.build_read_request(9, 2000, 3, function_code) == frame(expected)
+    assert rtu.parse_read_request(frame(expected)) == (9, function_code, 2000, 3)
 
 
 @pytest.mark.parametrize(
@@ -152,34 +153,34 @@ def test_read_reference_requests(function_code: int, expected: str) -> None:
     ],
 )
 def test_reference_status_replies(reply: str, expected: Status) -> None:
-    slave_id, registers = codec.parse_read_response(frame(reply))
+    slave_id, registers = rtu.parse_read_response(frame(reply))
     assert slave_id == 9
     assert codec.decode_status(registers) == expected
-    assert codec.build_read_response(9, codec.encode_status(expected)) == frame(reply)
+    assert rtu.build_read_response(9, codec.encode_status(expected)) == frame(reply)
 
 
 def test_fc23_request_and_reply_round_trip() -> None:
     values = codec.encode_command(Command(rACT=1, rGTO=1, rPR=0x80, rSP=0x40, rFR=0x20))
-    request = codec.build_read_write_request(9, 2000, 3, 1000, values)
+    request = rtu.build_read_write_request(9, 2000, 3, 1000, values)
     assert request[:2] == bytes([9, 0x17]) and len(request) == 19  # the 19 bytes of the timing budget
-    assert codec.parse_read_write_request(request) == (9, 2000, 3, 1000, values)
-    reply = codec.build_read_response(9, [0xB900, 0x0080, 0x7F00], codec.FC_READ_WRITE)
+    assert rtu.parse_read_write_request(request) == (9, 2000, 3, 1000, values)
+    reply = rtu.build_read_response(9, [0xB900, 0x0080, 0x7F00], codec.FC_READ_WRITE)
     assert len(reply) == 11
-    assert codec.parse_read_response(reply, codec.FC_READ_WRITE) == (9, [0xB900, 0x0080, 0x7F00])
+    assert rtu.parse_read_response(reply, codec.FC_READ_WRITE) == (9, [0xB900, 0x0080, 0x7F00])
 
 
 def test_parsers_reject_bad_crc_wrong_function_and_bad_counts() -> None:
     good = frame("09 04 06 B9 00 00 FF BD 00 5C 9A")
-    with pytest.raises(FrameError):
-        codec.parse_read_response(good[:-1] + b"\x00")
-    with pytest.raises(FrameError):
-        codec.parse_read_response(good, codec.FC_READ_HOLDING)
-    with pytest.raises(FrameError):
-        codec.parse_read_response(codec.append_crc(frame("09 04 05 B9 00 00 FF BD 00")))
-    with pytest.raises(FrameError):
-        codec.parse_write_request(codec.append_crc(frame("09 10 03 E8 00 03 04 00 00 00 00 00 00")))
-    with pytest.raises(FrameError):
-        codec.parse_read_request(frame("09 10 03 E8 00 03 01 30"))
+    with pytest.raises(rtu.FrameError):
+        rtu.parse_read_response(good[:-1] + b"\x00")
+    with pytest.raises(rtu.FrameError):
+        rtu.parse_read_response(good, codec.FC_READ_HOLDING)
+    with pytest.raises(rtu.FrameError):
+        rtu.parse_read_response(codec.append_crc(frame("09 04 05 B9 00 00 FF BD 00")))
+    with pytest.raises(rtu.FrameError):
+        rtu.parse_write_request(codec.append_crc(frame("09 10 03 E8 00 03 04 00 00 00 00 00 00")))
+    with pytest.raises(rtu.FrameError):
+        rtu.parse_read_request(frame("09 10 03 E8 00 03 01 30"))
 
 
 # ----------------------------------------------------------------------------------- faults

@@ -15,6 +15,7 @@ from gripkit.drivers import robotiq_codec as codec
 from gripkit.drivers.robotiq_codec import Command, Status
 from gripkit.sim.gripper_model import HOLDING_BASE_MA, HOLDING_MA_PER_N, ElasticObject, GripperModel
 from gripkit.sim.robotiq_emulator import RobotiqEmulator
+from tests import rtu_frames as rtu
 
 ACTIVATE = Command(rACT=1)
 
@@ -252,46 +253,46 @@ def test_reference_frames_get_the_reference_replies(link: tuple[RobotiqEmulator,
     assert raw.ask(activate, 8) == bytes.fromhex("09 10 03 E8 00 03 01 30")
     fc04 = raw.ask(bytes.fromhex("09 04 07 D0 00 03 B1 CE"), 11)
     fc03 = raw.ask(bytes.fromhex("09 03 07 D0 00 03 04 0E"), 11)
-    status = codec.decode_status(codec.parse_read_response(fc04)[1])
+    status = codec.decode_status(rtu.parse_read_response(fc04)[1])
     assert (status.gACT, status.gSTA) == (1, 1)  # activation in progress
-    assert codec.parse_read_response(fc03, codec.FC_READ_HOLDING)[1] == codec.parse_read_response(fc04)[1]
+    assert rtu.parse_read_response(fc03, codec.FC_READ_HOLDING)[1] == rtu.parse_read_response(fc04)[1]
     assert emulator.requests == 3
 
 
 def test_fc23_writes_then_reads_in_one_exchange(link: tuple[RobotiqEmulator, RawLink]) -> None:
     emulator, raw = link
     emulator.model.clock.advance(1.0)  # type: ignore[attr-defined]
-    raw.ask(codec.build_write_request(9, 1000, codec.encode_command(ACTIVATE)), 8)
+    raw.ask(rtu.build_write_request(9, 1000, codec.encode_command(ACTIVATE)), 8)
     emulator.model.clock.advance(1.0)  # type: ignore[attr-defined]
     values = codec.encode_command(Command(rACT=1, rGTO=1, rPR=0x80, rSP=0xFF, rFR=0x10))
-    reply = raw.ask(codec.build_read_write_request(9, 2000, 3, 1000, values), 11)
-    status = codec.decode_status(codec.parse_read_response(reply, codec.FC_READ_WRITE)[1])
+    reply = raw.ask(rtu.build_read_write_request(9, 2000, 3, 1000, values), 11)
+    status = codec.decode_status(rtu.parse_read_response(reply, codec.FC_READ_WRITE)[1])
     assert (status.gSTA, status.gGTO, status.gPR, status.gOBJ) == (3, 1, 0x80, 0)
 
 
 def test_silent_where_a_real_gripper_is_silent(link: tuple[RobotiqEmulator, RawLink]) -> None:
     emulator, raw = link
-    assert raw.ask(codec.build_read_request(8, 2000, 3), 11) == b""  # another slave id
-    bad_crc = bytearray(codec.build_read_request(9, 2000, 3))
+    assert raw.ask(rtu.build_read_request(8, 2000, 3), 11) == b""  # another slave id
+    bad_crc = bytearray(rtu.build_read_request(9, 2000, 3))
     bad_crc[-1] ^= 0x55
     assert raw.ask(bytes(bad_crc), 11) == b""
-    assert raw.ask(codec.build_write_request(9, 2000, [0, 0, 0]), 8) == b""  # status block is read-only
-    assert raw.ask(codec.build_read_request(9, 3000, 3), 11) == b""  # no such register
+    assert raw.ask(rtu.build_write_request(9, 2000, [0, 0, 0]), 8) == b""  # status block is read-only
+    assert raw.ask(rtu.build_read_request(9, 3000, 3), 11) == b""  # no such register
     assert emulator.model.command() == Command()
-    reply = raw.ask(codec.build_read_request(9, 2000, 3), 11)  # and it still answers good requests
-    assert codec.parse_read_response(reply)[0] == 9
+    reply = raw.ask(rtu.build_read_request(9, 2000, 3), 11)  # and it still answers good requests
+    assert rtu.parse_read_response(reply)[0] == 9
 
 
 def test_injected_reply_faults_on_the_wire(link: tuple[RobotiqEmulator, RawLink]) -> None:
     emulator, raw = link
-    request = codec.build_read_request(9, 2000, 3)
+    request = rtu.build_read_request(9, 2000, 3)
     emulator.corrupt_replies(1)
     corrupted = raw.ask(request, 11)
     assert len(corrupted) == 11 and not codec.check_crc(corrupted)
     emulator.drop_replies(1)
     assert raw.ask(request, 11) == b""
     emulator.go_silent()
-    assert raw.ask(codec.build_write_request(9, 1000, codec.encode_command(ACTIVATE)), 8) == b""
+    assert raw.ask(rtu.build_write_request(9, 1000, codec.encode_command(ACTIVATE)), 8) == b""
     assert emulator.model.command() == Command()  # a silent gripper receives nothing either
     emulator.go_silent(False)
     assert codec.check_crc(raw.ask(request, 11))

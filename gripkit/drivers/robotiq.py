@@ -21,49 +21,23 @@ Defaults when a move gives no speed or force: half the allowed speed (within wha
 
 from __future__ import annotations
 
-import errno
-import json
 import logging
-import os
-import select
-import socket
-import threading
-from collections import Counter
 from collections.abc import Callable
 from dataclasses import replace
-from enum import StrEnum
-from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from pymodbus.client import ModbusSerialClient, ModbusTcpClient
-from pymodbus.exceptions import ConnectionException, ModbusException
-from pymodbus.framer import FramerType
-
 from ..clock import Clock, RealClock
-from ..errors import (
-    ConfigError,
-    DeviceError,
-    DeviceNotFound,
-    DeviceTimeout,
-    GripperFault,
-    LimitError,
-    UsageError,
-    one_line,
-)
+from ..errors import DeviceError, DeviceTimeout, GripperFault, LimitError, UsageError
 from .base import Gripper, GripperLimits, GripperStatus, ObjectState
+from .robotiq_calibration import CalibrationStore, calibration_key, default_calibration_path
 from .robotiq_codec import (
-    COMMAND_ADDRESS,
-    FC_READ_INPUT,
-    FC_READ_WRITE,
     GOBJ_AT_TARGET,
     GOBJ_CONTACT_CLOSING,
     GOBJ_CONTACT_OPENING,
     GOBJ_MOVING,
     GSTA_ACTIVATING,
     GSTA_ACTIVE,
-    STATUS_ADDRESS,
-    STATUS_REGISTERS,
     Calibration,
     Command,
     ModelProfile,
@@ -77,14 +51,19 @@ from .robotiq_codec import (
     model_profile,
     opening_mm_to_counts,
     speed_mm_s_to_rsp,
+    whole_envelope,
 )
-from .serial_ports import ensure_low_latency
+from .robotiq_link import LinkState, ModbusLink
+from .robotiq_transport import GripperAddress, SerialAddress, TcpAddress, check_slave_id, quiet_pymodbus_logging
 
 __all__ = [
     "Calibration",
     "CalibrationStore",
+    "GripperAddress",
     "LinkState",
     "RobotiqGripper",
+    "SerialAddress",
+    "TcpAddress",
     "calibration_key",
     "default_calibration_path",
     "quiet_pymodbus_logging",
@@ -92,7 +71,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-FAILED_EXCHANGES_TO_FAULT = 3
 DEFAULT_FORCE_PCT = 25.0
 POLL_S = 0.005
 """Status polling period while waiting: 200 Hz, the manuals' usual rate (>= 5 ms between commands)."""
@@ -105,45 +83,24 @@ _OBJECT_STATES = {
 }
 
 
-def quiet_pymodbus_logging() -> None:
-    """Silence pymodbus's own error logging (we report failures ourselves), unless someone configured it."""
-    logger = logging.getLogger("pymodbus")
-    if logger.level == logging.NOTSET:
-        logger.setLevel(logging.CRITICAL)
-
-
-_SILENT = "no reply"
-_GARBLED = "garbled reply (bytes, but no valid frame)"
-
-
-class LinkState(StrEnum):
-    """Whether the last exchanges with the gripper succeeded."""
-
-    OPERATIONAL = "operational"
-    FAULTED = "faulted"
-
-
 class RobotiqGripper(Gripper):
-    """A Robotiq 2F gripper, commanded in millimetres of opening; open one with `open_serial`/`open_tcp`."""
+    """A Robotiq 2F gripper, commanded in millimetres of opening; open one with `connect` (or `open_serial`/
+    `open_tcp`, which name the address for it)."""
 
     def __init__(
         self,
-        client: Any,
+        link: ModbusLink,
         *,
-        where: str,
         key: str,
-        slave_id: int,
         profile: ModelProfile,
         name: str,
         limits: GripperLimits | None,
         calibration: Calibration | None,
         clock: Clock,
-        retries: int,
         serial: str | None,
     ) -> None:
-        self._client = client
-        self._where = where
-        self._slave_id = slave_id
+        self._link = link
+        self._where = link.where
         self.profile = profile
         self.min_speed_mm_s = profile.min_speed_mm_s
         self.model = profile.model
@@ -151,25 +108,20 @@ class RobotiqGripper(Gripper):
         self.serial = serial
         self.calibration_key = key
         self.calibration = calibration or Calibration.default(profile)
-        self.limits = limits or GripperLimits(0.0, profile.stroke_mm, profile.max_speed_mm_s, 100.0)
+        self.limits = limits or whole_envelope(profile)
         self._check_limits_fit_model()
         self.clock = clock
-        self.retries = max(0, int(retries))
         self.poll_s = POLL_S
-        self._failures = 0
-        self._exchange_lock = threading.Lock()  # one request on the wire at a time, whichever thread asks
-        self._link = LinkState.OPERATIONAL
         self._command = Command()
         self._last: Status | None = None
 
     # ------------------------------------------------------------------ opening
     @classmethod
-    def open_serial(
+    def connect(
         cls,
-        port: str,
+        address: GripperAddress,
         *,
         slave_id: int = 9,
-        baud: int = 115200,
         model: str = "2F-85",
         name: str = "gripper",
         limits: GripperLimits | None = None,
@@ -179,93 +131,47 @@ class RobotiqGripper(Gripper):
         retries: int = 2,
         serial: str | None = None,
     ) -> RobotiqGripper:
-        """Connect over RS-485 (Robotiq's USB adapter is /dev/ttyUSBn); reads the status, moves nothing."""
+        """Connect at `address` (a serial port or RTU over TCP); reads the status, moves nothing.
+
+        `timeout_s` is the reply timeout (and bounds a TCP connect)."""
         profile = model_profile(model)
-        _check_slave_id(slave_id)
+        check_slave_id(slave_id)
         quiet_pymodbus_logging()
-        where = f"gripper {name!r} on {port} ({baud} baud, slave id {slave_id})"
-        client = _PromptSerialClient(
-            port,
-            framer=FramerType.RTU,
-            baudrate=baud,
-            timeout=timeout_s,
-            retries=0,
-            reconnect_delay=0,
-            name=name,
-        )
+        where = address.where(name, slave_id)
+        client = address.client(name, timeout_s)
         gripper = cls(
-            client,
-            where=where,
-            key=calibration_key(serial, port, slave_id),
-            slave_id=slave_id,
+            ModbusLink(client, where=where, slave_id=slave_id, retries=retries),
+            key=calibration_key(serial, address.address, slave_id),
             profile=profile,
             name=name,
             limits=limits,
             calibration=calibration,
             clock=clock or RealClock(),
-            retries=retries,
             serial=serial,
         )
         if not client.connect():
-            raise _serial_open_error(port, where)
-        gripper._connect(hint="wrong slave id or baud rate, or no powered gripper on this port")
-        warning = ensure_low_latency(port, client.socket)
-        if warning:
-            log.warning(warning)
+            raise address.open_error(where, timeout_s)
+        gripper._connect(hint=address.silent_hint)
+        address.after_connect(client)
         return gripper
 
     @classmethod
-    def open_tcp(
-        cls,
-        host: str,
-        port: int,
-        *,
-        slave_id: int = 9,
-        model: str = "2F-85",
-        name: str = "gripper",
-        limits: GripperLimits | None = None,
-        calibration: Calibration | None = None,
-        clock: Clock | None = None,
-        timeout_s: float = 0.05,
-        retries: int = 2,
-        serial: str | None = None,
-    ) -> RobotiqGripper:
-        """Connect to RTU frames over TCP (a UR tool port's RS-485 URCap on port 54321, or the emulator).
+    def open_serial(cls, port: str, *, baud: int = 115200, **options: Any) -> RobotiqGripper:
+        """`connect` over RS-485 (Robotiq's USB adapter is /dev/ttyUSBn)."""
+        return cls.connect(SerialAddress(port, baud), **options)
 
-        `timeout_s` also bounds the TCP connect.
-        """
-        profile = model_profile(model)
-        _check_slave_id(slave_id)
-        quiet_pymodbus_logging()
-        where = f"gripper {name!r} at tcp {host}:{port} (RTU framing, slave id {slave_id})"
-        client = _NoDelayTcpClient(
-            host, port=port, framer=FramerType.RTU, timeout=timeout_s, retries=0, reconnect_delay=0, name=name
-        )
-        gripper = cls(
-            client,
-            where=where,
-            key=calibration_key(serial, f"{host}:{port}", slave_id),
-            slave_id=slave_id,
-            profile=profile,
-            name=name,
-            limits=limits,
-            calibration=calibration,
-            clock=clock or RealClock(),
-            retries=retries,
-            serial=serial,
-        )
-        if not client.connect():
-            raise _tcp_connect_error(host, port, timeout_s, where)
-        gripper._connect(hint="wrong slave id, or no powered gripper behind this port")
-        return gripper
+    @classmethod
+    def open_tcp(cls, host: str, port: int, **options: Any) -> RobotiqGripper:
+        """`connect` to RTU frames over TCP (a UR tool port's RS-485 URCap on port 54321, or the emulator)."""
+        return cls.connect(TcpAddress(host, port), **options)
 
     def _connect(self, hint: str) -> None:
         """First contact: read the status and seed the command image from it (no reset, no motion)."""
         try:
             status = self._read_status()
         except DeviceTimeout:
-            self._client.close()
-            if self._received():
+            self._link.close()
+            if self._link.received():
                 raise DeviceTimeout(
                     f"{self._where}: bytes came back but never a valid reply (bad CRC or garbled frames: check "
                     "the RS-485 wiring and termination, the baud rate, and that no other device shares the bus); "
@@ -273,7 +179,7 @@ class RobotiqGripper(Gripper):
                 ) from None
             raise DeviceTimeout(f"{self._where}: nothing answered ({hint}); run `gripkit devices`") from None
         except BaseException:
-            self._client.close()
+            self._link.close()
             raise
         self._command = Command(
             rACT=status.gACT,
@@ -286,7 +192,7 @@ class RobotiqGripper(Gripper):
     # ------------------------------------------------------------------ Gripper interface
     @property
     def link_state(self) -> LinkState:
-        return self._link
+        return self._link.state
 
     @property
     def default_speed_mm_s(self) -> float:
@@ -409,7 +315,7 @@ class RobotiqGripper(Gripper):
         return calibration
 
     def close(self) -> None:
-        self._client.close()
+        self._link.close()
 
     def describe(self) -> dict[str, Any]:
         data = super().describe()
@@ -495,110 +401,15 @@ class RobotiqGripper(Gripper):
             self.clock.sleep(self.poll_s)
 
     def _read_status(self) -> Status:
-        registers = self._exchange(
-            "a status read",
-            lambda: self._client.read_input_registers(
-                STATUS_ADDRESS, count=STATUS_REGISTERS, device_id=self._slave_id
-            ),
-            FC_READ_INPUT,
-        )
-        return self._remember(registers)
+        return self._remember(self._link.read_status())
 
     def _write_read(self, command: Command, what: str) -> Status:
         self._command = command
-        values = encode_command(command)
-        registers = self._exchange(
-            what,
-            lambda: self._client.readwrite_registers(
-                read_address=STATUS_ADDRESS,
-                read_count=STATUS_REGISTERS,
-                write_address=COMMAND_ADDRESS,
-                values=values,
-                device_id=self._slave_id,
-            ),
-            FC_READ_WRITE,
-        )
-        return self._remember(registers)
+        return self._remember(self._link.write_read(encode_command(command), what))
 
     def _remember(self, registers: list[int]) -> Status:
         self._last = decode_status(registers)
         return self._last
-
-    def _exchange(self, what: str, call: Callable[[], Any], function_code: int) -> list[int]:
-        """One request with bounded attempts; only a well-formed reply of the right kind counts."""
-        with self._exchange_lock:
-            return self._exchange_locked(what, call, function_code)
-
-    def _exchange_locked(self, what: str, call: Callable[[], Any], function_code: int) -> list[int]:
-        problems: list[str] = []
-        for _ in range(self.retries + 1):
-            self._drain_stale_input()
-            before = self._received()
-            try:
-                reply = call()
-            except (ModbusException, OSError) as exc:
-                if "No response" not in str(exc):
-                    problems.append(f"connection problem: {one_line(exc)}")
-                else:
-                    problems.append(_GARBLED if self._received() > before else _SILENT)
-                continue
-            if reply.isError():
-                problems.append(f"exception reply {reply}")
-            elif reply.function_code != function_code or len(reply.registers) < STATUS_REGISTERS:
-                problems.append("a reply that does not match the request")
-            else:
-                self._failures = 0
-                self._link = LinkState.OPERATIONAL
-                return list(reply.registers[:STATUS_REGISTERS])
-        self._failures += 1
-        if self._failures >= FAILED_EXCHANGES_TO_FAULT and self._link is LinkState.OPERATIONAL:
-            self._link = LinkState.FAULTED
-            self._client.close()  # the next exchange reconnects from scratch
-        raise DeviceTimeout(f"{self._where}: {self._failure_line(what, problems)}")
-
-    def _received(self) -> int:
-        return int(getattr(self._client, "bytes_received", 0))
-
-    def _failure_line(self, what: str, problems: list[str]) -> str:
-        """What went wrong in the attempts of one exchange, said as what happened (not as a link state)."""
-        attempts = len(problems)
-        tally = ", ".join(f"{n}× {p}" for p, n in Counter(problems).items()) if len(set(problems)) > 1 else ""
-        failed = f"{what} failed after {attempts} attempt{'s' if attempts > 1 else ''}"
-        if set(problems) == {_SILENT}:
-            said = (
-                f"{failed}: the gripper stopped answering (no reply to any; it had answered before: check its "
-                "power, cable and adapter)" if self._last is not None else f"{failed}: no reply"
-            )
-        elif _GARBLED in problems:
-            said = (
-                f"{failed}: replies came back garbled (bad CRC, or not a frame for slave id {self._slave_id}: "
-                "check the RS-485 wiring and termination and the baud rate)"
-            )
-        else:
-            said = f"{failed}: {problems[-1]}"
-        if tally:
-            said += f" [{tally}]"
-        if self._link is LinkState.FAULTED:
-            said += f"; {self._failures} exchanges in a row failed: the link is reopened on the next request"
-        return said
-
-    def _drain_stale_input(self) -> None:
-        """Throw away late replies to earlier attempts (RTU has no transaction id to tell them apart).
-
-        The serial client flushes its input itself before sending; a TCP socket needs it done here.
-        """
-        sock = getattr(self._client, "socket", None)
-        if not isinstance(sock, socket.socket):
-            return
-        try:
-            while select.select([sock], [], [], 0)[0]:
-                if not sock.recv(4096):
-                    self._client.close()  # peer closed: reconnect on the next attempt
-                    return
-        except (BlockingIOError, InterruptedError):
-            return
-        except OSError:
-            self._client.close()
 
     def _to_status(self, raw: Status) -> GripperStatus:
         stroke = self.profile.stroke_mm
@@ -617,166 +428,3 @@ class RobotiqGripper(Gripper):
             fault_major=is_major_fault(raw.gFLT),
             current_ma=raw.current_ma,
         )
-
-
-class _PromptSerialClient(ModbusSerialClient):
-    """pymodbus's serial client, except that a read returns as soon as bytes have arrived.
-
-    The stock client sleeps in 1 ms steps until the input stops growing, which costs about 2 ms on every
-    exchange; the RTU framer already asks for more until a frame is complete, so waiting for readability
-    is enough (0.4 ms instead of 2.5 ms per FC23 over a pty).
-    """
-
-    bytes_received = 0
-    """Every byte read, framed or not: tells a garbled reply (bad CRC) from none at all."""
-
-    def recv(self, size: int | None) -> bytes:
-        data = self._recv(size)
-        self.bytes_received += len(data)
-        return data
-
-    def _recv(self, size: int | None) -> bytes:
-        port = self.socket
-        if size is not None or port is None or not hasattr(port, "fileno"):
-            return super().recv(size)
-        try:
-            if not select.select([port.fileno()], [], [], self.comm_params.timeout_connect)[0]:
-                return b""
-            return port.read(port.in_waiting or 1)
-        except OSError:
-            self.close()
-            raise ConnectionException(str(self)) from None
-
-
-class _NoDelayTcpClient(ModbusTcpClient):
-    """pymodbus's TCP client with Nagle's algorithm off on every socket it opens (it reopens after failures).
-
-    A request is one small write. After a reply is lost, the peer delays its ACK of the unanswered request
-    (delayed ACK, up to 40 ms on Linux), and Nagle holds the retry until that ACK comes: the retry reached the
-    gripper after the reply timeout and the exchange failed, although one attempt in three had been lost.
-    """
-
-    bytes_received = 0
-    """Every byte read, framed or not: tells a garbled reply (bad CRC) from none at all."""
-
-    def recv(self, size: int | None) -> bytes:
-        data = super().recv(size)
-        self.bytes_received += len(data)
-        return data
-
-    def connect(self) -> bool:
-        connected = super().connect()
-        if connected and self.socket is not None:
-            try:
-                self.socket.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            except OSError:
-                pass  # not a TCP socket after all: nothing to switch off
-        return connected
-
-
-# ---------------------------------------------------------------------------------- connect errors
-def _check_slave_id(slave_id: int) -> None:
-    if not 1 <= slave_id <= 247:
-        raise UsageError(f"Modbus slave id {slave_id} is outside 1..247 (the Robotiq default is 9)")
-
-
-def _serial_open_error(port: str, where: str) -> DeviceError:
-    """Why pymodbus could not open a serial port, as one line with the fix."""
-    import serial
-
-    if "://" not in port and not os.path.exists(port):
-        return DeviceNotFound(
-            f"{where}: no such serial port; plug in the adapter or pick a port from `gripkit devices`"
-        )
-    try:
-        serial.serial_for_url(port, baudrate=115200, exclusive=True).close()
-    except (serial.SerialException, OSError) as exc:
-        code = getattr(exc, "errno", None)
-        if code in (errno.EACCES, errno.EPERM):
-            return DeviceError(
-                f"{where}: permission denied; add yourself to the dialout group "
-                f"(sudo usermod -aG dialout $USER, then log out and in)"
-            )
-        if code in (errno.EBUSY, errno.EAGAIN, errno.EWOULDBLOCK) or "lock" in str(exc).lower():
-            return DeviceError(
-                f"{where}: the port is busy; another program holds it (find it with `fuser {port}`)"
-            )
-        if code == errno.ENOENT:
-            return DeviceNotFound(f"{where}: no such serial port; pick a port from `gripkit devices`")
-        return DeviceError(f"{where}: cannot open the port ({exc})")
-    return DeviceError(f"{where}: the port could not be opened (it opened on a second try: flaky adapter?)")
-
-
-def _tcp_connect_error(host: str, port: int, timeout_s: float, where: str) -> DeviceError:
-    try:
-        socket.create_connection((host, port), timeout=max(timeout_s, 0.5)).close()
-    except ConnectionRefusedError:
-        return DeviceNotFound(f"{where}: connection refused; is the emulator or the tool-port URCap running?")
-    except socket.gaierror as exc:
-        return DeviceNotFound(f"{where}: unknown host ({exc.strerror})")
-    except OSError as exc:
-        return DeviceError(f"{where}: cannot connect ({exc.strerror or exc})")
-    return DeviceError(f"{where}: cannot connect within {timeout_s:g} s (slow network? raise timeout_s)")
-
-
-# ------------------------------------------------------------------------------ calibration store
-def default_calibration_path() -> Path:
-    """$GRIPKIT_CALIBRATION, or ~/.config/gripkit/calibration.json."""
-    override = os.environ.get("GRIPKIT_CALIBRATION")
-    return Path(override) if override else Path.home() / ".config" / "gripkit" / "calibration.json"
-
-
-def calibration_key(serial: str | None, port: str, slave_id: int) -> str:
-    """Grippers are stored by serial number, or by "port:slave id" when the serial is not known."""
-    return serial if serial else f"{port}:{slave_id}"
-
-
-class CalibrationStore:
-    """A small JSON file of per-gripper calibrations: {"version": 1, "grippers": {key: {...}}}."""
-
-    VERSION = 1
-
-    def __init__(self, path: Path | str | None = None) -> None:
-        self.path = Path(path) if path is not None else default_calibration_path()
-
-    def load(self, key: str, *, model: str | None = None) -> Calibration | None:
-        """The stored calibration for `key`, None when there is none.
-
-        With `model`, an entry recorded for another model is refused: its counts belong to other fingers.
-        """
-        entry = self._read().get(key)
-        if entry is None:
-            return None
-        try:
-            calibration = Calibration(int(entry["counts_open"]), int(entry["counts_closed"]))
-        except (KeyError, TypeError, ValueError, UsageError) as exc:
-            raise ConfigError(f"calibration file {self.path}: entry {key!r} is malformed ({exc})") from None
-        recorded = entry.get("model")
-        if model is not None and recorded is not None and str(recorded).upper() != model.upper():
-            raise ConfigError(
-                f"calibration file {self.path}: entry {key!r} was measured on a {recorded}, this gripper is a "
-                f"{model}; calibrate it again (`gripkit gripper calibrate`)"
-            )
-        return calibration
-
-    def save(self, key: str, calibration: Calibration, model: str | None = None) -> None:
-        """Store (or replace) one gripper's calibration; the file is replaced atomically."""
-        grippers = self._read()
-        grippers[key] = {"counts_open": calibration.counts_open, "counts_closed": calibration.counts_closed}
-        if model:
-            grippers[key]["model"] = model
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = self.path.with_name(self.path.name + ".tmp")
-        temporary.write_text(json.dumps({"version": self.VERSION, "grippers": grippers}, indent=2) + "\n")
-        os.replace(temporary, self.path)
-
-    def _read(self) -> dict[str, Any]:
-        try:
-            data = json.loads(self.path.read_text())
-        except FileNotFoundError:
-            return {}
-        except (OSError, ValueError) as exc:
-            raise ConfigError(f"calibration file {self.path} cannot be read ({exc})") from None
-        if not isinstance(data, dict) or not isinstance(data.get("grippers"), dict):
-            raise ConfigError(f"calibration file {self.path} is not a gripkit calibration file")
-        return data["grippers"]

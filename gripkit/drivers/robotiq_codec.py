@@ -1,10 +1,8 @@
 """Robotiq 2F register codec: pure functions, no I/O.
 
 Packing and unpacking of the command block (registers 1000..) and status block (2000..), the fault table,
-unit conversions (counts <-> mm, mm/s <-> rSP, % <-> rFR) and full Modbus-RTU frames for FC03/FC04/FC16/FC23.
-The driver talks through pymodbus; the frame functions exist so tests can check our understanding of the
-wire format byte-for-byte against the manual's reference frames, and so the emulator's tests can speak
-raw RTU.
+the model profiles, unit conversions (counts <-> mm, mm/s <-> rSP, % <-> rFR) and the RTU CRC. The driver
+talks through pymodbus; whole RTU frames, which only tests build, are in tests/rtu_frames.py.
 
 Byte 2N of a block is the HIGH byte of register base+N (every reference frame puts byte 0 in the MSB).
 """
@@ -12,11 +10,11 @@ Byte 2N of a block is the HIGH byte of register base+N (every reference frame pu
 from __future__ import annotations
 
 import math
-import struct
 from dataclasses import dataclass
 from enum import StrEnum
 
-from ..errors import DeviceError, LimitError, UsageError
+from ..errors import LimitError, UsageError
+from .base import GripperLimits
 
 COMMAND_ADDRESS = 1000
 STATUS_ADDRESS = 2000
@@ -255,6 +253,12 @@ PROFILES: dict[str, ModelProfile] = {
 }
 
 
+def whole_envelope(profile: ModelProfile) -> GripperLimits:
+    """Everything the model can do (full stroke, top speed, full force): the limits of a gripper no rig file
+    limits, and what calibration needs."""
+    return GripperLimits(0.0, profile.stroke_mm, profile.max_speed_mm_s, 100.0)
+
+
 def model_profile(model: str) -> ModelProfile:
     """The profile of a model name such as "2F-85"; raises `UsageError` naming the known models."""
     try:
@@ -344,118 +348,3 @@ def rfr_to_force_n(rfr: int, profile: ModelProfile) -> float:
 def _check_byte(name: str, value: int) -> None:
     if not 0 <= value <= 255:
         raise ValueError(f"{name} must be a byte 0..255, got {value}")
-
-
-# ----------------------------------------------------------------------------------------- frames
-class FrameError(DeviceError, ValueError):
-    """A byte string that is not the expected Modbus-RTU frame (length, function code or CRC).
-
-    A `DeviceError` (what a device sent, or what reached it, is garbage) and still a `ValueError`, as it was."""
-
-
-def _pack_registers(values: list[int]) -> bytes:
-    return struct.pack(f">{len(values)}H", *values)
-
-
-def _unpack_registers(data: bytes) -> list[int]:
-    return list(struct.unpack(f">{len(data) // 2}H", data))
-
-
-def _open_frame(frame: bytes, function_code: int, length: int | None = None) -> tuple[int, bytes]:
-    """Check CRC, length and function code; return (slave id, body without id, function code and CRC)."""
-    if len(frame) < 4 or not check_crc(frame):
-        raise FrameError(f"bad CRC or short frame: {frame.hex(' ')}")
-    if length is not None and len(frame) != length:
-        raise FrameError(f"expected a {length}-byte frame, got {len(frame)}: {frame.hex(' ')}")
-    if frame[1] != function_code:
-        raise FrameError(f"expected function code 0x{function_code:02X}, got 0x{frame[1]:02X}")
-    return frame[0], frame[2:-2]
-
-
-def _need(body: bytes, length: int, frame: bytes) -> None:
-    if len(body) < length:
-        raise FrameError(f"frame too short for its function code: {frame.hex(' ')}")
-
-
-def build_write_request(slave_id: int, address: int, values: list[int]) -> bytes:
-    """FC16 write multiple registers request."""
-    body = struct.pack(">BBHHB", slave_id, FC_WRITE_MULTIPLE, address, len(values), 2 * len(values))
-    return append_crc(body + _pack_registers(values))
-
-
-def parse_write_request(frame: bytes) -> tuple[int, int, list[int]]:
-    """(slave id, address, values) of an FC16 request."""
-    slave_id, body = _open_frame(frame, FC_WRITE_MULTIPLE)
-    _need(body, 5, frame)
-    address, count, byte_count = struct.unpack(">HHB", body[:5])
-    if byte_count != 2 * count or len(body) != 5 + byte_count:
-        raise FrameError(f"FC16 request byte count {byte_count} does not match {count} registers")
-    return slave_id, address, _unpack_registers(body[5:])
-
-
-def build_write_response(slave_id: int, address: int, count: int) -> bytes:
-    """FC16 reply: echoes the address and register count."""
-    return append_crc(struct.pack(">BBHH", slave_id, FC_WRITE_MULTIPLE, address, count))
-
-
-def parse_write_response(frame: bytes) -> tuple[int, int, int]:
-    """(slave id, address, count) of an FC16 reply."""
-    slave_id, body = _open_frame(frame, FC_WRITE_MULTIPLE, 8)
-    address, count = struct.unpack(">HH", body)
-    return slave_id, address, count
-
-
-def build_read_request(slave_id: int, address: int, count: int, function_code: int = FC_READ_INPUT) -> bytes:
-    """FC04 (input registers, default) or FC03 (holding registers) read request."""
-    if function_code not in (FC_READ_INPUT, FC_READ_HOLDING):
-        raise ValueError(f"read function code must be 3 or 4, got {function_code}")
-    return append_crc(struct.pack(">BBHH", slave_id, function_code, address, count))
-
-
-def parse_read_request(frame: bytes) -> tuple[int, int, int, int]:
-    """(slave id, function code, address, count) of an FC03/FC04 request."""
-    if len(frame) < 2 or frame[1] not in (FC_READ_INPUT, FC_READ_HOLDING):
-        raise FrameError(f"not an FC03/FC04 request: {frame.hex(' ')}")
-    slave_id, body = _open_frame(frame, frame[1], 8)
-    address, count = struct.unpack(">HH", body)
-    return slave_id, frame[1], address, count
-
-
-def build_read_response(slave_id: int, values: list[int], function_code: int = FC_READ_INPUT) -> bytes:
-    """FC03/FC04/FC23 reply carrying register values."""
-    return append_crc(struct.pack(">BBB", slave_id, function_code, 2 * len(values)) + _pack_registers(values))
-
-
-def parse_read_response(frame: bytes, function_code: int = FC_READ_INPUT) -> tuple[int, list[int]]:
-    """(slave id, values) of an FC03/FC04/FC23 reply."""
-    slave_id, body = _open_frame(frame, function_code)
-    if not body or body[0] != len(body) - 1 or body[0] % 2:
-        raise FrameError(f"reply byte count does not match its length: {frame.hex(' ')}")
-    return slave_id, _unpack_registers(body[1:])
-
-
-def build_read_write_request(
-    slave_id: int, read_address: int, read_count: int, write_address: int, values: list[int]
-) -> bytes:
-    """FC23 read/write multiple registers request (the write happens before the read)."""
-    head = struct.pack(
-        ">BBHHHHB",
-        slave_id,
-        FC_READ_WRITE,
-        read_address,
-        read_count,
-        write_address,
-        len(values),
-        2 * len(values),
-    )
-    return append_crc(head + _pack_registers(values))
-
-
-def parse_read_write_request(frame: bytes) -> tuple[int, int, int, int, list[int]]:
-    """(slave id, read address, read count, write address, values) of an FC23 request."""
-    slave_id, body = _open_frame(frame, FC_READ_WRITE)
-    _need(body, 9, frame)
-    read_address, read_count, write_address, write_count, byte_count = struct.unpack(">HHHHB", body[:9])
-    if byte_count != 2 * write_count or len(body) != 9 + byte_count:
-        raise FrameError(f"FC23 request byte count {byte_count} does not match {write_count} registers")
-    return slave_id, read_address, read_count, write_address, _unpack_registers(body[9:])

@@ -22,7 +22,7 @@ from collections.abc import Coroutine
 from types import TracebackType
 from typing import Any
 
-from ..drivers.robotiq import quiet_pymodbus_logging
+from ..drivers.robotiq_transport import quiet_pymodbus_logging
 from ..drivers.robotiq_codec import (
     COMMAND_ADDRESS,
     FC_READ_WRITE,
