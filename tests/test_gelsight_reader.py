@@ -14,15 +14,11 @@ import numpy as np
 import pytest
 
 from gripkit.clock import SimClock
-from gripkit.drivers.gelsight import (
-    FeedSource,
-    FrameDecoder,
-    GelSightMini,
-    find_sensor,
-    find_sensors,
-    list_sensors,
-)
+from gripkit.drivers.gelsight import GelSightMini
+from gripkit.drivers.gelsight_decode import FrameDecoder
+from gripkit.drivers.gelsight_discovery import find_sensor, find_sensors, list_sensors
 from gripkit.errors import DeviceNotFound, SensorError, UsageError
+from tests.feed_source import FeedSource
 
 SERIAL = "2BKH-0QPM"
 
@@ -351,7 +347,7 @@ class _ThreadUnsafeCapture:
 def test_closing_never_releases_the_camera_inside_a_read(monkeypatch: pytest.MonkeyPatch, read_s: float) -> None:
     """Normal reads end within a frame: close waits for them. A read that hangs longer than RELEASE_WAIT_S
     (a stalled camera): close returns, and the reader releases the camera when the read comes back."""
-    from gripkit.drivers import gelsight
+    from gripkit.drivers import gelsight_camera
 
     captures: list[_ThreadUnsafeCapture] = []
 
@@ -359,8 +355,8 @@ def test_closing_never_releases_the_camera_inside_a_read(monkeypatch: pytest.Mon
         captures.append(_ThreadUnsafeCapture(*args, read_s=read_s))
         return captures[-1]
 
-    monkeypatch.setattr(gelsight.cv2, "VideoCapture", capture)
-    monkeypatch.setattr(gelsight.OpenCVSource, "RELEASE_WAIT_S", 0.1)
+    monkeypatch.setattr(gelsight_camera.cv2, "VideoCapture", capture)
+    monkeypatch.setattr(gelsight_camera.OpenCVSource, "RELEASE_WAIT_S", 0.1)
     sensor = GelSightMini("/dev/v4l/by-id/usb-GelSight_Mini_2BKH-0QPM-video-index0", warmup_frames=0,
                           start_timeout_s=5.0)
     sensor.start()

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..clock import Clock
 from ..drivers.base import TactileFrame, TactileSensor
-from ..drivers.gelsight import ReadStats, SensorBookkeeping
+from ..drivers.sensor_bookkeeping import ReadStats, SensorBookkeeping
 from ..errors import SensorError, UsageError
 from .tactile import RenderedFrame, TactileRenderer
 from .world import ContactState, World, WorldState
