@@ -10,15 +10,9 @@ import pytest
 
 from gripkit.control.bundle_checks import check_bundle
 from gripkit.control.demo_weights import init_weights
-from gripkit.control.mpc import (
-    CLOSED_FORM,
-    OSQP,
-    OSQP_RELAXED,
-    RECOVERY,
-    MPCBounds,
-    TactileMPC,
-    load_mpc,
-)
+from gripkit.control.mpc import TactileMPC, load_mpc
+from gripkit.control.mpc_bounds import MPCBounds
+from gripkit.control.mpc_qp import CLOSED_FORM, OSQP, OSQP_RELAXED, RECOVERY
 from gripkit.control.weights import save_weights
 from gripkit.drivers.base import GripperLimits
 from gripkit.errors import ConfigError, UsageError
@@ -204,7 +198,7 @@ def test_bounded_plan_respects_active_bounds_and_is_optimal(kind: str) -> None:
         free = mpc.plan_full(f, p, v)
         plan = mpc.plan_full(f, p, v, bounded=True)
         no = agents * mpc.horizon
-        lo, hi = mpc._lo, mpc._hi  # the bounds in the output layout [openings, velocities, accelerations]
+        lo, hi = mpc.output_bounds  # the bounds in the output layout [openings, velocities, accelerations]
         free_out = np.concatenate(
             [free.openings_mm.ravel(), free.velocities_mm_s.ravel(), free.accelerations_mm_s2.ravel()]
         )

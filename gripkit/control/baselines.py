@@ -44,7 +44,8 @@ from ..drivers.base import GripperLimits
 from ..errors import ConfigError, UsageError
 from .contact_area import ContactArea
 from .encoder import TactileEncoder
-from .mpc import MPCPlan, TactileMPC, condense
+from .mpc import MPCPlan, TactileMPC
+from .mpc_gains import condense
 
 LETAC_RATE_HZ = 60.0
 LETAC_AREA_SCALE = 3.5
