@@ -25,6 +25,7 @@ from .commands import (
     setup,
     sim,
     train,
+    view,
     weights,
 )
 from .errors import GripkitError
@@ -56,7 +57,7 @@ def _root(
 
 
 for _module in (devices, gripper, sim, collect, dataset, train, weights, control, replay, evaluate, plot, setup,
-                doctor):
+                doctor, view):
     _module.register(app)
 completion.attach(app)
 help_format.show_flags_as_flags()

@@ -64,6 +64,8 @@ class FrameProgress:
     openings_mm: tuple[float, float]
     rate_hz: float
     dropped_frames: int
+    frames: tuple[TactileFrame, ...] = ()
+    """The pair just recorded, agent 1's first (the live view shows them: `gripkit.view`)."""
 
 
 ProgressCallback = Callable[[FrameProgress], None]
@@ -319,10 +321,11 @@ class SlippageRunner:
             slip=(slip[0], slip[1]),
         )
         sub.add_pair((frames[0].image, frames[1].image), record)
-        self._report(trial_name, sub_index, frame, active, statuses)
+        self._report(trial_name, sub_index, frame, active, statuses, frames)
 
     def _report(
-        self, trial_name: str, sub_index: int, frame: int, active: int, statuses: list[GripperStatus]
+        self, trial_name: str, sub_index: int, frame: int, active: int, statuses: list[GripperStatus],
+        frames: list[TactileFrame],
     ) -> None:
         now = self.rig.clock.now()
         self._frame_times = [*self._frame_times[-24:], now]
@@ -339,6 +342,7 @@ class SlippageRunner:
                     openings_mm=(statuses[0].opening_mm, statuses[1].opening_mm),
                     rate_hz=rate,
                     dropped_frames=sum(s.dropped_frames for s in self.rig.sensors),
+                    frames=tuple(frames),
                 )
             )
 

@@ -26,7 +26,7 @@ from .judge import GraspCriteria, GraspJudge, TactileContact, verdict
 from .pair import BothGrippers
 from .phases import ControlLoopError, Ending
 from .result import LoopResult, TickStats
-from .schedule import TickGrid, TickRunner
+from .schedule import FramesCallback, TickGrid, TickRunner
 from .settings import (
     DEFAULT_APPROACH_SPEED_MM_S,
     DEFAULT_GRASP_TIMEOUT_S,
@@ -59,6 +59,7 @@ def run_closed_loop(
     on_tick: Callable[[TickRecord], None] | None = None,
     log_meta: dict[str, Any] | None = None,
     parallel_commands: bool = True,
+    on_frames: FramesCallback | None = None,
 ) -> LoopResult:
     """`run_loop` with the settings as keywords (see `LoopSettings`)."""
     settings = LoopSettings(
@@ -73,7 +74,8 @@ def run_closed_loop(
         criteria=criteria or GraspCriteria(),
     )
     return run_loop(
-        rig, controller, settings, log=log, on_tick=on_tick, log_meta=log_meta, parallel_commands=parallel_commands
+        rig, controller, settings, log=log, on_tick=on_tick, log_meta=log_meta, parallel_commands=parallel_commands,
+        on_frames=on_frames,
     )
 
 
@@ -86,21 +88,24 @@ def run_loop(
     on_tick: Callable[[TickRecord], None] | None = None,
     log_meta: dict[str, Any] | None = None,
     parallel_commands: bool = True,
+    on_frames: FramesCallback | None = None,
 ) -> LoopResult:
     """Open to the start width, approach, grasp with `controller`, hold for `settings.duration_s`, and report.
 
     `controller` is an `OpeningController`, or a factory called with each sensor's no-contact reference frame
     once they are taken. `log` is the tick log (a path, an open text stream, or None); `on_tick` is called with
     every tick's record once it is logged; `log_meta` is added to the log's header; `parallel_commands` sends
-    each tick's two commands at once (True) or agent 1's, then agent 2's. Raises `ControlLoopError`
-    (or `Interrupted` on Ctrl-C) after putting the grippers in the safe state.
+    each tick's two commands at once (True) or agent 1's, then agent 2's; `on_frames` is called after `on_tick`
+    with the record and the tick's frames (the live view). Raises `ControlLoopError` (or `Interrupted` on Ctrl-C)
+    after putting the grippers in the safe state.
     """
     starts = start_widths_mm(rig, settings.start_width_mm)
     check_force(rig, settings.force_pct)
     tick_log = TickLog(log)
     try:
         with BothGrippers(parallel_commands) as both:
-            loop = ClosedLoop(rig, settings, clock=rig.clock, log=tick_log, on_tick=on_tick, both=both)
+            loop = ClosedLoop(rig, settings, clock=rig.clock, log=tick_log, on_tick=on_tick, both=both,
+                              on_frames=on_frames)
             return loop.run(controller, starts, log_meta or {})
     finally:
         tick_log.close()
@@ -118,6 +123,7 @@ class ClosedLoop:
         log: TickLog,
         on_tick: Callable[[TickRecord], None] | None = None,
         both: BothGrippers | None = None,
+        on_frames: FramesCallback | None = None,
     ) -> None:
         self.rig = rig
         self.both = both or BothGrippers(parallel=False)
@@ -126,7 +132,8 @@ class ClosedLoop:
         self.log = log
         self.truth = None if rig.ground_truth is None else TruthObserver(rig.ground_truth)
         self.runner = TickRunner(
-            rig.sensors, clock, log, truth=self.truth, on_tick=on_tick, frame_timeout_s=settings.frame_timeout_s
+            rig.sensors, clock, log, truth=self.truth, on_tick=on_tick, frame_timeout_s=settings.frame_timeout_s,
+            on_frames=on_frames,
         )
 
     def run(

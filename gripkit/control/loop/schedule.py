@@ -21,6 +21,9 @@ from .phases import ControlLoopError, Phase
 from .ticklog import TickLog, TickRecord, event_json, frame_json, plan_json, status_json
 from .truth import TruthObserver
 
+FramesCallback = Callable[[TickRecord, Sequence[TactileFrame]], None]
+"""A tick's record with the frames it read: what a live view needs and the JSON record leaves out."""
+
 PARTS = ("read", "encode", "plan", "command", "monitor", "control", "total")
 """A tick's wall latency: its parts, then `control` = encode + plan + command (frames in hand → both commands
 sent) and `total` = everything from the first read to the end of the monitoring."""
@@ -113,12 +116,15 @@ class TickRunner:
         on_tick: Callable[[TickRecord], None] | None,
         frame_timeout_s: float,
         wall: Callable[[], float] = perf_counter,
+        on_frames: FramesCallback | None = None,
     ) -> None:
         self.sensors = sensors
         self.clock = clock
         self.log = log
         self.truth = truth
         self.on_tick = on_tick
+        self.on_frames = on_frames
+        """Called with each tick's record and the frames it read (the live view: `gripkit.view`); None: nobody."""
         self.frame_timeout_s = frame_timeout_s
         self._wall = wall
         self.tick = -1
@@ -184,4 +190,6 @@ class TickRunner:
             self.log.write(event_json(event, self.tick, **fields))
         if self.on_tick is not None:
             self.on_tick(record)
+        if self.on_frames is not None:
+            self.on_frames(record, frames)
         return record

@@ -1,0 +1,108 @@
+"""`gripkit view`: both sensors live, beside their difference from the no-contact reference, with both openings
+and the frame rate, in the rerun viewer or an .rrd file (the `view` extra). Also the pieces `collect --display`,
+`run-controller --display` and `dataset view` share: the destination options, checked before anything opens,
+and the stream with its drop-counting sink."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import typer
+
+if TYPE_CHECKING:
+    from ..drivers.base import Rig
+    from ..view.sink import ViewSink
+    from ..view.target import ViewTarget
+
+SAVE_HELP = "Record the view to this .rrd file (open it later with `rerun FILE.rrd`); never overwrites unless --force."
+CONNECT_HELP = "Stream the view to a rerun viewer elsewhere, e.g. rerun+http://HOST:9876/proxy."
+
+
+def register(app: typer.Typer) -> None:
+    """Add `view` to the root app."""
+    app.command("view")(view)
+
+
+def view(
+    sim: bool = typer.Option(False, "--sim", help="Watch the simulated rig instead of hardware."),
+    sim_object: str | None = typer.Option(None, "--object", help="With --sim: the catalog object between the fingers."),
+    rig_file: Path | None = typer.Option(None, "--rig", help="Rig file (default: ./gripkit.toml)."),
+    save: Path | None = typer.Option(None, "--save", help=SAVE_HELP),
+    connect: str | None = typer.Option(None, "--connect", help=CONNECT_HELP),
+    duration: float | None = typer.Option(None, "--duration", help="Stop after this many seconds (default: Ctrl-C)."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --save file."),
+    realtime: bool | None = typer.Option(
+        None, "--realtime/--no-realtime",
+        help="With --sim: run the simulation on the wall clock (default: yes without --duration, no with it).",
+    ),
+) -> None:
+    """Show both sensors side by side with their difference from the no-contact reference (taken at the start:
+    nothing may touch the gels then), each gripper's opening and the frame rate. Never moves a gripper."""
+    from ..errors import Interrupted, UsageError
+    from ..rig import open_rig
+    from ..view.live import watch_rig
+    from ._numbers import Span, check
+    from ._signals import stop_signals_as_interrupt
+
+    check("--duration", duration, Span(0, 24 * 3600, "s", low_open=True))  # up to a day, like a hold
+    if sim_object is not None and not sim:
+        raise UsageError("--object needs --sim (a real rig holds whatever you put in it)")
+    if realtime is not None and not sim:
+        raise UsageError("--realtime needs --sim (a real rig always runs on the wall clock)")
+    target = check_target(save, connect, force=force)
+    with stop_signals_as_interrupt():
+        rig = open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object,
+                       realtime=duration is None if realtime is None else realtime)
+        pairs = 0
+        try:
+            with live_view(rig, target, "gripkit view") as sink:
+                try:
+                    pairs = watch_rig(rig, sink, duration_s=duration)
+                except KeyboardInterrupt:
+                    raise Interrupted(f"view stopped by the user after {sink.offered} pair(s); the grippers were "
+                                      f"not moved; {target.describe()}") from None
+        finally:
+            rig.close()
+    typer.echo(f"viewed {pairs} pair(s): {target.describe()}")
+
+
+def require_view_extra() -> None:
+    """One line naming the extra when rerun is missing: before any device or file is opened."""
+    from ..view.rerun_log import require_rerun
+
+    require_rerun()
+
+
+def check_target(save: Path | None, connect: str | None, *, force: bool, save_option: str = "--save",
+                 connect_option: str = "--connect") -> ViewTarget:
+    """The view's destinations, refused in one line before anything opens: an existing or misplaced --save file,
+    a URL that is not a rerun viewer's, no viewer to spawn here."""
+    from ..errors import UsageError
+    from ..view.target import CONNECT_SCHEMES, DEFAULT_VIEWER_URL, ViewTarget, check_viewer_can_start
+    from ._outputs import check_output_file
+
+    require_view_extra()
+    if save is not None:
+        check_output_file(save, save_option, force=force, suffix=".rrd")
+    if connect is not None and not (connect.startswith(CONNECT_SCHEMES) and connect.rstrip("/").endswith("/proxy")):
+        raise UsageError(f"{connect_option} {connect!r}: not a rerun viewer's address (like {DEFAULT_VIEWER_URL})")
+    target = ViewTarget(save, connect)
+    if target.spawn:
+        check_viewer_can_start(save_option, connect_option)
+    return target
+
+
+@contextmanager
+def live_view(rig: Rig, target: ViewTarget, name: str) -> Iterator[ViewSink]:
+    """The rig's stream and its sink for the block; afterwards one line on stderr: frames shown and dropped."""
+    from ..view.rerun_log import open_writer
+    from ..view.sink import ViewSink
+
+    writer = open_writer(target, [sensor.serial for sensor in rig.sensors], recording_name=name)
+    with ViewSink(writer) as sink:
+        yield sink
+    sys.stderr.write(f"gripkit: {sink.summary()}; {target.describe()}\n")
