@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 import typer
@@ -36,6 +37,12 @@ def collect(
     materials: Path | None = typer.Option(None, "--materials", help="Material presets file (default: built-in)."),
     realtime: bool = typer.Option(False, "--realtime", help="With --sim: run the simulation on the wall clock."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No live display; one line per trial."),
+    display: bool = typer.Option(False, "--display", help="Show both sensors and openings in the rerun viewer."),
+    display_save: Path | None = typer.Option(None, "--display-save", help="Record the --display view to this .rrd."),
+    display_connect: str | None = typer.Option(
+        None, "--display-connect", help="Stream the --display view to a rerun viewer elsewhere (rerun+http://…)."
+    ),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --display-save file."),
 ) -> None:
     """Record labelled tactile image pairs with the four-sub-trial slippage routine."""
     from ..collect.session import CollectionRequest, prepare, run_collection
@@ -57,6 +64,7 @@ def collect(
         protocol_path=protocol, materials_path=materials,
     )
     _, preset = prepare(request)
+    view_target = _view_target(display, display_save, display_connect, force)
     lift = None
     if not sim:
         from ..lift import LiftStep
@@ -72,11 +80,12 @@ def collect(
         try:
             if lift is not None:  # after the devices are found, before anything moves
                 lift.check_usable(interactive=sys.stdin.isatty())
-            with _Display(quiet) as display:
+            with _Display(quiet) as status, _live_view(rig, view_target) as view:
                 # On the simulated rig the world puts the object back between the fingers before each grasp,
                 # as the operator does: a dropped object would otherwise stay dropped for every later trial.
                 place = rig.simulation.world.reset if rig.simulation is not None else None
-                result = run_collection(rig, request, progress=display.update, place_object=place, lift=lift)
+                progress = status.update if view is None else _both(status.update, view.update)
+                result = run_collection(rig, request, progress=progress, place_object=place, lift=lift)
         except KeyboardInterrupt:
             raise Interrupted(
                 f"collection stopped by the user; grippers in the '{rig.safe_state.value}' safe state; "
@@ -86,6 +95,36 @@ def collect(
             rig.close()
     names = ", ".join(result.trials)
     typer.echo(f"wrote {len(result.trials)} trial(s) to {result.dataset}: {names} (seed {result.seed})")
+
+
+def _view_target(display: bool, save: Path | None, connect: str | None, force: bool):  # noqa: ANN202
+    """The --display destinations, checked before anything opens; None without --display."""
+    if not (display or save or connect):
+        return None
+    from .view import check_target
+
+    return check_target(save, connect, force=force, save_option="--display-save", connect_option="--display-connect")
+
+
+@contextmanager
+def _live_view(rig, target):  # noqa: ANN001, ANN202
+    """The --display view of the pairs as they are recorded (handed to the viewer's own thread), or None."""
+    if target is None:
+        yield None
+        return
+    from ..view.live import CollectDisplay
+    from .view import live_view
+
+    with live_view(rig, target, "gripkit collect") as sink:
+        yield CollectDisplay(rig, sink)
+
+
+def _both(first, second):  # noqa: ANN001, ANN202
+    def progress(p) -> None:  # noqa: ANN001
+        first(p)
+        second(p)
+
+    return progress
 
 
 def _ask_measurements(request, preset):

@@ -14,6 +14,7 @@ the controller takes over.
 from __future__ import annotations
 
 import sys
+from contextlib import contextmanager
 from enum import IntEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -60,12 +61,17 @@ def run_controller(
         "to the controller; 0 = no approach.",
     ),
     log: Path | None = typer.Option(None, "--log", help="Write the tick log here, JSON lines (default: none)."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing --log."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --log or --display-save file."),
     json_output: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
     realtime: bool = typer.Option(False, "--realtime", help="With --sim: run the simulation on the wall clock."),
     grasp_timeout: float = typer.Option(30.0, "--grasp-timeout", help="Give up if no stable grasp by then (s)."),
     rate: float | None = typer.Option(
         None, "--rate", help="Baselines only: loop rate in Hz (default: the weights' if given, else 25)."
+    ),
+    display: bool = typer.Option(False, "--display", help="Show both sensors and openings in the rerun viewer."),
+    display_save: Path | None = typer.Option(None, "--display-save", help="Record the --display view to this .rrd."),
+    display_connect: str | None = typer.Option(
+        None, "--display-connect", help="Stream the --display view to a rerun viewer elsewhere (rerun+http://…)."
     ),
 ) -> None:
     """Grasp with a controller, hold for --duration and report success, time to grasp and tick statistics."""
@@ -102,6 +108,12 @@ def run_controller(
                          "sees images it never learnt from (train on frames from this rig)\n")
     if log is not None:
         check_output_file(log, "--log", force=force)
+    view_target = None
+    if display or display_save or display_connect:
+        from .view import check_target
+
+        view_target = check_target(display_save, display_connect, force=force, save_option="--display-save",
+                                   connect_option="--display-connect")
     with stop_signals_as_interrupt():
         rig = open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object, realtime=realtime)
         try:
@@ -116,17 +128,19 @@ def run_controller(
             meta: dict[str, Any] = {"weights": str(weights) if weights else None, "sim_object": sim_object}
             if bundle is not None:
                 meta["model_card"] = bundle.model_card
-            result = run_closed_loop(
-                rig,
-                chosen,
-                duration_s=duration,
-                start_width_mm=start_width,
-                approach_speed_mm_s=approach_speed,
-                log=log,
-                grasp_timeout_s=grasp_timeout,
-                on_tick=None if json_output else _Progress(duration).update,
-                log_meta=meta,
-            )
+            with _live_view(rig, view_target) as view:
+                result = run_closed_loop(
+                    rig,
+                    chosen,
+                    duration_s=duration,
+                    start_width_mm=start_width,
+                    approach_speed_mm_s=approach_speed,
+                    log=log,
+                    grasp_timeout_s=grasp_timeout,
+                    on_tick=None if json_output else _Progress(duration).update,
+                    log_meta=meta,
+                    on_frames=None if view is None else view.on_frames,
+                )
         finally:
             rig.close()
     if json_output:
@@ -139,6 +153,19 @@ def run_controller(
     if code is not RunExit.HELD:
         sys.stderr.write(f"gripkit: run-controller: {result.outcome} (exit {int(code)})\n")
         raise typer.Exit(int(code))
+
+
+@contextmanager
+def _live_view(rig, target):  # noqa: ANN001, ANN202
+    """The --display view of each tick's frames (handed to the viewer's own thread), or None."""
+    if target is None:
+        yield None
+        return
+    from ..view.live import ControlDisplay
+    from .view import live_view
+
+    with live_view(rig, target, "gripkit run-controller") as sink:
+        yield ControlDisplay(rig, sink)
 
 
 class RunExit(IntEnum):

@@ -3,7 +3,7 @@
 Serial ports first (which one is likely the Robotiq adapter, its USB id and serial, and the FTDI latency
 timer that triples cycle time when left at 16 ms), then GelSight Mini sensors by serial and stable path.
 Each kind of device is one section of the table output and one key of the `--json` object.
-`--write-rig FILE` drafts a rig file from what it found.
+`--write-rig FILE` drafts a rig file from what it found; `--snapshot DIR` saves one labelled frame per sensor.
 """
 
 from __future__ import annotations
@@ -30,6 +30,12 @@ def devices(
     write_rig: Path | None = typer.Option(
         None, "--write-rig", help="Draft a rig file (TOML) from the adapters and sensors found; never overwrites."
     ),
+    snapshot: Path | None = typer.Option(
+        None, "--snapshot", help="Save one frame per sensor as DIR/SERIAL.png, labelled with its serial and agent "
+        "number (from --rig, else ./gripkit.toml if there is one); never overwrites."
+    ),
+    rig_file: Path | None = typer.Option(None, "--rig", help="With --snapshot: the rig file naming each agent."),
+    sim: bool = typer.Option(False, "--sim", help="With --snapshot: the simulated rig's two sensors."),
 ) -> None:
     """List serial ports (Robotiq/FTDI adapters flagged, with their latency timer) and GelSight Mini sensors."""
     from rich.console import Console
@@ -37,6 +43,14 @@ def devices(
     from ..drivers.gelsight import list_sensors
     from ..drivers.serial_ports import list_serial_ports, stable_port_path
 
+    if snapshot is not None:
+        for line in take_snapshots(snapshot, rig_file=rig_file, sim=sim):
+            typer.echo(line)
+        return
+    if rig_file is not None or sim:
+        from ..errors import UsageError
+
+        raise UsageError("--rig and --sim go with --snapshot DIR")
     ports = list_serial_ports()
     sensors = list_sensors()
     if write_rig is not None:
@@ -51,6 +65,46 @@ def devices(
     show_sensors(console, sensors)
     if write_rig is not None:
         console.print(f"Drafted {write_rig}: check agent order, limits and safe state before use.", highlight=False)
+
+
+def take_snapshots(folder: Path, *, rig_file: Path | None, sim: bool) -> list[str]:
+    """One labelled PNG per sensor (the simulated rig's, else every Mini plugged in); one line per file written."""
+    from ..config import DEFAULT_RIG_FILE, load_rig_file
+    from ..errors import DeviceNotFound
+    from ..view.snapshot import Snapshot, check_snapshot_folder, label_text, save_snapshot
+
+    if not folder.is_dir():
+        check_snapshot_folder(folder, [])
+    if sim:
+        from ..rig import open_rig
+
+        rig = open_rig(sim=True, rig_file=rig_file)
+        try:
+            check_snapshot_folder(folder, [s.serial for s in rig.sensors])
+            shots = [Snapshot(s.serial, agent, s.read_latest().image) for agent, s in enumerate(rig.sensors, 1)]
+        finally:
+            rig.close()
+    else:
+        from ..drivers.gelsight import GelSightMini, list_sensors
+
+        found = list_sensors()
+        if not found:
+            raise DeviceNotFound("no GelSight Mini found under /dev/v4l/by-id to take a snapshot of")
+        if rig_file is None and Path(DEFAULT_RIG_FILE).is_file():
+            rig_file = Path(DEFAULT_RIG_FILE)
+        agents = {}
+        if rig_file is not None:
+            agents = {s.serial: i for i, s in enumerate(load_rig_file(rig_file).sensors, start=1)}
+        check_snapshot_folder(folder, [s["serial"] for s in found])
+        shots = []
+        for info in found:
+            sensor = GelSightMini(serial=info["serial"], path=info["path"])
+            try:
+                sensor.start()
+                shots.append(Snapshot(info["serial"], agents.get(info["serial"]), sensor.read_latest().image))
+            finally:
+                sensor.close()
+    return [f"{save_snapshot(folder, shot)}: {label_text(shot)}" for shot in shots]
 
 
 def _write_rig(path: Path, gripper_ports: list[str], sensor_serials: list[str]) -> None:

@@ -74,7 +74,8 @@ class ViewSink:
 
     def summary(self) -> str:
         """One line for the end of a run: frames shown and dropped."""
-        return f"live view: {self.written} frame(s) shown, {self.dropped} dropped (the viewer fell behind)"
+        behind = " (the viewer fell behind)" if self.dropped else ""
+        return f"live view: {self.written} frame(s) shown, {self.dropped} dropped{behind}"
 
     def __enter__(self) -> ViewSink:
         return self
