@@ -26,6 +26,9 @@ class ViewFrame:
     references: tuple[np.ndarray | None, ...]
     openings_mm: tuple[float, ...]
     note: str = ""
+    rate_hz: float | None = None
+    """The rig's frame rate, counted where the frames arrive (`ViewSink.offer`), not where they are shown (which
+    would count the viewer's drops); None: the writer counts."""
 
 
 def difference_image(image: np.ndarray, reference: np.ndarray | None) -> np.ndarray | None:

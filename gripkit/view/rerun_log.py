@@ -58,7 +58,8 @@ class RerunWriter:
                 stream.log(f"agent{agent}/difference", rr.Image(diff).compress(jpeg_quality=JPEG_QUALITY))
         for agent, opening in enumerate(frame.openings_mm, start=1):
             stream.log(f"openings_mm/agent{agent}", rr.Scalars(opening))
-        stream.log("rate_hz", rr.Scalars(self._rate.add(frame.time_s)))
+        rate = self._rate.add(frame.time_s) if frame.rate_hz is None else frame.rate_hz
+        stream.log("rate_hz", rr.Scalars(rate))
         if frame.note:
             stream.log("status", rr.TextLog(frame.note))
 

@@ -7,9 +7,10 @@ from __future__ import annotations
 import threading
 import typing
 from collections import deque
+from dataclasses import replace
 
 from ..errors import GripkitError
-from .frame import ViewFrame
+from .frame import FrameRate, ViewFrame
 
 QUEUE_FRAMES = 4
 """A few frames of slack (160 ms at 25 Hz) absorb a viewer's hiccup without showing stale frames."""
@@ -38,6 +39,7 @@ class ViewSink:
         self._ready = threading.Condition()
         self._closing = False
         self._failure: BaseException | None = None
+        self._rate = FrameRate()
         self.offered = 0
         self.dropped = 0
         self.written = 0
@@ -47,6 +49,7 @@ class ViewSink:
     def offer(self, frame: ViewFrame) -> None:
         """Queue `frame` for the viewer; drop the oldest waiting one if the queue is full. Never blocks on the
         viewer (the lock is held only to append)."""
+        frame = replace(frame, rate_hz=self._rate.add(frame.time_s))
         with self._ready:
             self.offered += 1
             if self._failure is not None or self._closing:

@@ -1,0 +1,260 @@
+"""The live view through the CLI on the simulated rig: what `--save` records is read back from the .rrd with
+rerun's own reader and checked against what the rig, the dataset and the tick log say."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rr = pytest.importorskip("rerun", reason="the view extra (rerun-sdk) is not installed")
+
+from tests.test_cli_control import assert_one_line_error, run_in_process  # noqa: E402
+
+FRAME_SHAPE = (240, 320, 3)
+
+
+def read_rrd(path: Path) -> dict[str, list[dict]]:
+    """Every logged row of the recording, by entity path, in log order."""
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    rows: dict[str, list[dict]] = defaultdict(list)
+    for chunk in RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        if "log_time" in batch.schema.names:  # wall-clock stamps in ns: not what is checked
+            batch = batch.drop_columns(["log_time"])
+        if "sensor_time" in batch.schema.names:  # a duration in ns, as seconds (timedelta would round to µs)
+            nanoseconds = batch.column("sensor_time").cast(pa.int64()).to_numpy(zero_copy_only=False)
+            seconds = pa.array(nanoseconds / 1e9)
+            batch = batch.set_column(batch.schema.get_field_index("sensor_time"), "sensor_time", seconds)
+        rows[chunk.entity_path].extend(batch.to_pylist())
+    for entity in rows:
+        rows[entity].sort(key=lambda row: row.get("frame") or 0)
+    return rows
+
+
+def images(rows: list[dict]) -> list[np.ndarray]:
+    import cv2
+
+    decoded = []
+    for row in rows:
+        blob = np.frombuffer(bytes(row["EncodedImage:blob"][0]), np.uint8)
+        decoded.append(cv2.cvtColor(cv2.imdecode(blob, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB))
+    return decoded
+
+
+def scalars(rows: list[dict]) -> list[float]:
+    return [row["Scalars:scalars"][0] for row in rows]
+
+
+def test_view_sim_records_both_sensors_their_differences_and_the_openings(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "view.rrd"
+    code, stdout, stderr = run_in_process(capsys, "view", "--sim", "--save", out, "--duration", "1")
+    assert code == 0, stderr
+    rows = read_rrd(out)
+    assert [r["serial"] for r in rows["/agent1"]] == [["SIM1-0001"]]
+    assert [r["serial"] for r in rows["/agent2"]] == [["SIM2-0002"]]
+    shown = len(rows["/agent1/tactile"])
+    assert "viewed 26 pair(s)" in stdout  # 1 s at 25 Hz, and the first frame
+    assert f"{shown} frame(s) shown, {26 - shown} dropped" in stderr
+    for agent in (1, 2):
+        frames = images(rows[f"/agent{agent}/tactile"])
+        assert len(frames) == shown and frames[0].shape == FRAME_SHAPE
+        assert frames[0].std() > 5  # a gel with its markers, not a blank
+        # nothing touches the gels: the difference from the reference taken at the start is noise only
+        assert max(d.mean() for d in images(rows[f"/agent{agent}/difference"])) < 8
+        openings = scalars(rows[f"/openings_mm/agent{agent}"])
+        assert len(openings) == shown and all(80 < o <= 85.5 for o in openings)  # the simulated rig starts open
+    assert not np.array_equal(images(rows["/agent1/tactile"])[0], images(rows["/agent2/tactile"])[0])
+    times = [r["sensor_time"] for r in rows["/agent1/tactile"]]
+    assert times == sorted(times) and len(set(times)) == shown
+    assert scalars(rows["/rate_hz"])[-1] == pytest.approx(25, rel=0.05)
+
+
+@pytest.fixture(scope="module")
+def collected(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    from gripkit.cli import main
+
+    root = tmp_path_factory.mktemp("collected")
+    ds, rrd = root / "ds", root / "collect.rrd"
+    try:
+        main(["collect", "--sim", "--material", "foam", "--trials", "1", "--out", str(ds), "--seed", "3",
+              "--display-save", str(rrd), "-q"])
+    except SystemExit as exited:
+        assert not exited.code
+    return {"dataset": ds, "rrd": rrd}
+
+
+def recorded_frames(ds: Path) -> list[dict]:
+    frames = []
+    for sub in sorted((ds / "trial_001").glob("sub_*")):
+        frames += json.loads((sub / "frames.json").read_text())["frames"]
+    return frames
+
+
+def test_collect_display_shows_the_pairs_it_records(collected: dict[str, Path]) -> None:
+    rows = read_rrd(collected["rrd"])
+    recorded = recorded_frames(collected["dataset"])
+    assert len(recorded) == 100
+    shown = rows["/agent1/tactile"]
+    assert 0 < len(shown) <= 100 and len(rows["/agent2/tactile"]) == len(shown)
+    for agent in (1, 2):
+        measured = {round(f["measured_opening_mm"][agent - 1], 6) for f in recorded}
+        assert {round(o, 6) for o in scalars(rows[f"/openings_mm/agent{agent}"])} <= measured
+        # the grasped foam presses into the gel: the difference from the trial's reference shows it
+        assert max(d.mean() for d in images(rows[f"/agent{agent}/difference"])) > 2
+    stamps = [f["sensor_timestamps_s"][0] for f in recorded]
+    assert all(any(math.isclose(r["sensor_time"], s, abs_tol=1e-6) for s in stamps) for r in shown)
+    assert any("sub-trial 1" in r["TextLog:text"][0] for r in rows["/status"])
+
+
+def test_dataset_view_replays_a_trial_on_its_recorded_timestamps(collected, tmp_path: Path, capsys) -> None:
+    _register_dataset_view()
+    out = tmp_path / "trial.rrd"
+    code, stdout, stderr = run_in_process(capsys, "dataset", "view", collected["dataset"], "1", "--save", out)
+    assert code == 0, stderr
+    assert "trial_001: 100 pair(s)" in stdout
+    rows = read_rrd(out)
+    recorded = recorded_frames(collected["dataset"])
+    assert len(rows["/agent1/tactile"]) == len(rows["/agent2/tactile"]) == 100  # nothing dropped from a file
+    for agent in (1, 2):
+        assert scalars(rows[f"/openings_mm/agent{agent}"]) == pytest.approx(
+            [f["measured_opening_mm"][agent - 1] for f in recorded])
+    assert [r["sensor_time"] for r in rows["/agent1/tactile"]] == pytest.approx(
+        [f["sensor_timestamps_s"][0] for f in recorded], abs=1e-6)
+    from gripkit.collect.dataset.png import load_png
+
+    first = recorded[0]["files"][1]
+    sub = sorted((collected["dataset"] / "trial_001").glob("sub_*"))[0]
+    png = load_png(sub / first).astype(int)
+    assert np.abs(images(rows["/agent2/tactile"])[0].astype(int) - png).mean() < 3  # JPEG of the same frame
+
+
+def test_dataset_view_unknown_trial_is_one_line(collected, tmp_path: Path, capsys) -> None:
+    _register_dataset_view()
+    out = tmp_path / "x.rrd"
+    code, _, stderr = run_in_process(capsys, "dataset", "view", collected["dataset"], "trial_099", "--save", out)
+    assert_one_line_error(code, stderr, "no trial 'trial_099'")
+    assert code == 5
+
+
+def test_run_controller_display_shows_each_tick(tmp_path: Path, capsys) -> None:
+    out, log = tmp_path / "run.rrd", tmp_path / "run.jsonl"
+    code, _, stderr = run_in_process(capsys, "run-controller", "--sim", "--object", "foam_block", "--controller", "pd",
+                                     "--duration", "1", "--grasp-timeout", "3", "--log", log, "--display-save", out)
+    assert code in (0, 10, 11, 12, 13), stderr  # a completed run, whatever its outcome (`RunExit`)
+    ticks = [json.loads(line) for line in log.read_text().splitlines()]
+    ticks = [t for t in ticks if t["type"] == "tick"]
+    rows = read_rrd(out)
+    assert 0 < len(rows["/agent1/tactile"]) == len(rows["/agent2/tactile"]) <= len(ticks)
+    for agent in (1, 2):
+        logged = {round(t["status"][agent - 1]["opening_mm"], 6) for t in ticks}
+        assert {round(o, 6) for o in scalars(rows[f"/openings_mm/agent{agent}"])} <= logged
+    assert {r["frame"] for r in rows["/agent1/tactile"]} <= {t["tick"] for t in ticks}
+
+
+def _register_dataset_view() -> None:
+    """`dataset view` lives in commands/dataset_view.py; wire it into the group if dataset.py does not yet."""
+    from gripkit.cli import app
+    from gripkit.commands import dataset_view
+
+    group = next(g.typer_instance for g in app.registered_groups if g.name == "dataset")
+    if not any(c.name == "view" for c in group.registered_commands):
+        dataset_view.register(group)
+
+
+# ---- refusals ----------------------------------------------------------------------------------------------------
+
+
+def test_save_refuses_an_existing_file_unless_forced(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "kept.rrd"
+    out.write_bytes(b"weeks of work")
+    code, _, stderr = run_in_process(capsys, "view", "--sim", "--save", out, "--duration", "0.2")
+    assert_one_line_error(code, stderr, str(out), "already exists", "--force")
+    assert out.read_bytes() == b"weeks of work"
+    code, _, stderr = run_in_process(capsys, "view", "--sim", "--save", out, "--duration", "0.2", "--force")
+    assert code == 0, stderr
+    assert read_rrd(out)["/agent1/tactile"]
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["view", "--sim", "--save", "{tmp}/missing/v.rrd", "--duration", "1"], "does not exist"),
+    (["view", "--sim", "--save", "{tmp}/v.png", "--duration", "1"], "must end in .rrd"),
+    (["view", "--sim", "--save", "{tmp}/v.rrd", "--duration", "0"], "--duration 0.0"),
+    (["view", "--sim", "--save", "{tmp}/v.rrd", "--duration", "-1"], "--duration -1.0"),
+    (["view", "--sim", "--save", "{tmp}/v.rrd", "--duration", "nan"], "--duration nan"),
+    (["view", "--sim", "--connect", "http://example.org", "--duration", "1"], "not a rerun viewer's address"),
+    (["collect", "--sim", "--material", "foam", "--out", "{tmp}/ds", "--display-save", "{tmp}/no/d.rrd"],
+     "--display-save"),
+    (["run-controller", "--sim", "--controller", "pd", "--display-save", "{tmp}/no/r.rrd"], "--display-save"),
+])
+def test_bad_view_input_is_one_line_before_anything_runs(args, fragment, tmp_path: Path, capsys) -> None:
+    code, _, stderr = run_in_process(capsys, *[a.format(tmp=tmp_path) for a in args])
+    assert_one_line_error(code, stderr, fragment)
+    assert code == 2
+    assert not (tmp_path / "ds").exists() and not (tmp_path / "v.rrd").exists()
+
+
+def _cli(*args: str, env: dict[str, str] | None = None, prelude: str = "") -> subprocess.CompletedProcess[str]:
+    code = f"import sys\n{prelude}from gripkit.cli import main\nmain(sys.argv[1:])\n"
+    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120,
+                          env=env or dict(os.environ))
+
+
+def test_without_rerun_the_view_names_the_extra(tmp_path: Path) -> None:
+    proc = _cli("view", "--sim", "--save", str(tmp_path / "v.rrd"), "--duration", "1",
+                prelude="sys.modules['rerun'] = None\n")
+    assert proc.returncode == 2
+    assert_one_line_error(proc.returncode, proc.stderr, "pip install 'gripkit[view]'")
+    assert not (tmp_path / "v.rrd").exists()
+
+
+def test_without_a_display_the_viewer_is_not_spawned(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = _cli("view", "--sim", "--duration", "1", env=env)
+    assert_one_line_error(proc.returncode, proc.stderr, "no display", "--save FILE.rrd", "--connect URL")
+    assert proc.returncode == 2
+
+
+def test_help_and_the_runtime_never_import_rerun() -> None:
+    code = (
+        "import sys\n"
+        "import gripkit.cli, gripkit.commands.view, gripkit.commands.dataset_view, gripkit.view.live\n"
+        "import gripkit.view.recorded, gripkit.view.sink, gripkit.view.snapshot\n"
+        "print('rerun' in sys.modules)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.stdout.strip() == "False", proc.stderr
+
+
+# ---- devices --snapshot --------------------------------------------------------------------------------------------
+
+
+def test_devices_snapshot_saves_one_labelled_frame_per_sensor(tmp_path: Path, capsys) -> None:
+    from gripkit.collect.dataset.png import load_png
+
+    code, stdout, stderr = run_in_process(capsys, "devices", "--snapshot", tmp_path, "--sim")
+    assert code == 0, stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["SIM1-0001.png", "SIM2-0002.png"]
+    assert "agent 1 - sensor SIM1-0001" in stdout and "agent 2 - sensor SIM2-0002" in stdout
+    image = load_png(tmp_path / "SIM1-0001.png")
+    assert image.shape == FRAME_SHAPE
+    band, below = image[:16].astype(int), image[40:].astype(int)
+    assert (band > 200).any() and band.mean() < below.mean()  # white text on a darkened band
+    before = {p: p.read_bytes() for p in tmp_path.iterdir()}
+    code, _, stderr = run_in_process(capsys, "devices", "--snapshot", tmp_path, "--sim")
+    assert_one_line_error(code, stderr, "SIM1-0001.png already exists")
+    assert {p: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
+def test_devices_snapshot_needs_an_existing_folder(tmp_path: Path, capsys) -> None:
+    code, _, stderr = run_in_process(capsys, "devices", "--snapshot", tmp_path / "nope", "--sim")
+    assert_one_line_error(code, stderr, "no such folder")
