@@ -1,4 +1,5 @@
 """`gripkit dataset info|validate|pack DIR`: summarise, check and pack a recorded dataset folder;
+`gripkit dataset export DIR --format lerobot|robomimic --out PATH`: the dataset in another stack's format;
 `gripkit dataset import-letac SRC --out DIR`: the LeTac-MPC dataset's real frames as a one-sensor dataset."""
 
 from __future__ import annotations
@@ -9,6 +10,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import typer
+
+from ..export.formats import ExportFormat
 
 _DIR = typer.Argument(..., help="The dataset folder (the --out of `gripkit collect`).", show_default=False)
 _JSON = typer.Option(False, "--json", help="Print machine-readable JSON instead of text.")
@@ -36,6 +39,7 @@ def register(app: typer.Typer) -> None:
     group.command("info")(info)
     group.command("validate")(validate)
     group.command("pack")(pack)
+    group.command("export")(export)
     group.command("import-letac")(import_letac)
     app.add_typer(group, name="dataset")
 
@@ -154,6 +158,44 @@ def pack(
         typer.echo(json.dumps({"out": str(written), "trials": trials, "pairs": pairs, "bytes": size}))
     else:
         typer.echo(f"packed {pairs} pairs of {trials} trials into {written} ({size / 1e6:.1f} MB)")
+
+
+def export(
+    folder: Path = _DIR,
+    fmt: ExportFormat = typer.Option(..., "--format", "-f", help="lerobot: a LeRobotDataset v3.0 folder (needs "
+                                     "the export extra); robomimic: one HDF5 file.", show_default=False),
+    out: Path = typer.Option(..., "--out", "-o", help="The folder (lerobot) or file (robomimic) to create.",
+                             show_default=False),
+    valid_fraction: float = typer.Option(0.1, "--valid-fraction", help="robomimic: the share of trials in "
+                                         "mask/valid (whole trials, at least one of two or more)."),
+    seed: int = typer.Option(0, "--seed", help="robomimic: the seed that draws the validation trials."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --out (only once the export is complete)."),
+    as_json: bool = _JSON,
+) -> None:
+    """Export the complete sub-trials, one episode each, for LeRobot or robomimic (images lossless)."""
+    from ..export.staging import check_output_folder
+    from ._numbers import SEED, Span, check
+    from ._outputs import check_output_file
+
+    check("--valid-fraction", valid_fraction, Span(0, 0.9))
+    check("--seed", seed, SEED)
+    with _stopped_cleanly(f"export stopped by the user; nothing written at {out}"):
+        if fmt is ExportFormat.LEROBOT:
+            from ..export.lerobot import export_lerobot
+
+            check_output_folder(out, "--out", force=force)
+            written = export_lerobot(folder, out)
+        else:
+            from ..export.robomimic import export_robomimic
+
+            check_output_file(out, "--out", force=force)
+            written = export_robomimic(folder, out, valid_fraction=valid_fraction, seed=seed)
+    if as_json:
+        typer.echo(json.dumps({"format": fmt.value, **written.to_json()}))
+        return
+    split = f", {written.train} train / {written.valid} valid" if fmt is ExportFormat.ROBOMIMIC else ""
+    typer.echo(f"exported {written.episodes} episodes ({written.frames} frames{split}) of {folder} as {fmt.value} "
+               f"into {written.out}")
 
 
 def import_letac(

@@ -1,0 +1,138 @@
+"""A dataset as a LeRobotDataset v3.0, written with LeRobot's own dataset API (`LeRobotDataset.create`,
+`add_frame`, `save_episode`, `finalize`) so that LeRobot reads it back: one episode per complete sub-trial,
+the two sensors as lossless image features (PNG inside the parquet files; no video), the task the material.
+
+    observation.images.agent1, .agent2   (H, W, 3) image
+    observation.state                    measured openings, mm (float32, one per agent)
+    action                               commanded openings, mm
+    observation.velocity_mm_s, observation.current_ma, observation.slip (1.0 where that gripper flagged slip)
+    observation.sensor_timestamps_s      the sensors' own capture times (float64; `timestamp` is frame / fps)
+    target_mm, label_mm                  the labels: each frame's target and the sub-trial's label per agent
+    source                               trial number, sub-trial, active agent: where it came from
+
+LeRobot is not a dependency of gripkit (its pins would replace torch with a CUDA build): the `export` extra
+brings what its dataset API imports, and LeRobot itself is installed with `--no-deps`. Nothing is fetched
+from the hub: the dataset is written and read under a local root only.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import DataError, UsageError, one_line
+from ..interrupts import check_stop
+from .episodes import Episode, episodes, frame_size, nominal_fps, open_checked
+from .staging import check_outside, staged
+from .written import Written
+
+LEROBOT_VERSION = "0.4.4"
+INSTALL_HINT = f"pip install 'gripkit[export]' && pip install --no-deps 'lerobot=={LEROBOT_VERSION}'"
+
+
+def load_lerobot() -> Any:
+    """LeRobot's `LeRobotDataset` class, or a `UsageError` saying in one line why it cannot be imported here."""
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")  # a local root only: never the hub
+    try:
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    except ModuleNotFoundError as exc:
+        raise UsageError(f"--format lerobot needs LeRobot ({exc.name} is not installed): {INSTALL_HINT}") from None
+    except Exception as exc:  # noqa: BLE001 - a broken third-party stack must still be one line
+        why = one_line(exc)
+        if "torchvision::" in why:
+            why += (" (torchvision was built for another torch: PyPI's torchvision is a CUDA build that does not "
+                    "load beside a CPU torch; install the torchvision made for your torch)")
+        raise UsageError(f"--format lerobot: LeRobot's dataset API cannot be imported here: {why}") from None
+    import datasets
+
+    datasets.disable_progress_bars()
+    return LeRobotDataset
+
+
+def features(agents: int, height: int, width: int) -> dict[str, dict[str, Any]]:
+    """The LeRobot feature table of a gripkit dataset with `agents` sensors of `height` × `width` frames."""
+    per_agent = [f"agent{k}" for k in range(1, agents + 1)]
+
+    def numbers(dtype: str, unit: str) -> dict[str, Any]:
+        return {"dtype": dtype, "shape": (agents,), "names": [f"{a}_{unit}" for a in per_agent]}
+
+    table: dict[str, dict[str, Any]] = {
+        f"observation.images.{a}": {"dtype": "image", "shape": (height, width, 3),
+                                    "names": ["height", "width", "channels"]}
+        for a in per_agent
+    }
+    table.update({
+        "observation.state": numbers("float32", "measured_opening_mm"),
+        "action": numbers("float32", "commanded_opening_mm"),
+        "observation.velocity_mm_s": numbers("float32", "velocity_mm_s"),
+        "observation.current_ma": numbers("float32", "current_ma"),
+        "observation.slip": numbers("float32", "slip"),
+        "observation.sensor_timestamps_s": numbers("float64", "sensor_timestamp_s"),
+        "target_mm": numbers("float32", "target_mm"),
+        "label_mm": numbers("float32", "label_mm"),
+        # one feature of three: LeRobot 0.4.4 cannot save a (1,) array feature under numpy 2
+        "source": {"dtype": "int64", "shape": (3,), "names": ["trial", "sub_trial", "active_agent"]},
+    })
+    return table
+
+
+def export_lerobot(root: Path, out: Path, *, repo_id: str | None = None) -> Written:
+    """Write the dataset at `root` as a LeRobotDataset under the folder `out` (atomically) and check that
+    LeRobot reads back its episode and frame counts."""
+    root, out = Path(root), Path(out)
+    check_outside(out, root)
+    lerobot_dataset = load_lerobot()  # before the validation: a missing LeRobot is said at once
+    dataset = open_checked(root)
+    size = frame_size(dataset)
+    if size is None:
+        raise DataError(f"{root}: no complete sub-trial to export")
+    repo_id = repo_id or f"gripkit/{root.resolve().name}"
+    count = frames = 0
+    with staged(out) as tmp:
+        written = lerobot_dataset.create(
+            repo_id, nominal_fps(dataset), features(dataset.agents, *size), root=tmp, use_videos=False,
+            robot_type="gripkit-bimanual-2f",
+        )
+        try:
+            for episode in episodes(dataset):
+                for frame in _frames(episode):
+                    check_stop()
+                    written.add_frame(frame)
+                written.save_episode()
+                count, frames = count + 1, frames + episode.frames
+        finally:
+            written.finalize()
+        _check_counts(lerobot_dataset, repo_id, tmp, count, frames)
+    return Written(out, count, frames, count, 0, ())
+
+
+def _frames(episode: Episode) -> Any:
+    signals, trial = episode.signals, episode.trial
+    for position, shots in enumerate(episode.images()):
+        frame: dict[str, Any] = {f"observation.images.agent{k}": shot for k, shot in enumerate(shots, start=1)}
+        frame.update({
+            "observation.state": signals["measured_opening_mm"][position].astype(np.float32),
+            "action": signals["commanded_opening_mm"][position].astype(np.float32),
+            "observation.velocity_mm_s": signals["velocity_mm_s"][position].astype(np.float32),
+            "observation.current_ma": signals["current_ma"][position].astype(np.float32),
+            "observation.slip": episode.slip[position].astype(np.float32),
+            "observation.sensor_timestamps_s": signals["sensor_timestamps_s"][position],
+            "target_mm": episode.targets_mm[position].astype(np.float32),
+            "label_mm": episode.labels_mm.astype(np.float32),
+            "source": np.asarray([trial.number, episode.sub.index, int(episode.sub.active_agent or 0)], np.int64),
+            "task": episode.task,
+        })
+        yield frame
+
+
+def _check_counts(lerobot_dataset: Any, repo_id: str, root: Path, episodes_written: int, frames: int) -> None:
+    """Read the written dataset back with LeRobot before it becomes the export."""
+    back = lerobot_dataset(repo_id, root=root)
+    if (back.num_episodes, back.num_frames) != (episodes_written, frames):
+        raise DataError(
+            f"{root}: LeRobot reads {back.num_episodes} episodes and {back.num_frames} frames back, "
+            f"{episodes_written} and {frames} were written"
+        )

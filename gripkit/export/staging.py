@@ -1,0 +1,69 @@
+"""Where an export is written: beside its final place under a hidden name, renamed there only once complete,
+so that a failure, a full disk or Ctrl-C leaves nothing half-written and an existing export is replaced (with
+`--force`) only by a complete one."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from ..errors import DataError, UsageError
+from ..interrupts import check_stop
+
+
+def check_output_folder(path: Path, option: str, *, force: bool) -> None:
+    """Refuse `path` (given as `option`) if it is a file, its folder does not exist, or it exists unforced."""
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{option} {path} is a file, not a folder")
+    if not path.parent.is_dir():
+        raise UsageError(f"{option} {path}: folder {path.parent} does not exist (gripkit does not create it)")
+    if (path.exists() or path.is_symlink()) and not force:
+        raise UsageError(f"{option} {path} already exists; pass --force to replace it")
+
+
+def check_outside(out: Path, root: Path) -> None:
+    """An export inside the dataset folder would be read back as part of it."""
+    if out.resolve().is_relative_to(root.resolve()):
+        raise UsageError(f"{out}: write the export outside the dataset folder {root}")
+
+
+@contextmanager
+def staged(out: Path) -> Iterator[Path]:
+    """Yield a fresh temporary path beside `out` (nothing there yet) to write the file or folder into; on a clean
+    exit move it to `out`, replacing what was there, and on any error or stop remove it."""
+    tmp = out.with_name(f".{out.name}.partial")
+    old = out.with_name(f".{out.name}.replaced")
+    for leftover in (tmp, old):  # what an earlier killed run left: ours by its name
+        _remove(leftover)
+    try:
+        yield tmp
+        check_stop()
+        if not tmp.exists():
+            raise DataError(f"{out}: the export wrote nothing")
+        _fsync(tmp)
+        if out.exists() or out.is_symlink():
+            os.replace(out, old)  # only now, with the new export complete
+        os.replace(tmp, out)
+    except OSError as exc:
+        raise DataError(f"cannot write {out}: {exc.strerror or exc}") from None
+    finally:
+        _remove(tmp)
+        _remove(old)
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
+def _fsync(path: Path) -> None:
+    """Flush a written file, or every file of a written folder, before the rename makes it the export."""
+    files = [path] if path.is_file() else [p for p in path.rglob("*") if p.is_file()]
+    for file in files:
+        with open(file, "rb") as handle:
+            os.fsync(handle.fileno())

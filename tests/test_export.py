@@ -1,0 +1,213 @@
+"""`gripkit dataset export --format robomimic` and what every export shares (episodes, the split by trial, the
+staging that leaves nothing half-written), on datasets written by the real writer, read back with h5py."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from gripkit.cli import main
+from gripkit.collect.dataset import DatasetWriter, open_dataset
+from gripkit.errors import DataError, UsageError
+from gripkit.export.episodes import nominal_fps
+from gripkit.export.robomimic import export_robomimic
+from gripkit.export.split import split_by_trial
+from gripkit.export.staging import check_output_folder, staged
+from tests.dataset_builder import RIG, begin, commit_sub_trial, small_protocol, write_sub_trial, write_trial
+
+
+def gripkit(*args: str | Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "gripkit.cli", *map(str, args)], capture_output=True, text=True, timeout=300
+    )
+
+
+@pytest.fixture
+def root(tmp_path: Path) -> Path:
+    writer = DatasetWriter.create(tmp_path / "ds", rig=RIG, protocol=small_protocol(tmp_path, pairs=5))
+    for number, material in enumerate(("wood", "foam", "wood", "empty"), start=1):
+        write_trial(writer, material, seed=number)
+    trial = begin(writer, "foam", seed=9)  # stopped in its second sub-trial: one complete sub-trial exported
+    commit_sub_trial(trial, write_sub_trial(trial, 1, np.random.default_rng(9)))
+    write_sub_trial(trial, 2, np.random.default_rng(10), pairs=3).abort("gripper 2 fault 0x0E (overcurrent)")
+    trial.finish("interrupted", "gripper 2 fault 0x0E (overcurrent)")
+    return tmp_path / "ds"
+
+
+def _complete_sub_trials(root: Path) -> list:
+    return [(t, s) for t in open_dataset(root).trials() for s in t.sub_trials() if s.status == "complete"]
+
+
+def test_robomimic_holds_each_complete_sub_trial_as_a_demo(root: Path, tmp_path: Path) -> None:
+    written = export_robomimic(root, tmp_path / "rm.hdf5", valid_fraction=0.2, seed=3)
+    subs = _complete_sub_trials(root)
+    assert (written.episodes, written.frames) == (17, 85) == (len(subs), 5 * len(subs))
+    with h5py.File(tmp_path / "rm.hdf5", "r") as h5:
+        data = h5["data"]
+        assert data.attrs["total"] == 85 and sorted(data, key=lambda n: int(n[5:])) == [f"demo_{i}" for i in range(17)]
+        env = json.loads(data.attrs["env_args"])
+        assert env["env_name"] == "gripkit-slippage" and env["env_kwargs"]["agents"] == 2
+        for number, (trial, sub) in enumerate(subs):
+            demo = data[f"demo_{number}"]
+            assert demo.attrs["num_samples"] == 5 and demo.attrs["trial"] == trial.name
+            assert (demo.attrs["sub_trial"], demo.attrs["folder"]) == (sub.index, sub.folder)
+            assert demo.attrs["active_agent"] == sub.active_agent and demo.attrs["material"] == trial.material
+            obs = demo["obs"]
+            assert obs["agent1_image"].shape == (5, 48, 64, 3) and obs["agent1_image"].dtype == np.uint8
+            for frame in (0, 4):
+                one, two = sub.load_images(frame)
+                assert np.array_equal(obs["agent1_image"][frame], one)
+                assert np.array_equal(obs["agent2_image"][frame], two)
+            assert np.array_equal(demo["actions"], [r.commanded_opening_mm for r in sub.frames])
+            assert np.array_equal(obs["measured_opening_mm"], [r.measured_opening_mm for r in sub.frames])
+            assert np.array_equal(obs["sensor_timestamps_s"], [r.sensor_timestamps_s for r in sub.frames])
+            assert np.array_equal(obs["current_ma"], [r.current_ma for r in sub.frames])
+            assert np.array_equal(obs["slip"], np.asarray([r.slip for r in sub.frames], dtype=np.float32))
+            assert np.array_equal(demo["target_mm"], sub.targets_mm)
+            labels = json.loads(demo.attrs["labels_mm"])
+            assert labels == ([None, None] if trial.material == "empty" else list(sub.labels_mm))
+            assert demo["dones"][()].tolist() == [0, 0, 0, 0, 1] and not demo["rewards"][()].any()
+        assert "commanded_opening_mm" not in data["demo_0/obs"]  # the action is not also an observation
+
+
+def test_robomimic_masks_split_whole_trials(root: Path, tmp_path: Path) -> None:
+    export_robomimic(root, tmp_path / "rm.hdf5", valid_fraction=0.4, seed=5)
+    with h5py.File(tmp_path / "rm.hdf5", "r") as h5:
+        train = [n.decode() for n in h5["mask/train"][()]]
+        valid = [n.decode() for n in h5["mask/valid"][()]]
+        trial_of = {name: h5["data"][name].attrs["trial"] for name in h5["data"]}
+    assert sorted(train + valid) == sorted(trial_of) and not set(train) & set(valid)
+    assert len({trial_of[n] for n in valid}) == 2  # round(0.4 × 5 trials)
+    assert not {trial_of[n] for n in train} & {trial_of[n] for n in valid}
+
+
+def test_split_by_trial_is_seeded_and_never_empty_or_total() -> None:
+    names = [f"trial_{i:03d}" for i in range(1, 11)]
+    train, valid = split_by_trial(names, 0.2, seed=1)
+    assert len(valid) == 2 and train | valid == set(names) and not train & valid
+    assert split_by_trial(names, 0.2, seed=1) == (train, valid)
+    assert len({frozenset(split_by_trial(names, 0.2, seed=s)[1]) for s in range(8)}) > 1
+    assert split_by_trial(names[:2], 0.01, seed=0)[1] != set()  # at least one of two
+    assert len(split_by_trial(names[:2], 0.9, seed=0)[0]) == 1  # never all of them
+    assert split_by_trial(names, 0.0, seed=0) == (set(names), set())
+    assert split_by_trial(names[:1], 0.5, seed=0) == (set(names[:1]), set())
+
+
+def test_nominal_fps_is_the_recorded_sensor_rate_else_the_minis(root: Path) -> None:
+    assert nominal_fps(open_dataset(root)) == 25  # the builder's rig records no rate: the Mini's 25 fps
+    meta = json.loads((root / "dataset.json").read_text())
+    for agent in meta["rig"]["agents"]:
+        agent["sensor"]["fps"] = 30.0
+    (root / "dataset.json").write_text(json.dumps(meta))
+    assert nominal_fps(open_dataset(root)) == 30
+
+
+def test_export_refuses_a_dataset_with_problems_and_writes_nothing(root: Path, tmp_path: Path) -> None:
+    next((root / "trial_004").glob("sub_3_*/2_*_f02.png")).write_bytes(b"not a png")
+    with pytest.raises(DataError, match=r"1 validation problem\(s\), first: trial_004/sub_3_"):
+        export_robomimic(root, tmp_path / "rm.hdf5")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "small.toml"]
+
+
+def test_staging_keeps_the_old_export_until_the_new_one_is_complete(tmp_path: Path) -> None:
+    out = tmp_path / "export"
+    out.mkdir()
+    (out / "old.txt").write_text("weeks of work")
+    with pytest.raises(RuntimeError, match="disk gone"), staged(out) as tmp:
+        tmp.mkdir()
+        (tmp / "half.txt").write_text("half")
+        raise RuntimeError("disk gone")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["export"] and (out / "old.txt").exists()
+    with staged(out) as tmp:
+        tmp.mkdir()
+        (tmp / "new.txt").write_text("new")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["export"]
+    assert sorted(p.name for p in out.iterdir()) == ["new.txt"]
+    with pytest.raises(DataError, match="the export wrote nothing"), staged(tmp_path / "nothing"):
+        pass
+
+
+def test_output_folder_rules(tmp_path: Path) -> None:
+    (tmp_path / "file").write_text("x")
+    (tmp_path / "folder").mkdir()
+    with pytest.raises(UsageError, match="is a file, not a folder"):
+        check_output_folder(tmp_path / "file", "--out", force=True)
+    with pytest.raises(UsageError, match="already exists; pass --force to replace it"):
+        check_output_folder(tmp_path / "folder", "--out", force=False)
+    with pytest.raises(UsageError, match=r"folder .*/no does not exist \(gripkit does not create it\)"):
+        check_output_folder(tmp_path / "no" / "x", "--out", force=False)
+    check_output_folder(tmp_path / "folder", "--out", force=True)
+    check_output_folder(tmp_path / "new", "--out", force=False)
+
+
+def test_cli_export_writes_refuses_and_forces(root: Path, tmp_path: Path) -> None:
+    out = tmp_path / "rm.hdf5"
+    result = gripkit("dataset", "export", root, "--format", "robomimic", "--out", out, "--seed", "2")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout == f"exported 17 episodes (85 frames, 13 train / 4 valid) of {root} as robomimic into {out}\n"
+    before = out.read_bytes()
+    again = gripkit("dataset", "export", root, "--format", "robomimic", "--out", out)
+    assert again.returncode == 2 and again.stdout == ""
+    assert again.stderr == f"gripkit: error: --out {out} already exists; pass --force to overwrite it\n"
+    assert out.read_bytes() == before
+    forced = gripkit("dataset", "export", root, "-f", "robomimic", "-o", out, "--force", "--valid-fraction", "0",
+                     "--json")
+    assert forced.returncode == 0, forced.stderr
+    assert json.loads(forced.stdout) == {"format": "robomimic", "out": str(out), "episodes": 17, "frames": 85,
+                                         "train": 17, "valid": 0, "valid_trials": []}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "rm.hdf5", "small.toml"]
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("--format", "robomimic", "--out", "{tmp}/x.hdf5", "--valid-fraction", "0.95"),
+         "--valid-fraction 0.95: must be a number in 0..0.9"),
+        (("--format", "robomimic", "--out", "{tmp}/x.hdf5", "--valid-fraction", "nan"),
+         "--valid-fraction nan: must be a number in 0..0.9"),
+        (("--format", "robomimic", "--out", "{tmp}/x.hdf5", "--seed", "-1"),
+         "--seed -1: must be a whole number in 0..4294967295"),
+        (("--format", "robomimic", "--out", "{tmp}/no/x.hdf5"),
+         "--out {tmp}/no/x.hdf5: folder {tmp}/no does not exist (gripkit does not create it)"),
+        (("--format", "robomimic", "--out", "{tmp}/ds/x.hdf5"),
+         "{tmp}/ds/x.hdf5: write the export outside the dataset folder {tmp}/ds"),
+        (("--format", "lerobot", "--out", "{tmp}/small.toml"), "--out {tmp}/small.toml is a file, not a folder"),
+    ],
+)
+def test_cli_export_bad_input_is_one_line(root: Path, tmp_path: Path, args: tuple[str, ...], message: str) -> None:
+    result = gripkit("dataset", "export", root, *(a.format(tmp=tmp_path) for a in args))
+    assert result.returncode == 2 and result.stdout == ""
+    assert result.stderr == f"gripkit: error: {message.format(tmp=tmp_path)}\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "small.toml"]
+
+
+def test_cli_export_stopped_by_ctrl_c_leaves_nothing(tmp_path: Path) -> None:
+    import signal
+
+    wood = tmp_path / "wood"
+    main(["collect", "--sim", "--material", "wood", "--trials", "3", "--quiet", "--out", str(wood)])
+    out = tmp_path / "wood.hdf5"
+    partial = tmp_path / ".wood.hdf5.partial"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "gripkit", "dataset", "export", str(wood), "--format", "robomimic", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not partial.exists():  # validation is over: the demos are being written
+        assert process.poll() is None, f"ended before {partial.name} appeared: {process.communicate()}"
+        assert time.monotonic() < deadline, f"{partial.name} never appeared"
+        time.sleep(0.02)
+    time.sleep(0.3)
+    assert process.poll() is None, "the export ended before the signal: make the dataset larger"
+    process.send_signal(signal.SIGINT)
+    stdout, stderr = process.communicate(timeout=120)
+    assert process.returncode == 130 and stdout == ""
+    assert stderr.splitlines() == [f"gripkit: error: export stopped by the user; nothing written at {out}"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["wood"]
