@@ -30,8 +30,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from gripkit.control.baselines import LearnedMPCController, make_controller  # noqa: E402
+from gripkit.control.baselines import make_controller  # noqa: E402
 from gripkit.control.demo_weights import init_weights  # noqa: E402
+from gripkit.control.learned import LearnedMPCController  # noqa: E402
 from gripkit.control.loop import LatencyStats, run_closed_loop  # noqa: E402
 from gripkit.sim.rig import build_sim_rig  # noqa: E402
 

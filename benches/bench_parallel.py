@@ -28,8 +28,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _timing import p99, timed  # noqa: E402
 from bench_loop import FixedEmbedding  # noqa: E402
 
-from gripkit.control.baselines import LearnedMPCController, make_controller  # noqa: E402
+from gripkit.control.baselines import make_controller  # noqa: E402
 from gripkit.control.demo_weights import init_weights  # noqa: E402
+from gripkit.control.learned import LearnedMPCController  # noqa: E402
 from gripkit.control.loop import run_closed_loop  # noqa: E402
 from gripkit.control.loop.pair import BothGrippers  # noqa: E402
 from gripkit.sim.rig import build_sim_rig  # noqa: E402

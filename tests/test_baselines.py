@@ -14,8 +14,6 @@ from gripkit.control.baselines import (
     LETAC_AREA_SCALE,
     ContactAreaMPC,
     ContactAreaPD,
-    LearnedMPCController,
-    OpeningController,
     make_controller,
     rescaled_constants,
 )
@@ -23,7 +21,9 @@ from gripkit.control.contact_area import contact_area_px, contact_mask
 from gripkit.control.demo_encoder import demo_encoder_onnx
 from gripkit.control.demo_weights import init_weights
 from gripkit.control.encoder import TactileEncoder
+from gripkit.control.learned import LearnedMPCController
 from gripkit.control.mpc import TactileMPC
+from gripkit.control.opening import OpeningController
 from gripkit.drivers.base import GripperLimits
 from gripkit.errors import ConfigError, UsageError
 

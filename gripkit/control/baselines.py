@@ -1,4 +1,5 @@
-"""LeTac-MPC's model-based baselines, per gripper and independent of each other, and a common controller API.
+"""LeTac-MPC's model-based baselines, per gripper and independent of each other, and `make_controller`, which builds
+any controller by its CLI name (the common interface is `opening.py`'s, the learned controller `learned.py`'s).
 
 Contact area c (`contact_area.ContactArea`): the frame against the sensor's no-contact reference of the run — both
 resized to the Mini's 320×240, blurred 5×5, per-pixel largest channel difference > 15 (of 255), a 7×7
@@ -36,7 +37,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 
@@ -44,8 +45,10 @@ from ..drivers.base import GripperLimits
 from ..errors import ConfigError, UsageError
 from .contact_area import ContactArea
 from .encoder import TactileEncoder
-from .mpc import MPCPlan, TactileMPC
+from .learned import LearnedMPCController
+from .mpc import TactileMPC
 from .mpc_gains import condense
+from .opening import OpeningController, check_limits, clamp_targets, per_gripper
 
 LETAC_RATE_HZ = 60.0
 LETAC_AREA_SCALE = 3.5
@@ -94,47 +97,6 @@ def rescaled_constants(rate_hz: float, *, area_scale: float = LETAC_AREA_SCALE) 
     )
 
 
-# --------------------------------------------------------------------------- common interface
-@runtime_checkable
-class OpeningController(Protocol):
-    """What the closed loop runs: one step per tick, a target opening per gripper (agent order)."""
-
-    name: str
-    dt: float
-    last_plan_mm: np.ndarray | None
-    """Predicted openings (grippers, N) of the last step, or None for a controller without a plan."""
-
-    def step(
-        self, frames: Sequence[np.ndarray], openings_mm: np.ndarray, velocities_mm_s: np.ndarray
-    ) -> np.ndarray:
-        """Frames (RGB), current openings (mm) and velocities (mm/s) per gripper → target openings (mm)."""
-        ...
-
-
-def _per_gripper(values: Any, grippers: int, what: str) -> np.ndarray:
-    arr = np.asarray(values, dtype=float).reshape(-1)
-    if arr.shape != (grippers,):
-        raise UsageError(f"controller step needs {grippers} {what}, got shape {np.shape(values)}")
-    if not np.isfinite(arr).all():
-        raise UsageError(f"controller step got non-finite {what}: {arr.tolist()}")
-    return arr
-
-
-def _clamp(targets: np.ndarray, limits: Sequence[GripperLimits] | None) -> np.ndarray:
-    if limits is None:
-        return targets
-    return np.array([lim.clamp_opening(float(t)) for t, lim in zip(targets, limits, strict=True)])
-
-
-def _check_limits(limits: Sequence[GripperLimits] | None, grippers: int) -> tuple[GripperLimits, ...] | None:
-    if limits is None:
-        return None
-    limits = tuple(limits)
-    if len(limits) != grippers:
-        raise UsageError(f"{len(limits)} gripper limits given for {grippers} grippers")
-    return limits
-
-
 class _ContactAreaBase:
     """Per-gripper contact area against each sensor's no-contact reference."""
 
@@ -154,7 +116,7 @@ class _ContactAreaBase:
             raise UsageError("a contact-area controller needs one no-contact reference frame per sensor")
         self._contact = ContactArea(self.references)
         self.dt = float(dt_s)
-        self.limits = _check_limits(limits, self.grippers)
+        self.limits = check_limits(limits, self.grippers)
         self.constants = constants or rescaled_constants(1.0 / self.dt)
         self.last_plan_mm: np.ndarray | None = None
         self.last_contact_px: np.ndarray | None = None
@@ -184,15 +146,15 @@ class ContactAreaPD(_ContactAreaBase):
     ) -> np.ndarray:
         """Target openings (mm) per gripper; the first step has no derivative term."""
         k = self.constants
-        openings = _per_gripper(openings_mm, self.grippers, "openings")
-        _per_gripper(velocities_mm_s, self.grippers, "velocities")
+        openings = per_gripper(openings_mm, self.grippers, "openings")
+        per_gripper(velocities_mm_s, self.grippers, "velocities")
         c = self.contact_areas(frames)
         previous = c if self._previous is None else self._previous
         displacement = 0.0  # d = 0, as in the follow-up
         error = c - (k.c_ref_px + k.q_d * displacement)
         targets = openings + error * k.k_p_mm_per_px + (c - previous) * k.k_d_mm_per_px
         self._previous = c
-        return _clamp(targets, self.limits)
+        return clamp_targets(targets, self.limits)
 
 
 class ContactAreaMPC(_ContactAreaBase):
@@ -258,8 +220,8 @@ class ContactAreaMPC(_ContactAreaBase):
         import osqp
 
         k, N = self.constants, self.constants.horizon
-        openings = _per_gripper(openings_mm, self.grippers, "openings")
-        velocities = np.clip(_per_gripper(velocities_mm_s, self.grippers, "velocities"), -k.v_max_mm_s, k.v_max_mm_s)
+        openings = per_gripper(openings_mm, self.grippers, "openings")
+        velocities = np.clip(per_gripper(velocities_mm_s, self.grippers, "velocities"), -k.v_max_mm_s, k.v_max_mm_s)
         c = self.contact_areas(frames)
         reference = np.tile([k.c_ref_px + k.q_d * 0.0, 0.0, 0.0], N)
         targets = openings.copy()
@@ -282,61 +244,7 @@ class ContactAreaMPC(_ContactAreaBase):
             plans[i] = predicted
             targets[i] = predicted[0]
         self.last_plan_mm = plans
-        return _clamp(targets, self.limits)
-
-
-# --------------------------------------------------------------------------- the learned controller
-class LearnedMPCController:
-    """The learned MPC behind the common interface: encode (one batched call) → plan → first opening.
-
-    A two-agent MPC plans both grippers jointly; a single-agent MPC (LeTac's controller, the paper's
-    baseline) plans each gripper on its own as a batch of one-agent problems. Bounds come from the
-    weights and, with `limits`, each gripper's stroke, safe minimum and speed.
-    """
-
-    def __init__(
-        self,
-        encoder: TactileEncoder,
-        mpc: TactileMPC,
-        *,
-        grippers: int = 2,
-        limits: Sequence[GripperLimits] | None = None,
-        bounded: bool = True,
-    ) -> None:
-        if encoder.embedding_size != mpc.embedding_size:
-            raise ConfigError(
-                f"the encoder's embedding size {encoder.embedding_size} does not match the MPC's M={mpc.embedding_size}"
-            )
-        if mpc.agents not in (1, grippers):
-            raise ConfigError(f"a {mpc.agents}-agent MPC cannot drive {grippers} grippers")
-        self.encoder, self.mpc, self.grippers, self.bounded = encoder, mpc, grippers, bounded
-        self.name = "two-agent" if mpc.agents == 2 else "single"
-        self.dt = mpc.dt
-        self.limits = _check_limits(limits, grippers)
-        if self.limits is not None:
-            mpc.apply_gripper_limits(self.limits)
-        self.last_plan: MPCPlan | None = None
-        self.last_plan_mm: np.ndarray | None = None
-        self.last_embeddings: np.ndarray | None = None
-
-    def step(
-        self, frames: Sequence[np.ndarray], openings_mm: np.ndarray, velocities_mm_s: np.ndarray
-    ) -> np.ndarray:
-        """Target openings (mm): each gripper's first predicted opening, within its limits."""
-        p = _per_gripper(openings_mm, self.grippers, "openings")
-        v = _per_gripper(velocities_mm_s, self.grippers, "velocities")
-        if len(frames) != self.grippers:
-            raise UsageError(f"controller step needs {self.grippers} frames, got {len(frames)}")
-        if self.mpc.agents == self.grippers:
-            f = self.encoder.encode(frames)
-            plan = self.mpc.plan_full(f, p, v, bounded=self.bounded)
-            openings = plan.openings_mm
-        else:  # single-agent MPC on each gripper: a batch of one-agent problems
-            f = self.encoder.encode_batch(frames)
-            plan = self.mpc.plan_full(f[:, None, :], p[:, None], v[:, None], bounded=self.bounded)
-            openings = plan.openings_mm[:, 0, :]
-        self.last_embeddings, self.last_plan, self.last_plan_mm = f, plan, openings
-        return _clamp(openings[:, 0].copy(), self.limits)
+        return clamp_targets(targets, self.limits)
 
 
 def make_controller(
