@@ -12,6 +12,7 @@ from pathlib import Path
 import typer
 
 from ..export.formats import ExportFormat
+from .dataset_view import register as register_view
 
 _DIR = typer.Argument(..., help="The dataset folder (the --out of `gripkit collect`).", show_default=False)
 _JSON = typer.Option(False, "--json", help="Print machine-readable JSON instead of text.")
@@ -41,6 +42,7 @@ def register(app: typer.Typer) -> None:
     group.command("pack")(pack)
     group.command("export")(export)
     group.command("import-letac")(import_letac)
+    register_view(group)
     app.add_typer(group, name="dataset")
 
 
