@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .drivers.agents import AGENTS, agent_index, rig_file_section
 from .drivers.base import GripperLimits, SafeState
 from .drivers.robotiq_codec import PROFILES
 from .errors import ConfigError, LimitError
@@ -119,9 +120,11 @@ def load_rig_file(path: Path) -> RigConfig:
 
 def parse_rig(data: dict[str, Any], source: Path) -> RigConfig:
     """Check a parsed rig file; kept apart from reading so tests can build rigs from dicts."""
-    unknown = set(data) - {"rig", "agent1", "agent2", "lift"}
+    agent_sections = [rig_file_section(agent) for agent in AGENTS]
+    unknown = set(data) - {"rig", *agent_sections, "lift"}
     if unknown:
-        raise ConfigError(f"{source}: unknown section {sorted(unknown)[0]!r} (allowed: rig, agent1, agent2, lift)")
+        allowed = ", ".join(["rig", *agent_sections, "lift"])
+        raise ConfigError(f"{source}: unknown section {sorted(unknown)[0]!r} (allowed: {allowed})")
     rig = _table(data, "rig", source, required=False)
     _no_unknown(rig, {"safe_state"}, "rig", source)
     safe_text = rig.get("safe_state", "hold")
@@ -132,11 +135,11 @@ def parse_rig(data: dict[str, Any], source: Path) -> RigConfig:
 
     grippers = []
     sensors = []
-    for agent in (1, 2):
-        section = _table(data, f"agent{agent}", source)
-        _no_unknown(section, {"gripper", "sensor"}, f"agent{agent}", source)
-        grippers.append(_gripper(_table(section, "gripper", source, f"agent{agent}."), f"agent{agent}.gripper", source))
-        sensors.append(_sensor(_table(section, "sensor", source, f"agent{agent}."), f"agent{agent}.sensor", source))
+    for name in agent_sections:
+        section = _table(data, name, source)
+        _no_unknown(section, {"gripper", "sensor"}, name, source)
+        grippers.append(_gripper(_table(section, "gripper", source, f"{name}."), f"{name}.gripper", source))
+        sensors.append(_sensor(_table(section, "sensor", source, f"{name}."), f"{name}.sensor", source))
 
     if grippers[0].where == grippers[1].where:
         raise ConfigError(
@@ -285,12 +288,12 @@ def draft_rig_file(gripper_ports: list[str], sensor_serials: list[str]) -> str:
         "[rig]",
         'safe_state = "hold"            # "hold" keeps the grip on Ctrl-C or a fault; "open" opens slowly',
     ]
-    for agent in (1, 2):
-        port = ports[agent - 1]
+    for agent in AGENTS:
+        port = ports[agent_index(agent)]
         unstable = port.startswith("/dev/tty")
         lines += [
             "",
-            f"[agent{agent}.gripper]",
+            f"[{rig_file_section(agent)}.gripper]",
             f'port = "{port}"' + ("             # not a stable name: ttyUSB numbers can swap after a reboot; "
                                   "prefer its /dev/serial/by-id link" if unstable else ""),
             "slave_id = 9",
@@ -301,7 +304,7 @@ def draft_rig_file(gripper_ports: list[str], sensor_serials: list[str]) -> str:
             "max_speed_mm_s = 50.0",
             "max_force_pct = 50.0",
             "",
-            f"[agent{agent}.sensor]",
-            f'serial = "{serials[agent - 1]}"',
+            f"[{rig_file_section(agent)}.sensor]",
+            f'serial = "{serials[agent_index(agent)]}"',
         ]
     return "\n".join(lines) + "\n"

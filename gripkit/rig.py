@@ -1,22 +1,26 @@
-"""The one place rigs are assembled: a real rig from a rig file, or the simulated rig for `--sim`.
+"""The one place rigs and grippers are opened: a real rig from a rig file, or the simulated rig for `--sim`.
 
-Collection, control and replay receive the `Rig` this returns and never import the simulation.
+Collection, control and replay receive the `Rig` this returns and never import the simulation; the commands
+hand them what only the simulated rig has (`ground_truth_of`, `place_object_of`).
 """
 
 from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from .clock import Clock, RealClock
 from .config import DEFAULT_RIG_FILE, GripperConfig, RigConfig, load_rig_file
+from .drivers.agents import AGENTS, gripper_name
 from .drivers.base import Gripper, GripperLimits, Rig, SafeState, TactileSensor
 from .errors import UsageError
 
 if TYPE_CHECKING:
-    from .drivers.robotiq import Calibration, CalibrationStore, RobotiqGripper
+    from .control.loop.truth import GroundTruth
+    from .drivers.robotiq import Calibration, CalibrationStore, GripperAddress, RobotiqGripper
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +70,7 @@ def sim_limits_from(config: RigConfig) -> tuple[GripperLimits, GripperLimits]:
     from .sim.rig import SIM_MODEL, sim_limits
 
     stroke = sim_limits().max_opening_mm
-    for agent, cfg in enumerate(config.grippers, start=1):
+    for agent, cfg in zip(AGENTS, config.grippers, strict=True):
         if cfg.model != SIM_MODEL:
             raise UsageError(f"{config.source}: agent {agent}'s gripper is a {cfg.model}; the simulated rig has "
                              f"{SIM_MODEL} grippers, so it cannot rehearse this rig file")
@@ -84,7 +88,7 @@ def open_real_rig(config: RigConfig, *, clock: Clock | None = None, safe_state: 
     opened: list[Gripper | TactileSensor] = []
     try:
         grippers: list[Gripper] = []
-        for agent, cfg in enumerate(config.grippers, start=1):
+        for agent, cfg in zip(AGENTS, config.grippers, strict=True):
             gripper = open_rig_gripper(cfg, agent, clock)
             opened.append(gripper)
             grippers.append(gripper)
@@ -106,34 +110,39 @@ def open_real_rig(config: RigConfig, *, clock: Clock | None = None, safe_state: 
         sensors=(sensors[0], sensors[1]),
         clock=clock,
         safe_state=safe_state or config.safe_state,
-        simulated=False,
     )
 
 
 def open_rig_gripper(
     cfg: GripperConfig, agent: int, clock: Clock, store: CalibrationStore | None = None
 ) -> RobotiqGripper:
-    """Connect to one gripper of a rig file with its stored calibration (`gripkit gripper calibrate`).
+    """Connect to agent `agent`'s gripper of a rig file (`open_gripper`), warning when it was never calibrated."""
+    return open_gripper(cfg, name=gripper_name(agent), clock=clock, store=store, warn_if_uncalibrated=True)
+
+
+def open_gripper(
+    cfg: GripperConfig,
+    *,
+    name: str = "gripper",
+    clock: Clock | None = None,
+    store: CalibrationStore | None = None,
+    limits: GripperLimits | None = None,
+    warn_if_uncalibrated: bool = False,
+) -> RobotiqGripper:
+    """Connect to one gripper with its stored calibration (`stored_calibration`), within `cfg.limits` unless
+    `limits` are given; the rig and `gripkit gripper` both open grippers here.
 
     The limits are millimetres, enforced through the counts <-> mm calibration: with the model's nominal counts
     instead of this gripper's own, `min_opening_mm` could land millimetres closer than the sensors allow.
     """
     from .drivers.robotiq import CalibrationStore, RobotiqGripper
 
-    store = store or CalibrationStore()
-    calibration = stored_calibration(cfg, store)
-    name = f"agent {agent} gripper"
-    common = dict(
-        slave_id=cfg.slave_id, baud=cfg.baud, model=cfg.model, name=name, limits=cfg.limits, clock=clock,
-        serial=cfg.serial, calibration=calibration,
+    calibration = stored_calibration(cfg, store or CalibrationStore())
+    gripper = RobotiqGripper.connect(
+        gripper_address(cfg), slave_id=cfg.slave_id, model=cfg.model, name=name, limits=limits or cfg.limits,
+        clock=clock, serial=cfg.serial, calibration=calibration,
     )
-    if cfg.tcp:
-        common.pop("baud")
-        gripper = RobotiqGripper.open_tcp(cfg.tcp[0], cfg.tcp[1], **common)
-    else:
-        assert cfg.port is not None  # the rig file gives a port or a tcp address
-        gripper = RobotiqGripper.open_serial(cfg.port, **common)
-    if calibration is None:
+    if calibration is None and warn_if_uncalibrated:
         log.warning(
             "%s (%s): no stored calibration, using the %s's nominal counts; calibrate it with empty jaws "
             "(`gripkit gripper calibrate`) so its openings and limits are exact", name, cfg.where, cfg.model
@@ -141,9 +150,20 @@ def open_rig_gripper(
     return gripper
 
 
+def gripper_address(cfg: GripperConfig) -> GripperAddress:
+    """Where the rig file (or the command line) says the gripper is: a TCP address, else a serial port."""
+    from .drivers.robotiq import SerialAddress, TcpAddress
+
+    if cfg.tcp:
+        return TcpAddress(cfg.tcp[0], cfg.tcp[1])
+    assert cfg.port is not None  # a gripper is named by a port or a tcp address
+    return SerialAddress(cfg.port, cfg.baud)
+
+
 def stored_calibration(cfg: GripperConfig, store: CalibrationStore) -> Calibration | None:
-    """The calibration stored for a rig file's gripper: by its serial, else by the address `gripkit gripper
-    calibrate` saved it under (the port as written or the device it links to, with the slave id)."""
+    """The calibration stored for a gripper: by its serial, else by the address `gripkit gripper calibrate`
+    saved it under (the port as written or the device it links to, with the slave id). One measured on another
+    model is refused."""
     from .drivers.robotiq import calibration_key
 
     if cfg.tcp:
@@ -158,3 +178,20 @@ def stored_calibration(cfg: GripperConfig, store: CalibrationStore) -> Calibrati
         if calibration is not None:
             return calibration
     return None
+
+
+# ---------------------------------------------------------------------------- what only a simulated rig has
+def ground_truth_of(rig: Rig) -> GroundTruth | None:
+    """The simulated world's state, for the closed loop's log and report; None on hardware, where slip, damage
+    and drops are not observable."""
+    from .sim.rig import SimulatedRig
+
+    return rig.ground_truth if isinstance(rig, SimulatedRig) else None
+
+
+def place_object_of(rig: Rig) -> Callable[[], None] | None:
+    """What puts the object back between the open fingers before each grasp: the simulated world does it;
+    on hardware the operator does (None)."""
+    from .sim.rig import SimulatedRig
+
+    return rig.place_object if isinstance(rig, SimulatedRig) else None

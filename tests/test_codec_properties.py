@@ -18,8 +18,8 @@ from gripkit.clock import SimClock
 from gripkit.drivers import robotiq_codec as codec
 from gripkit.drivers.base import GripperLimits
 from gripkit.drivers.robotiq import RobotiqGripper
-from gripkit.drivers.robotiq_link import ModbusLink
 from gripkit.drivers.robotiq_codec import Calibration, Command, Status
+from gripkit.drivers.robotiq_link import ModbusLink
 from gripkit.errors import GripkitError, LimitError
 from tests import rtu_frames as rtu
 

@@ -30,6 +30,7 @@ from gripkit.control.loop import (
 from gripkit.control.mpc import TactileMPC
 from gripkit.drivers.base import GripperLimits, ObjectState, Rig, SafeState
 from gripkit.errors import DataError, DeviceError, GripperFault, Interrupted, LimitError, SensorError, UsageError
+from gripkit.rig import ground_truth_of
 
 OBJECT = "wood_block"  # 40 mm wide and rigid: contact is unambiguous, a grasp settles within ~2 s
 START_MM = 42.0
@@ -160,7 +161,7 @@ def test_each_controller_runs_logs_every_tick_and_stays_inside_limits(
     seen: list[TickRecord] = []
     result = run_closed_loop(
         rig, controller, duration_s=HOLD_S, start_width_mm=START_MM, log=log, grasp_timeout_s=2.0,
-        on_tick=seen.append, log_meta={"test": kind},
+        on_tick=seen.append, log_meta={"test": kind}, ground_truth=ground_truth_of(rig),
     )
     records = read_log(log)
     header = records[0]
@@ -419,15 +420,15 @@ def test_a_lost_grasp_is_reported_with_the_drop(make_rig: Callable[..., Rig], tm
     rig = make_rig()
     # close onto the 40 mm block, hold, then let go after 2.5 s: the loop sees the grasp lost, the world a drop
     letting_go = Scripted(lambda k, p: [45.0, 45.0] if k >= 25 else [38.5, 38.5])
-    result = run_closed_loop(rig, letting_go, duration_s=5.0, start_width_mm=START_MM, grasp_timeout_s=2.0)
+    result = run_closed_loop(rig, letting_go, duration_s=5.0, start_width_mm=START_MM, grasp_timeout_s=2.0,
+                             ground_truth=ground_truth_of(rig))
     assert result.stable_grasp and not result.success
     assert result.outcome.startswith("grasp lost: agent") and "dropped (ground truth)" in result.outcome
     assert 0 < result.held_s < 5.0
 
 
 def test_on_hardware_slip_and_damage_are_reported_unobservable(make_rig: Callable[..., Rig]) -> None:
-    rig = make_rig()
-    rig.ground_truth = None  # what a real rig looks like to the loop
+    rig = make_rig()  # given no ground truth, as on a real rig
     controller = learned("two-agent", rig)
     result = run_closed_loop(rig, controller, duration_s=HOLD_S, start_width_mm=START_MM, grasp_timeout_s=2.0)
     assert result.success and result.ground_truth is None
@@ -486,7 +487,8 @@ def test_tactile_contact_grows_with_the_press_and_is_nothing_in_free_air(make_ri
 def test_the_approach_closes_to_first_contact_and_hands_over(make_rig: Callable[..., Rig], tmp_path: Path) -> None:
     rig = make_rig()
     log = tmp_path / "approach.jsonl"
-    result = run_closed_loop(rig, learned("two-agent", rig), duration_s=HOLD_S, log=log, grasp_timeout_s=2.0)
+    result = run_closed_loop(rig, learned("two-agent", rig), duration_s=HOLD_S, log=log, grasp_timeout_s=2.0,
+                             ground_truth=ground_truth_of(rig))
     records = read_log(log)
     header, approach = records[0], approach_ticks(records)
     assert header["start_width_mm"] == [85.0, 85.0] and header["approach_speed_mm_s"] == 20.0

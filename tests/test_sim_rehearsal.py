@@ -27,7 +27,7 @@ def test_a_rehearsal_in_simulation_applies_the_rig_files_limits_and_safe_state(t
 
     rig = open_rig(rig_file=rig_file(tmp_path, 60.0), sim=True, sim_object="wood_block")
     try:
-        assert rig.simulated and rig.safe_state is SafeState.OPEN
+        assert rig.describe()["simulated"] and rig.safe_state is SafeState.OPEN
         assert rig.grippers[0].limits.max_opening_mm == 60.0 and rig.grippers[0].limits.min_opening_mm == 6.0
         assert rig.grippers[1].limits.max_opening_mm == 85.0  # agent 2 keeps the model's defaults
     finally:

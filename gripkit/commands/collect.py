@@ -48,7 +48,7 @@ def collect(
     from ..collect.session import CollectionRequest, prepare, run_collection
     from ..config import load_rig_file
     from ..errors import Interrupted, UsageError
-    from ..rig import open_rig, resolve_rig_file
+    from ..rig import open_rig, place_object_of, resolve_rig_file
     from ._numbers import SEED, TRIALS, WIDTH_MM, check
     from ._signals import stop_signals_as_interrupt
 
@@ -83,7 +83,7 @@ def collect(
             with _Display(quiet) as status, _live_view(rig, view_target) as view:
                 # On the simulated rig the world puts the object back between the fingers before each grasp,
                 # as the operator does: a dropped object would otherwise stay dropped for every later trial.
-                place = rig.simulation.world.reset if rig.simulation is not None else None
+                place = place_object_of(rig)
                 progress = status.update if view is None else _both(status.update, view.update)
                 result = run_collection(rig, request, progress=progress, place_object=place, lift=lift)
         except KeyboardInterrupt:

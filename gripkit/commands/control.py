@@ -77,7 +77,7 @@ def run_controller(
     """Grasp with a controller, hold for --duration and report success, time to grasp and tick statistics."""
     from ..control.loop import run_closed_loop
     from ..errors import UsageError
-    from ..rig import open_rig
+    from ..rig import ground_truth_of, open_rig
     from ._numbers import LOOP_RATE_HZ, WAIT_S, WIDTH_MM, Span, check
     from ._outputs import check_output_file
     from ._signals import stop_signals_as_interrupt
@@ -140,6 +140,7 @@ def run_controller(
                     on_tick=None if json_output else _Progress(duration).update,
                     log_meta=meta,
                     on_frames=None if view is None else view.on_frames,
+                    ground_truth=ground_truth_of(rig),
                 )
         finally:
             rig.close()

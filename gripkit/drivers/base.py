@@ -10,9 +10,9 @@ import math
 import signal
 import threading
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from enum import StrEnum
 from typing import Any
 
@@ -159,6 +159,11 @@ class Gripper(ABC):
     def close(self) -> None:
         """Release the transport; the gripper keeps its last command."""
 
+    @property
+    def where(self) -> str:
+        """How a message names this gripper: its connection where the driver knows one, else its name."""
+        return self.name
+
     def describe(self) -> dict[str, Any]:
         """What the dataset and logs record about this gripper."""
         return {"name": self.name, "model": self.model, "serial": self.serial, "limits": asdict(self.limits)}
@@ -260,15 +265,7 @@ class Rig:
     sensors: tuple[TactileSensor, TactileSensor]
     clock: Clock
     safe_state: SafeState = SafeState.HOLD
-    simulated: bool = False
     safe_speed_mm_s: float = 20.0
-    ground_truth: Callable[[], dict[str, Any]] | None = None
-    """Only a simulated rig knows the truth (slip, damage, forces); real rigs leave this None."""
-    on_close: list[Callable[[], None]] = field(default_factory=list)
-    """Run after the devices are closed (a simulated rig stops its emulators here)."""
-    simulation: Any = None
-    """The simulated rig's world and emulators, for fault injection in tests; None on hardware. Collection and
-    control never look at it."""
 
     def go_safe(self) -> list[str]:
         """Put every gripper in the safe state; return one line per gripper that could not be reached.
@@ -298,7 +295,7 @@ class Rig:
         nothing could move it, and activating it here would sweep the fingers through whatever they hold."""
         for gripper in self.grippers:
             status = gripper.status()
-            where = gripper.describe().get("connection") or gripper.name
+            where = gripper.where
             if status.fault_major:
                 raise GripperFault(
                     f"{where}: latched fault 0x{status.fault:02X} ({status.fault_text}); recover with "
@@ -314,16 +311,17 @@ class Rig:
 
     def close(self) -> None:
         """Release every device, sensors first (they hold threads), grippers last."""
-        for release in (*(d.close for d in (*self.sensors, *self.grippers)), *self.on_close):
+        for device in (*self.sensors, *self.grippers):
             try:
-                release()
+                device.close()
             except Exception:  # noqa: BLE001 - closing must reach every device
                 pass
 
     def describe(self) -> dict[str, Any]:
-        """The rig as recorded in dataset metadata and controller logs, in agent order."""
+        """The rig as recorded in dataset metadata and controller logs, in agent order (a simulated rig says
+        so in "simulated")."""
         return {
-            "simulated": self.simulated,
+            "simulated": False,
             "safe_state": self.safe_state.value,
             "agents": [
                 {"agent": i + 1, "gripper": g.describe(), "sensor": s.describe()}

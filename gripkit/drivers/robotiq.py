@@ -317,6 +317,10 @@ class RobotiqGripper(Gripper):
     def close(self) -> None:
         self._link.close()
 
+    @property
+    def where(self) -> str:
+        return self._where
+
     def describe(self) -> dict[str, Any]:
         data = super().describe()
         data["connection"] = self._where

@@ -171,7 +171,7 @@ def run_one(spec: RunSpec) -> RunResult:
             # The loop's contact watch decides only the hand-over to the hold; the world's truth judges the rest.
             settings = LoopSettings(duration_s=spec.hold_s + HOLD_MARGIN_S, start_width_mm=start_mm,
                                     grasp_timeout_s=spec.grasp_timeout_s, end_on_contact_loss=False)
-            result = run_loop(rig, _controller(spec, limits), settings, on_tick=recorder)
+            result = run_loop(rig, _controller(spec, limits), settings, on_tick=recorder, ground_truth=rig.ground_truth)
         finally:
             rig.close()
     except _Decided as stop:

@@ -8,11 +8,13 @@ free-running `SimClock` the rig runs faster than real time; `realtime=True` runs
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 from ..clock import Clock, RealClock, SimClock
 from ..config import default_limits
+from ..drivers.agents import AGENTS, agent_index, gripper_name
 from ..drivers.base import GripperLimits, Rig, SafeState
-from ..drivers.robotiq import RobotiqGripper
+from ..drivers.robotiq import RobotiqGripper, TcpAddress
 from ..errors import UsageError
 from .catalog import get_object
 from .gripper_model import GripperModel
@@ -37,6 +39,37 @@ class SimHandles:
     sensors: tuple[SimTactileSensor, SimTactileSensor]
 
 
+@dataclass(kw_only=True)
+class SimulatedRig(Rig):
+    """The production `Rig` plus what only a simulation has: the world (its ground truth, putting the object
+    back), the emulators to stop on close, and the handles tests inject faults through.
+
+    Collection and control receive it as a `Rig`; the command layer (and `gripkit.rig`) hands them the
+    world's hooks explicitly."""
+
+    simulation: SimHandles
+
+    def ground_truth(self) -> dict[str, Any]:
+        """The world's state now: slip, damage, drops and forces, for the log and the report, never for control."""
+        return self.simulation.world.state().to_json()
+
+    def place_object(self) -> None:
+        """Put the object back between the open fingers, as the operator does before each grasp."""
+        self.simulation.world.reset()
+
+    def close(self) -> None:
+        """Release the devices, then stop the emulators they talked to."""
+        super().close()
+        for emulator in self.simulation.emulators:
+            try:
+                emulator.stop()
+            except Exception:  # noqa: BLE001 - closing must reach every emulator
+                pass
+
+    def describe(self) -> dict[str, Any]:
+        return {**super().describe(), "simulated": True}
+
+
 SIM_LINK_TIMEOUT_S = 0.5
 """Reply timeout of the emulated link. The emulators are threads of this process on a shared CPU: under load
 (training, parallel evaluation runs) a reply can wait 100 ms for its thread, which is starvation, not a lost
@@ -57,7 +90,7 @@ def build_sim_rig(
     safe_state: SafeState = SafeState.HOLD,
     limits: GripperLimits | tuple[GripperLimits, GripperLimits] | None = None,
     variation: RunVariation | None = None,
-) -> Rig:
+) -> SimulatedRig:
     """Assemble the simulated rig around the named catalog object, grippers activated; the caller must `close()` it.
 
     With a `variation` (`gripkit.sim.variation.draw_variation`) the world holds that run's object and gel and the
@@ -75,21 +108,21 @@ def build_sim_rig(
     grippers: list[RobotiqGripper] = []
     sensors: list[SimTactileSensor] = []
     try:
-        for agent in (1, 2):
+        for agent in AGENTS:
+            index = agent_index(agent)
             model = GripperModel(SIM_MODEL, clock, load=world.jaw(agent))
             world.attach_opening(agent, model.opening_mm)
             emulator = RobotiqEmulator(model)
-            host, port = emulator.serve_tcp()
             emulators.append(emulator)
             grippers.append(
-                RobotiqGripper.open_tcp(
-                    host, port, model=SIM_MODEL, name=f"agent {agent} gripper", limits=per_agent[agent - 1],
-                    clock=clock, serial=f"SIM-GRIPPER-{agent}", timeout_s=SIM_LINK_TIMEOUT_S,
+                RobotiqGripper.connect(
+                    TcpAddress(*emulator.serve_tcp()), model=SIM_MODEL, name=gripper_name(agent),
+                    limits=per_agent[index], clock=clock, serial=f"SIM-GRIPPER-{agent}", timeout_s=SIM_LINK_TIMEOUT_S,
                 )
             )
             grippers[-1].activate()
-            serial = SIM_SENSOR_SERIALS[agent - 1]
-            look = None if variation is None else variation.sensor_seeds[agent - 1]
+            serial = SIM_SENSOR_SERIALS[index]
+            look = None if variation is None else variation.sensor_seeds[index]
             renderer = TactileRenderer(serial, seed=look, gel=world.gel)
             sensor = SimTactileSensor(serial, world, agent, clock, renderer=renderer)
             sensor.start()
@@ -98,13 +131,10 @@ def build_sim_rig(
         for release in (*(d.close for d in (*sensors, *grippers)), *(e.stop for e in emulators)):
             release()
         raise
-    return Rig(
+    return SimulatedRig(
         grippers=(grippers[0], grippers[1]),
         sensors=(sensors[0], sensors[1]),
         clock=clock,
         safe_state=safe_state,
-        simulated=True,
-        ground_truth=lambda: world.state().to_json(),
-        on_close=[emulator.stop for emulator in emulators],
         simulation=SimHandles(world, (emulators[0], emulators[1]), (sensors[0], sensors[1])),
     )

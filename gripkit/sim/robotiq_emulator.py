@@ -22,7 +22,6 @@ from collections.abc import Coroutine
 from types import TracebackType
 from typing import Any
 
-from ..drivers.robotiq_transport import quiet_pymodbus_logging
 from ..drivers.robotiq_codec import (
     COMMAND_ADDRESS,
     FC_READ_WRITE,
@@ -31,6 +30,7 @@ from ..drivers.robotiq_codec import (
     append_crc,
     encode_command,
 )
+from ..drivers.robotiq_transport import quiet_pymodbus_logging
 from ..errors import DeviceError
 from .gripper_model import GripperModel
 

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..clock import Clock
+from ..drivers.agents import agent_index
 from ..drivers.base import TactileFrame, TactileSensor
 from ..drivers.sensor_bookkeeping import ReadStats, SensorBookkeeping
 from ..errors import SensorError, UsageError
@@ -53,8 +54,7 @@ class SimTactileSensor(SensorBookkeeping, TactileSensor):
         phase_s: float | None = None,
         warmup_frames: int = 10,
     ) -> None:
-        if agent not in (1, 2):
-            raise UsageError(f"sensor {serial}: agent must be 1 or 2, got {agent!r}")
+        agent_index(agent, f"sensor {serial}: agent")
         if not (math.isfinite(fps) and fps > 0):
             raise UsageError(f"sensor {serial}: fps must be a positive number, got {fps!r}")
         if warmup_frames < 0:

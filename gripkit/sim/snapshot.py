@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 
 from ..clock import SimClock
+from ..drivers.agents import AGENTS
 from ..errors import DataError, UsageError
 from .catalog import get_object
 from .rig import SIM_SENSOR_SERIALS, sim_limits
@@ -31,12 +32,12 @@ def render_snapshot(object_name: str, opening_mm: float, *, seed: int = 0) -> np
             f"snapshot opening must be 0..{stroke_mm:g} mm (the simulated 2F-85's stroke), got {opening_mm!r}"
         )
     world = World(obj, SimClock(), seed=seed)
-    for agent in (1, 2):
+    for agent in AGENTS:
         world.attach_opening(agent, lambda _t: float(opening_mm))
     state = world.state(SETTLE_S)
     frames = [
         TactileRenderer(serial, seed=seed).render(state.agent(agent), world.object, SETTLED_FRAME_INDEX).image
-        for agent, serial in zip((1, 2), SIM_SENSOR_SERIALS, strict=True)  # the frames a --sim run records
+        for agent, serial in zip(AGENTS, SIM_SENSOR_SERIALS, strict=True)  # the frames a --sim run records
     ]
     return np.hstack(frames)
 

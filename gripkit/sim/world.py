@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from ..clock import Clock
+from ..drivers.agents import agent_index
 from ..errors import UsageError
 from .catalog import GelSpec, ObjectSpec, default_gel
 from .contact import Imprint, bag_imprint, block_imprint, cylinder_imprint
@@ -102,19 +103,13 @@ class WorldState:
     object_name: str
 
     def agent(self, agent: int) -> ContactState:
-        return self.agents[_index(agent)]
+        return self.agents[agent_index(agent)]
 
     def to_json(self) -> dict[str, Any]:
         """The ground truth as a JSON-ready dict (the simulated rig's ground-truth hook)."""
         data = asdict(self)
         data["agents"] = [{"agent": i + 1, **asdict(c)} for i, c in enumerate(self.agents)]
         return data
-
-
-def _index(agent: int) -> int:
-    if agent not in (1, 2):
-        raise UsageError(f"agent must be 1 or 2, got {agent!r}")
-    return agent - 1
 
 
 class ContactModel:
@@ -279,7 +274,7 @@ def slip_opening_mm(
     """
     if obj.is_empty:
         raise UsageError("the empty entry has no slip opening: there is no object to slip")
-    index = _index(agent)
+    index = agent_index(agent)
     model = ContactModel(obj, gel or default_gel())
     shares = lever_shares_n(obj, grasp_span_mm)
     required_n = shares[index]
@@ -344,11 +339,11 @@ class World:
     def attach_opening(self, agent: int, opening_fn: OpeningFn) -> None:
         """Read this agent's finger opening (mm) through `opening_fn(t_s)` from now on."""
         with self._lock:
-            self._openings[_index(agent)] = opening_fn
+            self._openings[agent_index(agent)] = opening_fn
 
     def jaw(self, agent: int) -> _Jaw:
         """The load this agent's gripper closes against (the `JawLoad` protocol of the gripper model)."""
-        return _Jaw(self, _index(agent))
+        return _Jaw(self, agent_index(agent))
 
     def state(self, t: float | None = None) -> WorldState:
         """Advance to `t` (default: the clock's now) and return the state; the world never runs backwards, so

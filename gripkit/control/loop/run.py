@@ -39,7 +39,7 @@ from .settings import (
 from .start import open_to_start
 from .step import ControllerFactory, ControllerStep, bound_by_the_rig, build_controller, controller_period_s
 from .ticklog import TickLog, TickRecord, end_json, error_json, start_json
-from .truth import TruthObserver
+from .truth import GroundTruth, TruthObserver
 
 
 def run_closed_loop(
@@ -60,6 +60,7 @@ def run_closed_loop(
     log_meta: dict[str, Any] | None = None,
     parallel_commands: bool = True,
     on_frames: FramesCallback | None = None,
+    ground_truth: GroundTruth | None = None,
 ) -> LoopResult:
     """`run_loop` with the settings as keywords (see `LoopSettings`)."""
     settings = LoopSettings(
@@ -75,7 +76,7 @@ def run_closed_loop(
     )
     return run_loop(
         rig, controller, settings, log=log, on_tick=on_tick, log_meta=log_meta, parallel_commands=parallel_commands,
-        on_frames=on_frames,
+        on_frames=on_frames, ground_truth=ground_truth,
     )
 
 
@@ -89,6 +90,7 @@ def run_loop(
     log_meta: dict[str, Any] | None = None,
     parallel_commands: bool = True,
     on_frames: FramesCallback | None = None,
+    ground_truth: GroundTruth | None = None,
 ) -> LoopResult:
     """Open to the start width, approach, grasp with `controller`, hold for `settings.duration_s`, and report.
 
@@ -96,8 +98,9 @@ def run_loop(
     once they are taken. `log` is the tick log (a path, an open text stream, or None); `on_tick` is called with
     every tick's record once it is logged; `log_meta` is added to the log's header; `parallel_commands` sends
     each tick's two commands at once (True) or agent 1's, then agent 2's; `on_frames` is called after `on_tick`
-    with the record and the tick's frames (the live view). Raises `ControlLoopError` (or `Interrupted` on Ctrl-C)
-    after putting the grippers in the safe state.
+    with the record and the tick's frames (the live view). `ground_truth` reads a simulated world's state, observed
+    each tick for the log and the report (the command layer passes it in; hardware has none). Raises
+    `ControlLoopError` (or `Interrupted` on Ctrl-C) after putting the grippers in the safe state.
     """
     starts = start_widths_mm(rig, settings.start_width_mm)
     check_force(rig, settings.force_pct)
@@ -105,7 +108,7 @@ def run_loop(
     try:
         with BothGrippers(parallel_commands) as both:
             loop = ClosedLoop(rig, settings, clock=rig.clock, log=tick_log, on_tick=on_tick, both=both,
-                              on_frames=on_frames)
+                              on_frames=on_frames, ground_truth=ground_truth)
             return loop.run(controller, starts, log_meta or {})
     finally:
         tick_log.close()
@@ -124,13 +127,14 @@ class ClosedLoop:
         on_tick: Callable[[TickRecord], None] | None = None,
         both: BothGrippers | None = None,
         on_frames: FramesCallback | None = None,
+        ground_truth: GroundTruth | None = None,
     ) -> None:
         self.rig = rig
         self.both = both or BothGrippers(parallel=False)
         self.settings = settings
         self.clock = clock
         self.log = log
-        self.truth = None if rig.ground_truth is None else TruthObserver(rig.ground_truth)
+        self.truth = None if ground_truth is None else TruthObserver(ground_truth)
         self.runner = TickRunner(
             rig.sensors, clock, log, truth=self.truth, on_tick=on_tick, frame_timeout_s=settings.frame_timeout_s,
             on_frames=on_frames,

@@ -1,7 +1,7 @@
 """The simulated world's ground truth, observed each tick for the log and the report, never for control.
 
-Wired only when the rig has a ground truth (the simulated rig); on hardware slip, damage and drops are not
-observable and there is no observer.
+Wired only when the command layer passes the simulated world's state in (`gripkit.rig.ground_truth_of`); on
+hardware slip, damage and drops are not observable and there is no observer.
 """
 
 from __future__ import annotations
@@ -9,6 +9,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
+
+GroundTruth = Callable[[], dict[str, Any]]
+"""Reads the simulated world's state as `World.state().to_json()` gives it."""
 
 _AGENT_KEYS = ("in_contact", "normal_force_n", "slipping", "slip_mm", "damaged")
 
@@ -39,7 +42,7 @@ class TruthObserver:
     """Reads the world's state once a tick and keeps what the report needs: maxima, drops, damage, and the
     slip at the start of the hold."""
 
-    def __init__(self, ground_truth: Callable[[], dict[str, Any]]) -> None:
+    def __init__(self, ground_truth: GroundTruth) -> None:
         self._ground_truth = ground_truth
         self.last: dict[str, Any] | None = None
         self._at_hold: dict[str, Any] | None = None
