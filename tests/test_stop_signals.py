@@ -56,14 +56,14 @@ def test_pack_stops_on_the_first_signal_and_leaves_nothing(wood: Path, tmp_path:
 
 _SIGNAL_MID_VALIDATE = """
 import os, signal, sys
-from gripkit.collect import validate
-shape, seen = validate._image_shape, []
+from gripkit.collect import validate_images
+shape, seen = validate_images.image_shape, []
 def signalling(path):
     seen.append(path)
     if len(seen) == 5:
         os.kill(os.getpid(), signal.SIGTERM)
     return shape(path)
-validate._image_shape = signalling
+validate_images.image_shape = signalling
 from gripkit.cli import main
 main(sys.argv[1:])
 """
