@@ -171,6 +171,46 @@ def _register_dataset_view() -> None:
         dataset_view.register(group)
 
 
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # the receiving viewer is stopped, not closed
+def test_connect_streams_to_a_viewer_elsewhere(tmp_path: Path, capsys) -> None:
+    """A real rerun viewer process, headless because it only records what it receives (`rerun --save`)."""
+    import socket
+    import time
+
+    from gripkit.view.target import viewer_program
+
+    port, received = free_port(), tmp_path / "received.rrd"
+    quiet = {**os.environ, "RUST_LOG": "off"}
+    viewer = subprocess.Popen([viewer_program(), "--port", str(port), "--save", str(received)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=quiet)
+    try:
+        for _ in range(300):  # the viewer takes a few seconds to listen on a loaded machine
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+                break
+            except OSError:
+                time.sleep(0.1)
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        code, stdout, stderr = run_in_process(capsys, "view", "--sim", "--connect", url, "--duration", "0.5")
+        assert code == 0, stderr
+        assert f"sent to {url}" in stdout
+    finally:
+        time.sleep(1)  # what was flushed is written by the viewer
+        viewer.terminate()
+        viewer.wait(10)
+    rows = read_rrd(received)
+    assert rows["/agent1/tactile"] and len(rows["/agent2/tactile"]) == len(rows["/agent1/tactile"])
+    assert scalars(rows["/openings_mm/agent1"])
+
+
 # ---- refusals ----------------------------------------------------------------------------------------------------
 
 
@@ -192,12 +232,13 @@ def test_save_refuses_an_existing_file_unless_forced(tmp_path: Path, capsys) -> 
     (["view", "--sim", "--save", "{tmp}/v.rrd", "--duration", "-1"], "--duration -1.0"),
     (["view", "--sim", "--save", "{tmp}/v.rrd", "--duration", "nan"], "--duration nan"),
     (["view", "--sim", "--connect", "http://example.org", "--duration", "1"], "not a rerun viewer's address"),
+    (["view", "--sim", "--connect", "rerun+http://127.0.0.1:{port}/proxy"], "no rerun viewer answers there"),
     (["collect", "--sim", "--material", "foam", "--out", "{tmp}/ds", "--display-save", "{tmp}/no/d.rrd"],
      "--display-save"),
     (["run-controller", "--sim", "--controller", "pd", "--display-save", "{tmp}/no/r.rrd"], "--display-save"),
 ])
 def test_bad_view_input_is_one_line_before_anything_runs(args, fragment, tmp_path: Path, capsys) -> None:
-    code, _, stderr = run_in_process(capsys, *[a.format(tmp=tmp_path) for a in args])
+    code, _, stderr = run_in_process(capsys, *[a.format(tmp=tmp_path, port=free_port()) for a in args])
     assert_one_line_error(code, stderr, fragment)
     assert code == 2
     assert not (tmp_path / "ds").exists() and not (tmp_path / "v.rrd").exists()

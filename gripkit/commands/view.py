@@ -82,7 +82,13 @@ def check_target(save: Path | None, connect: str | None, *, force: bool, save_op
     """The view's destinations, refused in one line before anything opens: an existing or misplaced --save file,
     a URL that is not a rerun viewer's, no viewer to spawn here."""
     from ..errors import UsageError
-    from ..view.target import CONNECT_SCHEMES, DEFAULT_VIEWER_URL, ViewTarget, check_viewer_can_start
+    from ..view.target import (
+        CONNECT_SCHEMES,
+        DEFAULT_VIEWER_URL,
+        ViewTarget,
+        check_viewer_can_start,
+        check_viewer_reachable,
+    )
     from ._outputs import check_output_file
 
     require_view_extra()
@@ -90,6 +96,8 @@ def check_target(save: Path | None, connect: str | None, *, force: bool, save_op
         check_output_file(save, save_option, force=force, suffix=".rrd")
     if connect is not None and not (connect.startswith(CONNECT_SCHEMES) and connect.rstrip("/").endswith("/proxy")):
         raise UsageError(f"{connect_option} {connect!r}: not a rerun viewer's address (like {DEFAULT_VIEWER_URL})")
+    if connect is not None:
+        check_viewer_reachable(connect, connect_option)
     target = ViewTarget(save, connect)
     if target.spawn:
         check_viewer_can_start(save_option, connect_option)

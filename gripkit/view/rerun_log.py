@@ -9,6 +9,7 @@ timelines `sensor_time` (the sensors' timestamps) and `frame` (the frame's numbe
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 
 from ..errors import UsageError
@@ -22,7 +23,9 @@ texture and is a tenth of that."""
 
 
 def require_rerun():  # noqa: ANN201 - the rerun module
-    """The rerun SDK, or one line saying how to install it."""
+    """The rerun SDK, or one line saying how to install it. Its own log lines are silenced (unless RUST_LOG asks
+    for them): gripkit reports a failed stream in its one line."""
+    os.environ.setdefault("RUST_LOG", "off")
     try:
         import rerun
     except ImportError:

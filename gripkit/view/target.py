@@ -54,3 +54,24 @@ def viewer_program() -> str | None:
     if beside.is_file():
         return str(beside)
     return shutil.which("rerun")
+
+
+def check_viewer_reachable(url: str, option: str, timeout_s: float = 2.0) -> None:
+    """A viewer elsewhere must be listening before the run starts: rerun would otherwise buffer the whole run and
+    give up only at the end."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url.split("+", 1)[-1] if url.startswith("rerun+") else url.replace("rerun://", "https://", 1))
+    try:
+        port = parts.port or (443 if parts.scheme == "https" else 9876)
+    except ValueError:
+        raise UsageError(f"{option} {url!r}: the port is not a number") from None
+    if not parts.hostname:
+        raise UsageError(f"{option} {url!r}: no host in the address")
+    try:
+        with socket.create_connection((parts.hostname, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise UsageError(f"{option} {url}: no rerun viewer answers there ({exc.strerror or exc}); start one with "
+                         f"`rerun` on that machine") from None
