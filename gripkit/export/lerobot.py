@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError, UsageError, one_line
-from ..interrupts import check_stop
+from ..interrupts import check_stop, deferred_stop
 from .episodes import Episode, episodes, frame_size, nominal_fps, open_checked
 from .staging import check_outside, staged
 from .written import Written
@@ -91,7 +91,7 @@ def export_lerobot(root: Path, out: Path, *, repo_id: str | None = None) -> Writ
         raise DataError(f"{root}: no complete sub-trial to export")
     repo_id = repo_id or f"gripkit/{root.resolve().name}"
     count = frames = 0
-    with staged(out) as tmp:
+    with deferred_stop(), staged(out) as tmp:  # a stop is taken between frames, never inside LeRobot
         written = lerobot_dataset.create(
             repo_id, nominal_fps(dataset), features(dataset.agents, *size), root=tmp, use_videos=False,
             robot_type="gripkit-bimanual-2f",
