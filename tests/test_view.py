@@ -244,6 +244,33 @@ def test_bad_view_input_is_one_line_before_anything_runs(args, fragment, tmp_pat
     assert not (tmp_path / "ds").exists() and not (tmp_path / "v.rrd").exists()
 
 
+def test_a_save_file_that_cannot_be_created_is_one_line(capsys) -> None:
+    code, _, stderr = run_in_process(capsys, "view", "--sim", "--save", "/proc/gripkit-view.rrd", "--duration", "0.2")
+    assert_one_line_error(code, stderr, "/proc/gripkit-view.rrd: cannot be created")
+    assert code == 5
+
+
+def test_ctrl_c_ends_the_view_and_keeps_what_was_recorded(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    out = tmp_path / "stopped.rrd"
+    process = subprocess.Popen([sys.executable, "-m", "gripkit", "view", "--sim", "--realtime", "--save", str(out)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out.exists() and out.stat().st_size > 200_000):  # frames are being written
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130
+    assert_one_line_error(process.returncode, stderr, "view stopped by the user", "the grippers were not moved",
+                          f"recorded to {out}")
+    rows = read_rrd(out)  # closed properly: the whole recording reads back
+    assert len(rows["/agent1/tactile"]) > 1 and len(rows["/openings_mm/agent2"]) == len(rows["/agent2/tactile"])
+
+
 def _cli(*args: str, env: dict[str, str] | None = None, prelude: str = "") -> subprocess.CompletedProcess[str]:
     code = f"import sys\n{prelude}from gripkit.cli import main\nmain(sys.argv[1:])\n"
     return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120,

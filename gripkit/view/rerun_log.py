@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
-from ..errors import UsageError
+from ..errors import DataError, DeviceError, UsageError
 from .frame import FrameRate, ViewFrame, difference_image
 from .target import DEFAULT_VIEWER_URL, ViewTarget, viewer_program
 
@@ -91,20 +91,32 @@ def blueprint(serials: Sequence[str]):  # noqa: ANN201 - rerun.blueprint.Bluepri
 
 
 def open_writer(target: ViewTarget, serials: Sequence[str], *, recording_name: str) -> RerunWriter:
-    """A recording streamed where `target` says, with the layout sent first."""
+    """A recording streamed where `target` says, with the layout sent first; a file that cannot be created or a
+    viewer that cannot be started is one line."""
     rr = require_rerun()
     stream = rr.RecordingStream(APPLICATION_ID)
     sinks = []
-    if target.save is not None:
-        sinks.append(rr.FileSink(str(target.save)))
     if target.connect is not None:
         sinks.append(rr.GrpcSink(target.connect))
     if target.spawn:
         from rerun.sinks import spawn
 
-        spawn(connect=False, executable_path=viewer_program(), recording=stream)
+        try:
+            spawn(connect=False, executable_path=viewer_program(), recording=stream)
+        except (RuntimeError, OSError) as exc:
+            raise DeviceError(f"cannot start the rerun viewer: {_first_line(exc)}") from None
         sinks.append(rr.GrpcSink(DEFAULT_VIEWER_URL))
-    stream.set_sinks(*sinks)
+    if target.save is not None:
+        sinks.append(rr.FileSink(str(target.save)))
+    try:
+        stream.set_sinks(*sinks)
+    except (RuntimeError, OSError) as exc:
+        raise DataError(f"{target.save}: cannot be created ({_first_line(exc)})") from None
     stream.send_recording_name(recording_name)
     stream.send_blueprint(blueprint(serials))
     return RerunWriter(stream, serials)
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    return lines[0] if lines else type(exc).__name__
