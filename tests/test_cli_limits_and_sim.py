@@ -128,3 +128,29 @@ def test_devices_drafts_a_rig_file_and_never_overwrites(tmp_path: Path) -> None:
     assert load_rig_file(rig).grippers[0].limits.min_opening_mm == 6.0
     again = gripkit("devices", "--write-rig", str(rig))
     assert_one_line_failure(again, 2, "already exists")
+
+
+def test_hand_driven_grippers_follow_the_rigs_calibration_rules(tmp_path: Path, calibration_file: Path) -> None:
+    """`gripkit gripper` opens grippers as the rig does: a calibration is stored under the serial the rig file
+    gives (where the rig looks first), and one measured on another model is refused rather than used."""
+    from gripkit.drivers.robotiq import Calibration, CalibrationStore
+    from gripkit.rig import stored_calibration
+
+    sim = SimGripper()
+    try:
+        rig = tmp_path / "rig.toml"
+        rig.write_text(RIG.format(port=sim.address).replace('min_opening_mm = 10.0', 'serial = "GR-0001"\n'
+                                                            'min_opening_mm = 10.0', 1))
+        assert gripkit("gripper", "activate", "--port", sim.address).returncode == 0
+        calibrated = gripkit("gripper", "--rig", str(rig), "calibrate", "--full-stroke", "--port", sim.address)
+        assert calibrated.returncode == 0, calibrated.stderr
+        assert "calibrated GR-0001: 3 counts open" in calibrated.stdout
+        store = CalibrationStore(calibration_file)
+        assert list(json.loads(calibration_file.read_text())["grippers"]) == ["GR-0001"]
+        assert stored_calibration(load_rig_file(rig).grippers[0], store) == Calibration(3, 230)
+
+        store.save(f"{sim.address}:9", Calibration(5, 220), model="2F-140")  # another model's counts, by address
+        refused = gripkit("gripper", "status", "--port", sim.address)
+        assert_one_line_failure(refused, 2, f"entry '{sim.address}:9' was measured on a 2F-140", "2F-85")
+    finally:
+        assert sim.stop() == 0

@@ -4,8 +4,9 @@ Every command names the gripper with `--port PORT` (RS-485 adapter) or `--tcp HO
 e.g. a UR tool port or `gripkit sim gripper --tcp`). Where a rig file (`gripkit gripper --rig RIG.toml ...`,
 or ./gripkit.toml) names that gripper, its model and configured limits apply, so `close` stops at the sensors'
 safe minimum; otherwise `--model` (default 2F-85) and its whole envelope do. Requests outside the limits are
-refused before anything is sent. Calibrations are stored per "port:slave id" in the calibration file
-($GRIPKIT_CALIBRATION, default ~/.config/gripkit/calibration.json) and used by later commands.
+refused before anything is sent. Calibrations are stored by the gripper's serial where the rig file gives one,
+else per "port:slave id", in the calibration file ($GRIPKIT_CALIBRATION, default
+~/.config/gripkit/calibration.json), and used by later commands and by the rig.
 """
 
 from __future__ import annotations
@@ -247,7 +248,7 @@ def _envelope(model: str | None, port: str | None, tcp: str | None, slave_id: in
     """The model and limits of this gripper: the rig file's where it names the gripper (a `--model` that
     contradicts it is refused: counts would map to the wrong millimetres, limits included), else `--model`
     (default 2F-85) with the model's whole envelope."""
-    from ..drivers.robotiq_codec import model_profile
+    from ..drivers.robotiq_codec import model_profile, whole_envelope
     from ..errors import UsageError
 
     configured = _rig_gripper(port, tcp, slave_id)
@@ -258,17 +259,8 @@ def _envelope(model: str | None, port: str | None, tcp: str | None, slave_id: in
                 f"--model {model} contradicts rig file {path}, which names the gripper at {cfg.where} a {cfg.model}"
             )
         return cfg.model, cfg.limits
-    model = model_profile(model or "2F-85").model
-    return model, _whole_envelope(model)
-
-
-def _whole_envelope(model: str) -> GripperLimits:
-    """Everything the model can do: the limits of a gripper no rig file names."""
-    from ..drivers.base import GripperLimits
-    from ..drivers.robotiq_codec import model_profile
-
-    profile = model_profile(model)
-    return GripperLimits(0.0, profile.stroke_mm, profile.max_speed_mm_s, 100.0)
+    profile = model_profile(model or "2F-85")
+    return profile.model, whole_envelope(profile)
 
 
 def _rig_gripper(port: str | None, tcp: str | None, slave_id: int) -> tuple[Path, GripperConfig] | None:
@@ -328,30 +320,35 @@ def _check_link(slave_id: int, baud: int) -> None:
 def _connect(
     port: str | None, tcp: str | None, slave_id: int, baud: int, model: str | None, *, full_stroke: bool = False
 ) -> RobotiqGripper:
-    """Open the named gripper within its limits (`full_stroke`: the model's whole envelope, for calibration)."""
-    from ..config import parse_host_port
-    from ..drivers.robotiq import CalibrationStore, RobotiqGripper, calibration_key
+    """Open the named gripper within its limits (`full_stroke`: the model's whole envelope, for calibration),
+    the way the rig opens its grippers (`gripkit.rig.open_gripper`: the same calibration lookup by serial or
+    address, refusing one measured on another model)."""
     from ..errors import UsageError
+    from ..rig import open_gripper
 
     _check_link(slave_id, baud)
     if (port is None) == (tcp is None):
         raise UsageError(
             "name the gripper with either --port PORT or --tcp HOST:PORT (see `gripkit devices`)"
         )
+    return open_gripper(_named_gripper(port, tcp, slave_id, baud, model, full_stroke=full_stroke))
+
+
+def _named_gripper(
+    port: str | None, tcp: str | None, slave_id: int, baud: int, model: str | None, *, full_stroke: bool
+) -> GripperConfig:
+    """The gripper the flags name, as a rig file entry: at the flags' address, with the model, limits and serial
+    of the rig file's entry for it where there is one."""
+    from ..config import GripperConfig, parse_host_port
+    from ..drivers.robotiq_codec import model_profile, whole_envelope
+
+    configured = _rig_gripper(port, tcp, slave_id)
     model, limits = _envelope(model, port, tcp, slave_id)
     if full_stroke:
-        limits = _whole_envelope(model)
-    store = CalibrationStore()
-    if tcp is not None:
-        host, tcp_port = parse_host_port(tcp, "--tcp")
-        calibration = store.load(calibration_key(None, f"{host}:{tcp_port}", slave_id))
-        return RobotiqGripper.open_tcp(
-            host, tcp_port, slave_id=slave_id, model=model, limits=limits, calibration=calibration
-        )
-    assert port is not None
-    calibration = store.load(calibration_key(None, port, slave_id))
-    return RobotiqGripper.open_serial(
-        port, slave_id=slave_id, baud=baud, model=model, limits=limits, calibration=calibration
+        limits = whole_envelope(model_profile(model))
+    return GripperConfig(
+        port=port, tcp=parse_host_port(tcp, "--tcp") if tcp is not None else None, slave_id=slave_id, baud=baud,
+        model=model, serial=configured[1].serial if configured is not None else None, limits=limits,
     )
 
 
