@@ -29,6 +29,7 @@ class OpeningController(Protocol):
 
 
 def per_gripper(values: Any, grippers: int, what: str) -> np.ndarray:
+    """One finite number per gripper as a flat array; a wrong count or a NaN is refused before anything plans."""
     arr = np.asarray(values, dtype=float).reshape(-1)
     if arr.shape != (grippers,):
         raise UsageError(f"controller step needs {grippers} {what}, got shape {np.shape(values)}")
@@ -38,12 +39,14 @@ def per_gripper(values: Any, grippers: int, what: str) -> np.ndarray:
 
 
 def clamp_targets(targets: np.ndarray, limits: Sequence[GripperLimits] | None) -> np.ndarray:
+    """Each target inside its gripper's opening limits (unchanged without limits: replay's unclamped plan)."""
     if limits is None:
         return targets
     return np.array([lim.clamp_opening(float(t)) for t, lim in zip(targets, limits, strict=True)])
 
 
 def check_limits(limits: Sequence[GripperLimits] | None, grippers: int) -> tuple[GripperLimits, ...] | None:
+    """The limits as a tuple, one per gripper, or None for none."""
     if limits is None:
         return None
     limits = tuple(limits)

@@ -154,7 +154,6 @@ def _targets_of(frames: list[TrialFrame], agents: int) -> np.ndarray:
     return np.concatenate([frame_targets_mm(s) for s in subs]) if subs else np.zeros((0, agents))
 
 
-
 def bundle_agent_order(kind: str, card: dict[str, Any], recorded_rig: Any) -> tuple[list[int], list[str]]:
     """Which dataset agent feeds each of the bundle's agent slots, and notes on how that was decided.
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from ...drivers.base import Rig
 from ...errors import UsageError
-from ..baselines import OpeningController
+from ..opening import OpeningController
 
 ControllerFactory = Callable[[Sequence[np.ndarray]], OpeningController]
 """Builds a controller from each sensor's no-contact reference frame (the contact-area baselines need them)."""
