@@ -21,6 +21,7 @@ from gripkit.export.robomimic import export_robomimic
 from gripkit.export.split import split_by_trial
 from gripkit.export.staging import check_output_folder, staged
 from tests.dataset_builder import RIG, begin, commit_sub_trial, small_protocol, write_sub_trial, write_trial
+from tests.test_letac_import import tree  # noqa: F401 - the fixture: a small LeTac-MPC tree
 
 
 def gripkit(*args: str | Path) -> subprocess.CompletedProcess[str]:
@@ -211,3 +212,19 @@ def test_cli_export_stopped_by_ctrl_c_leaves_nothing(tmp_path: Path) -> None:
     assert process.returncode == 130 and stdout == ""
     assert stderr.splitlines() == [f"gripkit: error: export stopped by the user; nothing written at {out}"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["wood"]
+
+
+def test_a_one_sensor_import_exports_one_image_and_one_value_per_agent(tree: Path, tmp_path: Path) -> None:  # noqa: F811
+    from gripkit.collect.letac_import import import_letac
+
+    src = tree
+    import_letac(src, tmp_path / "one")
+    subs = _complete_sub_trials(tmp_path / "one")
+    written = export_robomimic(tmp_path / "one", tmp_path / "one.hdf5", valid_fraction=0.0)
+    assert written.episodes == len(subs) and written.frames == sum(len(s.frames) for _, s in subs)
+    with h5py.File(tmp_path / "one.hdf5", "r") as h5:
+        demo = h5["data/demo_0"]
+        assert sorted(k for k in demo["obs"] if k.endswith("_image")) == ["agent1_image"]
+        assert demo["actions"].shape == (len(subs[0][1].frames), 1)
+        assert np.isnan(demo["obs/sensor_timestamps_s"][()]).all()  # an import has no timestamps: NaN, not made up
+        assert np.array_equal(demo["obs/agent1_image"][0], subs[0][1].load_images(0)[0])

@@ -15,6 +15,7 @@ import pytest
 from gripkit.collect.dataset import DatasetWriter, open_dataset
 from gripkit.errors import UsageError
 from tests.dataset_builder import RIG, begin, commit_sub_trial, small_protocol, write_sub_trial, write_trial
+from tests.test_letac_import import tree  # noqa: F401 - the fixture: a small LeTac-MPC tree
 
 
 def _lerobot_imports() -> bool:
@@ -70,6 +71,40 @@ def test_lerobot_export_loads_back_with_its_episode_and_frame_counts(root: Path,
                 assert np.array_equal(np.rint(pixels * 255).astype(np.uint8).transpose(1, 2, 0), image)
             assert item["task"] == f"{trial.material}/{trial.meta['sim_object']}"
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+
+
+def _one_element_arrays_are_scalars() -> bool:
+    try:
+        float(np.zeros(1))
+    except TypeError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(not LEROBOT, reason="LeRobot's dataset API does not import here; the refusal is tested instead")
+def test_a_one_sensor_import_exports_one_image_feature_or_is_refused(tree: Path, tmp_path: Path,  # noqa: F811
+                                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from gripkit.collect.letac_import import import_letac
+    from gripkit.export.lerobot import export_lerobot
+
+    monkeypatch.setenv("HF_HOME", str(tmp_path / "hf"))
+    import_letac(tree, tmp_path / "one")
+    if not _one_element_arrays_are_scalars():  # numpy 2: LeRobot 0.4.4 cannot save a (1,) feature
+        with pytest.raises(UsageError, match=r"a one-sensor dataset has one opening per frame, and LeRobot 0\.4\.4 "
+                                             r"saves a one-value feature with float\(array\), which numpy .* refuses"):
+            export_lerobot(tmp_path / "one", tmp_path / "lr", repo_id="gripkit/one")
+        assert not (tmp_path / "lr").exists() and not (tmp_path / ".lr.partial").exists()
+        return
+    subs = [s for t in open_dataset(tmp_path / "one").trials() for s in t.sub_trials() if s.status == "complete"]
+    written = export_lerobot(tmp_path / "one", tmp_path / "lr", repo_id="gripkit/one")
+    back = LeRobotDataset("gripkit/one", root=tmp_path / "lr")
+    assert (back.num_episodes, back.num_frames) == (written.episodes, written.frames) == (
+        len(subs), sum(len(s.frames) for s in subs))
+    assert [k for k in back.features if k.startswith("observation.images.")] == ["observation.images.agent1"]
+    assert back[0]["observation.state"].shape == (1,)
+    assert np.isnan(back[0]["observation.sensor_timestamps_s"].numpy()).all()  # an import has none: NaN
 
 
 @pytest.mark.skipif(LEROBOT, reason="LeRobot's dataset API imports here; the export itself is tested instead")

@@ -108,9 +108,8 @@ def nominal_fps(dataset: Dataset) -> int:
     return max(1, round(min(rates) if rates else CAPTURE_FPS))
 
 
-def frame_size(dataset: Dataset) -> tuple[int, int] | None:
-    """(height, width) of the first frame of the first episode; None for a dataset with no episode."""
+def frame_sizes(dataset: Dataset) -> tuple[tuple[int, int], ...] | None:
+    """(height, width) of each agent's frames, from the first frame exported; None for a dataset with no episode."""
     for episode in episodes(dataset):
-        first = next(episode.images())
-        return first[0].shape[0], first[0].shape[1]
+        return tuple((shot.shape[0], shot.shape[1]) for shot in next(episode.images()))
     return None

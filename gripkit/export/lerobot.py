@@ -25,7 +25,7 @@ import numpy as np
 
 from ..errors import DataError, UsageError, one_line
 from ..interrupts import check_stop, deferred_stop
-from .episodes import Episode, episodes, frame_size, nominal_fps, open_checked
+from .episodes import Episode, episodes, frame_sizes, nominal_fps, open_checked
 from .staging import check_outside, staged
 from .written import Written
 
@@ -52,8 +52,9 @@ def load_lerobot() -> Any:
     return LeRobotDataset
 
 
-def features(agents: int, height: int, width: int) -> dict[str, dict[str, Any]]:
-    """The LeRobot feature table of a gripkit dataset with `agents` sensors of `height` × `width` frames."""
+def features(sizes: tuple[tuple[int, int], ...]) -> dict[str, dict[str, Any]]:
+    """The LeRobot feature table of a gripkit dataset whose agents' frames are `sizes` (height, width) each."""
+    agents = len(sizes)
     per_agent = [f"agent{k}" for k in range(1, agents + 1)]
 
     def numbers(dtype: str, unit: str) -> dict[str, Any]:
@@ -62,7 +63,7 @@ def features(agents: int, height: int, width: int) -> dict[str, dict[str, Any]]:
     table: dict[str, dict[str, Any]] = {
         f"observation.images.{a}": {"dtype": "image", "shape": (height, width, 3),
                                     "names": ["height", "width", "channels"]}
-        for a in per_agent
+        for a, (height, width) in zip(per_agent, sizes, strict=True)
     }
     table.update({
         "observation.state": numbers("float32", "measured_opening_mm"),
@@ -86,14 +87,19 @@ def export_lerobot(root: Path, out: Path, *, repo_id: str | None = None) -> Writ
     check_outside(out, root)
     lerobot_dataset = load_lerobot()  # before the validation: a missing LeRobot is said at once
     dataset = open_checked(root)
-    size = frame_size(dataset)
-    if size is None:
+    sizes = frame_sizes(dataset)
+    if sizes is None:
         raise DataError(f"{root}: no complete sub-trial to export")
+    if len(sizes) == 1 and not _one_element_arrays_are_scalars():
+        raise UsageError(
+            f"{root}: a one-sensor dataset has one opening per frame, and LeRobot {LEROBOT_VERSION} saves a "
+            f"one-value feature with float(array), which numpy {np.__version__} refuses; use --format robomimic"
+        )
     repo_id = repo_id or f"gripkit/{root.resolve().name}"
     count = frames = 0
     with deferred_stop(), staged(out) as tmp:  # a stop is taken between frames, never inside LeRobot
         written = lerobot_dataset.create(
-            repo_id, nominal_fps(dataset), features(dataset.agents, *size), root=tmp, use_videos=False,
+            repo_id, nominal_fps(dataset), features(sizes), root=tmp, use_videos=False,
             robot_type="gripkit-bimanual-2f",
         )
         try:
@@ -103,10 +109,21 @@ def export_lerobot(root: Path, out: Path, *, repo_id: str | None = None) -> Writ
                     written.add_frame(frame)
                 written.save_episode()
                 count, frames = count + 1, frames + episode.frames
+        except (ValueError, TypeError, RuntimeError) as exc:  # LeRobot refusing a frame: one line, not a trace
+            raise DataError(f"{out}: LeRobot refused {root}: {one_line(exc)}") from None
         finally:
             written.finalize()
         _check_counts(lerobot_dataset, repo_id, tmp, count, frames)
     return Written(out, count, frames, count, 0, ())
+
+
+def _one_element_arrays_are_scalars() -> bool:
+    """Whether this numpy still turns a (1,) array into a float, as LeRobot needs for a (1,) feature."""
+    try:
+        float(np.zeros(1))
+    except TypeError:
+        return False
+    return True
 
 
 def _frames(episode: Episode) -> Any:
