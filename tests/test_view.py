@@ -236,12 +236,23 @@ def test_save_refuses_an_existing_file_unless_forced(tmp_path: Path, capsys) -> 
     (["collect", "--sim", "--material", "foam", "--out", "{tmp}/ds", "--display-save", "{tmp}/no/d.rrd"],
      "--display-save"),
     (["run-controller", "--sim", "--controller", "pd", "--display-save", "{tmp}/no/r.rrd"], "--display-save"),
+    (["collect", "--sim", "--material", "foam", "--out", "{tmp}/ds", "--display-save", "{tmp}/kept.rrd"],
+     "already exists; pass --force"),
+    (["run-controller", "--sim", "--controller", "pd", "--display-save", "{tmp}/kept.rrd"],
+     "already exists; pass --force"),
+    (["dataset", "view", "{tmp}", "--save", "{tmp}/kept.rrd"], "already exists; pass --force"),
+    (["collect", "--sim", "--material", "foam", "--out", "{tmp}/ds", "--display-connect", "localhost:9876"],
+     "--display-connect 'localhost:9876': not a rerun viewer's address"),
 ])
 def test_bad_view_input_is_one_line_before_anything_runs(args, fragment, tmp_path: Path, capsys) -> None:
+    _register_dataset_view()
+    kept = tmp_path / "kept.rrd"
+    kept.write_bytes(b"an earlier recording")
     code, _, stderr = run_in_process(capsys, *[a.format(tmp=tmp_path, port=free_port()) for a in args])
     assert_one_line_error(code, stderr, fragment)
     assert code == 2
     assert not (tmp_path / "ds").exists() and not (tmp_path / "v.rrd").exists()
+    assert kept.read_bytes() == b"an earlier recording"
 
 
 def test_a_save_file_that_cannot_be_created_is_one_line(capsys) -> None:

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import typer
 
+from .view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
+
 
 def register(app: typer.Typer) -> None:
     """Add `collect` to the root app."""
@@ -37,11 +39,9 @@ def collect(
     materials: Path | None = typer.Option(None, "--materials", help="Material presets file (default: built-in)."),
     realtime: bool = typer.Option(False, "--realtime", help="With --sim: run the simulation on the wall clock."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No live display; one line per trial."),
-    display: bool = typer.Option(False, "--display", help="Show both sensors and openings in the rerun viewer."),
-    display_save: Path | None = typer.Option(None, "--display-save", help="Record the --display view to this .rrd."),
-    display_connect: str | None = typer.Option(
-        None, "--display-connect", help="Stream the --display view to a rerun viewer elsewhere (rerun+http://…)."
-    ),
+    display: bool = typer.Option(False, "--display", help=DISPLAY_HELP),
+    display_save: Path | None = typer.Option(None, "--display-save", help=DISPLAY_SAVE_HELP),
+    display_connect: str | None = typer.Option(None, "--display-connect", help=DISPLAY_CONNECT_HELP),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --display-save file."),
 ) -> None:
     """Record labelled tactile image pairs with the four-sub-trial slippage routine."""

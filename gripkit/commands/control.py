@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from .view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
+
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
@@ -68,11 +70,9 @@ def run_controller(
     rate: float | None = typer.Option(
         None, "--rate", help="Baselines only: loop rate in Hz (default: the weights' if given, else 25)."
     ),
-    display: bool = typer.Option(False, "--display", help="Show both sensors and openings in the rerun viewer."),
-    display_save: Path | None = typer.Option(None, "--display-save", help="Record the --display view to this .rrd."),
-    display_connect: str | None = typer.Option(
-        None, "--display-connect", help="Stream the --display view to a rerun viewer elsewhere (rerun+http://…)."
-    ),
+    display: bool = typer.Option(False, "--display", help=DISPLAY_HELP),
+    display_save: Path | None = typer.Option(None, "--display-save", help=DISPLAY_SAVE_HELP),
+    display_connect: str | None = typer.Option(None, "--display-connect", help=DISPLAY_CONNECT_HELP),
 ) -> None:
     """Grasp with a controller, hold for --duration and report success, time to grasp and tick statistics."""
     from ..control.loop import run_closed_loop

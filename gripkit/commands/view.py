@@ -20,6 +20,9 @@ if TYPE_CHECKING:
 
 SAVE_HELP = "Record the view to this .rrd file (open it later with `rerun FILE.rrd`); never overwrites unless --force."
 CONNECT_HELP = "Stream the view to a rerun viewer elsewhere, e.g. rerun+http://HOST:9876/proxy."
+DISPLAY_HELP = "Show both sensors, their differences and the openings live in the rerun viewer (the view extra)."
+DISPLAY_SAVE_HELP = "Record the live view to this .rrd (implies --display)."
+DISPLAY_CONNECT_HELP = "Stream the live view to a rerun viewer at rerun+http://HOST:9876/proxy (implies --display)."
 
 
 def register(app: typer.Typer) -> None:
