@@ -14,13 +14,10 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gripkit.clock import SimClock
 from gripkit.drivers import robotiq_codec as codec
 from gripkit.drivers.base import GripperLimits
-from gripkit.drivers.robotiq import RobotiqGripper
 from gripkit.drivers.robotiq_codec import Calibration, Command, Status
-from gripkit.drivers.robotiq_link import ModbusLink
-from gripkit.errors import GripkitError, LimitError
+from gripkit.errors import GripkitError
 from tests import rtu_frames as rtu
 
 FAST = settings(derandomize=True, max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -116,18 +113,14 @@ limits_strategy = st.builds(
 def test_an_accepted_opening_is_sent_as_a_count_inside_the_limits(
     limits: GripperLimits, where: float, ends: tuple[int, int]
 ) -> None:
-    link = ModbusLink(None, where="gripper 'p'", slave_id=9, retries=0)  # never exchanges: no client needed
-    gripper = RobotiqGripper(
-        link, key="p", profile=codec.model_profile("2F-85"), name="p", limits=limits,
-        calibration=Calibration(*ends), clock=SimClock(), serial=None,
-    )
+    calibration = Calibration(*ends)
     opening = limits.min_opening_mm + where * (limits.max_opening_mm - limits.min_opening_mm)
-    try:
-        counts = gripper._position_request(opening)
-    except LimitError as exc:
-        assert "gripper 'p'" in str(exc) and "no position count" in str(exc)
+    counts = codec.position_request(opening, calibration, 85.0, limits)
+    if counts is None:  # limits narrower than one count: none of the counts around them lies inside
+        assert all(not limits.min_opening_mm <= codec.counts_to_opening_mm(c, calibration, 85.0)
+                   <= limits.max_opening_mm for c in range(256))
         return
-    sent = codec.counts_to_opening_mm(counts, gripper.calibration, 85.0)
+    sent = codec.counts_to_opening_mm(counts, calibration, 85.0)
     assert limits.min_opening_mm <= sent <= limits.max_opening_mm
     step = 85.0 / (ends[1] - ends[0])
     assert abs(sent - opening) <= step + 1e-9 or math.isclose(sent, opening)

@@ -49,7 +49,7 @@ from .robotiq_codec import (
     force_pct_to_rfr,
     is_major_fault,
     model_profile,
-    opening_mm_to_counts,
+    position_request,
     speed_mm_s_to_rsp,
     whole_envelope,
 )
@@ -352,19 +352,9 @@ class RobotiqGripper(Gripper):
             )
 
     def _position_request(self, opening_mm: float) -> int:
-        """The count nearest to `opening_mm` whose opening still lies inside the limits."""
-        counts = opening_mm_to_counts(opening_mm, self.calibration, self.profile.stroke_mm)
-
-        def opening(c: int) -> float:
-            return counts_to_opening_mm(c, self.calibration, self.profile.stroke_mm)
-
-        while counts > 0 and opening(counts) < self.limits.min_opening_mm:
-            counts -= 1
-        while counts < 255 and opening(counts) > self.limits.max_opening_mm:
-            counts += 1
-        counts = max(0, min(255, counts))
-        low, high = self.limits.min_opening_mm, self.limits.max_opening_mm
-        if not low <= opening(counts) <= high:  # limits narrower than one count: no count lies inside them
+        counts = position_request(opening_mm, self.calibration, self.profile.stroke_mm, self.limits)
+        if counts is None:
+            low, high = self.limits.min_opening_mm, self.limits.max_opening_mm
             step = self.profile.stroke_mm / (self.calibration.counts_closed - self.calibration.counts_open)
             raise LimitError(
                 f"{self._where}: no position count lies inside the limits {low:g}..{high:g} mm (one count is "

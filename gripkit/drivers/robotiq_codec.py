@@ -306,6 +306,24 @@ def opening_mm_to_counts(opening_mm: float, calibration: Calibration, stroke_mm:
     return round(calibration.counts_closed - opening_mm * span / stroke_mm)
 
 
+def position_request(
+    opening_mm: float, calibration: Calibration, stroke_mm: float, limits: GripperLimits
+) -> int | None:
+    """The count nearest to `opening_mm` whose opening still lies inside `limits`; None when limits narrower
+    than one count leave none inside them. Raises `LimitError` for an opening outside the stroke."""
+    counts = opening_mm_to_counts(opening_mm, calibration, stroke_mm)
+
+    def opening(c: int) -> float:
+        return counts_to_opening_mm(c, calibration, stroke_mm)
+
+    while counts > 0 and opening(counts) < limits.min_opening_mm:
+        counts -= 1
+    while counts < 255 and opening(counts) > limits.max_opening_mm:
+        counts += 1
+    counts = max(0, min(255, counts))
+    return counts if limits.min_opening_mm <= opening(counts) <= limits.max_opening_mm else None
+
+
 def speed_mm_s_to_rsp(speed_mm_s: float, profile: ModelProfile) -> int:
     """rSP for a finger speed, rounded down so the gripper never moves faster than asked.
 
