@@ -337,3 +337,13 @@ def test_devices_snapshot_saves_one_labelled_frame_per_sensor(tmp_path: Path, ca
 def test_devices_snapshot_needs_an_existing_folder(tmp_path: Path, capsys) -> None:
     code, _, stderr = run_in_process(capsys, "devices", "--snapshot", tmp_path / "nope", "--sim")
     assert_one_line_error(code, stderr, "no such folder")
+
+
+def test_devices_snapshot_without_a_mini_is_one_line(tmp_path: Path, capsys) -> None:
+    from gripkit.drivers.gelsight import list_sensors
+
+    if list_sensors():
+        pytest.skip("a GelSight Mini is plugged in here")
+    code, _, stderr = run_in_process(capsys, "devices", "--snapshot", tmp_path)
+    assert_one_line_error(code, stderr, "no GelSight Mini found")
+    assert code == 3 and not list(tmp_path.iterdir())

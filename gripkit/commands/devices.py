@@ -68,43 +68,56 @@ def devices(
 
 
 def take_snapshots(folder: Path, *, rig_file: Path | None, sim: bool) -> list[str]:
-    """One labelled PNG per sensor (the simulated rig's, else every Mini plugged in); one line per file written."""
-    from ..config import DEFAULT_RIG_FILE, load_rig_file
-    from ..errors import DeviceNotFound
-    from ..view.snapshot import Snapshot, check_snapshot_folder, label_text, save_snapshot
+    """One labelled PNG per sensor (the simulated rig's, else every Mini plugged in); one line per file written,
+    then one per sensor of the rig file that is not plugged in."""
+    from ..view.snapshot import check_snapshot_folder, label_text, save_snapshot
 
     if not folder.is_dir():
         check_snapshot_folder(folder, [])
-    if sim:
-        from ..rig import open_rig
+    shots, notes = _sim_snapshots(folder, rig_file) if sim else _plugged_snapshots(folder, rig_file)
+    return [f"{save_snapshot(folder, shot)}: {label_text(shot)}" for shot in shots] + notes
 
-        rig = open_rig(sim=True, rig_file=rig_file)
+
+def _sim_snapshots(folder: Path, rig_file: Path | None):  # noqa: ANN202 - (list[Snapshot], list[str])
+    from ..rig import open_rig
+    from ..view.snapshot import Snapshot, check_snapshot_folder
+
+    rig = open_rig(sim=True, rig_file=rig_file)
+    try:
+        check_snapshot_folder(folder, [s.serial for s in rig.sensors])
+        return [Snapshot(s.serial, agent, s.read_latest().image) for agent, s in enumerate(rig.sensors, 1)], []
+    finally:
+        rig.close()
+
+
+def _plugged_snapshots(folder: Path, rig_file: Path | None):  # noqa: ANN202 - (list[Snapshot], list[str])
+    """Every Mini plugged in, numbered by the rig file (--rig, else ./gripkit.toml if there is one)."""
+    from ..config import DEFAULT_RIG_FILE, load_rig_file
+    from ..drivers.gelsight import GelSightMini, list_sensors
+    from ..errors import DeviceNotFound
+    from ..view.snapshot import Snapshot, check_snapshot_folder
+
+    found = list_sensors()
+    if not found:
+        raise DeviceNotFound("no GelSight Mini found under /dev/v4l/by-id to take a snapshot of")
+    if rig_file is None and Path(DEFAULT_RIG_FILE).is_file():
+        rig_file = Path(DEFAULT_RIG_FILE)
+    agents = {}
+    if rig_file is not None:
+        agents = {s.serial: i for i, s in enumerate(load_rig_file(rig_file).sensors, start=1)}
+    check_snapshot_folder(folder, [s["serial"] for s in found])
+    shots = []
+    for info in found:
+        sensor = GelSightMini(serial=info["serial"], path=info["path"])
         try:
-            check_snapshot_folder(folder, [s.serial for s in rig.sensors])
-            shots = [Snapshot(s.serial, agent, s.read_latest().image) for agent, s in enumerate(rig.sensors, 1)]
+            sensor.start()
+            shots.append(Snapshot(info["serial"], agents.get(info["serial"]), sensor.read_latest().image))
         finally:
-            rig.close()
-    else:
-        from ..drivers.gelsight import GelSightMini, list_sensors
-
-        found = list_sensors()
-        if not found:
-            raise DeviceNotFound("no GelSight Mini found under /dev/v4l/by-id to take a snapshot of")
-        if rig_file is None and Path(DEFAULT_RIG_FILE).is_file():
-            rig_file = Path(DEFAULT_RIG_FILE)
-        agents = {}
-        if rig_file is not None:
-            agents = {s.serial: i for i, s in enumerate(load_rig_file(rig_file).sensors, start=1)}
-        check_snapshot_folder(folder, [s["serial"] for s in found])
-        shots = []
-        for info in found:
-            sensor = GelSightMini(serial=info["serial"], path=info["path"])
-            try:
-                sensor.start()
-                shots.append(Snapshot(info["serial"], agents.get(info["serial"]), sensor.read_latest().image))
-            finally:
-                sensor.close()
-    return [f"{save_snapshot(folder, shot)}: {label_text(shot)}" for shot in shots]
+            sensor.close()
+    plugged = {s["serial"] for s in found}
+    notes = [f"agent {agent} - sensor {serial}: not plugged in (no snapshot)"
+             for serial, agent in agents.items() if serial not in plugged]
+    return shots, notes
 
 
 def _write_rig(path: Path, gripper_ports: list[str], sensor_serials: list[str]) -> None:
