@@ -195,7 +195,7 @@ def export(
     if as_json:
         typer.echo(json.dumps({"format": fmt.value, **written.to_json()}))
         return
-    split = f", {written.train} train / {written.valid} valid" if fmt is ExportFormat.ROBOMIMIC else ""
+    split = "" if written.split is None else f", {written.split[0]} train / {written.split[1]} valid"
     typer.echo(f"exported {written.episodes} episodes ({written.frames} frames{split}) of {folder} as {fmt.value} "
                f"into {written.out}")
 

@@ -114,7 +114,7 @@ def export_lerobot(root: Path, out: Path, *, repo_id: str | None = None) -> Writ
         finally:
             written.finalize()
         _check_counts(lerobot_dataset, repo_id, tmp, count, frames)
-    return Written(out, count, frames, count, 0, ())
+    return Written(out, count, frames)
 
 
 def _one_element_arrays_are_scalars() -> bool:

@@ -60,8 +60,8 @@ def export_robomimic(root: Path, out: Path, *, valid_fraction: float = 0.1, seed
         mask = h5.create_group("mask")
         for split, demos in names.items():
             mask.create_dataset(split, data=np.asarray(demos, dtype="S"))
-    return Written(out, len(names["train"]) + len(names["valid"]), total, len(names["train"]), len(names["valid"]),
-                   tuple(sorted(valid_trials)))
+    split = (len(names["train"]), len(names["valid"]), tuple(sorted(valid_trials)))
+    return Written(out, split[0] + split[1], total, split)
 
 
 def _write_demo(group: Any, episode: Episode) -> None:

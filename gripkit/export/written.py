@@ -14,10 +14,12 @@ class Written:
     out: Path
     episodes: int
     frames: int
-    train: int
-    valid: int
-    valid_trials: tuple[str, ...]
+    split: tuple[int, int, tuple[str, ...]] | None = None
+    """Demos in train and in valid, and the validation trials; None for a format with no split."""
 
     def to_json(self) -> dict[str, Any]:
-        return {"out": str(self.out), "episodes": self.episodes, "frames": self.frames, "train": self.train,
-                "valid": self.valid, "valid_trials": list(self.valid_trials)}
+        data: dict[str, Any] = {"out": str(self.out), "episodes": self.episodes, "frames": self.frames}
+        if self.split is not None:
+            train, valid, trials = self.split
+            data.update({"train": train, "valid": valid, "valid_trials": list(trials)})
+        return data
