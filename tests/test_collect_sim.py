@@ -53,7 +53,7 @@ def collect_in_process(out: Path, material: str = "wood", trials: int = 1, **rig
     rig = build_sim_rig(preset.sim_object, seed=1, **rig_options)
     try:
         run_collection(rig, CollectionRequest(material=material, out=out, trials=trials, seed=7),
-                       place_object=rig.simulation.world.reset)
+                       place_object=rig.place_object)
     finally:
         rig.close()
 

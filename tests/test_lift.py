@@ -101,7 +101,7 @@ def test_the_routine_lifts_after_the_grasp_and_lowers_after_the_sub_trials(tmp_p
     lift = Recorder(out)
     try:
         run_collection(rig, CollectionRequest(material="wood", out=out, trials=2, seed=7),
-                       place_object=rig.simulation.world.reset, lift=lift)
+                       place_object=rig.place_object, lift=lift)
     finally:
         rig.close()
     pairs = 4 * 25
@@ -114,7 +114,7 @@ def test_a_failed_lift_keeps_the_trial_interrupted(tmp_path: Path) -> None:
     try:
         with pytest.raises(DeviceError, match="lift command"):
             run_collection(rig, CollectionRequest(material="wood", out=out, trials=1, seed=7),
-                           place_object=rig.simulation.world.reset, lift=command_step(f"{PY} -c 'exit(1)'"))
+                           place_object=rig.place_object, lift=command_step(f"{PY} -c 'exit(1)'"))
     finally:
         rig.close()
     assert '"status": "interrupted"' in (out / "trial_001" / "trial.json").read_text()
