@@ -19,7 +19,7 @@ from .target import DEFAULT_VIEWER_URL, ViewTarget, viewer_program
 APPLICATION_ID = "gripkit"
 JPEG_QUALITY = 90
 """Raw frames would be ~23 MB/s in an .rrd (four 320x240 RGB images at 25 Hz); JPEG at 90 keeps the gel's
-texture and is a tenth of that."""
+texture and takes about 1.4 MB/s (measured on the simulated rig's frames)."""
 
 
 def require_rerun():  # noqa: ANN201 - the rerun module
@@ -43,7 +43,6 @@ class RerunWriter:
     def __init__(self, stream, serials: Sequence[str]) -> None:  # noqa: ANN001 - rerun.RecordingStream
         self._rr = require_rerun()
         self._stream = stream
-        self._agents = len(serials)
         self._rate = FrameRate()
         for agent, serial in enumerate(serials, start=1):
             stream.log(f"agent{agent}", self._rr.AnyValues(serial=serial, label=agent_label(agent, serial)),
@@ -54,6 +53,8 @@ class RerunWriter:
         stream.set_time("frame", sequence=frame.index)
         if frame.time_s is not None:
             stream.set_time("sensor_time", duration=frame.time_s)
+        else:  # not the previous frame's time: a frame without a timestamp is placed by its number only
+            stream.disable_timeline("sensor_time")
         for agent, (image, reference) in enumerate(zip(frame.images, frame.references, strict=True), start=1):
             stream.log(f"agent{agent}/tactile", rr.Image(image).compress(jpeg_quality=JPEG_QUALITY))
             diff = difference_image(image, reference)
