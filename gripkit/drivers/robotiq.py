@@ -11,7 +11,8 @@ What it does carefully (after Robotiq's own SDK and the manuals):
   squeezing at its force setting); otherwise it clears rGTO so the fingers halt where they are.
   It never opens.
 - Every exchange has a bounded number of attempts; three failed exchanges in a row mark the link faulted
-  (`link_state`), and the next exchange reopens the transport. One good exchange makes it operational again.
+  (`link_state`), and the next exchange reopens the transport. One good exchange makes it operational again
+  (`robotiq_link.py`; the transports and why one failed to open are in `robotiq_transport.py`).
 - All waiting goes through the injected clock, so a `SimClock` runs activation and motion faster than
   real time.
 
