@@ -228,3 +228,38 @@ def test_a_one_sensor_import_exports_one_image_and_one_value_per_agent(tree: Pat
         assert demo["actions"].shape == (len(subs[0][1].frames), 1)
         assert np.isnan(demo["obs/sensor_timestamps_s"][()]).all()  # an import has no timestamps: NaN, not made up
         assert np.array_equal(demo["obs/agent1_image"][0], subs[0][1].load_images(0)[0])
+
+
+def _robomimic_imports() -> bool:
+    try:
+        import robomimic.utils.dataset  # noqa: F401
+        import robomimic.utils.obs_utils  # noqa: F401
+    except Exception:  # noqa: BLE001 - robomimic is not a dependency of gripkit; it brings torch and more
+        return False
+    return True
+
+
+@pytest.mark.skipif(not _robomimic_imports(), reason="robomimic is not installed here (not a gripkit dependency)")
+def test_robomimic_reads_the_export_by_split(root: Path, tmp_path: Path) -> None:
+    import robomimic.utils.obs_utils as obs_utils
+    from robomimic.utils.dataset import SequenceDataset
+
+    written = export_robomimic(root, tmp_path / "rm.hdf5", valid_fraction=0.4, seed=5)
+    low_dim = ["measured_opening_mm", "velocity_mm_s", "current_ma", "slip"]
+    images = ["agent1_image", "agent2_image"]
+    obs_utils.initialize_obs_utils_with_obs_specs({"obs": {"low_dim": low_dim, "rgb": images}})
+    counts = {}
+    for split in ("train", "valid"):
+        data = SequenceDataset(
+            hdf5_path=str(tmp_path / "rm.hdf5"), obs_keys=(*low_dim, *images),
+            dataset_keys=("actions", "rewards", "dones", "target_mm"), load_next_obs=False, seq_length=1,
+            filter_by_attribute=split, hdf5_cache_mode=None,
+        )
+        item = data[0]
+        assert item["obs"]["agent1_image"].shape == (1, 48, 64, 3) and item["actions"].shape == (1, 2)
+        assert item["target_mm"].shape == (1, 2)
+        counts[split] = (data.n_demos, len(data))
+        data.close_and_delete_hdf5_handle()
+    assert written.split is not None
+    train, valid, _ = written.split
+    assert counts == {"train": (train, 5 * train), "valid": (valid, 5 * valid)} and train > 0 and valid > 0
