@@ -347,3 +347,24 @@ def test_devices_snapshot_without_a_mini_is_one_line(tmp_path: Path, capsys) -> 
     code, _, stderr = run_in_process(capsys, "devices", "--snapshot", tmp_path)
     assert_one_line_error(code, stderr, "no GelSight Mini found")
     assert code == 3 and not list(tmp_path.iterdir())
+
+
+def test_dataset_view_of_an_imported_one_sensor_dataset_without_timestamps(tmp_path: Path, capsys) -> None:
+    """A LeTac-MPC import has one sensor, no serial, no reference and no timestamps: shown by frame number."""
+    from gripkit.collect.letac_import import import_letac
+    from tests.test_letac_import import GEL, save_npy_dict, write_folder
+
+    src = tmp_path / "letac"
+    write_folder(src, "gel", GEL.format(t=1, k=1, gp=8.7), [8.7, 8.9, 9.15], np.random.default_rng(0))
+    save_npy_dict(src / "gel.npy", {1: np.float32(9.451)})
+    dataset = import_letac(src, tmp_path / "ds").out
+    _register_dataset_view()
+    out = tmp_path / "letac.rrd"
+    code, stdout, stderr = run_in_process(capsys, "dataset", "view", dataset, "--save", out)
+    assert code == 0, stderr
+    rows = read_rrd(out)
+    assert "/agent2/tactile" not in rows and [r["serial"] for r in rows["/agent1"]] == [["?"]]
+    shown = rows["/agent1/tactile"]
+    assert len(shown) == 3 and all(r.get("sensor_time") is None for r in shown)
+    assert [r["frame"] for r in shown] == [0, 1, 2]
+    assert scalars(rows["/openings_mm/agent1"]) == pytest.approx([8.7, 8.9, 9.15])
