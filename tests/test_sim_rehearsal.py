@@ -52,3 +52,26 @@ def test_a_rig_file_the_simulation_cannot_rehearse_is_one_line(tmp_path: Path, m
                      "--out", str(tmp_path / "ds"), "-q")
     assert_one_line_error(result, needle)
     assert not (tmp_path / "ds").exists()
+
+
+def test_closing_the_simulated_rig_stops_the_emulated_grippers() -> None:
+    """The simulated rig's close releases the drivers like any rig's, then stops the emulators they talked to:
+    nothing answers at their addresses afterwards."""
+    import re
+
+    from gripkit.drivers.robotiq import RobotiqGripper, TcpAddress
+    from gripkit.errors import DeviceNotFound
+    from gripkit.sim.rig import build_sim_rig
+
+    rig = build_sim_rig("wood_block")
+    addresses = []
+    for gripper in rig.grippers:
+        found = re.search(r"at tcp (\S+):(\d+) ", gripper.where)
+        assert found, gripper.where
+        addresses.append(TcpAddress(found[1], int(found[2])))
+    with RobotiqGripper.connect(addresses[0], timeout_s=0.5) as other:  # the emulator answers while the rig is open
+        assert other.status().activated
+    rig.close()
+    for address in addresses:
+        with pytest.raises(DeviceNotFound, match="connection refused"):
+            RobotiqGripper.connect(address, timeout_s=0.5)
