@@ -117,7 +117,6 @@ def test_collect_display_shows_the_pairs_it_records(collected: dict[str, Path]) 
 
 
 def test_dataset_view_replays_a_trial_on_its_recorded_timestamps(collected, tmp_path: Path, capsys) -> None:
-    _register_dataset_view()
     out = tmp_path / "trial.rrd"
     code, stdout, stderr = run_in_process(capsys, "dataset", "view", collected["dataset"], "1", "--save", out)
     assert code == 0, stderr
@@ -139,7 +138,6 @@ def test_dataset_view_replays_a_trial_on_its_recorded_timestamps(collected, tmp_
 
 
 def test_dataset_view_unknown_trial_is_one_line(collected, tmp_path: Path, capsys) -> None:
-    _register_dataset_view()
     out = tmp_path / "x.rrd"
     code, _, stderr = run_in_process(capsys, "dataset", "view", collected["dataset"], "trial_099", "--save", out)
     assert_one_line_error(code, stderr, "no trial 'trial_099'")
@@ -159,16 +157,6 @@ def test_run_controller_display_shows_each_tick(tmp_path: Path, capsys) -> None:
         logged = {round(t["status"][agent - 1]["opening_mm"], 6) for t in ticks}
         assert {round(o, 6) for o in scalars(rows[f"/openings_mm/agent{agent}"])} <= logged
     assert {r["frame"] for r in rows["/agent1/tactile"]} <= {t["tick"] for t in ticks}
-
-
-def _register_dataset_view() -> None:
-    """`dataset view` lives in commands/dataset_view.py; wire it into the group if dataset.py does not yet."""
-    from gripkit.cli import app
-    from gripkit.commands import dataset_view
-
-    group = next(g.typer_instance for g in app.registered_groups if g.name == "dataset")
-    if not any(c.name == "view" for c in group.registered_commands):
-        dataset_view.register(group)
 
 
 def free_port() -> int:
@@ -245,7 +233,6 @@ def test_save_refuses_an_existing_file_unless_forced(tmp_path: Path, capsys) -> 
      "--display-connect 'localhost:9876': not a rerun viewer's address"),
 ])
 def test_bad_view_input_is_one_line_before_anything_runs(args, fragment, tmp_path: Path, capsys) -> None:
-    _register_dataset_view()
     kept = tmp_path / "kept.rrd"
     kept.write_bytes(b"an earlier recording")
     code, _, stderr = run_in_process(capsys, *[a.format(tmp=tmp_path, port=free_port()) for a in args])
@@ -358,7 +345,6 @@ def test_dataset_view_of_an_imported_one_sensor_dataset_without_timestamps(tmp_p
     write_folder(src, "gel", GEL.format(t=1, k=1, gp=8.7), [8.7, 8.9, 9.15], np.random.default_rng(0))
     save_npy_dict(src / "gel.npy", {1: np.float32(9.451)})
     dataset = import_letac(src, tmp_path / "ds").out
-    _register_dataset_view()
     out = tmp_path / "letac.rrd"
     code, stdout, stderr = run_in_process(capsys, "dataset", "view", dataset, "--save", out)
     assert code == 0, stderr
