@@ -86,7 +86,7 @@ def test_two_agent_grasps_holds_and_reports_json(weights: dict[str, Path], tmp_p
     assert report["success"] is True and report["outcome"] == "held"
     assert 0 < report["time_to_stable_grasp_s"] < 5 and report["held_s"] >= 1.0 - 1e-6
     assert report["slip_observable"] is True and report["ground_truth"]["object_name"] == "wood_block"
-    assert report["ticks"] > 10 and report["missed_ticks"] == 0
+    assert report["ticks"] > 10 and report["clock"] == "simulated" and report["missed_ticks"] is None
     assert {"read", "encode", "plan", "command", "total"} <= set(report["latency_ms"])
     assert report["log_path"] == str(log)
     records = read_log(log)
@@ -104,7 +104,8 @@ def test_a_baseline_needs_no_weights_and_writes_no_log_unless_asked(tmp_path: Pa
     )
     assert result.returncode == 0, result.stderr
     for row in ("run-controller: pd at 25 Hz", "success", "approach", "first contact at", "time to stable grasp",
-                "slip during hold", "ticks (missed)", "tick latency median / p99", "rate achieved"):
+                "slip during hold", "not measured (simulated clock)",
+                "tick latency median / p99 (wall)"):
         assert row in result.stdout, result.stdout
     assert list(tmp_path.iterdir()) == [], "nothing dropped into the current folder"
     log = tmp_path / "pd.jsonl"

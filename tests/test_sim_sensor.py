@@ -181,3 +181,38 @@ def test_misuse_is_a_one_line_error() -> None:
     sensor.close()
     with pytest.raises(SensorError, match="not started"):
         sensor.read_next(0)
+
+
+def test_a_frame_latency_shows_the_world_that_long_before_its_delivery() -> None:
+    obj = get_object("hard_rubber_block")
+    closing = lambda t: obj.width_mm + 1.0 - 2.0 * (t - 3.0)  # noqa: E731 - closes at 2 mm/s from t = 3 s
+    on_time, _, on_time_clock = rig(closing)
+    late, _, late_clock = rig(closing, latency_s=0.1)
+    for sensor in (on_time, late):
+        sensor.start()
+    on_time_clock.advance(1.5)
+    late_clock.advance(1.5)
+    now_frame, late_frame = on_time.read_latest(), late.read_latest()
+    assert late_frame.timestamp_s == now_frame.timestamp_s  # delivered on the same frame times
+    now_truth, late_truth = on_time.last_ground_truth, late.last_ground_truth
+    assert now_truth is not None and late_truth is not None
+    assert now_truth.world.time_s == pytest.approx(now_frame.timestamp_s)
+    assert late_truth.world.time_s == pytest.approx(late_frame.timestamp_s - 0.1, abs=0.0021)  # a world step
+    assert 0 < late_truth.contact.normal_force_n < now_truth.contact.normal_force_n  # 0.2 mm less closed
+
+
+@pytest.mark.parametrize("latency_s", [-0.01, 0.5, float("nan")])
+def test_a_frame_latency_out_of_range_is_refused(latency_s: float) -> None:
+    with pytest.raises(UsageError, match="latency must be 0 to 400 ms"):
+        rig(latency_s=latency_s)
+
+
+def test_the_world_answers_for_its_recent_past_after_moving_on() -> None:
+    obj = get_object("hard_rubber_block")
+    _, world, clock = rig(lambda t: obj.width_mm + 1.0 - 2.0 * (t - 3.0))
+    clock.advance(1.5)
+    latest = world.state()
+    earlier = world.state(clock.now() - 0.2)
+    assert earlier.time_s == pytest.approx(clock.now() - 0.2, abs=0.0021) and earlier.time_s <= clock.now() - 0.2
+    assert earlier.agent(1).normal_force_n < latest.agent(1).normal_force_n
+    assert world.state().time_s == latest.time_s  # asking about the past does not move the world back

@@ -327,7 +327,8 @@ def test_state_is_monotonic_and_thread_safe() -> None:
     world, clock = held_world(obj, 38.0, 38.0)
     world.attach_opening(1, lambda t: 38.0 + 0.5 * t)
     late = world.state(1.0)
-    assert world.state(0.5).time_s == late.time_s == 1.0  # never runs backwards
+    assert world.state(0.5).time_s == pytest.approx(0.5)  # the recorded past, for a sensor's late frame...
+    assert world.state().time_s == late.time_s == 1.0  # ...which does not run the world backwards
     clock.advance(2.0)
     assert world.state().time_s == 2.0  # default: the clock's now
     errors: list[BaseException] = []

@@ -65,7 +65,13 @@ def run_controller(
     log: Path | None = typer.Option(None, "--log", help="Write the tick log here, JSON lines (default: none)."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --log or --display-save file."),
     json_output: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
-    realtime: bool = typer.Option(False, "--realtime", help="With --sim: run the simulation on the wall clock."),
+    realtime: bool = typer.Option(
+        False, "--realtime", help="With --sim: pace the simulation to the wall clock (the same run, watchable)."
+    ),
+    frame_latency_ms: float = typer.Option(
+        0.0, "--frame-latency-ms",
+        help="With --sim: each sensor frame reaches the controller this long after exposure (ms).",
+    ),
     grasp_timeout: float = typer.Option(30.0, "--grasp-timeout", help="Give up if no stable grasp by then (s)."),
     rate: float | None = typer.Option(
         None, "--rate", help="Baselines only: loop rate in Hz (default: the weights' if given, else 25)."
@@ -78,7 +84,7 @@ def run_controller(
     from ..control.loop import run_closed_loop
     from ..errors import UsageError
     from ..rig import ground_truth_of, open_rig
-    from ._numbers import LOOP_RATE_HZ, WAIT_S, WIDTH_MM, Span, check
+    from ._numbers import FRAME_LATENCY_MS, LOOP_RATE_HZ, WAIT_S, WIDTH_MM, Span, check
     from ._outputs import check_output_file
     from ._signals import stop_signals_as_interrupt
 
@@ -88,6 +94,9 @@ def run_controller(
         raise UsageError("--object needs --sim (a real rig holds whatever you put in it)")
     if realtime and not sim:
         raise UsageError("--realtime needs --sim (a real rig always runs on the wall clock)")
+    if frame_latency_ms and not sim:
+        raise UsageError("--frame-latency-ms needs --sim (a real sensor has its own latency)")
+    check("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)
     if rate is not None and controller in LEARNED:
         raise UsageError(f"--rate is for the baselines; a {controller} controller runs at its weights' 1/dt")
     check("--rate", rate, LOOP_RATE_HZ)
@@ -115,7 +124,8 @@ def run_controller(
         view_target = check_target(display_save, display_connect, force=force, save_option="--display-save",
                                    connect_option="--display-connect")
     with stop_signals_as_interrupt():
-        rig = open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object, realtime=realtime)
+        rig = open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object, realtime=realtime,
+                       frame_latency_s=frame_latency_ms / 1000.0)
         try:
             rig.check_ready()
             if bundle is not None and controller == "two-agent":
@@ -325,10 +335,16 @@ def _print_table(result) -> None:  # noqa: ANN001 - LoopResult
                       f"{'yes' if truth.dropped else 'no'}")
         table.add_row("peak force (ground truth)", f"{truth.max_force_n[0]:.1f} / {truth.max_force_n[1]:.1f} N")
     total = result.latency["total"]
-    table.add_row("ticks (missed)", f"{result.ticks} ({result.missed_ticks})")
-    table.add_row("rate achieved", f"{result.achieved_rate_hz:.2f} Hz")
+    if result.timed_on_wall:
+        table.add_row("ticks (missed)", f"{result.ticks} ({result.missed_ticks})")
+        table.add_row("rate achieved", f"{result.achieved_rate_hz:.2f} Hz")
+    else:
+        table.add_row("ticks", str(result.ticks))
+        table.add_row("rate, missed ticks", "not measured (simulated clock)")
+    if result.wall_lag_max_s is not None:
+        table.add_row("paced to the wall", f"behind by at most {result.wall_lag_max_s * 1000:.0f} ms")
     control = result.latency["control"]
-    table.add_row("tick latency median / p99", f"{total.median_ms:.2f} / {total.p99_ms:.2f} ms")
+    table.add_row("tick latency median / p99 (wall)", f"{total.median_ms:.2f} / {total.p99_ms:.2f} ms")
     table.add_row("  of which encode+plan+command", f"{control.median_ms:.2f} / {control.p99_ms:.2f} ms")
     table.add_row("repeated frames (agent 1 / 2)", f"{result.repeated_frames[0]} / {result.repeated_frames[1]}")
     table.add_row("log", str(result.log_path) if result.log_path else "none (--log FILE writes one)")

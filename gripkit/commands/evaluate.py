@@ -42,6 +42,8 @@ def evaluate(
     hold: float = typer.Option(15.0, "--hold", help="Hold the stable grasp this long for a success (s)."),
     grasp_timeout: float = typer.Option(30.0, "--grasp-timeout", help="No stable grasp by then (s after the "
                                         "hand-over) ends the run."),
+    frame_latency_ms: float = typer.Option(0.0, "--frame-latency-ms", help="Frames reach the controller this long "
+                                           "after exposure (ms; 0: at once)."),
     markdown_file: Path | None = typer.Option(None, "--markdown", help="Also write the tables as markdown here."),
     traces_file: Path | None = typer.Option(None, "--traces", help="Write both grippers' opening traces per object "
                                             "(the paper's Fig. 4) as a PNG here."),
@@ -65,6 +67,9 @@ def evaluate(
         raise UsageError(f"--jobs must be at least 1, got {jobs}")
     if not hold > 0 or not grasp_timeout > 0:
         raise UsageError(f"--hold and --grasp-timeout must be > 0 s, got {hold:g} and {grasp_timeout:g}")
+    from ._numbers import FRAME_LATENCY_MS, check
+
+    check("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)
     catalog_names = [name for name, obj in load_catalog().objects.items() if not obj.is_empty]
     chosen = parse_controllers(controllers)
     given = {"two-agent": weights, "single": single_weights}
@@ -74,7 +79,7 @@ def evaluate(
         objects=parse_names(objects, catalog_names, "object"),
         controllers=chosen,
         runs=runs, seed=seed, parts=parse_vary(vary), hold_s=hold, grasp_timeout_s=grasp_timeout, jobs=jobs,
-        weights=check_weights(chosen, given),
+        weights=check_weights(chosen, given), frame_latency_s=frame_latency_ms / 1000.0,
     )
     outputs = [p for p in (markdown_file, traces_file) if p is not None]
     _check_outputs(outputs, traces_file, force)

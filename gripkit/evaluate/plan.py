@@ -37,12 +37,14 @@ class Settings:
     weights: dict[str, str | None]
     """Weights file per learned controller asked for; None: the untrained `weights init` bundle, built in the run
     (what the library falls back to; `gripkit evaluate` always names a file, the shipped demo weights by default)."""
+    frame_latency_s: float = 0.0
+    """How long after exposure the simulated sensors' frames reach the controller."""
 
     def to_json(self) -> dict[str, Any]:
         return {
             "objects": list(self.objects), "controllers": list(self.controllers), "runs": self.runs,
             "seed": self.seed, "vary": sorted(p.value for p in self.parts), "hold_s": self.hold_s,
-            "grasp_timeout_s": self.grasp_timeout_s, "jobs": self.jobs,
+            "grasp_timeout_s": self.grasp_timeout_s, "jobs": self.jobs, "frame_latency_ms": self.frame_latency_s * 1e3,
             "weights": {k: v if v is not None else "untrained (gripkit weights init)"
                         for k, v in self.weights.items()},
         }
@@ -56,7 +58,9 @@ class Settings:
             f"Successes in {self.runs} simulated runs per cell (the paper's in 10 real trials in brackets): a stable "
             f"grasp, judged by the simulated world's ground truth, held {self.hold_s:g} s without drop, damage or "
             f"slip; no stable grasp by then within {self.grasp_timeout_s:g} s of the hand-over is a failure.",
-            f"Seed {self.seed}; varied per run: {vary}." + (f" Weights: {weights}." if weights else ""),
+            f"Seed {self.seed}; varied per run: {vary}; frames reach the controller "
+            + (f"{self.frame_latency_s * 1e3:g} ms after exposure." if self.frame_latency_s else "at exposure.")
+            + (f" Weights: {weights}." if weights else ""),
         ]
 
 
@@ -109,7 +113,7 @@ def make_specs(settings: Settings) -> list[RunSpec]:
         RunSpec(
             object_name=obj, controller=controller, index=index, seed=run_seed(settings.seed, obj, index),
             parts=settings.parts, hold_s=settings.hold_s, grasp_timeout_s=settings.grasp_timeout_s,
-            weights_path=settings.weights.get(controller),
+            weights_path=settings.weights.get(controller), frame_latency_s=settings.frame_latency_s,
         )
         for index in range(settings.runs) for obj in settings.objects for controller in settings.controllers
     ]

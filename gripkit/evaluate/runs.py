@@ -38,6 +38,7 @@ class RunSpec:
     grasp_timeout_s: float
     weights_path: str | None = None
     """The learned controller's weights file; None: the untrained `weights init` demo bundle, built in the run."""
+    frame_latency_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -161,7 +162,8 @@ def run_one(spec: RunSpec) -> RunResult:
     result = None
     decided: str | None = None
     try:
-        rig = build_sim_rig(spec.object_name, seed=spec.seed, variation=variation)
+        rig = build_sim_rig(spec.object_name, seed=spec.seed, variation=variation,
+                            frame_latency_s=spec.frame_latency_s)
         try:
             from ..control.loop import LoopSettings, run_loop
 

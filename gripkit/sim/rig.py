@@ -2,7 +2,8 @@
 
 The grippers are the production `RobotiqGripper` speaking Modbus RTU over loopback TCP to emulated slaves
 whose fingers move in the shared `World`; the sensors render that world's contact state. With the default
-free-running `SimClock` the rig runs faster than real time; `realtime=True` runs it on the wall clock.
+free-running `SimClock` the rig runs faster than real time; `realtime=True` paces the same simulated run to the
+wall clock (`PacedClock`), so the two modes give the same run.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
-from ..clock import Clock, RealClock, SimClock
+from ..clock import Clock, PacedClock, SimClock
 from ..config import default_limits
 from ..drivers.agents import AGENTS, agent_index, gripper_name
 from ..drivers.base import GripperLimits, Rig, SafeState
@@ -90,11 +91,13 @@ def build_sim_rig(
     safe_state: SafeState = SafeState.HOLD,
     limits: GripperLimits | tuple[GripperLimits, GripperLimits] | None = None,
     variation: RunVariation | None = None,
+    frame_latency_s: float = 0.0,
 ) -> SimulatedRig:
     """Assemble the simulated rig around the named catalog object, grippers activated; the caller must `close()` it.
 
     With a `variation` (`gripkit.sim.variation.draw_variation`) the world holds that run's object and gel and the
-    sensors take that run's appearance; `seed` still drives the world's slip jitter."""
+    sensors take that run's appearance; `seed` still drives the world's slip jitter. `frame_latency_s`: how long
+    after exposure each sensor's frame reaches the controller (0: at once)."""
     obj = get_object(object_name)
     gel = None
     if variation is not None:
@@ -102,7 +105,7 @@ def build_sim_rig(
             raise UsageError(f"the variation is of {variation.obj.name}, not of {obj.name}")
         obj, gel = variation.obj, variation.gel
     per_agent = limits if isinstance(limits, tuple) else (limits or sim_limits(),) * 2
-    clock = clock or (RealClock() if realtime else SimClock())
+    clock = clock or (PacedClock() if realtime else SimClock())
     world = World(None if obj.is_empty else obj, clock, seed=seed, gel=gel)
     emulators: list[RobotiqEmulator] = []
     grippers: list[RobotiqGripper] = []
@@ -124,7 +127,7 @@ def build_sim_rig(
             serial = SIM_SENSOR_SERIALS[index]
             look = None if variation is None else variation.sensor_seeds[index]
             renderer = TactileRenderer(serial, seed=look, gel=world.gel)
-            sensor = SimTactileSensor(serial, world, agent, clock, renderer=renderer)
+            sensor = SimTactileSensor(serial, world, agent, clock, renderer=renderer, latency_s=frame_latency_s)
             sensor.start()
             sensors.append(sensor)
     except BaseException:

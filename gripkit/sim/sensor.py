@@ -3,7 +3,8 @@
 Frame k exists from time `phase + k/fps`; it is rendered on demand from `world.state(t_k)` when a read first
 needs it, so nothing is rendered that nobody reads. Reads behave like the real reader's latest-frame buffer:
 `read_latest` returns the newest frame and never one older than a frame period, `read_next` waits (on the
-injected clock: a `SimClock` jumps at once) for the first frame newer than a counter. Faults for tests: a
+injected clock: a `SimClock` jumps at once) for the first frame newer than a counter. A `latency_s` delays
+what a frame shows behind when it is delivered (camera, USB and decoding on hardware). Faults for tests: a
 stall (no more frames: reads time out naming the serial) and periodically dropped or duplicated frames.
 """
 
@@ -26,6 +27,8 @@ from .tactile import RenderedFrame, TactileRenderer
 from .world import ContactState, World, WorldState
 
 _EPS = 1e-9
+MAX_LATENCY_S = 0.4
+"""Longest frame latency the world's record of its past steps can serve (`world.HISTORY_S`), with a margin."""
 
 
 @dataclass(frozen=True)
@@ -53,10 +56,13 @@ class SimTactileSensor(SensorBookkeeping, TactileSensor):
         renderer: TactileRenderer | None = None,
         phase_s: float | None = None,
         warmup_frames: int = 10,
+        latency_s: float = 0.0,
     ) -> None:
         agent_index(agent, f"sensor {serial}: agent")
         if not (math.isfinite(fps) and fps > 0):
             raise UsageError(f"sensor {serial}: fps must be a positive number, got {fps!r}")
+        if not (math.isfinite(latency_s) and 0.0 <= latency_s <= MAX_LATENCY_S):
+            raise UsageError(f"sensor {serial}: latency must be 0 to {MAX_LATENCY_S * 1000:g} ms, got {latency_s!r} s")
         if warmup_frames < 0:
             raise UsageError(f"sensor {serial}: warmup_frames must be >= 0, got {warmup_frames}")
         self.serial = serial
@@ -71,6 +77,7 @@ class SimTactileSensor(SensorBookkeeping, TactileSensor):
         # free-running cameras are not in step with each other: a phase fixed by the serial unless given
         self._phase_s = (zlib.crc32(serial.encode()) % 1000) / 1000 * self._period_s if phase_s is None else phase_s
         self._warmup = int(warmup_frames)
+        self.latency_s = float(latency_s)
         self._lock = threading.RLock()
         self._started = False
         self._start_k = 0
@@ -182,7 +189,8 @@ class SimTactileSensor(SensorBookkeeping, TactileSensor):
             self._cache.clear()
 
     def describe(self) -> dict[str, Any]:
-        return {**super().describe(), "simulated": True, "agent": self.agent, "fps": self.fps}
+        return {**super().describe(), "simulated": True, "agent": self.agent, "fps": self.fps,
+                "latency_ms": self.latency_s * 1000.0}
 
     # -- fault injection ------------------------------------------------------------------------------------
 
@@ -237,7 +245,7 @@ class SimTactileSensor(SensorBookkeeping, TactileSensor):
         if cached is not None:
             return cached
         t = self.frame_time_s(k)
-        state = self.world.state(t)
+        state = self.world.state(t - self.latency_s)  # what the gel showed at exposure, delivered at t
         contact = state.agent(self.agent)
         rendered = self.renderer.render(contact, self.world.object, k - self._start_k)
         frame = TactileFrame(image=rendered.image, timestamp_s=t, counter=k, serial=self.serial)

@@ -16,9 +16,11 @@ it, so the emulated grippers, the sensors and the tests all see one consistent, 
 
 from __future__ import annotations
 
+import bisect
 import math
 import random
 import threading
+from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -51,6 +53,9 @@ BEAN_RADIUS_MM = 4.0
 """Curvature of a bean's convex back (ASSUMED): each bean in the patch presses the gel as a rigid sphere."""
 STEP_S = 0.002
 MAX_STEPS_PER_ADVANCE = 4000
+HISTORY_S = 0.5
+"""How far back `state(t)` answers from its record of past steps: a sensor's frame shows the world at its
+exposure, which is up to its delivery latency (tens of ms) before the read that asks for it."""
 """A long jump in time is integrated in at most this many steps (coarser ones) to bound the work."""
 
 
@@ -324,6 +329,7 @@ class World:
             self._model = None
             self._shares = (0.0, 0.0)
         self._time_s = clock.now()
+        self._history: deque[WorldState] = deque(maxlen=math.ceil(HISTORY_S / STEP_S) + 1)
         self.reset()
 
     def reset(self) -> None:
@@ -335,6 +341,7 @@ class World:
             self._dropped = False
             self._damaged = [False, False]
             self._state = self._compute(self._time_s, self._sample_openings(self._time_s), advance_s=0.0)
+            self._history.append(self._state)
 
     def attach_opening(self, agent: int, opening_fn: OpeningFn) -> None:
         """Read this agent's finger opening (mm) through `opening_fn(t_s)` from now on."""
@@ -346,13 +353,18 @@ class World:
         return _Jaw(self, agent_index(agent))
 
     def state(self, t: float | None = None) -> WorldState:
-        """Advance to `t` (default: the clock's now) and return the state; the world never runs backwards, so
-        an earlier `t` returns the latest state (whose `time_s` says when it is)."""
+        """Advance to `t` (default: the clock's now) and return the state. The world never runs backwards: an
+        earlier `t` given returns the last step at or before it from the recent past (`HISTORY_S`, else the
+        oldest kept), no `t` the latest; a state's `time_s` says when it is."""
         with self._lock:
             target = self._clock.now() if t is None else float(t)
             if target > self._time_s:
                 self._advance(target)
-            return self._state
+                return self._state
+            if t is None or target >= self._state.time_s:
+                return self._state
+            at = bisect.bisect_right(self._history, target, key=lambda state: state.time_s)
+            return self._history[max(0, at - 1)]
 
     def _normal_force_n(self, index: int, opening_mm: float) -> float:
         if self._model is None or self._released[index]:
@@ -370,6 +382,7 @@ class World:
             t = target if k == steps else start + span * k / steps
             self._state = self._compute(t, self._sample_openings(t), advance_s=t - self._time_s)
             self._time_s = t
+            self._history.append(self._state)
 
     def _compute(self, t: float, openings: tuple[float, float], advance_s: float) -> WorldState:
         """One step: forces from the openings, loads by the lever rule and friction, slip, drop, damage."""

@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from ...clock import ClockKind
 from .approach import ApproachReport
 from .phases import Outcome
 from .schedule import PARTS
@@ -96,9 +97,24 @@ class LoopResult:
     approach: ApproachReport | None
     """None when the approach was off (approach speed 0)."""
     log_path: str | None = None
+    clock: ClockKind = ClockKind.WALL
+    """Whether `missed_ticks` and `achieved_rate_hz` measure anything: only on the wall clock (a tick takes no
+    simulated time); the wall `latency` is this machine's in every mode."""
+    wall_lag_max_s: float | None = None
+    """Paced simulation only: how far this machine fell behind the wall at worst."""
+
+    @property
+    def timed_on_wall(self) -> bool:
+        return self.clock is ClockKind.WALL
 
     def to_json(self) -> dict[str, Any]:
         data = asdict(self)
+        data["clock"] = self.clock.value
+        if not self.timed_on_wall:
+            data["missed_ticks"] = data["achieved_rate_hz"] = None
+        lag = data.pop("wall_lag_max_s")
+        if lag is not None:
+            data["wall_lag_max_ms"] = lag * 1000.0
         data["latency_ms"] = {part: {"median": s.median_ms, "p99": s.p99_ms} for part, s in self.latency.items()}
         del data["latency"]
         data["slip_observable"] = self.ground_truth is not None

@@ -16,7 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import IO, Any
 
-from ...clock import Clock
+from ...clock import Clock, ClockKind, PacedClock
 from ...drivers.base import Rig
 from ...errors import GripkitError, Interrupted
 from ..baselines import OpeningController
@@ -252,6 +252,8 @@ class ClosedLoop:
             repeated_frames=(stats.repeated_frames[0], stats.repeated_frames[1]),
             ground_truth=truth,
             approach=approach,
+            clock=ClockKind.of(self.clock),
+            wall_lag_max_s=self.clock.max_lag_s if isinstance(self.clock, PacedClock) else None,
         )
 
     def _stopped_line(self, cause: str, problems: Sequence[str]) -> str:
