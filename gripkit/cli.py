@@ -6,8 +6,8 @@ that `gripkit --help` stays fast.
 
 from __future__ import annotations
 
-import logging
 import sys
+from pathlib import Path
 
 import typer
 
@@ -28,6 +28,7 @@ from .commands import (
     view,
     weights,
 )
+from .console import configure_logging
 from .errors import GripkitError
 
 app = typer.Typer(
@@ -52,8 +53,13 @@ def _root(
     version: bool = typer.Option(
         False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
     ),
+    verbose: int = typer.Option(0, "--verbose", "-v", count=True, show_default=False,
+                                help="More detail on stderr (-vv: debug)."),
+    quiet: bool = typer.Option(False, "--quiet", help="Only warnings and errors on stderr (no notes)."),
+    log_file: Path | None = typer.Option(None, "--log-file", help="Also append every message, timestamped, here."),
 ) -> None:
     """Drive, simulate, record and control a bi-manual tactile grasping rig."""
+    configure_logging(verbose=verbose, quiet=quiet, log_file=log_file)
 
 
 for _module in (devices, gripper, sim, collect, dataset, train, weights, control, replay, evaluate, plot, setup,
@@ -71,38 +77,9 @@ def fail(message: str, exit_code: int) -> None:
     raise SystemExit(exit_code)
 
 
-class _WarningLine(logging.Formatter):
-    """gripkit's warnings (`log.warning` in the packages) as one line `gripkit: warning: …`, like its errors;
-    without a handler Python prints only the bare message."""
-
-    def format(self, record: logging.LogRecord) -> str:
-        return f"gripkit: {record.levelname.lower()}: {' '.join(record.getMessage().split())}"
-
-
-class _StderrHandler(logging.StreamHandler):
-    """Writes to `sys.stderr` as it is when a record comes, not as it was when the handler was made."""
-
-    @property  # type: ignore[override]
-    def stream(self):  # noqa: ANN201
-        return sys.stderr
-
-    @stream.setter
-    def stream(self, _value) -> None:  # noqa: ANN001
-        pass
-
-
-def _log_warnings_as_lines() -> None:
-    logger = logging.getLogger("gripkit")
-    if not any(isinstance(h, _StderrHandler) for h in logger.handlers):
-        handler = _StderrHandler()
-        handler.setFormatter(_WarningLine())
-        handler.setLevel(logging.WARNING)
-        logger.addHandler(handler)
-
-
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, never show a traceback."""
-    _log_warnings_as_lines()
+    configure_logging()
     try:
         result = app(args=argv, standalone_mode=False, prog_name="gripkit")  # completion: _GRIPKIT_COMPLETE
     except GripkitError as exc:

@@ -20,7 +20,9 @@ def show_flags_as_flags() -> None:
         return
 
     def display_type_rich(self: Any, ctx: Any) -> str | None:
-        if getattr(self, "is_flag", False) and not getattr(self, "count", False):
+        if getattr(self, "count", False):
+            return "(repeat)"
+        if getattr(self, "is_flag", False):
             return None
         return original(self, ctx)
 

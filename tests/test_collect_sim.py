@@ -73,7 +73,7 @@ def two_wood_trials(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("wood") / "dataset"
     result = gripkit("collect", "--sim", "--material", "wood", "--trials", "2", "--out", str(out), "--seed", "5", "-q")
     assert result.returncode == 0, result.stderr
-    assert "trial_001, trial_002" in result.stdout
+    assert "trial_001" in result.stdout and "trial_002" in result.stdout and "complete 4/4" in result.stdout
     return out
 
 

@@ -5,8 +5,8 @@ Callable from Python (tests, notebooks) exactly as `gripkit collect` calls it.
 
 from __future__ import annotations
 
+import logging
 import secrets
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +15,8 @@ from ..drivers.base import Rig
 from .dataset import DatasetWriter, check_destination
 from .protocol import MaterialPreset, Protocol, get_material, load_materials, load_protocol
 from .runner import Lift, ProgressCallback, SlippageRunner, TrialPlan, check_plan, plan_trial
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -80,7 +82,7 @@ def run_collection(
         if problems:
             # Reported beside the original error, if any: the grippers' state is what the user must act on.
             for line in problems:
-                sys.stderr.write(f"gripkit: warning: {line}\n")
+                log.warning(line)
     return CollectionResult(trials=written, seed=seed, dataset=request.out)
 
 

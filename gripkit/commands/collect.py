@@ -1,4 +1,4 @@
-"""`gripkit collect`: the slippage data-collection routine, with live progress."""
+"""`gripkit collect`: the slippage data-collection routine, with live progress and a summary of what it wrote."""
 
 from __future__ import annotations
 
@@ -38,7 +38,8 @@ def collect(
     ),
     materials: Path | None = typer.Option(None, "--materials", help="Material presets file (default: built-in)."),
     realtime: bool = typer.Option(False, "--realtime", help="With --sim: run the simulation on the wall clock."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No live display; one line per trial."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars or per-trial lines on stderr."),
+    json_output: bool = typer.Option(False, "--json", help="Print the summary as one JSON object (no table)."),
     display: bool = typer.Option(False, "--display", help=DISPLAY_HELP),
     display_save: Path | None = typer.Option(None, "--display-save", help=DISPLAY_SAVE_HELP),
     display_connect: str | None = typer.Option(None, "--display-connect", help=DISPLAY_CONNECT_HELP),
@@ -49,6 +50,7 @@ def collect(
     from ..config import load_rig_file
     from ..errors import Interrupted, UsageError
     from ..rig import open_rig, place_object_of, resolve_rig_file
+    from ._collect_progress import CollectProgress, print_summary, summarise
     from ._numbers import SEED, TRIALS, WIDTH_MM, check
     from ._signals import stop_signals_as_interrupt
 
@@ -63,7 +65,7 @@ def collect(
         initial_width_mm=initial_width, slip_opening_mm=slip_width,
         protocol_path=protocol, materials_path=materials,
     )
-    _, preset = prepare(request)
+    protocol_used, preset = prepare(request)
     view_target = _view_target(display, display_save, display_connect, force)
     lift = None
     if not sim:
@@ -80,7 +82,9 @@ def collect(
         try:
             if lift is not None:  # after the devices are found, before anything moves
                 lift.check_usable(interactive=sys.stdin.isatty())
-            with _Display(quiet) as status, _live_view(rig, view_target) as view:
+            with CollectProgress(trials=trials, sub_trials=protocol_used.sub_trials, quiet=quiet or json_output,
+                                 pairs_per_sub_trial=protocol_used.pairs_per_sub_trial) as status, \
+                    _live_view(rig, view_target) as view:
                 # On the simulated rig the world puts the object back between the fingers before each grasp,
                 # as the operator does: a dropped object would otherwise stay dropped for every later trial.
                 place = place_object_of(rig)
@@ -93,8 +97,14 @@ def collect(
             ) from None
         finally:
             rig.close()
-    names = ", ".join(result.trials)
-    typer.echo(f"wrote {len(result.trials)} trial(s) to {result.dataset}: {names} (seed {result.seed})")
+    summaries = summarise(result.dataset, result.trials, status.warnings)
+    if json_output:
+        import json
+
+        typer.echo(json.dumps({"dataset": str(result.dataset), "seed": result.seed,
+                               "trials": [s.to_json() for s in summaries]}, allow_nan=False))
+    else:
+        print_summary(summaries, result.dataset, result.seed)
 
 
 def _view_target(display: bool, save: Path | None, connect: str | None, force: bool):  # noqa: ANN202
@@ -141,43 +151,3 @@ def _ask_measurements(request, preset):
     initial = typer.prompt("Measured initial contact width (mm)", default=preset.initial_width_mm, type=float)
     slip = typer.prompt("Measured slippage opening (mm)", default=preset.slip_opening_mm, type=float)
     return replace(request, initial_width_mm=initial, slip_opening_mm=slip)
-
-
-class _Display:
-    """Live status: trial, sub-trial, frame, both openings, rate and dropped frames (rich), or quiet lines."""
-
-    def __init__(self, quiet: bool) -> None:
-        self.quiet = quiet or not sys.stderr.isatty()
-        self._progress = None
-        self._task = None
-        self._trial = None
-
-    def __enter__(self) -> _Display:
-        if not self.quiet:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
-            self._progress = Progress(
-                TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[info]}"),
-                transient=False,
-            )
-            self._progress.start()
-        return self
-
-    def update(self, p) -> None:
-        info = (
-            f"agent {p.active_agent} active  openings {p.openings_mm[0]:6.2f} / {p.openings_mm[1]:6.2f} mm  "
-            f"{p.rate_hz:5.1f} pairs/s  dropped {p.dropped_frames}"
-        )
-        description = f"{p.trial} sub {p.sub_trial}"
-        if self._progress is None:
-            if p.trial != self._trial:
-                self._trial = p.trial
-                sys.stderr.write(f"recording {p.trial}\n")
-            return
-        if self._task is None or description != self._progress.tasks[self._task].description:
-            self._task = self._progress.add_task(description, total=p.frames_per_sub_trial, info=info)
-        self._progress.update(self._task, completed=p.frame + 1, info=info)
-
-    def __exit__(self, *exc) -> None:
-        if self._progress is not None:
-            self._progress.stop()

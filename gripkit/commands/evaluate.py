@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import importlib.util
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -114,13 +113,22 @@ def _check_outputs(paths: list[Path], traces_file: Path | None, force: bool) -> 
 
 
 def _run(specs, jobs: int):  # noqa: ANN001, ANN202 - RunSpec list → Batch (imported lazily)
+    from ..console import live_display, stderr_console
     from ..evaluate.pool import run_all
 
-    if not sys.stderr.isatty():
+    if not live_display():
         return run_all(specs, jobs=jobs)
-    from rich.progress import Progress
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
-    with Progress(transient=True) as progress:
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TimeRemainingColumn(), transient=True, console=stderr_console()) as progress:
         task = progress.add_task(f"{len(specs)} runs on {jobs} processes", total=len(specs))
         return run_all(specs, jobs=jobs, on_result=lambda _r: progress.advance(task))
 

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import sys
+import logging
 from pathlib import Path
 from typing import Any
 
 import typer
+
+from ..console import live_display, stderr_console
 
 INSTALL_HINT = "pip install 'gripkit[train]'"
 
@@ -74,7 +76,7 @@ def train(
     config.check()
     paths = _Outputs(out)
     paths.claim(resume=resume, force=force)
-    display = _Display(enabled=not json_output and sys.stderr.isatty())
+    display = _Display(enabled=live_display(json_output))
     with stop_signals_as_interrupt(), paths.open_log(resume) as log, display:
         try:
             run = run_training(
@@ -175,7 +177,7 @@ class _Log:
 
 def _plot(run, path: Path) -> Path | None:  # noqa: ANN001
     if importlib.util.find_spec("matplotlib") is None:
-        sys.stderr.write(f"gripkit: warning: no loss plot written (matplotlib is missing: {INSTALL_HINT})\n")
+        logging.getLogger("gripkit.train").warning(f"no loss plot written (matplotlib is missing: {INSTALL_HINT})")
         return None
     from ..train.plot import plot_history
 
@@ -192,12 +194,11 @@ class _Display:
 
     def __enter__(self) -> _Display:
         if self.enabled:
-            from rich.console import Console
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
             self._progress = Progress(
                 TextColumn("{task.description:<10}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                TextColumn("{task.fields[info]}"), console=Console(stderr=True), transient=True,
+                TextColumn("{task.fields[info]}"), console=stderr_console(), transient=True,
             )
             self._progress.start()
         return self

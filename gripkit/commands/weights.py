@@ -53,7 +53,10 @@ def weights_init(
 
 
 @weights_app.command("info")
-def weights_info(path: Path = typer.Argument(..., help="Weights file (.npz).")) -> None:
+def weights_info(
+    path: Path = typer.Argument(..., help="Weights file (.npz)."),
+    json_output: bool = typer.Option(False, "--json", help="Print what it holds as one JSON object."),
+) -> None:
     """Check a weights file as the controller would (load, build its MPC and encoder), print what it holds."""
     import json
 
@@ -67,6 +70,9 @@ def weights_info(path: Path = typer.Argument(..., help="Weights file (.npz).")) 
     bundle = load_weights(path)
     TactileMPC(bundle)  # refuses weights whose QP cannot be built, as run-controller and replay would
     TactileEncoder.from_bundle(bundle)  # and an encoder that onnxruntime cannot run on a frame
+    if json_output:
+        typer.echo(json.dumps(_info_json(path, bundle), ensure_ascii=False, allow_nan=False))
+        return
     typer.echo(f"{path}: {bundle.kind} weights, M={bundle.embedding_size}, N={bundle.horizon}, dt={bundle.dt:g} s")
     typer.echo("model card:")
     for key, value in bundle.model_card.items():
@@ -99,3 +105,21 @@ def weights_info(path: Path = typer.Argument(..., help="Weights file (.npz).")) 
         f"  encoder_onnx: {len(bundle.encoder_onnx)} bytes, input {height}x{width}, "
         f"normalise mean {list(bundle.norm_mean)} std {list(bundle.norm_std)}"
     )
+
+
+def _info_json(path: Path, bundle) -> dict:  # noqa: ANN001 - WeightsBundle
+    """What `weights info` prints, as data: the card whole, the cost, the bounds and the arrays' shapes."""
+    import numpy as np
+
+    from ..control.weights import BOUNDS
+
+    arrays = {"A_f": bundle.A_f, "L_q": bundle.L_q, "C_f": bundle.C_f, "L_qc": bundle.L_qc}
+    return {
+        "path": str(path), "kind": bundle.kind, "embedding_size": bundle.embedding_size, "horizon": bundle.horizon,
+        "dt_s": bundle.dt, "model_card": bundle.model_card,
+        "cost": {"P": bundle.P, "Q_v": bundle.Q_v, "Q_a": bundle.Q_a, "eps": bundle.eps, "alpha": bundle.alpha},
+        "bounds": {name: getattr(bundle, name) for name in BOUNDS if getattr(bundle, name) is not None},
+        "arrays": {name: list(np.shape(arr)) for name, arr in arrays.items() if arr is not None},
+        "encoder": {"onnx_bytes": len(bundle.encoder_onnx), "input_hw": list(bundle.image_size),
+                    "norm_mean": list(bundle.norm_mean), "norm_std": list(bundle.norm_std)},
+    }

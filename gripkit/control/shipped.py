@@ -7,10 +7,13 @@ without a weights file. Trained on simulated frames: they will not transfer to a
 
 from __future__ import annotations
 
-import sys
+import logging
 from pathlib import Path
 
+from ..console import note
 from ..errors import ConfigError
+
+log = logging.getLogger(__name__)
 
 DEMO_DIR = Path(__file__).resolve().parent / "demo"
 DEMO_FILES = {"two-agent": "two_agent.npz", "single": "single.npz"}
@@ -32,8 +35,8 @@ def announce_demo(kinds: list[str] | tuple[str, ...]) -> None:
     """The one line that says a command runs the shipped demo weights because none were given."""
     which = " and ".join(kinds)
     verb = "runs" if len(kinds) == 1 else "run"
-    sys.stderr.write(f"gripkit: note: no weights given: {which} {verb} the shipped demo weights (trained on simulated "
-                     "frames by scripts/build_demo_weights.py; they will not transfer to a real Mini)\n")
+    note(log, f"no weights given: {which} {verb} the shipped demo weights (trained on simulated frames by "
+         "scripts/build_demo_weights.py; they will not transfer to a real Mini)")
 
 
 def weights_label(path: str | Path) -> str:

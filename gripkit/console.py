@@ -1,0 +1,99 @@
+"""Where gripkit talks to a person: stderr, through `logging`, configured once by the CLI.
+
+Results go to stdout (tables, `--json`, file names) so they can be piped; everything else (warnings, notes,
+progress bars) goes to stderr, and live displays only when stderr is a terminal, so `collect > log` gets no
+control codes. Library code only calls `log.warning` / `note(log, ...)`; how it shows is decided here.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+NOTE = 25
+"""Between INFO and WARNING: something a user should see by default but that is not a problem (which weights
+ran, where a file went); `--quiet` hides it."""
+logging.addLevelName(NOTE, "NOTE")
+
+LOGGER = "gripkit"
+LOG_FILE_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
+
+
+def note(log: logging.Logger, message: str, *args: Any) -> None:
+    """Log at the NOTE level: shown by default as `gripkit: note: …`."""
+    log.log(NOTE, message, *args)
+
+
+def live_display(quiet: bool = False) -> bool:
+    """Whether a live display (progress bars) may draw: only on a terminal, and not when asked to be quiet."""
+    return not quiet and sys.stderr.isatty()
+
+
+def stderr_console():  # noqa: ANN201 - rich.console.Console, imported here so `gripkit --help` stays light
+    """The console every live display draws on: stderr, so stdout keeps only results."""
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+class OneLine(logging.Formatter):
+    """`gripkit: warning: …` on one line, like gripkit's errors (a record may carry a multi-line message)."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        return f"gripkit: {record.levelname.lower()}: {' '.join(record.getMessage().split())}"
+
+
+class _Stderr(logging.StreamHandler):
+    """Writes to `sys.stderr` as it is when a record comes (tests and pytest swap it), not as it was."""
+
+    @property  # type: ignore[override]
+    def stream(self):  # noqa: ANN201
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value) -> None:  # noqa: ANN001
+        pass
+
+
+def _terminal_handler() -> logging.Handler:
+    """On a terminal, lines go through rich's console so they print above a live progress bar, not into it."""
+    from rich.logging import RichHandler
+
+    return RichHandler(console=stderr_console(), show_time=False, show_level=False, show_path=False, markup=False,
+                       rich_tracebacks=False, highlighter=None)
+
+
+def configure_logging(*, verbose: int = 0, quiet: bool = False, log_file: Path | None = None) -> None:
+    """gripkit's logger: NOTE and up on stderr by default, INFO with -v, DEBUG with -vv, warnings only with
+    --quiet (a safety warning is never hidden); `log_file` gets everything from DEBUG up with timestamps,
+    appended (never overwritten)."""
+    logger = logging.getLogger(LOGGER)
+    for handler in [h for h in logger.handlers if getattr(h, "_gripkit", False)]:
+        logger.removeHandler(handler)
+        handler.close()
+    level = logging.WARNING if quiet else {0: NOTE, 1: logging.INFO}.get(verbose, logging.DEBUG)
+    stderr = _terminal_handler() if sys.stderr.isatty() else _Stderr()
+    stderr.setFormatter(OneLine())
+    stderr.setLevel(level)
+    handlers = [stderr]
+    if log_file is not None:
+        from .errors import UsageError
+
+        if log_file.is_dir():
+            raise UsageError(f"--log-file {log_file} is a folder, not a file")
+        if not log_file.parent.is_dir():
+            raise UsageError(f"--log-file {log_file}: folder {log_file.parent} does not exist")
+        try:
+            file_handler: logging.Handler = logging.FileHandler(log_file, mode="a", encoding="utf-8")
+        except OSError as exc:
+            raise UsageError(f"--log-file {log_file}: {exc.strerror or exc}") from None
+        file_handler.setFormatter(logging.Formatter(LOG_FILE_FORMAT))
+        file_handler.setLevel(logging.DEBUG)
+        handlers.append(file_handler)
+    for handler in handlers:
+        handler._gripkit = True  # type: ignore[attr-defined] - ours to replace on the next configure
+        logger.addHandler(handler)
+    logger.setLevel(min(h.level for h in handlers))
+    logger.propagate = False
