@@ -24,7 +24,8 @@ from gripkit.collect.session import CollectionRequest, run_collection
 from gripkit.collect.validate import validate_dataset
 from gripkit.control.contact_area import contact_area_px
 from gripkit.drivers.base import SafeState
-from gripkit.errors import GripperFault, SensorError
+from gripkit.errors import GripperFault, Interrupted, SensorError
+from gripkit.guard import ActivityStopped
 from gripkit.sim.catalog import get_object
 from gripkit.sim.rig import build_sim_rig
 from gripkit.sim.world import slip_opening_mm
@@ -199,8 +200,9 @@ def test_ctrl_c_keeps_data_and_opens_grippers(tmp_path: Path) -> None:
             raise KeyboardInterrupt
 
     try:
-        with pytest.raises(KeyboardInterrupt):
+        with pytest.raises(Interrupted, match="collection in trial_001 sub-trial 2: stopped by the user") as info:
             run_collection(rig, CollectionRequest(material="wood", out=out, seed=3), progress=interrupt)
+        assert info.value.exit_code == 130 and "'open' safe state" in str(info.value)
         rig.clock.sleep(4.0)  # the safe opening runs at the rig's slow safe speed
         for gripper in rig.grippers:
             assert gripper.status().opening_mm == pytest.approx(gripper.limits.max_opening_mm, abs=0.5)
@@ -246,8 +248,10 @@ def test_gripper_fault_mid_sub_trial(tmp_path: Path) -> None:
             rig.simulation.emulators[0].raise_fault(0x0E)
 
     try:
-        with pytest.raises(GripperFault, match="agent 1 gripper"):
+        with pytest.raises(ActivityStopped, match="collection in trial_001 sub-trial 1: .*agent 1 gripper") as info:
             run_collection(rig, CollectionRequest(material="wood", out=out, seed=3), progress=overcurrent)
+        assert isinstance(info.value.cause, GripperFault) and info.value.exit_code == GripperFault.exit_code
+        assert "grippers put in the 'hold' safe state" in str(info.value)
     finally:
         rig.close()
     trial = json.loads((out / "trial_001" / "trial.json").read_text())
@@ -274,8 +278,10 @@ def test_a_gripper_that_cannot_reach_the_slippage_opening_is_not_labelled_comple
     out = tmp_path / "ds"
     rig = build_sim_rig("wood_block", limits=replace(sim_limits(), max_opening_mm=plan.slip_opening_mm))
     try:
-        with pytest.raises(DeviceError, match="agent 1 gripper: stopped at .* short of the slippage opening"):
+        short = "agent 1 gripper: stopped at .* short of the slippage opening"
+        with pytest.raises(ActivityStopped, match=short) as info:
             run_collection(rig, CollectionRequest(material="wood", out=out, seed=seed))
+        assert isinstance(info.value.cause, DeviceError)
     finally:
         rig.close()
     assert not list((out / "trial_001").glob("sub_*_slip_*"))
@@ -292,8 +298,9 @@ def test_sensor_that_stops_mid_sub_trial(tmp_path: Path) -> None:
             rig.simulation.sensors[1].stall()
 
     try:
-        with pytest.raises(SensorError, match="SIM2-0002"):
+        with pytest.raises(ActivityStopped, match="SIM2-0002") as info:
             run_collection(rig, CollectionRequest(material="wood", out=out, seed=3), progress=unplug)
+        assert isinstance(info.value.cause, SensorError)
     finally:
         rig.close()
     assert len(list((out / "trial_001").glob("sub_*_slip_*"))) == 2
@@ -371,7 +378,8 @@ def test_sigint_from_outside_is_one_line_and_data_stays(tmp_path: Path) -> None:
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 130
     assert "Traceback" not in stderr
-    assert stderr.strip().splitlines()[-1].startswith("gripkit: error: collection stopped by the user")
+    last = stderr.strip().splitlines()[-1]
+    assert last.startswith("gripkit: error: collection in trial_") and "stopped by the user (Ctrl-C)" in last
     assert validate_dataset(out) == []
 
 
@@ -383,7 +391,7 @@ def test_sigterm_or_a_closed_terminal_stops_like_ctrl_c(tmp_path: Path, signum: 
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 130, stderr
-    assert "collection stopped by the user" in stderr
+    assert "stopped by the user (Ctrl-C)" in stderr and "is kept (continue with --resume)" in stderr
     trial = json.loads((out / "trial_001" / "trial.json").read_text())
     assert trial["status"] == "interrupted" and "Ctrl-C" in trial["interruption"]
     assert validate_dataset(out) == []

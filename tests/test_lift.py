@@ -12,6 +12,7 @@ from gripkit.collect.protocol import load_materials
 from gripkit.collect.session import CollectionRequest, run_collection
 from gripkit.config import parse_rig
 from gripkit.errors import ConfigError, DeviceError
+from gripkit.guard import ActivityStopped
 from gripkit.lift import LiftConfig, LiftMode, LiftStep, parse_lift
 from gripkit.sim.rig import build_sim_rig
 
@@ -112,7 +113,7 @@ def test_a_failed_lift_keeps_the_trial_interrupted(tmp_path: Path) -> None:
     out = tmp_path / "ds"
     rig = build_sim_rig("wood_block", seed=1)
     try:
-        with pytest.raises(DeviceError, match="lift command"):
+        with pytest.raises(ActivityStopped, match="lift command"):
             run_collection(rig, CollectionRequest(material="wood", out=out, trials=1, seed=7),
                            place_object=rig.place_object, lift=command_step(f"{PY} -c 'exit(1)'"))
     finally:

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from gripkit.cli import main
-from gripkit.commands._signals import stop_signals_as_interrupt
+from gripkit.interrupts import stop_signals_as_interrupt
 from tests.test_letac_import import tree  # noqa: F401 - the fixture
 
 GRIPKIT = [sys.executable, "-m", "gripkit"]

@@ -135,6 +135,8 @@ class SlippageRunner:
         self.writer = writer
         self.protocol = protocol
         self.progress = progress
+        self.position = "before the first trial"
+        """Where the routine is, for a stop line: the trial and sub-trial in flight."""
         self._last_counters = [-1, -1]
         self._last_status: list[GripperStatus | None] = [None, None]
         self._commanded_mm = [math.nan, math.nan]
@@ -157,8 +159,10 @@ class SlippageRunner:
         )
         sub: SubTrialWriter | None = None
         try:
+            self.position = f"in {trial.name} (grasp)"
             self._start_trial(plan, trial)
             for index in range(1, self.protocol.sub_trials + 1):
+                self.position = f"in {trial.name} sub-trial {index}"
                 active = plan.active_agent(index)
                 sub = trial.begin_sub_trial(index, active, plan.slip_opening_mm)
                 if plan.material == EMPTY_MATERIAL:

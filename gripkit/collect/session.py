@@ -5,18 +5,16 @@ Callable from Python (tests, notebooks) exactly as `gripkit collect` calls it.
 
 from __future__ import annotations
 
-import logging
 import secrets
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..drivers.base import Rig
+from ..guard import guarded
 from .dataset import DatasetWriter, check_destination
 from .protocol import MaterialPreset, Protocol, get_material, load_materials, load_protocol
 from .runner import Lift, ProgressCallback, SlippageRunner, TrialPlan, check_plan, plan_trial
-
-log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -59,9 +57,11 @@ def run_collection(
     progress: ProgressCallback | None = None,
     place_object: Callable[[], None] | None = None,
     lift: Lift | None = None,
+    prepared: tuple[Protocol, MaterialPreset] | None = None,
 ) -> CollectionResult:
-    """Run `request.trials` trials on `rig`; on any failure or Ctrl-C the grippers go to the rig's safe state."""
-    protocol, preset = prepare(request)
+    """Run `request.trials` trials on `rig`; on any failure or Ctrl-C the grippers go to the rig's safe state.
+    `prepared`: what `prepare(request)` returned, when the caller has already checked the request with it."""
+    protocol, preset = prepared or prepare(request)
     seed = request.seed if request.seed is not None else secrets.randbelow(2**31)
     # Widths and limits are checked on a dry plan before the dataset folder is touched.
     check_plan(rig, protocol, _plan(1, 1, seed, request, preset, protocol))
@@ -72,17 +72,12 @@ def run_collection(
         writer = DatasetWriter.create(request.out, rig=rig.describe(), protocol=protocol, clock=rig.clock)
     runner = SlippageRunner(rig, writer, protocol, progress=progress, place_object=place_object, lift=lift)
     written: list[str] = []
-    try:
-        with writer:  # the dataset's lock is given back when the session ends, however it ends
-            for _ in range(request.trials):
-                plan = _plan(writer.next_trial_number, writer.next_first_active_agent, seed, request, preset, protocol)
-                written.append(runner.run_trial(plan))
-    finally:
-        problems = rig.go_safe()
-        if problems:
-            # Reported beside the original error, if any: the grippers' state is what the user must act on.
-            for line in problems:
-                log.warning(line)
+    kept = f"everything written in {request.out} is kept (continue with --resume)"
+    # The grippers go safe first, then the writer gives the dataset's lock back, however the session ends.
+    with writer, guarded(rig, "collection", where=lambda: runner.position, safe_at_end=True, note=kept):
+        for _ in range(request.trials):
+            plan = _plan(writer.next_trial_number, writer.next_first_active_agent, seed, request, preset, protocol)
+            written.append(runner.run_trial(plan))
     return CollectionResult(trials=written, seed=seed, dataset=request.out)
 
 

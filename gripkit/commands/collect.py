@@ -48,11 +48,11 @@ def collect(
     """Record labelled tactile image pairs with the four-sub-trial slippage routine."""
     from ..collect.session import CollectionRequest, prepare, run_collection
     from ..config import load_rig_file
-    from ..errors import Interrupted, UsageError
+    from ..errors import UsageError
+    from ..interrupts import stop_signals_as_interrupt
     from ..rig import open_rig, place_object_of, resolve_rig_file
     from ._collect_progress import CollectProgress, print_summary, summarise
     from ._numbers import SEED, TRIALS, WIDTH_MM, check
-    from ._signals import stop_signals_as_interrupt
 
     check("--trials", trials, TRIALS)
     check("--seed", seed, SEED)
@@ -65,7 +65,8 @@ def collect(
         initial_width_mm=initial_width, slip_opening_mm=slip_width,
         protocol_path=protocol, materials_path=materials,
     )
-    protocol_used, preset = prepare(request)
+    prepared = prepare(request)
+    protocol_used, preset = prepared
     view_target = _view_target(display, display_save, display_connect, force)
     lift = None
     if not sim:
@@ -89,12 +90,8 @@ def collect(
                 # as the operator does: a dropped object would otherwise stay dropped for every later trial.
                 place = place_object_of(rig)
                 progress = status.update if view is None else _both(status.update, view.update)
-                result = run_collection(rig, request, progress=progress, place_object=place, lift=lift)
-        except KeyboardInterrupt:
-            raise Interrupted(
-                f"collection stopped by the user; grippers in the '{rig.safe_state.value}' safe state; "
-                f"everything written in {out} is kept (continue with --resume)"
-            ) from None
+                result = run_collection(rig, request, progress=progress, place_object=place, lift=lift,
+                                        prepared=prepared)
         finally:
             rig.close()
     summaries = summarise(result.dataset, result.trials, status.warnings)

@@ -83,10 +83,10 @@ def run_controller(
     """Grasp with a controller, hold for --duration and report success, time to grasp and tick statistics."""
     from ..control.loop import run_closed_loop
     from ..errors import UsageError
+    from ..interrupts import stop_signals_as_interrupt
     from ..rig import ground_truth_of, open_rig
     from ._numbers import FRAME_LATENCY_MS, LOOP_RATE_HZ, WAIT_S, WIDTH_MM, Span, check
     from ._outputs import check_output_file
-    from ._signals import stop_signals_as_interrupt
 
     if controller not in CONTROLLERS:
         raise UsageError(f"--controller {controller!r} is not one of {', '.join(CONTROLLERS)}")

@@ -23,7 +23,7 @@ def _stopped_cleanly(message: str) -> Iterator[None]:
     """Ctrl-C, SIGTERM or SIGHUP stop the block at once (the code inside removes its temporary files) and
     end the command with exit 130 and `message`."""
     from ..errors import Interrupted
-    from ._signals import stop_signals_as_interrupt
+    from ..interrupts import stop_signals_as_interrupt
 
     try:
         with stop_signals_as_interrupt():

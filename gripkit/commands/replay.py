@@ -122,9 +122,9 @@ def _replay_on_rig(
     recorded: Trial, sim: bool, sim_object: str | None, rig_file: Path | None, out: Path
 ) -> RigReplayResult:
     """Open the rig asked for (never a silent fallback to simulation), replay, and close it."""
+    from ..interrupts import stop_signals_as_interrupt
     from ..replay import replay_on_rig
     from ..rig import open_rig
-    from ._signals import stop_signals_as_interrupt
 
     with stop_signals_as_interrupt():
         rig = open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object)

@@ -63,8 +63,8 @@ def train(
         if (exc.name or "").split(".")[0] != "torch":
             raise
         raise UsageError(f"gripkit train needs the training extra (torch): {INSTALL_HINT}") from None
+    from ..interrupts import stop_signals_as_interrupt
     from ..train.metrics import summary_lines
-    from ._signals import stop_signals_as_interrupt
 
     config = TrainConfig(
         kind=kind, backbone=backbone, backbone_weights=None if backbone_weights is None else str(backbone_weights),

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
-from ...errors import GripkitError
+from ...guard import ActivityStopped
 
 
 class Phase(StrEnum):
@@ -63,12 +63,10 @@ class Ending:
         return cls(Outcome.APPROACH_TIMED_OUT, text)
 
 
-class ControlLoopError(GripkitError):
-    """The loop stopped on a fault and put the grippers in the safe state; keeps the cause's exit code."""
+class ControlLoopError(ActivityStopped):
+    """The loop stopped on a fault (at `tick`) and put the grippers in the safe state; keeps the cause's exit
+    code. Also what the loop's own checks raise inside it (the watchdog)."""
 
     def __init__(self, message: str, *, cause: BaseException | None = None, tick: int | None = None) -> None:
-        super().__init__(message)
-        self.cause = cause
+        super().__init__(message, cause=cause)
         self.tick = tick
-        if isinstance(cause, GripkitError):
-            self.exit_code = cause.exit_code

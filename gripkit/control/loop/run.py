@@ -11,14 +11,14 @@ gFLT warnings are only logged. A run that ends normally leaves each gripper on i
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import IO, Any
 
 from ...clock import Clock, ClockKind, PacedClock
 from ...drivers.base import Rig
-from ...errors import GripkitError, Interrupted
+from ...guard import guarded
 from ..baselines import OpeningController
 from .approach import ApproachReport, ApproachStep, approach_period_s, run_approach
 from .grasp import GraspStep
@@ -146,21 +146,10 @@ class ClosedLoop:
         if isinstance(controller, OpeningController):
             controller_period_s(controller, self.settings.rate_hz)  # refuse a wrong rate before anything moves
         runner = self.runner
-        try:
+        with guarded(self.rig, "closed loop", where=self._where,
+                     on_stop=lambda line: self.log.write_quietly(error_json(runner.tick, runner.phase, line)),
+                     error=lambda line, cause: ControlLoopError(line, cause=cause, tick=runner.tick)):
             result = self._phases(controller, starts, log_meta)
-        except KeyboardInterrupt:
-            problems = self.rig.go_safe()
-            message = self._stopped_line("stopped by the user (Ctrl-C)", problems)
-            self.log.write_quietly(error_json(runner.tick, runner.phase, message))
-            raise Interrupted(message) from None
-        except BaseException as exc:
-            problems = self.rig.go_safe()
-            cause = " ".join(str(exc).split()) or type(exc).__name__
-            message = self._stopped_line(cause, problems)
-            self.log.write_quietly(error_json(runner.tick, runner.phase, message))
-            if isinstance(exc, GripkitError):
-                raise ControlLoopError(message, cause=exc, tick=runner.tick) from exc
-            raise
         result = replace(result, log_path=self.log.path)
         self.log.write(end_json(result.to_json()))
         return result
@@ -256,12 +245,7 @@ class ClosedLoop:
             wall_lag_max_s=self.clock.max_lag_s if isinstance(self.clock, PacedClock) else None,
         )
 
-    def _stopped_line(self, cause: str, problems: Sequence[str]) -> str:
+    def _where(self) -> str:
         tick = self.runner.tick
-        where = "before the first tick" if tick < 0 else f"at tick {tick}"
-        safe = self.rig.safe_state.value
-        line = f"closed loop {where} ({self.runner.phase}): {cause}; grippers put in the '{safe}' safe state"
-        if problems:
-            line += f" except: {'; '.join(' '.join(p.split()) for p in problems)}"
-        return line
+        return f"{'before the first tick' if tick < 0 else f'at tick {tick}'} ({self.runner.phase})"
 

@@ -1,0 +1,112 @@
+"""One way every activity that moves the grippers ends badly: in the rig's safe state, with one kind of error.
+
+The closed loop, collection and replay each run inside `guarded(rig, ...)`: stop signals (Ctrl-C, SIGTERM,
+SIGHUP) stop the block as Ctrl-C does, and whatever ends it early (a fault, a stop request, a bug) first puts
+the grippers in the safe state and then leaves as one `ActivityStopped` whose line says what stopped where,
+why, and whether both grippers reached the safe state. It keeps the cause's exit code (130 for a stop).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+from .drivers.base import Rig
+from .errors import GripkitError, Interrupted, one_line
+from .interrupts import stop_signals_as_interrupt
+
+log = logging.getLogger(__name__)
+
+INTERNAL_ERROR_EXIT = 70
+
+
+class ActivityStopped(GripkitError):
+    """An activity on the rig ended early; the grippers were sent to the safe state (the line says if not)."""
+
+    grippers_sent_safe = False
+    """Set by the guard that raised it, so an outer guard passes it on instead of stopping the grippers again
+    (an `ActivityStopped` raised inside an activity, such as the loop's watchdog, is a cause like any other)."""
+
+    def __init__(self, message: str, *, cause: BaseException | None = None) -> None:
+        super().__init__(message)
+        self.cause = cause
+        if isinstance(cause, GripkitError):
+            self.exit_code = cause.exit_code
+        elif cause is not None and not isinstance(cause, KeyboardInterrupt):
+            self.exit_code = INTERNAL_ERROR_EXIT
+
+
+class ActivityInterrupted(ActivityStopped, Interrupted):
+    """Stopped by the user or a stop signal."""
+
+    exit_code = Interrupted.exit_code
+
+
+def safe_state_line(rig: Rig, problems: list[str]) -> str:
+    """How the grippers were left, for the end of a stop line."""
+    line = f"grippers put in the '{rig.safe_state.value}' safe state"
+    return f"{line} except: {'; '.join(problems)}" if problems else line
+
+
+@contextmanager
+def guarded(
+    rig: Rig,
+    activity: str,
+    *,
+    where: Callable[[], str] = lambda: "",
+    on_stop: Callable[[str], None] | None = None,
+    error: Callable[..., ActivityStopped] = ActivityStopped,
+    safe_at_end: bool = False,
+    note: str = "",
+) -> Iterator[None]:
+    """Run the block as `activity` on `rig`. `where()` names the point reached (a tick, a frame) for the stop
+    line, `on_stop(line)` records it (a tick log) before it is raised as `error(line, cause=...)`
+    (`ActivityInterrupted` for a stop).
+    `safe_at_end`: also go to the safe state when the block ends normally (collection, replay), logging any
+    gripper that could not reach it. `note` ends the stop line (what was kept, how to go on)."""
+    try:
+        with stop_signals_as_interrupt():
+            yield
+    except ActivityStopped as exc:
+        if exc.grippers_sent_safe:
+            raise  # an inner guard has already stopped the grippers and said so
+        raise _stopped(rig, activity, exc, where, on_stop, error, note) from exc
+    except BaseException as exc:
+        if not isinstance(exc, Exception | KeyboardInterrupt):
+            rig.go_safe()
+            raise  # SystemExit and the like: not a stop to report, but the grippers are safe
+        raise _stopped(rig, activity, exc, where, on_stop, error, note) from (
+            None if isinstance(exc, KeyboardInterrupt) else exc)
+    if safe_at_end:
+        for problem in rig.go_safe():
+            log.warning(problem)
+
+
+def _stopped(
+    rig: Rig,
+    activity: str,
+    exc: BaseException,
+    where: Callable[[], str],
+    on_stop: Callable[[str], None] | None,
+    error: Callable[..., ActivityStopped],
+    note: str,
+) -> ActivityStopped:
+    """Put the grippers in the safe state and say so in the one error the activity ends with."""
+    problems = rig.go_safe()
+    interrupted = isinstance(exc, KeyboardInterrupt)
+    if interrupted:
+        cause = "stopped by the user (Ctrl-C)"
+    elif isinstance(exc, GripkitError):
+        cause = one_line(exc)
+    else:
+        cause = f"internal error: {type(exc).__name__}: {one_line(exc)} (please report this)"
+    place = where()
+    line = f"{activity}{' ' + place if place else ''}: {cause}; {safe_state_line(rig, problems)}"
+    if note:
+        line += f"; {note}"
+    if on_stop is not None:
+        on_stop(line)
+    stopped = ActivityInterrupted(line, cause=exc) if interrupted else error(line, cause=exc)
+    stopped.grippers_sent_safe = True
+    return stopped
