@@ -25,9 +25,9 @@ def view(
     """Show a recorded trial's pairs, their differences from the trial's references, and both openings."""
     from ..collect.dataset import open_dataset
     from ..errors import DataError, Interrupted
+    from ..interrupts import stop_signals_as_interrupt
     from ..view.recorded import sensor_serials, show_trial
     from ..view.rerun_log import open_writer
-    from ._signals import stop_signals_as_interrupt
     from .view import check_target
 
     target = check_target(save, connect, force=force)

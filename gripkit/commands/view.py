@@ -46,10 +46,10 @@ def view(
     """Show both sensors side by side with their difference from the no-contact reference (taken at the start:
     nothing may touch the gels then), each gripper's opening and the frame rate. Never moves a gripper."""
     from ..errors import Interrupted, UsageError
+    from ..interrupts import stop_signals_as_interrupt
     from ..rig import open_rig
     from ..view.live import watch_rig
     from ._numbers import Span, check
-    from ._signals import stop_signals_as_interrupt
 
     check("--duration", duration, Span(0, 24 * 3600, "s", low_open=True))  # up to a day, like a hold
     if sim_object is not None and not sim:
