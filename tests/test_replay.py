@@ -21,6 +21,7 @@ from gripkit.collect.dataset import open_dataset
 from gripkit.collect.session import CollectionRequest, run_collection
 from gripkit.drivers.base import SafeState
 from gripkit.errors import ConfigError, DataError, Interrupted, SensorError, UsageError
+from gripkit.guard import ActivityStopped
 from gripkit.replay import (
     bundle_agent_order,
     predict_over_trial,
@@ -312,11 +313,11 @@ def test_a_sensor_fault_mid_replay_puts_the_grippers_in_the_safe_state(dataset: 
             rig.simulation.sensors[1].stall()
 
     try:
-        with pytest.raises(SensorError) as caught:
+        with pytest.raises(ActivityStopped) as caught:
             replay_on_rig(trial, rig, tmp_path / "out", progress=unplug)
         message = str(caught.value)
-        assert "\n" not in message
-        assert message.startswith("replay of trial_001 stopped at sub-trial 1 frame 5 (5 of 32 replayed): ")
+        assert "\n" not in message and isinstance(caught.value.cause, SensorError)
+        assert message.startswith("replay of trial_001 at sub-trial 1 frame 5 (5 of 32 replayed): ")
         assert "SIM2-0002" in message
         assert "grippers put in the 'open' safe state" in message
         for gripper in rig.grippers:
@@ -334,7 +335,8 @@ def test_ctrl_c_mid_replay_is_one_line_and_safe(dataset: Path, tmp_path: Path) -
             raise KeyboardInterrupt
 
     try:
-        with pytest.raises(Interrupted, match=r"stopped by the user after 3 frame\(s\)") as caught:
+        stopped = r"at sub-trial 1 frame 3 \(3 of 32 replayed\): stopped by the user"
+        with pytest.raises(Interrupted, match=stopped) as caught:
             replay_on_rig(trial, rig, tmp_path / "out", progress=interrupt)
         assert caught.value.exit_code == 130 and "'open' safe state" in str(caught.value)
         for gripper in rig.grippers:

@@ -12,7 +12,8 @@ import numpy as np
 
 from ..collect.dataset import FrameRecord, Trial, encode_png, rig_difference, write_atomic
 from ..drivers.base import Rig
-from ..errors import GripkitError, Interrupted, UsageError
+from ..errors import UsageError
+from ..guard import guarded
 from .frames import AGENTS, TrialFrame, trial_frames
 from .rig_result import ReplayedFrame, ReplayProgress, RigReplayResult
 
@@ -41,7 +42,12 @@ def replay_on_rig(
     if difference:
         notes.append(f"this rig differs from the recording: {difference}")
     replayed: list[ReplayedFrame] = []
-    try:
+
+    def where() -> str:
+        at = frames[len(replayed)] if len(replayed) < len(frames) else frames[-1]
+        return f"at sub-trial {at.sub.index} frame {at.record.index} ({len(replayed)} of {len(frames)} replayed)"
+
+    with guarded(rig, f"replay of {trial.name}", where=where, note=f"frames so far in {out_dir}"):
         counters = [sensor.read_latest(motion.frame_timeout_s).counter for sensor in rig.sensors]
         for number, item in enumerate(frames):
             if number == 0:
@@ -76,22 +82,6 @@ def replay_on_rig(
             )
             if progress is not None:
                 progress(len(replayed), len(frames), replayed[-1])
-    except KeyboardInterrupt:
-        safe = _safe_state_text(rig)
-        raise Interrupted(
-            f"replay of {trial.name} stopped by the user after {len(replayed)} frame(s); {safe}; "
-            f"frames so far in {out_dir}"
-        ) from None
-    except GripkitError as exc:
-        where = frames[len(replayed)] if len(replayed) < len(frames) else frames[-1]
-        exc.args = (
-            f"replay of {trial.name} stopped at sub-trial {where.sub.index} frame {where.record.index} "
-            f"({len(replayed)} of {len(frames)} replayed): {exc}; {_safe_state_text(rig)}",
-        )
-        raise
-    except BaseException:
-        rig.go_safe()
-        raise
     problems = rig.go_safe()
     clamped_count = sum(sum(f.clamped) for f in replayed)
     if clamped_count:
@@ -170,10 +160,3 @@ def _write_comparison(
     compare = f"{item.sub.folder}/compare_f{item.record.index:02d}.png"
     write_atomic(out_dir / compare, encode_png(sheet))
     return (names[0], names[1], compare), (differences[0], differences[1])
-
-
-def _safe_state_text(rig: Rig) -> str:
-    problems = rig.go_safe()
-    if problems:
-        return "; ".join(problems)
-    return f"grippers put in the '{rig.safe_state.value}' safe state"
