@@ -1,9 +1,10 @@
 """One way every activity that moves the grippers ends badly: in the rig's safe state, with one kind of error.
 
 The closed loop, collection and replay each run inside `guarded(rig, ...)`: stop signals (Ctrl-C, SIGTERM,
-SIGHUP) stop the block as Ctrl-C does, and whatever ends it early (a fault, a stop request, a bug) first puts
+SIGHUP) stop the block as Ctrl-C does, and whatever ends it early (a fault, a stop request) first puts
 the grippers in the safe state and then leaves as one `ActivityStopped` whose line says what stopped where,
-why, and whether both grippers reached the safe state. It keeps the cause's exit code (130 for a stop).
+why, and whether both grippers reached the safe state. It keeps the cause's exit code (130 for a stop). Any
+other exception (a bug) leaves as it is, after the safe state.
 """
 
 from __future__ import annotations
@@ -18,8 +19,6 @@ from .interrupts import stop_signals_as_interrupt
 
 log = logging.getLogger(__name__)
 
-INTERNAL_ERROR_EXIT = 70
-
 
 class ActivityStopped(GripkitError):
     """An activity on the rig ended early; the grippers were sent to the safe state (the line says if not)."""
@@ -33,8 +32,6 @@ class ActivityStopped(GripkitError):
         self.cause = cause
         if isinstance(cause, GripkitError):
             self.exit_code = cause.exit_code
-        elif cause is not None and not isinstance(cause, KeyboardInterrupt):
-            self.exit_code = INTERNAL_ERROR_EXIT
 
 
 class ActivityInterrupted(ActivityStopped, Interrupted):
@@ -72,12 +69,14 @@ def guarded(
         if exc.grippers_sent_safe:
             raise  # an inner guard has already stopped the grippers and said so
         raise _stopped(rig, activity, exc, where, on_stop, error, note) from exc
-    except BaseException as exc:
-        if not isinstance(exc, Exception | KeyboardInterrupt):
-            rig.go_safe()
-            raise  # SystemExit and the like: not a stop to report, but the grippers are safe
+    except (GripkitError, KeyboardInterrupt) as exc:
         raise _stopped(rig, activity, exc, where, on_stop, error, note) from (
             None if isinstance(exc, KeyboardInterrupt) else exc)
+    except BaseException:
+        # A bug, or a caller's own way out of its callback (evaluation stops a decided run so): not a fault to
+        # word, and the CLI reports a bug as one; the grippers are made safe all the same.
+        rig.go_safe()
+        raise
     if safe_at_end:
         for problem in rig.go_safe():
             log.warning(problem)
@@ -97,10 +96,8 @@ def _stopped(
     interrupted = isinstance(exc, KeyboardInterrupt)
     if interrupted:
         cause = "stopped by the user (Ctrl-C)"
-    elif isinstance(exc, GripkitError):
-        cause = one_line(exc)
     else:
-        cause = f"internal error: {type(exc).__name__}: {one_line(exc)} (please report this)"
+        cause = one_line(exc)
     place = where()
     line = f"{activity}{' ' + place if place else ''}: {cause}; {safe_state_line(rig, problems)}"
     if note:
