@@ -21,6 +21,13 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from ..control.defaults import (
+    CONTROLLERS,
+    DEFAULT_APPROACH_SPEED_MM_S,
+    DEFAULT_GRASP_TIMEOUT_S,
+    DEFAULT_HOLD_S,
+    LEARNED,
+)
 from .view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
 
 if TYPE_CHECKING:
@@ -28,10 +35,6 @@ if TYPE_CHECKING:
 
     from ..drivers.base import GripperLimits
 
-CONTROLLERS = ("two-agent", "single", "pd", "model-mpc")
-LEARNED = ("two-agent", "single")
-DEFAULT_APPROACH_SPEED_MM_S = 20.0
-"""The loop's default (`gripkit.control.loop.DEFAULT_APPROACH_SPEED_MM_S`), repeated so --help stays light."""
 
 
 def register(app: typer.Typer) -> None:
@@ -49,7 +52,7 @@ def run_controller(
     sim: bool = typer.Option(False, "--sim", help="Run on the simulated rig instead of hardware."),
     sim_object: str | None = typer.Option(None, "--object", help="With --sim: the catalog object to grasp."),
     rig_file: Path | None = typer.Option(None, "--rig", help="Rig file (default: ./gripkit.toml)."),
-    duration: float = typer.Option(15.0, "--duration", help="How long to hold the stable grasp (s)."),
+    duration: float = typer.Option(DEFAULT_HOLD_S, "--duration", help="How long to hold the stable grasp (s)."),
     start_width: float | None = typer.Option(
         None,
         "--start-width",
@@ -72,7 +75,9 @@ def run_controller(
         0.0, "--frame-latency-ms",
         help="With --sim: each sensor frame reaches the controller this long after exposure (ms).",
     ),
-    grasp_timeout: float = typer.Option(30.0, "--grasp-timeout", help="Give up if no stable grasp by then (s)."),
+    grasp_timeout: float = typer.Option(
+        DEFAULT_GRASP_TIMEOUT_S, "--grasp-timeout", help="Give up if no stable grasp by then (s)."
+    ),
     rate: float | None = typer.Option(
         None, "--rate", help="Baselines only: loop rate in Hz (default: the weights' if given, else 25)."
     ),

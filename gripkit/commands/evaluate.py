@@ -13,9 +13,11 @@ from pathlib import Path
 
 import typer
 
-DEFAULT_OBJECTS = "banana,pepperoni_stick,pringles_can,pvc_pipe,coffee_bean_bag"
-"""`gripkit.evaluate.plan.DEFAULT_OBJECTS`, repeated so --help stays light."""
-DEFAULT_CONTROLLERS = "two-agent,single,pd,model-mpc"
+from ..control.defaults import CONTROLLERS, DEFAULT_GRASP_TIMEOUT_S, DEFAULT_HOLD_S
+from ..evaluate.defaults import DEFAULT_OBJECTS
+
+DEFAULT_OBJECT_LIST = ",".join(DEFAULT_OBJECTS)
+DEFAULT_CONTROLLER_LIST = ",".join(CONTROLLERS)
 
 
 def register(app: typer.Typer) -> None:
@@ -26,9 +28,9 @@ def register(app: typer.Typer) -> None:
 def evaluate(
     sim: bool = typer.Option(False, "--sim", help="Evaluate on the simulated rig (required: success is judged by "
                              "the simulated world's ground truth)."),
-    objects: str = typer.Option(DEFAULT_OBJECTS, "--objects", help="Catalog objects, comma-separated (default: "
+    objects: str = typer.Option(DEFAULT_OBJECT_LIST, "--objects", help="Catalog objects, comma-separated (default: "
                                 "the paper's five test objects)."),
-    controllers: str = typer.Option(DEFAULT_CONTROLLERS, "--controllers", help="Controllers, comma-separated."),
+    controllers: str = typer.Option(DEFAULT_CONTROLLER_LIST, "--controllers", help="Controllers, comma-separated."),
     runs: int = typer.Option(10, "--runs", help="Runs per object and controller."),
     weights: Path | None = typer.Option(None, "--weights", "-w", help="Two-agent weights for two-agent (default: "
                                         "the shipped demo weights, trained on simulated frames)."),
@@ -38,9 +40,9 @@ def evaluate(
     jobs: int = typer.Option(os.cpu_count() or 1, "--jobs", "-j", help="Runs in parallel (worker processes)."),
     vary: str = typer.Option("all", "--vary", help="What each run varies: all, none, or some of object, grasp, "
                              "start, sensors (comma-separated)."),
-    hold: float = typer.Option(15.0, "--hold", help="Hold the stable grasp this long for a success (s)."),
-    grasp_timeout: float = typer.Option(30.0, "--grasp-timeout", help="No stable grasp by then (s after the "
-                                        "hand-over) ends the run."),
+    hold: float = typer.Option(DEFAULT_HOLD_S, "--hold", help="Hold the stable grasp this long for a success (s)."),
+    grasp_timeout: float = typer.Option(DEFAULT_GRASP_TIMEOUT_S, "--grasp-timeout",
+                                        help="No stable grasp by then (s after the hand-over) ends the run."),
     frame_latency_ms: float = typer.Option(0.0, "--frame-latency-ms", help="Frames reach the controller this long "
                                            "after exposure (ms; 0: at once)."),
     markdown_file: Path | None = typer.Option(None, "--markdown", help="Also write the tables as markdown here."),
@@ -50,10 +52,10 @@ def evaluate(
     force: bool = typer.Option(False, "--force", help="Overwrite existing --markdown / --traces files."),
 ) -> None:
     """Grasp-and-hold runs of each controller on each object on the simulated rig; success by the world's truth."""
+    from ..control.defaults import LEARNED
     from ..control.shipped import announce_demo, demo_weights_path
     from ..errors import Interrupted, UsageError
     from ..evaluate.plan import Settings, check_weights, make_specs, parse_controllers, parse_names
-    from ..evaluate.runs import LEARNED
     from ..sim.catalog import load_catalog
     from ..sim.variation import parse_vary
 

@@ -14,13 +14,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..control.defaults import CONTROLLERS, LEARNED
 from ..control.shipped import weights_label
 from ..errors import ConfigError, UsageError
 from ..sim.variation import VaryPart
-from .runs import CONTROLLERS, LEARNED, RunSpec
+from .runs import RunSpec
 
-DEFAULT_OBJECTS = ("banana", "pepperoni_stick", "pringles_can", "pvc_pipe", "coffee_bean_bag")
-"""The paper's five test objects, by their catalog names."""
 WEIGHTS_OPTIONS = {"two-agent": "--weights", "single": "--single-weights"}
 
 

@@ -11,14 +11,12 @@ import time
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
+from ..control.defaults import LEARNED
 from ..control.loop import TickRecord
 from ..errors import GripkitError, one_line
 from ..sim.variation import VaryPart
 from .judge import LoopView, Outcome, Verdict, WorldSample, judge
 
-LEARNED = ("two-agent", "single")
-BASELINES = ("pd", "model-mpc")
-CONTROLLERS = (*LEARNED, *BASELINES)
 TRACE_PERIOD_S = 0.1
 """Opening traces keep one sample per this much simulated time (10 Hz, the learned controllers' rate)."""
 

@@ -7,18 +7,16 @@ from dataclasses import dataclass, field
 
 from ...drivers.base import Rig
 from ...errors import LimitError, UsageError
+from ..defaults import BASELINE_RATE_HZ, DEFAULT_APPROACH_SPEED_MM_S, DEFAULT_GRASP_TIMEOUT_S, DEFAULT_HOLD_S
 from .judge import GraspCriteria
 
-DEFAULT_HOLD_S = 15.0
-"""The paper's success criterion holds the grasp for 15 s."""
-DEFAULT_GRASP_TIMEOUT_S = 30.0
-BASELINE_RATE_HZ = 25.0
-"""The contact-area baselines' default rate: the GelSight Mini's frame rate (LeTac ran its camera-bound
-loops at 25-60 Hz; faster than the sensor only re-reads the same frame)."""
+__all__ = [  # the defaults' home is `gripkit.control.defaults`; the loop's callers find them here too
+    "BASELINE_RATE_HZ", "DEFAULT_APPROACH_SPEED_MM_S", "DEFAULT_GRASP_TIMEOUT_S", "DEFAULT_HOLD_S", "FRAME_TIMEOUT_S",
+    "LoopSettings", "check_force", "start_widths_mm",
+]
+
 FRAME_TIMEOUT_S = 0.25
 """A sensor that delivers no fresh frame for this long has stalled (about 6 frames of a Mini)."""
-DEFAULT_APPROACH_SPEED_MM_S = 20.0
-"""The 2F-85's slowest speed (a 2F-140 is raised to its own 30 mm/s): 0.8 mm per approach tick at 25 Hz."""
 
 
 @dataclass(frozen=True)
