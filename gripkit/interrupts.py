@@ -19,6 +19,8 @@ from contextlib import contextmanager
 class _State:
     signum: int | None = None
     deferred: int = 0
+    scopes: int = 0
+    parent_stops: bool = False
 
 
 _state = _State()
@@ -72,12 +74,19 @@ def stop_signals_as_interrupt() -> Iterator[None]:
     The signal is also recorded (`gripkit.interrupts`): a KeyboardInterrupt swallowed on its way (raised inside
     a weakref callback, printed as "Exception ignored") is raised again as the block ends, so the first Ctrl-C
     always stops the command. A signal that was ignored when gripkit started (`nohup`, a background job of a
-    non-interactive shell) stays ignored."""
+    non-interactive shell) stays ignored. Scopes nest (a command's around an activity's): only the outermost
+    starts and ends with no stop recorded. In a worker process whose parent stops it
+    (`leave_stop_signals_to_the_parent`), the scope changes nothing."""
+    if _state.parent_stops:
+        yield
+        return
 
     def handler(signum, frame):  # noqa: ARG001
         request_stop(signum)
 
-    clear_stop()
+    if not _state.scopes:
+        clear_stop()
+    _state.scopes += 1
     previous = {}
     for signum in STOP_SIGNALS:
         if signal.getsignal(signum) is not signal.SIG_IGN:
@@ -88,4 +97,12 @@ def stop_signals_as_interrupt() -> Iterator[None]:
     finally:
         for signum, old in previous.items():
             signal.signal(signum, old)
-        clear_stop()
+        _state.scopes -= 1
+        if not _state.scopes:
+            clear_stop()
+
+
+def leave_stop_signals_to_the_parent() -> None:
+    """For a worker process: its parent handles Ctrl-C and ends it (SIGTERM) when told to stop, so no scope in
+    this process turns a stop signal into an exception of its own."""
+    _state.parent_stops = True

@@ -17,6 +17,7 @@ from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from ..errors import one_line
+from ..interrupts import leave_stop_signals_to_the_parent
 from .judge import Outcome
 from .runs import RunResult, RunSpec, failed, run_one
 
@@ -34,6 +35,7 @@ class Batch:
 def _worker(conn: Connection) -> None:
     """A worker's life: runs until told to stop (None). Ctrl-C is the parent's to handle."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    leave_stop_signals_to_the_parent()
     while True:
         task = conn.recv()
         if task is None:
