@@ -13,6 +13,7 @@ the controller takes over.
 
 from __future__ import annotations
 
+import logging
 import sys
 from contextlib import contextmanager
 from enum import IntEnum
@@ -35,6 +36,8 @@ if TYPE_CHECKING:
 
     from ..drivers.base import GripperLimits
 
+
+log = logging.getLogger(__name__)
 
 
 def register(app: typer.Typer) -> None:
@@ -118,8 +121,8 @@ def run_controller(
         announce_demo([controller])
     bundle = _load_weights(weights, controller)
     if bundle is not None and not sim and bundle.model_card.get("simulated_data"):
-        sys.stderr.write(f"gripkit: warning: {weights} was trained on simulated frames only; on a real rig it "
-                         "sees images it never learnt from (train on frames from this rig)\n")
+        log.warning(f"{weights} was trained on simulated frames only; on a real rig it sees images it never "
+                    "learnt from (train on frames from this rig)")
     if log is not None:
         check_output_file(log, "--log", force=force)
     view_target = None
@@ -246,10 +249,8 @@ def _check_agent_order(bundle, rig) -> None:  # noqa: ANN001
             f"{bundle.source}: trained with agent 1 = sensor {trained[0]} and agent 2 = {trained[1]}, but the rig "
             f"has agent 1 = {present[0]}: swap agent1 and agent2 in the rig file"
         )
-    sys.stderr.write(
-        f"gripkit: warning: {bundle.source} was trained with sensors {', '.join(trained)}; this rig has "
-        f"{', '.join(present)} (sensors differ: expect a different tactile appearance)\n"
-    )
+    log.warning(f"{bundle.source} was trained with sensors {', '.join(trained)}; this rig has "
+                f"{', '.join(present)} (sensors differ: expect a different tactile appearance)")
 
 
 def _controller_for(kind: str, bundle, rig, rate: float | None):  # noqa: ANN001, ANN202
@@ -278,11 +279,9 @@ def _warn_if_encoder_slow(encoder, period_s: float) -> None:  # noqa: ANN001 - T
     tick_ms = encoder.tick_ms()
     budget_ms = ENCODER_SHARE_OF_PERIOD * period_s * 1000.0
     if tick_ms > budget_ms:
-        sys.stderr.write(
-            f"gripkit: warning: the encoder takes {tick_ms:.0f} ms a tick on this machine ({encoder.provider}), "
-            f"more than {budget_ms:.0f} ms of the {period_s * 1000:.0f} ms control period: ticks will be missed "
-            "(use a smaller backbone, or a GPU build of onnxruntime)\n"
-        )
+        log.warning(f"the encoder takes {tick_ms:.0f} ms a tick on this machine ({encoder.provider}), more than "
+                    f"{budget_ms:.0f} ms of the {period_s * 1000:.0f} ms control period: ticks will be missed "
+                    "(use a smaller backbone, or a GPU build of onnxruntime)")
 
 
 class _Progress:

@@ -12,12 +12,14 @@ else per "port:slave id", in the calibration file ($GRIPKIT_CALIBRATION, default
 from __future__ import annotations
 
 import json
+import logging
 import os
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import typer
+
+from ..console import note
 
 if TYPE_CHECKING:
     from ..config import GripperConfig
@@ -28,6 +30,8 @@ gripper_app = typer.Typer(
     help="Drive one Robotiq 2F gripper: activate, calibrate, move, open, close, status.",
     no_args_is_help=True,
 )
+
+log = logging.getLogger(__name__)
 
 
 def register(app: typer.Typer) -> None:
@@ -359,10 +363,8 @@ def _summary(current: GripperStatus) -> str:
 
 
 def _note(message: str) -> None:
-    sys.stderr.write(f"gripkit: note: {message}\n")
-    sys.stderr.flush()
+    note(log, message)
 
 
 def _warn(message: str) -> None:
-    sys.stderr.write(f"gripkit: warning: {message}\n")
-    sys.stderr.flush()
+    log.warning(message)

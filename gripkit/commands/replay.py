@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -12,6 +13,8 @@ import typer
 if TYPE_CHECKING:
     from ..collect.dataset import Trial
     from ..replay import ReplayedFrame, RigReplayResult, SubTrialSummary, TrialPredictions
+
+log = logging.getLogger(__name__)
 
 
 def register(app: typer.Typer) -> None:
@@ -106,7 +109,7 @@ def _demo_predictions(recorded: Trial) -> TrialPredictions | None:
     try:
         return predict_over_trial(recorded, path)
     except GripkitError as exc:
-        sys.stderr.write(f"gripkit: warning: the demo weights did not run over {recorded.name}: {exc}\n")
+        log.warning(f"the demo weights did not run over {recorded.name}: {exc}")
         return None
 
 

@@ -5,13 +5,15 @@ and the stream with its drop-counting sink."""
 
 from __future__ import annotations
 
-import sys
+import logging
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import typer
+
+from ..console import note
 
 if TYPE_CHECKING:
     from ..drivers.base import Rig
@@ -23,6 +25,8 @@ CONNECT_HELP = "Stream the view to a rerun viewer elsewhere, e.g. rerun+http://H
 DISPLAY_HELP = "Show both sensors, their differences and the openings live in the rerun viewer (the view extra)."
 DISPLAY_SAVE_HELP = "Record the live view to this .rrd (implies --display)."
 DISPLAY_CONNECT_HELP = "Stream the live view to a rerun viewer at rerun+http://HOST:9876/proxy (implies --display)."
+
+log = logging.getLogger(__name__)
 
 
 def register(app: typer.Typer) -> None:
@@ -116,4 +120,4 @@ def live_view(rig: Rig, target: ViewTarget, name: str) -> Iterator[ViewSink]:
     writer = open_writer(target, [sensor.serial for sensor in rig.sensors], recording_name=name)
     with ViewSink(writer) as sink:
         yield sink
-    sys.stderr.write(f"gripkit: {sink.summary()}; {target.describe()}\n")
+    note(log, f"{sink.summary()}; {target.describe()}")
