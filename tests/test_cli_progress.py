@@ -122,3 +122,27 @@ def test_weights_info_json_is_the_bundle(capsys: pytest.CaptureFixture[str]) -> 
     assert info["model_card"] == json.loads(json.dumps(bundle.model_card))
     assert info["arrays"]["A_f"] == list(bundle.A_f.shape) and info["encoder"]["onnx_bytes"] == len(bundle.encoder_onnx)
     assert info["model_card"]["validation"]["overall"]  # the metrics `weights info` prints as a table
+
+
+@pytest.fixture(scope="module")
+def one_trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("progress") / "ds"
+    result = subprocess.run([sys.executable, "-m", "gripkit.cli", "collect", "--sim", "--material", "wood", "--out",
+                             str(out), "--seed", "1", "-q"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+@pytest.mark.parametrize(("command", "bar"), [("validate", b"checking images"), ("pack", b"packing trials")])
+def test_validate_and_pack_show_a_bar_on_the_terminal_only(
+    one_trial: Path, tmp_path: Path, command: str, bar: bytes
+) -> None:
+    extra = ["--out", str(tmp_path / "ds.h5")] if command == "pack" else []
+    code, terminal = run_with_stderr_on_a_terminal(["dataset", command, str(one_trial), *extra], tmp_path / "out")
+    assert code == 0, terminal.decode(errors="replace")
+    assert bar in terminal
+    stdout = (tmp_path / "out").read_bytes()
+    assert b"\x1b" not in stdout and (b"ok:" in stdout or b"packed" in stdout)
+    piped = subprocess.run([sys.executable, "-m", "gripkit.cli", "dataset", command, str(one_trial), *extra,
+                            *(["--force"] if command == "pack" else [])], capture_output=True, timeout=120)
+    assert piped.returncode == 0 and bar not in piped.stderr and b"\x1b" not in piped.stderr + piped.stdout

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -54,8 +55,11 @@ _CODES = ("sensor_counters", "fault")
 """Integer signals; -1 where the source did not record them."""
 
 
-def pack_dataset(root: Path, out: Path, *, include_interrupted: bool = False) -> Path:
+def pack_dataset(
+    root: Path, out: Path, *, include_interrupted: bool = False, progress: Callable[[int, int], None] | None = None
+) -> Path:
     """Write the dataset at `root` into the HDF5 file `out` (via a temporary file and a rename); return `out`.
+    `progress(done, total)` follows the trials as they are packed.
 
     Refuses a dataset with validation problems: a training set must not inherit a broken label.
     """
@@ -87,8 +91,11 @@ def pack_dataset(root: Path, out: Path, *, include_interrupted: bool = False) ->
                 h5.attrs["dataset_version"] = dataset.version
                 h5.attrs["dataset_json"] = json.dumps(dataset.meta)
                 trials = h5.create_group("trials")
-                for trial in dataset.trials():
+                all_trials = dataset.trials()
+                for done, trial in enumerate(all_trials, start=1):
                     _pack_trial(trials, trial, pool, index, include_interrupted)
+                    if progress is not None:
+                        progress(done, len(all_trials))
                 index.write(h5.create_group("index"))
             with open(tmp, "rb") as handle:
                 os.fsync(handle.fileno())

@@ -11,6 +11,7 @@ the first active agent); one trial is `validate_trial`'s, one sub-trial `validat
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -41,14 +42,17 @@ def validate_dataset(root: Path) -> list[Problem]:
     return check_dataset(root).problems
 
 
-def check_dataset(root: Path) -> Report:
-    """Problems and notes of the dataset at `root`; a missing folder or one without dataset.json is a `DataError`."""
+def check_dataset(root: Path, *, progress: Callable[[int, int], None] | None = None) -> Report:
+    """Problems and notes of the dataset at `root`; a missing folder or one without dataset.json is a `DataError`.
+    `progress(done, total)` follows the images as they are decoded (the slow part)."""
     root = Path(root)
     if not root.is_dir():
         raise DataError(f"{root}: no such dataset folder")
     if not (root / DATASET_FILE).is_file():
         raise DataError(f"{root}: not a gripkit dataset (no {DATASET_FILE})")
-    return _run(Checking(root))
+    ctx = Checking(root)
+    ctx.progress = progress
+    return _run(ctx)
 
 
 def _run(ctx: Checking) -> Report:

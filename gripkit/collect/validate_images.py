@@ -15,8 +15,13 @@ _PNG_END = b"IEND\xaeB`\x82"
 
 def check_images(ctx: Checking) -> None:
     """Every referenced PNG is whole, decodes, and all have one size (decoded on two threads)."""
+    shapes: list[tuple[int, ...] | str] = []
+    total = len(ctx.images)
     with ThreadPoolExecutor(max_workers=2) as pool:
-        shapes = list(pool.map(image_shape, ctx.images))
+        for shape in pool.map(image_shape, ctx.images):
+            shapes.append(shape)
+            if ctx.progress is not None and (len(shapes) % 50 == 0 or len(shapes) == total):
+                ctx.progress(len(shapes), total)
     ctx.report.images = len(ctx.images)
     decoded = [(p, s) for p, s in zip(ctx.images, shapes, strict=True) if not isinstance(s, str)]
     for path, shape in zip(ctx.images, shapes, strict=True):

@@ -6,6 +6,7 @@ protocol, whether it was imported), gathered by `validate.py` before the per-tri
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,6 +61,8 @@ class Checking:
         self.agents = 2
         self.imported = False
         """An imported dataset ("source" in dataset.json) has no protocol, times, jitter or reference frames."""
+        self.progress: Callable[[int, int], None] | None = None
+        """Told (images decoded, images to decode) as the images are checked."""
 
     def rel(self, path: Path) -> str:
         return path.relative_to(self.root).as_posix() if path != self.root else "."

@@ -12,6 +12,7 @@ from pathlib import Path
 import typer
 
 from ..export.formats import ExportFormat
+from ._bars import counting_bar
 from .dataset_view import register as register_view
 
 _DIR = typer.Argument(..., help="The dataset folder (the --out of `gripkit collect`).", show_default=False)
@@ -98,8 +99,9 @@ def validate(
     """Check every file and label against the layout and the protocol; exit 1 if anything is inconsistent."""
     from ..collect.validate import check_dataset
 
-    with _stopped_cleanly(f"validation of {folder} stopped by the user"):
-        report = check_dataset(folder)
+    with counting_bar("checking images", quiet=as_json) as progress, \
+            _stopped_cleanly(f"validation of {folder} stopped by the user"):
+        report = check_dataset(folder, progress=progress)
     counts = (
         f"{report.trials} trials, {report.sub_trials} sub-trials, {report.pairs} pairs, "
         f"{report.images} images checked"
@@ -150,8 +152,9 @@ def pack(
 
     target = out if out is not None else folder.resolve().parent / f"{folder.resolve().name}.h5"
     check_output_file(target, "--out", force=force)
-    with _stopped_cleanly(f"packing stopped by the user; nothing written at {target}"):
-        written = pack_dataset(folder, target, include_interrupted=include_interrupted)
+    with counting_bar("packing trials", quiet=as_json) as progress, \
+            _stopped_cleanly(f"packing stopped by the user; nothing written at {target}"):
+        written = pack_dataset(folder, target, include_interrupted=include_interrupted, progress=progress)
     with h5py.File(written, "r") as h5:
         pairs = int(h5["index/frame"].shape[0])
         trials = len(h5["trials"])
@@ -211,17 +214,12 @@ def import_letac(
     as_json: bool = _JSON,
 ) -> None:
     """Convert the LeTac-MPC dataset into a one-sensor gripkit dataset (same pixels, lossless PNG)."""
-    import sys
 
     from ..collect.letac_import import import_letac as run
 
-    progress = _ImportProgress() if sys.stderr.isatty() and not as_json else None
-    try:
-        with _stopped_cleanly(f"import stopped by the user; nothing written at {out}"):
-            summary = run(src, out, force=force, progress=progress)
-    finally:
-        if progress is not None:
-            progress.stop()
+    with counting_bar("importing", quiet=as_json) as progress, \
+            _stopped_cleanly(f"import stopped by the user; nothing written at {out}"):
+        summary = run(src, out, force=force, progress=progress)
     if as_json:
         typer.echo(json.dumps(summary.to_json()))
         return
@@ -233,21 +231,3 @@ def import_letac(
         f"labelled, {summary.empty_trials} empty (targets: opening -1.5 mm); {skipped} unlabelled trial(s) "
         f"skipped; labels from {summary.labels_from}"
     )
-
-
-class _ImportProgress:
-    """A bar on a terminal's stderr: the whole LeTac-MPC dataset (33,000 frames) takes minutes."""
-
-    def __init__(self) -> None:
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
-        self._bar = Progress(TextColumn("importing"), BarColumn(), MofNCompleteColumn(), console=Console(stderr=True))
-        self._task = self._bar.add_task("import", total=None)
-        self._bar.start()
-
-    def __call__(self, done: int, total: int) -> None:
-        self._bar.update(self._task, completed=done, total=total)
-
-    def stop(self) -> None:
-        self._bar.stop()
