@@ -50,6 +50,9 @@ TIMEOUT_S = 0.03
 RETRIES = 2
 BUDGET = RETRIES + 1  # attempts per exchange
 POLL_S = 0.02
+LATE_S = 0.5
+"""A reply delayed beyond the budget: later than all attempts together even when a loaded machine stretches each
+attempt's wait (at 4 x 30 ms a stalled thread could still catch it and count the fault as recovered)."""
 COUNT_MM = 85.0 / (230 - 3) + 1e-9  # one count: the nearest count, moved inside the limits if it lies outside
 KINDS = ("dropped", "delayed", "corrupted", "wrong slave id", "lost request", "silence mid-move", "gripper fault")
 MAJOR = (0x0A, 0x0B, 0x0C, 0x0D, 0x0E, 0x0F, 0x03)  # 0x03 is no known code: treated as major
@@ -64,6 +67,23 @@ class TappedEmulator(RobotiqEmulator):
         super().__init__(model)
         self.frames: list[tuple[int, Command]] = []  # (driver generation, command)
         self.generation = 0
+        self.in_flight = 0
+        """Requests being served: a delayed one lands (and replies) only after its delay."""
+
+    async def _action(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        self.in_flight += 1
+        try:
+            return await super()._action(*args, **kwargs)
+        finally:
+            self.in_flight -= 1
+
+    def settle(self, timeout_s: float = 10.0) -> None:
+        """Wait until no delayed request is still to land: a late write or reply must not fall into the next
+        case (it would land over that case's command, or answer its lost request)."""
+        deadline = time.monotonic() + timeout_s
+        while self.in_flight and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert not self.in_flight, "a delayed request never landed"
 
     def _trace_packet(self, sending: bool, data: bytes) -> bytes:
         if not sending and len(data) > 10 and data[1] == FC_READ_WRITE and len(data) == 13 + data[10]:
@@ -134,7 +154,7 @@ def inject(emulator: RobotiqEmulator, case: Case) -> None:
     elif case.kind == "lost request":
         emulator.lose_requests(case.count)
     elif case.kind == "delayed":  # within the timeout, or later than every attempt
-        emulator.delay_replies(TIMEOUT_S * 0.3 if case.count < BUDGET else TIMEOUT_S * (BUDGET + 1))
+        emulator.delay_replies(TIMEOUT_S * 0.3 if case.count < BUDGET else LATE_S)
 
 
 def run_case(
@@ -236,11 +256,11 @@ def any_count_inside(limits: GripperLimits) -> bool:
                for c in range(256))
 
 
-def clean_up(gripper: RobotiqGripper, emulator: RobotiqEmulator, case: Case) -> None:
+def clean_up(gripper: RobotiqGripper, emulator: TappedEmulator, case: Case) -> None:
     """Back to a healthy, active gripper; a few tries, as an exchange may time out on a loaded machine."""
     emulator.clear_injections()
-    if case.kind == "delayed" and case.count >= BUDGET:
-        time.sleep(TIMEOUT_S * (2 * BUDGET + 2))  # let the late replies arrive; the next exchange drains them
+    if case.kind == "delayed":
+        emulator.settle()  # the late requests land and reply now; the next exchange drains the replies
     for attempt in range(5):
         try:
             status = gripper.status()
