@@ -11,29 +11,7 @@ from pathlib import Path
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parent.parent / "gripkit"
-
-
-def _module_name(path: Path) -> str:
-    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
-    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
-
-
-def _imports(path: Path) -> set[str]:
-    """Every module `path` imports, as absolute names (`from ..sim import rig` gives gripkit.sim and
-    gripkit.sim.rig)."""
-    name = _module_name(path)
-    package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
-    found: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        if isinstance(node, ast.ImportFrom):
-            base = package[: len(package) - node.level + 1] if node.level else []
-            module = ".".join(base + ([node.module] if node.module else []))
-            found.add(module)
-            found.update(f"{module}.{alias.name}" for alias in node.names)
-        elif isinstance(node, ast.Import):
-            found.update(alias.name for alias in node.names)
-    return found
+from tests.import_graph import PACKAGE, imports, module_name
 
 
 def _sources(folder: str) -> list[Path]:
@@ -47,9 +25,9 @@ def _within(module: str, *roots: str) -> bool:
 def test_the_drivers_import_nothing_above_them() -> None:
     allowed = ("gripkit.drivers", "gripkit.clock", "gripkit.errors")
     above = {
-        f"{_module_name(path)} imports {module}"
+        f"{module_name(path)} imports {module}"
         for path in _sources("drivers")
-        for module in _imports(path)
+        for module in imports(path)
         if _within(module, "gripkit") and not _within(module, *allowed)
     }
     assert not above, sorted(above)
@@ -60,9 +38,9 @@ def test_collection_and_control_never_import_the_simulation(layer: str) -> None:
     """They receive a `Rig`; what only the simulated rig has (the world's truth, putting the object back) is
     handed to them by the commands."""
     simulation = {
-        f"{_module_name(path)} imports {module}"
+        f"{module_name(path)} imports {module}"
         for path in _sources(layer)
-        for module in _imports(path)
+        for module in imports(path)
         if _within(module, "gripkit.sim")
     }
     assert not simulation, sorted(simulation)
@@ -87,7 +65,7 @@ def test_rigs_are_assembled_in_one_place() -> None:
     sim_builders = {"rig", "evaluate.runs"}
     misplaced = []
     for path in PACKAGE.rglob("*.py"):
-        name = _module_name(path).removeprefix("gripkit.")
+        name = module_name(path).removeprefix("gripkit.")
         for call in _calls(path, {"Rig", "SimulatedRig"}) - builders.get(name, set()):
             misplaced.append(f"{name} builds a {call}")
         if name not in sim_builders and _calls(path, {"build_sim_rig"}):

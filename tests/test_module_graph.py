@@ -3,41 +3,26 @@ inside a function counts: it only hides a cycle), and no module of them much ove
 
 from __future__ import annotations
 
-import ast
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-PACKAGE = ROOT / "gripkit"
+from tests.import_graph import PACKAGE, imports, modules
+
 CHECKED = ("gripkit.control", "gripkit.replay", "gripkit.collect.validate")
 """The modules split for issue 12: gripkit.control (not its loop), the replay package and the validator's modules."""
 MAX_LINES = 350
+PACKAGE_MAX_LINES = 500
+"""Issue 12: no module in gripkit/ over about 500 lines."""
 
 
 def _modules() -> dict[str, Path]:
-    found = {}
-    for path in PACKAGE.rglob("*.py"):
-        parts = list(path.relative_to(ROOT).with_suffix("").parts)
-        if parts[-1] == "__init__":
-            parts = parts[:-1]
-        found[".".join(parts)] = path
-    return found
+    return modules(PACKAGE)
 
 
-def _imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
-    """Every gripkit module `path` imports anywhere in its body (`from .x import y` counts x and, if a module, x.y)."""
-    package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
-    targets: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        if isinstance(node, ast.ImportFrom):
-            base = package[: len(package) - node.level + 1] if node.level else []
-            module = ".".join(base + ([node.module] if node.module else []))
-            targets.add(module)
-            targets.update(f"{module}.{alias.name}" for alias in node.names)
-        elif isinstance(node, ast.Import):
-            targets.update(alias.name for alias in node.names)
-    return {t for t in targets if t in modules and t != name}
+def _imports(name: str, path: Path, known: dict[str, Path]) -> set[str]:
+    """The gripkit modules `path` imports anywhere in its body."""
+    return {t for t in imports(path, name) if t in known and t != name}
 
 
 def _in_scope(name: str) -> bool:
@@ -85,3 +70,9 @@ def test_no_import_cycle_in_the_split_modules() -> None:
 def test_each_split_module_stays_small(name: str) -> None:
     lines = len(_modules()[name].read_text(encoding="utf-8").splitlines())
     assert lines <= MAX_LINES, f"{name} has {lines} lines (issue 12: one job per module, a few hundred lines)"
+
+
+@pytest.mark.parametrize("name", sorted(_modules()))
+def test_no_module_in_the_package_is_a_god_module(name: str) -> None:
+    lines = len(_modules()[name].read_text(encoding="utf-8").splitlines())
+    assert lines <= PACKAGE_MAX_LINES, f"{name} has {lines} lines (issue 12: no module over about 500)"

@@ -12,7 +12,8 @@ import sys
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..console import live_display, stderr_console
+from ..console import live_display
+from ._bars import bar_progress
 
 
 class CollectProgress:
@@ -36,19 +37,9 @@ class CollectProgress:
     def __enter__(self) -> CollectProgress:
         logging.getLogger("gripkit").addHandler(self._catcher)
         if self.live:
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                TextColumn,
-                TimeElapsedColumn,
-                TimeRemainingColumn,
-            )
+            from rich.progress import TextColumn
 
-            self._progress = Progress(
-                TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                TimeRemainingColumn(), TextColumn("{task.fields[info]}"), console=stderr_console(),
-            )
+            self._progress = bar_progress(TextColumn("{task.fields[info]}"))
             self._progress.start()
             self._overall = self._progress.add_task(f"trial 1 of {self.trials}", total=self.total_pairs, info="")
         return self

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-from contextlib import contextmanager
 from pathlib import Path
 
 import typer
@@ -51,8 +50,10 @@ def collect(
     from ..errors import UsageError
     from ..interrupts import stop_signals_as_interrupt
     from ..rig import open_rig, place_object_of, resolve_rig_file
+    from ..view.live import CollectDisplay
     from ._collect_progress import CollectProgress, print_summary, summarise
     from ._numbers import SEED, TRIALS, WIDTH_MM, check
+    from .view import display_target, work_display
 
     check("--trials", trials, TRIALS)
     check("--seed", seed, SEED)
@@ -67,7 +68,7 @@ def collect(
     )
     prepared = prepare(request)
     protocol_used, preset = prepared
-    view_target = _view_target(display, display_save, display_connect, force)
+    view_target = display_target(display, display_save, display_connect, force=force)
     lift = None
     if not sim:
         from ..lift import LiftStep
@@ -85,7 +86,7 @@ def collect(
                 lift.check_usable(interactive=sys.stdin.isatty())
             with CollectProgress(trials=trials, sub_trials=protocol_used.sub_trials, quiet=quiet or json_output,
                                  pairs_per_sub_trial=protocol_used.pairs_per_sub_trial) as status, \
-                    _live_view(rig, view_target) as view:
+                    work_display(rig, view_target, "gripkit collect", CollectDisplay) as view:
                 # On the simulated rig the world puts the object back between the fingers before each grasp,
                 # as the operator does: a dropped object would otherwise stay dropped for every later trial.
                 place = place_object_of(rig)
@@ -102,28 +103,6 @@ def collect(
                                "trials": [s.to_json() for s in summaries]}, allow_nan=False))
     else:
         print_summary(summaries, result.dataset, result.seed)
-
-
-def _view_target(display: bool, save: Path | None, connect: str | None, force: bool):  # noqa: ANN202
-    """The --display destinations, checked before anything opens; None without --display."""
-    if not (display or save or connect):
-        return None
-    from .view import check_target
-
-    return check_target(save, connect, force=force, save_option="--display-save", connect_option="--display-connect")
-
-
-@contextmanager
-def _live_view(rig, target):  # noqa: ANN001, ANN202
-    """The --display view of the pairs as they are recorded (handed to the viewer's own thread), or None."""
-    if target is None:
-        yield None
-        return
-    from ..view.live import CollectDisplay
-    from .view import live_view
-
-    with live_view(rig, target, "gripkit collect") as sink:
-        yield CollectDisplay(rig, sink)
 
 
 def _both(first, second):  # noqa: ANN001, ANN202

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import logging
 import sys
-from contextlib import contextmanager
 from enum import IntEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -93,8 +92,10 @@ def run_controller(
     from ..errors import UsageError
     from ..interrupts import stop_signals_as_interrupt
     from ..rig import ground_truth_of, open_rig
+    from ..view.live import ControlDisplay
     from ._numbers import FRAME_LATENCY_MS, LOOP_RATE_HZ, WAIT_S, WIDTH_MM, Span, check
     from ._outputs import check_output_file
+    from .view import display_target, work_display
 
     if controller not in CONTROLLERS:
         raise UsageError(f"--controller {controller!r} is not one of {', '.join(CONTROLLERS)}")
@@ -125,12 +126,7 @@ def run_controller(
                     "learnt from (train on frames from this rig)")
     if log is not None:
         check_output_file(log, "--log", force=force)
-    view_target = None
-    if display or display_save or display_connect:
-        from .view import check_target
-
-        view_target = check_target(display_save, display_connect, force=force, save_option="--display-save",
-                                   connect_option="--display-connect")
+    view_target = display_target(display, display_save, display_connect, force=force)
     with stop_signals_as_interrupt():
         rig = open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object, realtime=realtime,
                        frame_latency_s=frame_latency_ms / 1000.0)
@@ -146,7 +142,7 @@ def run_controller(
             meta: dict[str, Any] = {"weights": str(weights) if weights else None, "sim_object": sim_object}
             if bundle is not None:
                 meta["model_card"] = bundle.model_card
-            with _live_view(rig, view_target) as view:
+            with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
                 result = run_closed_loop(
                     rig,
                     chosen,
@@ -172,19 +168,6 @@ def run_controller(
     if code is not RunExit.HELD:
         sys.stderr.write(f"gripkit: run-controller: {result.outcome} (exit {int(code)})\n")
         raise typer.Exit(int(code))
-
-
-@contextmanager
-def _live_view(rig, target):  # noqa: ANN001, ANN202
-    """The --display view of each tick's frames (handed to the viewer's own thread), or None."""
-    if target is None:
-        yield None
-        return
-    from ..view.live import ControlDisplay
-    from .view import live_view
-
-    with live_view(rig, target, "gripkit run-controller") as sink:
-        yield ControlDisplay(rig, sink)
 
 
 class RunExit(IntEnum):

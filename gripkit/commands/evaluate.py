@@ -115,24 +115,19 @@ def _check_outputs(paths: list[Path], traces_file: Path | None, force: bool) -> 
 
 
 def _run(specs, jobs: int):  # noqa: ANN001, ANN202 - RunSpec list → Batch (imported lazily)
-    from ..console import live_display, stderr_console
     from ..evaluate.pool import run_all
+    from ._bars import counting_bar
 
-    if not live_display():
-        return run_all(specs, jobs=jobs)
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
+    with counting_bar(f"{len(specs)} runs on {jobs} processes") as progress:
+        if progress is None:
+            return run_all(specs, jobs=jobs)
+        finished: list[object] = []
 
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  TimeRemainingColumn(), transient=True, console=stderr_console()) as progress:
-        task = progress.add_task(f"{len(specs)} runs on {jobs} processes", total=len(specs))
-        return run_all(specs, jobs=jobs, on_result=lambda _r: progress.advance(task))
+        def count(result: object) -> None:
+            finished.append(result)
+            progress(len(finished), len(specs))
+
+        return run_all(specs, jobs=jobs, on_result=count)
 
 
 def _write(settings, batch, planned: int, wall_s: float, markdown_file: Path | None,  # noqa: ANN001

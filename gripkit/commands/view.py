@@ -6,10 +6,10 @@ and the stream with its drop-counting sink."""
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import typer
 
@@ -27,6 +27,9 @@ DISPLAY_SAVE_HELP = "Record the live view to this .rrd (implies --display)."
 DISPLAY_CONNECT_HELP = "Stream the live view to a rerun viewer at rerun+http://HOST:9876/proxy (implies --display)."
 
 log = logging.getLogger(__name__)
+
+
+T = TypeVar("T")
 
 
 def register(app: typer.Typer) -> None:
@@ -109,6 +112,27 @@ def check_target(save: Path | None, connect: str | None, *, force: bool, save_op
     if target.spawn:
         check_viewer_can_start(save_option, connect_option)
     return target
+
+
+def display_target(display: bool, save: Path | None, connect: str | None, *, force: bool) -> ViewTarget | None:
+    """The `--display`, `--display-save`, `--display-connect` of a command that works on the rig (collect,
+    run-controller), checked before anything opens; None without them."""
+    if not (display or save or connect):
+        return None
+    return check_target(save, connect, force=force, save_option="--display-save", connect_option="--display-connect")
+
+
+@contextmanager
+def work_display(
+    rig: Rig, target: ViewTarget | None, name: str, adapter: Callable[[Rig, ViewSink], T]
+) -> Iterator[T | None]:
+    """The --display view during work: `adapter(rig, sink)` turns the command's progress or ticks into frames
+    handed to the viewer's own thread; None without --display."""
+    if target is None:
+        yield None
+        return
+    with live_view(rig, target, name) as sink:
+        yield adapter(rig, sink)
 
 
 @contextmanager
