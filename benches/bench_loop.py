@@ -30,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
+from gripkit.clock import RealClock  # noqa: E402
 from gripkit.control.baselines import make_controller  # noqa: E402
 from gripkit.control.demo_weights import init_weights  # noqa: E402
 from gripkit.control.learned import LearnedMPCController  # noqa: E402
@@ -68,7 +69,7 @@ class Row:
 
 
 def run(rate_hz: float, with_encoder: bool, duration_s: float) -> Row:
-    rig = build_sim_rig(OBJECT, realtime=True, seed=1)
+    rig = build_sim_rig(OBJECT, clock=RealClock(), seed=1)  # the wall clock: ticks take their real time
     try:
         bundle = replace(init_weights("two-agent"), dt=1.0 / rate_hz)
         controller = make_controller("two-agent", weights=bundle, limits=[g.limits for g in rig.grippers])

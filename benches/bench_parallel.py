@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _timing import p99, timed  # noqa: E402
 from bench_loop import FixedEmbedding  # noqa: E402
 
+from gripkit.clock import RealClock  # noqa: E402
 from gripkit.control.baselines import make_controller  # noqa: E402
 from gripkit.control.demo_weights import init_weights  # noqa: E402
 from gripkit.control.learned import LearnedMPCController  # noqa: E402
@@ -40,7 +41,7 @@ WIRE_S = 0.0026
 
 
 def commands(parallel: bool, seconds: float, wire_s: float) -> list[float]:
-    rig = build_sim_rig("empty", realtime=True)
+    rig = build_sim_rig("empty", clock=RealClock())
     try:
         for emulator in rig.simulation.emulators:
             emulator.delay_replies(wire_s)
@@ -59,7 +60,7 @@ def commands(parallel: bool, seconds: float, wire_s: float) -> list[float]:
 
 
 def loop(parallel: bool, seconds: float) -> tuple[list[float], list[float], int]:
-    rig = build_sim_rig("wood_block", realtime=True, seed=1)
+    rig = build_sim_rig("wood_block", clock=RealClock(), seed=1)
     try:
         bundle = replace(init_weights("two-agent"), dt=0.04)
         controller = make_controller("two-agent", weights=bundle, limits=[g.limits for g in rig.grippers])
