@@ -36,7 +36,7 @@ def collect(
         None, "--protocol", help="Protocol file (default: the built-in slippage routine)."
     ),
     materials: Path | None = typer.Option(None, "--materials", help="Material presets file (default: built-in)."),
-    realtime: bool = typer.Option(False, "--realtime", help="With --sim: run the simulation on the wall clock."),
+    realtime: bool = typer.Option(False, "--realtime", help="With --sim: pace the simulation to the wall clock."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars or per-trial lines on stderr."),
     json_output: bool = typer.Option(False, "--json", help="Print the summary as one JSON object (no table)."),
     display: bool = typer.Option(False, "--display", help=DISPLAY_HELP),
