@@ -263,3 +263,18 @@ def test_robomimic_reads_the_export_by_split(root: Path, tmp_path: Path) -> None
     assert written.split is not None
     train, valid, _ = written.split
     assert counts == {"train": (train, 5 * train), "valid": (valid, 5 * valid)} and train > 0 and valid > 0
+
+
+def test_export_never_replaces_a_folder_holding_the_dataset(root: Path, tmp_path: Path) -> None:
+    """`--out ..` with --force would move the new export over the folder the dataset lives in, deleting it."""
+    from gripkit.export.staging import check_outside
+
+    for holder in (tmp_path, root.parent.parent):
+        with pytest.raises(UsageError, match="holds the dataset folder"):
+            check_outside(holder, root)
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    result = gripkit("dataset", "export", root, "--format", "lerobot", "--out", tmp_path, "--force")
+    assert result.returncode == 2 and result.stdout == ""
+    assert result.stderr == (f"gripkit: error: {tmp_path} holds the dataset folder {root}: replacing it "
+                             "would delete the dataset; write the export elsewhere\n")
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before

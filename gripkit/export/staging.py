@@ -25,9 +25,13 @@ def check_output_folder(path: Path, option: str, *, force: bool) -> None:
 
 
 def check_outside(out: Path, root: Path) -> None:
-    """An export inside the dataset folder would be read back as part of it."""
+    """An export inside the dataset folder would be read back as part of it; one replacing a folder that holds
+    the dataset (`--out ..` with --force) would delete the dataset it was made from."""
     if out.resolve().is_relative_to(root.resolve()):
         raise UsageError(f"{out}: write the export outside the dataset folder {root}")
+    if root.resolve().is_relative_to(out.resolve()):
+        raise UsageError(f"{out} holds the dataset folder {root}: replacing it would delete the dataset; "
+                         "write the export elsewhere")
 
 
 @contextmanager
