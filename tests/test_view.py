@@ -326,6 +326,16 @@ def test_devices_snapshot_needs_an_existing_folder(tmp_path: Path, capsys) -> No
     assert_one_line_error(code, stderr, "no such folder")
 
 
+def test_devices_snapshot_with_write_rig_is_refused_not_half_done(tmp_path: Path, capsys) -> None:
+    """--snapshot returned before --write-rig was looked at: the rig file asked for was silently not drafted."""
+    shots = tmp_path / "shots"
+    shots.mkdir()
+    code, stdout, stderr = run_in_process(capsys, "devices", "--snapshot", shots, "--sim",
+                                          "--write-rig", tmp_path / "rig.toml")
+    assert_one_line_error(code, stderr, "--write-rig and --snapshot are separate runs")
+    assert stdout == "" and not list(shots.iterdir()) and not (tmp_path / "rig.toml").exists()
+
+
 def test_devices_snapshot_without_a_mini_is_one_line(tmp_path: Path, capsys) -> None:
     from gripkit.drivers.gelsight import list_sensors
 

@@ -44,6 +44,11 @@ def devices(
     from ..drivers.serial_ports import list_serial_ports, stable_port_path
 
     if snapshot is not None:
+        if write_rig is not None:
+            from ..errors import UsageError
+
+            raise UsageError("--write-rig and --snapshot are separate runs: draft the rig file first, then take "
+                             "the snapshots with --rig FILE")
         for line in take_snapshots(snapshot, rig_file=rig_file, sim=sim):
             typer.echo(line)
         return
