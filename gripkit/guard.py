@@ -4,7 +4,7 @@ The closed loop, collection and replay each run inside `guarded(rig, ...)`: stop
 SIGHUP) stop the block as Ctrl-C does, and whatever ends it early (a fault, a stop request) first puts
 the grippers in the safe state and then leaves as one `ActivityStopped` whose line says what stopped where,
 why, and whether both grippers reached the safe state. It keeps the cause's exit code (130 for a stop). Any
-other exception (a bug) leaves as it is, after the safe state.
+other exception (a bug) leaves as it is, after the safe state and `on_stop`.
 """
 
 from __future__ import annotations
@@ -72,10 +72,13 @@ def guarded(
     except (GripkitError, KeyboardInterrupt) as exc:
         raise _stopped(rig, activity, exc, where, on_stop, error, note) from (
             None if isinstance(exc, KeyboardInterrupt) else exc)
-    except BaseException:
+    except BaseException as exc:
         # A bug, or a caller's own way out of its callback (evaluation stops a decided run so): not a fault to
-        # word, and the CLI reports a bug as one; the grippers are made safe all the same.
-        rig.go_safe()
+        # word, and the CLI reports a bug as one; the grippers are made safe all the same, and `on_stop` still
+        # records where and why (a tick log must not end without saying).
+        line = _stop_line(rig, activity, f"{type(exc).__name__}: {one_line(exc)}", rig.go_safe(), where, note)
+        if on_stop is not None:
+            on_stop(line)
         raise
     if safe_at_end:
         for problem in rig.go_safe():
@@ -94,16 +97,18 @@ def _stopped(
     """Put the grippers in the safe state and say so in the one error the activity ends with."""
     problems = rig.go_safe()
     interrupted = isinstance(exc, KeyboardInterrupt)
-    if interrupted:
-        cause = "stopped by the user (Ctrl-C)"
-    else:
-        cause = one_line(exc)
-    place = where()
-    line = f"{activity}{' ' + place if place else ''}: {cause}; {safe_state_line(rig, problems)}"
-    if note:
-        line += f"; {note}"
+    cause = "stopped by the user (Ctrl-C)" if interrupted else one_line(exc)
+    line = _stop_line(rig, activity, cause, problems, where, note)
     if on_stop is not None:
         on_stop(line)
     stopped = ActivityInterrupted(line, cause=exc) if interrupted else error(line, cause=exc)
     stopped.grippers_sent_safe = True
     return stopped
+
+
+def _stop_line(
+    rig: Rig, activity: str, cause: str, problems: list[str], where: Callable[[], str], note: str
+) -> str:
+    place = where()
+    line = f"{activity}{' ' + place if place else ''}: {cause}; {safe_state_line(rig, problems)}"
+    return f"{line}; {note}" if note else line

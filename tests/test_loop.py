@@ -633,3 +633,23 @@ def test_a_gripper_that_goes_silent_during_the_approach(make_rig: Callable[..., 
     assert isinstance(caught.value.cause, DeviceError)
     assert_stopped_by_error(read_log(log), caught.value)
     assert_safe_state(rig, agents=(1,))
+
+
+def test_a_bug_mid_run_is_logged_and_leaves_as_itself(make_rig: Callable[..., Rig], tmp_path: Path) -> None:
+    """A bug is no fault to word, but the tick log still ends saying where and why the run stopped."""
+    rig = make_rig(safe_state=SafeState.OPEN)
+    log = tmp_path / "bug.jsonl"
+
+    def bug() -> None:
+        raise ZeroDivisionError("division by zero")
+
+    with pytest.raises(ZeroDivisionError):
+        run_closed_loop(
+            rig, learned("two-agent", rig), duration_s=HOLD_S, start_width_mm=START_MM, log=log,
+            on_tick=on_tick_at(6, bug), **NO_APPROACH,
+        )
+    last = read_log(log)[-1]
+    assert last["type"] == "error" and last["tick"] == 6
+    assert "at tick 6" in last["message"] and "ZeroDivisionError: division by zero" in last["message"]
+    assert "'open' safe state" in last["message"]
+    assert_safe_state(rig)
