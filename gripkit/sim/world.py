@@ -53,10 +53,10 @@ BEAN_RADIUS_MM = 4.0
 """Curvature of a bean's convex back (ASSUMED): each bean in the patch presses the gel as a rigid sphere."""
 STEP_S = 0.002
 MAX_STEPS_PER_ADVANCE = 4000
+"""A long jump in time is integrated in at most this many steps (coarser ones) to bound the work."""
 HISTORY_S = 0.5
 """How far back `state(t)` answers from its record of past steps: a sensor's frame shows the world at its
 exposure, which is up to its delivery latency (tens of ms) before the read that asks for it."""
-"""A long jump in time is integrated in at most this many steps (coarser ones) to bound the work."""
 
 
 @dataclass(frozen=True)
