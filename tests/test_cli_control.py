@@ -338,6 +338,21 @@ def test_weights_trained_on_other_sensors_warn_and_run(weights: dict[str, Path],
     assert "trained with sensors AAAA-AAAA, BBBB-BBBB; this rig has SIM1-0001, SIM2-0002" in result.stderr
 
 
+def test_simulated_weights_on_a_real_rig_warn_then_open_the_rig(tmp_path: Path, capsys) -> None:
+    """The warning was logged through the --log option's value (a parameter named like the module's logger):
+    an internal error, exit 70, and weights trained in simulation could never be run on a real rig."""
+    from gripkit.control.shipped import demo_weights_path
+
+    rig_file = tmp_path / "none.toml"
+    for log in ((), ("--log", tmp_path / "ticks.jsonl")):
+        code, _, stderr = run_in_process(capsys, "run-controller", "--weights", demo_weights_path("two-agent"),
+                                         "--rig", rig_file, "--duration", "1", *log)
+        warning, error = stderr.strip().splitlines()
+        assert warning.startswith("gripkit: warning: ") and "trained on simulated frames only" in warning
+        assert error.startswith("gripkit: error: ") and str(rig_file) in error and "internal error" not in error
+        assert code not in (0, 70) and not (tmp_path / "ticks.jsonl").exists()
+
+
 def test_each_outcome_has_its_own_exit_code() -> None:
     from types import SimpleNamespace
 

@@ -36,7 +36,8 @@ if TYPE_CHECKING:
     from ..drivers.base import GripperLimits
 
 
-log = logging.getLogger(__name__)
+_log = logging.getLogger(__name__)
+"""Named apart from `run_controller`'s `log` (the --log file), which would shadow it there."""
 
 
 def register(app: typer.Typer) -> None:
@@ -122,7 +123,7 @@ def run_controller(
         announce_demo([controller])
     bundle = _load_weights(weights, controller)
     if bundle is not None and not sim and bundle.model_card.get("simulated_data"):
-        log.warning(f"{weights} was trained on simulated frames only; on a real rig it sees images it never "
+        _log.warning(f"{weights} was trained on simulated frames only; on a real rig it sees images it never "
                     "learnt from (train on frames from this rig)")
     if log is not None:
         check_output_file(log, "--log", force=force)
@@ -232,7 +233,7 @@ def _check_agent_order(bundle, rig) -> None:  # noqa: ANN001
             f"{bundle.source}: trained with agent 1 = sensor {trained[0]} and agent 2 = {trained[1]}, but the rig "
             f"has agent 1 = {present[0]}: swap agent1 and agent2 in the rig file"
         )
-    log.warning(f"{bundle.source} was trained with sensors {', '.join(trained)}; this rig has "
+    _log.warning(f"{bundle.source} was trained with sensors {', '.join(trained)}; this rig has "
                 f"{', '.join(present)} (sensors differ: expect a different tactile appearance)")
 
 
@@ -262,7 +263,7 @@ def _warn_if_encoder_slow(encoder, period_s: float) -> None:  # noqa: ANN001 - T
     tick_ms = encoder.tick_ms()
     budget_ms = ENCODER_SHARE_OF_PERIOD * period_s * 1000.0
     if tick_ms > budget_ms:
-        log.warning(f"the encoder takes {tick_ms:.0f} ms a tick on this machine ({encoder.provider}), more than "
+        _log.warning(f"the encoder takes {tick_ms:.0f} ms a tick on this machine ({encoder.provider}), more than "
                     f"{budget_ms:.0f} ms of the {period_s * 1000:.0f} ms control period: ticks will be missed "
                     "(use a smaller backbone, or a GPU build of onnxruntime)")
 
