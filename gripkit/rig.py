@@ -128,11 +128,10 @@ def open_gripper(
     name: str = "gripper",
     clock: Clock | None = None,
     store: CalibrationStore | None = None,
-    limits: GripperLimits | None = None,
     warn_if_uncalibrated: bool = False,
 ) -> RobotiqGripper:
-    """Connect to one gripper with its stored calibration (`stored_calibration`), within `cfg.limits` unless
-    `limits` are given; the rig and `gripkit gripper` both open grippers here.
+    """Connect to one gripper with its stored calibration (`stored_calibration`), within `cfg.limits`; the rig
+    and `gripkit gripper` both open grippers here.
 
     The limits are millimetres, enforced through the counts <-> mm calibration: with the model's nominal counts
     instead of this gripper's own, `min_opening_mm` could land millimetres closer than the sensors allow.
@@ -141,7 +140,7 @@ def open_gripper(
 
     calibration = stored_calibration(cfg, store or CalibrationStore())
     gripper = RobotiqGripper.connect(
-        gripper_address(cfg), slave_id=cfg.slave_id, model=cfg.model, name=name, limits=limits or cfg.limits,
+        gripper_address(cfg), slave_id=cfg.slave_id, model=cfg.model, name=name, limits=cfg.limits,
         clock=clock, serial=cfg.serial, calibration=calibration,
     )
     if calibration is None and warn_if_uncalibrated:
