@@ -12,6 +12,7 @@ recorded and `check_stop()` costs one attribute read.
 from __future__ import annotations
 
 import signal
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -76,8 +77,9 @@ def stop_signals_as_interrupt() -> Iterator[None]:
     always stops the command. A signal that was ignored when gripkit started (`nohup`, a background job of a
     non-interactive shell) stays ignored. Scopes nest (a command's around an activity's): only the outermost
     starts and ends with no stop recorded. In a worker process whose parent stops it
-    (`leave_stop_signals_to_the_parent`), the scope changes nothing."""
-    if _state.parent_stops:
+    (`leave_stop_signals_to_the_parent`), or outside the main thread (Python runs signal handlers there only, and
+    refuses to install one elsewhere: an activity a library caller runs in a thread), the scope changes nothing."""
+    if _state.parent_stops or threading.current_thread() is not threading.main_thread():
         yield
         return
 

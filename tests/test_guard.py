@@ -93,3 +93,27 @@ def test_safe_at_end_also_after_a_normal_end(rig) -> None:  # noqa: ANN001
     with guarded(rig, "rehearsal", safe_at_end=True):
         pass
     assert sent_safe(rig)
+
+
+def test_an_activity_runs_in_a_worker_thread(rig) -> None:  # noqa: ANN001
+    """Collection, the loop and replay are library calls too (a notebook may run one in a thread): there no stop
+    signal can arrive, so the guard installs no handler rather than failing before the activity starts."""
+    import threading
+
+    outcome: list[BaseException | str] = []
+
+    def activity() -> None:
+        try:
+            with guarded(rig, "rehearsal", safe_at_end=True):
+                rig.grippers[0].status()
+            outcome.append("ran")
+        except BaseException as exc:  # noqa: BLE001 - reported to the test's thread
+            outcome.append(exc)
+
+    worker = threading.Thread(target=activity)
+    worker.start()
+    worker.join(30.0)
+    assert outcome == ["ran"] and sent_safe(rig)
+    with pytest.raises(ActivityStopped, match="rehearsal: agent 1 gripper: overcurrent"):
+        with guarded(rig, "rehearsal"):  # and the main thread's guard still works after it
+            raise GripperFault("agent 1 gripper: overcurrent", 0x0E)
