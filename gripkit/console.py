@@ -26,9 +26,14 @@ def note(log: logging.Logger, message: str, *args: Any) -> None:
     log.log(NOTE, message, *args)
 
 
+_quiet = False
+"""`gripkit --quiet` (set by `configure_logging`): only warnings and errors on stderr, so no live display either."""
+
+
 def live_display(quiet: bool = False) -> bool:
-    """Whether a live display (progress bars) may draw: only on a terminal, and not when asked to be quiet."""
-    return not quiet and sys.stderr.isatty()
+    """Whether a live display (progress bars) may draw: only on a terminal, and not when asked to be quiet (by the
+    command's own option, or by `gripkit --quiet`)."""
+    return not (quiet or _quiet) and sys.stderr.isatty()
 
 
 def stderr_console():  # noqa: ANN201 - rich.console.Console, imported here so `gripkit --help` stays light
@@ -67,8 +72,10 @@ def _terminal_handler() -> logging.Handler:
 
 def configure_logging(*, verbose: int = 0, quiet: bool = False, log_file: Path | None = None) -> None:
     """gripkit's logger: NOTE and up on stderr by default, INFO with -v, DEBUG with -vv, warnings only with
-    --quiet (a safety warning is never hidden); `log_file` gets everything from DEBUG up with timestamps,
-    appended (never overwritten)."""
+    --quiet (a safety warning is never hidden; no progress bar either); `log_file` gets everything from DEBUG
+    up with timestamps, appended (never overwritten)."""
+    global _quiet
+    _quiet = quiet
     logger = logging.getLogger(LOGGER)
     for handler in [h for h in logger.handlers if getattr(h, "_gripkit", False)]:
         logger.removeHandler(handler)

@@ -146,3 +146,12 @@ def test_validate_and_pack_show_a_bar_on_the_terminal_only(
     piped = subprocess.run([sys.executable, "-m", "gripkit.cli", "dataset", command, str(one_trial), *extra,
                             *(["--force"] if command == "pack" else [])], capture_output=True, timeout=120)
     assert piped.returncode == 0 and bar not in piped.stderr and b"\x1b" not in piped.stderr + piped.stdout
+
+
+def test_the_root_quiet_draws_no_bar_on_a_terminal(one_trial: Path, tmp_path: Path) -> None:
+    """`gripkit --quiet` promises only warnings and errors on stderr; the bars drew all the same."""
+    code, terminal = run_with_stderr_on_a_terminal(["--quiet", "dataset", "validate", str(one_trial)],
+                                                   tmp_path / "out")
+    assert code == 0, terminal.decode(errors="replace")
+    assert b"checking images" not in terminal and b"\x1b[" not in terminal, terminal
+    assert b"ok:" in (tmp_path / "out").read_bytes()

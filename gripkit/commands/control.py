@@ -274,7 +274,9 @@ class _Progress:
     def __init__(self, duration_s: float) -> None:
         self.duration_s = duration_s
         self.phase: str | None = None
-        self.enabled = sys.stderr.isatty()
+        from ..console import live_display
+
+        self.enabled = live_display()
 
     def update(self, record) -> None:  # noqa: ANN001 - TickRecord
         if not self.enabled or record.phase == self.phase:

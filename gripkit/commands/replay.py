@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import logging
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -147,7 +146,9 @@ class _Progress:
         self._task = None
 
     def __enter__(self) -> _Progress:
-        if sys.stderr.isatty():
+        from ..console import live_display
+
+        if live_display():
             from rich.console import Console
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
