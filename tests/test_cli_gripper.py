@@ -239,6 +239,16 @@ def test_the_gripper_must_be_named_once() -> None:
     assert_one_line_failure(gripkit("gripper", "status", "--tcp", "localhost"), 2, "HOST:PORT")
 
 
+
+@pytest.mark.parametrize("command", [("move", "--width", "10"), ("open",), ("close",), ("calibrate",)])
+def test_a_gripper_not_named_is_the_only_line(command: tuple[str, ...]) -> None:
+    """Refused before anything else is said: no warning about "the gripper at None" ahead of the error."""
+    result = gripkit("gripper", *command)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.splitlines() == [
+        "gripkit: error: name the gripper with either --port PORT or --tcp HOST:PORT (see `gripkit devices`)"
+    ]
+
 def test_unknown_model_and_bad_sim_options() -> None:
     assert_one_line_failure(
         gripkit("gripper", "status", "--port", "/dev/ttyUSB97", "--model", "3F"), 2, "'3F'"

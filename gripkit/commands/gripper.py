@@ -255,6 +255,7 @@ def _envelope(model: str | None, port: str | None, tcp: str | None, slave_id: in
     from ..drivers.robotiq_codec import model_profile, whole_envelope
     from ..errors import UsageError
 
+    _check_named(port, tcp)  # first: what follows (and a command's warnings) name the gripper
     configured = _rig_gripper(port, tcp, slave_id)
     if configured is not None:
         path, cfg = configured
@@ -321,20 +322,25 @@ def _check_link(slave_id: int, baud: int) -> None:
     check("--baud", baud, BAUD)
 
 
+
+def _check_named(port: str | None, tcp: str | None) -> None:
+    """Exactly one of --port and --tcp names the gripper."""
+    from ..errors import UsageError
+
+    if (port is None) == (tcp is None):
+        raise UsageError("name the gripper with either --port PORT or --tcp HOST:PORT (see `gripkit devices`)")
+
+
 def _connect(
     port: str | None, tcp: str | None, slave_id: int, baud: int, model: str | None, *, full_stroke: bool = False
 ) -> RobotiqGripper:
     """Open the named gripper within its limits (`full_stroke`: the model's whole envelope, for calibration),
     the way the rig opens its grippers (`gripkit.rig.open_gripper`: the same calibration lookup by serial or
     address, refusing one measured on another model)."""
-    from ..errors import UsageError
     from ..rig import open_gripper
 
     _check_link(slave_id, baud)
-    if (port is None) == (tcp is None):
-        raise UsageError(
-            "name the gripper with either --port PORT or --tcp HOST:PORT (see `gripkit devices`)"
-        )
+    _check_named(port, tcp)
     return open_gripper(_named_gripper(port, tcp, slave_id, baud, model, full_stroke=full_stroke))
 
 
