@@ -30,6 +30,11 @@ _quiet = False
 """`gripkit --quiet` (set by `configure_logging`): only warnings and errors on stderr, so no live display either."""
 
 
+def quiet_asked() -> bool:
+    """Whether `gripkit --quiet` was given: a command's own status lines stay off stderr too."""
+    return _quiet
+
+
 def live_display(quiet: bool = False) -> bool:
     """Whether a live display (progress bars) may draw: only on a terminal, and not when asked to be quiet (by the
     command's own option, or by `gripkit --quiet`)."""

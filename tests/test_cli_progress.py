@@ -81,6 +81,9 @@ def test_collect_without_a_terminal_writes_one_line_per_trial(tmp_path: Path) ->
     assert result.returncode == 0, result.stderr
     assert result.stderr.splitlines() == ["recording trial_001 (1 of 2)", "recording trial_002 (2 of 2)"]
     assert "\x1b" not in result.stdout + result.stderr
+    quiet = subprocess.run([sys.executable, "-m", "gripkit.cli", "--quiet", *COLLECT, "--out", str(tmp_path / "q")],
+                           capture_output=True, text=True, timeout=120)
+    assert quiet.returncode == 0 and quiet.stderr == "", quiet.stderr  # `gripkit --quiet`: its lines too
 
 
 DEMO_RUN = ("run-controller", "--sim", "--object", "wood_block", "--duration", "0.2", "--grasp-timeout", "2", "--json")

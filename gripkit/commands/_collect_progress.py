@@ -12,7 +12,7 @@ import sys
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..console import live_display
+from ..console import live_display, quiet_asked
 from ._bars import bar_progress
 
 
@@ -23,7 +23,7 @@ class CollectProgress:
         self.total_pairs = trials * sub_trials * pairs_per_sub_trial
         self.trials = trials
         self.live = live_display(quiet)
-        self.quiet = quiet
+        self.quiet = quiet or quiet_asked()
         self.warnings: dict[str, list[str]] = {}
         self._trial: str | None = None
         self._trial_index = 0
