@@ -119,3 +119,17 @@ def test_a_failed_lift_keeps_the_trial_interrupted(tmp_path: Path) -> None:
     finally:
         rig.close()
     assert '"status": "interrupted"' in (out / "trial_001" / "trial.json").read_text()
+
+
+def test_a_failed_lowering_after_a_complete_trial_says_so(tmp_path: Path) -> None:
+    """The stop line names where the routine was: the trial is written and complete, the lift failed after it
+    (not "in sub-trial 4", which would send the operator looking for a half-written sub-trial)."""
+    out = tmp_path / "ds"
+    rig = build_sim_rig("wood_block", seed=1)
+    try:
+        with pytest.raises(ActivityStopped, match=r"^collection after trial_001 \(complete\), lowering the lift: "):
+            run_collection(rig, CollectionRequest(material="wood", out=out, trials=1, seed=7),
+                           place_object=rig.place_object, lift=command_step(f"{PY} -c 'pass'", f"{PY} -c 'exit(1)'"))
+    finally:
+        rig.close()
+    assert '"status": "complete"' in (out / "trial_001" / "trial.json").read_text()

@@ -181,6 +181,7 @@ class SlippageRunner:
             raise
         trial.finish("complete")
         if self.lift is not None and plan.material != EMPTY_MATERIAL:
+            self.position = f"after {trial.name} (complete), lowering the lift"
             self.lift.lower()  # the trial is written and complete; a failure here stops the session
         return trial.name
 
