@@ -180,8 +180,9 @@ class SlippageRunner:
             _quietly(lambda: trial.finish("interrupted", reason))
             raise
         trial.finish("complete")
+        self.position = f"after {trial.name} (complete)"  # until the next trial begins
         if self.lift is not None and plan.material != EMPTY_MATERIAL:
-            self.position = f"after {trial.name} (complete), lowering the lift"
+            self.position += ", lowering the lift"
             self.lift.lower()  # the trial is written and complete; a failure here stops the session
         return trial.name
 
