@@ -78,3 +78,23 @@ def test_init_refuses_bad_options(tmp_path: Path) -> None:
     one_line_error(run("init", "--kind", "single", "--out", str(tmp_path / "S.npz"), "--seed", "-1"), "--seed")
     one_line_error(run("init", "--out", str(tmp_path / "W.npz")), "--kind")
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_info_json_of_a_card_with_an_undefined_metric_is_null(tmp_path: Path) -> None:
+    """A card is JSON that may hold NaN (a metric over no rows; `json.dumps` writes it), and the bundle loads; the
+    strict `--json` output then failed as an internal error instead of writing null, as replay's JSON does."""
+    import json
+    from dataclasses import replace
+
+    from gripkit.control.weights import save_weights
+
+    path = tmp_path / "W.npz"
+    assert run("init", "--kind", "single", "--out", str(path)).returncode == 0
+    bundle = load_weights(path)
+    card = {**bundle.model_card, "validation": {"rows": 0, "overall": {"model": {"mae_mm": float("nan")}}}}
+    save_weights(path, replace(bundle, model_card=card))
+    result = run("info", str(path), "--json")
+    assert result.returncode == 0, result.stderr
+    info = json.loads(result.stdout)
+    assert info["model_card"]["validation"] == {"rows": 0, "overall": {"model": {"mae_mm": None}}}
+    assert info["model_card"]["notes"] == bundle.model_card["notes"]
