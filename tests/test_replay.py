@@ -363,3 +363,23 @@ def test_plot_of_the_trial_with_predictions(dataset: Path, weights: dict[str, Pa
     path = plot_trial(trial, tmp_path / "trial.png", predictions=predictions)
     image = cv2.imread(str(path))
     assert image is not None and image.shape == (680, 1200, 3), "openings panel and error panel"
+
+
+def test_an_earlier_replay_is_not_overwritten_unasked(dataset: Path, tmp_path: Path) -> None:
+    """A replay's fresh frames are a rig session's worth: a second replay into the same folder is refused before
+    any gripper moves, unless forced; an interrupted replay's frames count too."""
+    trial = open_dataset(dataset).trial("1")
+    out = tmp_path / "out"
+    rig = build_sim_rig("wood_block", seed=1)
+    try:
+        replay_on_rig(trial, rig, out)
+        before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+        with pytest.raises(UsageError, match=r"already holds a replay \(.*replay.json\)"):
+            replay_on_rig(trial, rig, out)
+        assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+        (out / "replay.json").unlink()  # as an interrupted replay leaves it: frames, no summary
+        with pytest.raises(UsageError, match="already holds a replay"):
+            replay_on_rig(trial, rig, out)
+        assert replay_on_rig(trial, rig, out, force=True).frames
+    finally:
+        rig.close()

@@ -21,18 +21,18 @@ REPLAY_FILE = "replay.json"
 
 
 def replay_on_rig(
-    trial: Trial, rig: Rig, out_dir: Path, *, progress: ReplayProgress | None = None
+    trial: Trial, rig: Rig, out_dir: Path, *, progress: ReplayProgress | None = None, force: bool = False
 ) -> RigReplayResult:
     """Drive both grippers through the trial's recorded commands and record fresh frames for comparison.
 
     Speeds, force, settle times and time-outs are the recording's protocol's (grasp speed into the first
     frame, return speed into each later sub-trial, step speed within one), each clamped to the rig's limits.
     The rig ends in its safe state; on Ctrl-C or a fault it is put there at once and the error says so. The
-    rig stays open: it is the caller's to close.
+    rig stays open: it is the caller's to close. An earlier replay in `out_dir` is overwritten only with `force`.
     """
     out_dir = Path(out_dir)
     check_replayable_on_rig(trial)
-    check_replay_out_dir(trial, out_dir)
+    check_replay_out_dir(trial, out_dir, force=force)
     frames = trial_frames(trial)
     if not frames:
         raise UsageError(f"{trial.path}: no recorded frames to replay")
@@ -105,19 +105,33 @@ def check_replayable_on_rig(trial: Trial) -> None:
         raise UsageError(f"{dataset.root} records {dataset.agents} agent(s); the rig has {len(AGENTS)}")
 
 
-def check_replay_out_dir(trial: Trial, out_dir: Path) -> None:
-    """Fresh frames never go inside the dataset (the writer is the only code that writes there), and the folder
-    is created now, so that one that cannot be is refused before any gripper moves."""
+def check_replay_out_dir(trial: Trial, out_dir: Path, *, force: bool = False) -> None:
+    """Fresh frames never go inside the dataset (the writer is the only code that writes there), an earlier
+    replay's frames (a rig session's worth) are not overwritten unless `force`, and the folder is created now, so
+    that one that cannot be is refused before any gripper moves."""
     root = trial.dataset.root.resolve()
     target = out_dir.resolve()
     if target == root or root in target.parents:
         raise UsageError(f"replay output {out_dir} lies inside the dataset {trial.dataset.root}: choose another")
     if target.exists() and not target.is_dir():
         raise UsageError(f"replay output {out_dir} exists and is not a folder")
+    earlier = _earlier_replay(out_dir)
+    if earlier is not None and not force:
+        raise UsageError(f"replay output {out_dir} already holds a replay ({earlier}): choose another folder or "
+                         "remove it")
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UsageError(f"replay output {out_dir} cannot be created: {exc.strerror or exc}") from None
+
+
+def _earlier_replay(out_dir: Path) -> Path | None:
+    """A file an earlier replay wrote in `out_dir` (its summary, fresh frames or sheets), if there is one."""
+    if not out_dir.is_dir():
+        return None
+    candidates = [out_dir / REPLAY_FILE] if (out_dir / REPLAY_FILE).exists() else []
+    candidates += [*out_dir.glob("*/*_replay.png"), *out_dir.glob("*/compare_f*.png")]
+    return candidates[0] if candidates else None
 
 
 def _command_both(
