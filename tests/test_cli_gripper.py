@@ -150,6 +150,17 @@ def test_calibrate_stores_the_counts_for_later_commands(sim: SimGripper, calibra
     }
 
 
+
+def test_quiet_keeps_the_warnings_that_keep_hands_clear(sim: SimGripper, calibration_file: Path) -> None:
+    """`--quiet` drops notes, not the warning that the fingers are about to sweep or close fully."""
+    activated = gripkit("--quiet", "gripper", "activate", "--reset", *sim.connection())
+    assert activated.returncode == 0, activated.stderr
+    assert "gripkit: warning: activation sweeps the fingers fully open and fully closed" in activated.stderr
+    calibrated = gripkit("--quiet", "gripper", "calibrate", *sim.connection())
+    assert calibrated.returncode == 0, calibrated.stderr
+    assert "gripkit: warning: calibration opens and closes the fingers fully: the jaws must be empty" in (
+        calibrated.stderr)
+
 # -------------------------------------------------------------------------------- bad inputs
 def test_missing_port() -> None:
     assert_one_line_failure(

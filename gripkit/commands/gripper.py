@@ -19,8 +19,6 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from ..console import note
-
 if TYPE_CHECKING:
     from ..config import GripperConfig
     from ..drivers.base import GripperLimits, GripperStatus
@@ -91,7 +89,7 @@ def activate(
             typer.echo(f"already active: left alone ({_summary(before)})")
             return
         if reset or not before.fault_major:  # a latched fault without --reset is refused: nothing sweeps
-            _note(_SWEEP_WARNING.format(stroke=f"0..{gripper.profile.stroke_mm:g} mm of a {gripper.model}"))
+            _warn(_SWEEP_WARNING.format(stroke=f"0..{gripper.profile.stroke_mm:g} mm of a {gripper.model}"))
         status = gripper.activate(timeout, reset=reset)
         typer.echo(f"activated ({_summary(status)})")
 
@@ -126,7 +124,7 @@ def calibrate(
             "sensors off, empty the jaws and add --full-stroke"
         )
     with _connect(port, tcp, slave_id, baud, model, full_stroke=full_stroke) as gripper:
-        _note("calibration opens and closes the fingers fully: the jaws must be empty")
+        _warn("calibration opens and closes the fingers fully: the jaws must be empty")
         calibration = gripper.calibrate(timeout)
         store = CalibrationStore()
         store.save(gripper.calibration_key, calibration, model=gripper.model)
@@ -366,10 +364,6 @@ def _summary(current: GripperStatus) -> str:
     fault = f", fault 0x{current.fault:02X} {current.fault_text}" if current.fault else ""
     state = current.object.value if current.going else ("stopped" if current.activated else "not activated")
     return f"width {current.opening_mm:.1f} mm, {state}, current {current.current_ma:.0f} mA{fault}"
-
-
-def _note(message: str) -> None:
-    note(log, message)
 
 
 def _warn(message: str) -> None:
