@@ -76,9 +76,9 @@ def guarded(
         # A bug, or a caller's own way out of its callback (evaluation stops a decided run so): not a fault to
         # word, and the CLI reports a bug as one; the grippers are made safe all the same, and `on_stop` still
         # records where and why (a tick log must not end without saying).
-        line = _stop_line(rig, activity, f"{type(exc).__name__}: {one_line(exc)}", rig.go_safe(), where, note)
+        problems = rig.go_safe()  # first: nothing said about the exception may keep the grippers from it
         if on_stop is not None:
-            on_stop(line)
+            on_stop(_stop_line(rig, activity, f"{type(exc).__name__}: {one_line(exc)}", problems, where, note))
         raise
     if safe_at_end:
         for problem in rig.go_safe():
