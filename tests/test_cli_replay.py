@@ -113,6 +113,18 @@ def test_on_rig_sim_replays_into_the_default_folder(dataset: Path, tmp_path: Pat
     assert all(np.isfinite(frame["pixel_difference"]).all() for frame in on_rig["per_frame"])
 
 
+def test_a_second_replay_into_the_same_folder_needs_force(dataset: Path, tmp_path: Path) -> None:
+    """The folder's earlier replay is refused unless --force; the command's --force did not reach it, so an earlier
+    replay could not be overwritten at all."""
+    on_rig = ("replay", "1", "--dataset", dataset, "--on-rig", "--sim", "--out", tmp_path / "out", "--json")
+    assert gripkit(*on_rig).returncode == 0
+    again = gripkit(*on_rig)
+    assert_one_line_error(again, "already holds a replay")
+    forced = gripkit(*on_rig, "--force")
+    assert forced.returncode == 0, forced.stderr
+    assert json.loads(forced.stdout)["on_rig"]["frames"] == 4 * PAIRS
+
+
 def write_weights(source: Path, target: Path, change: Callable[[dict[str, np.ndarray]], None]) -> Path:
     with np.load(source, allow_pickle=False) as archive:
         arrays = {name: archive[name] for name in archive.files}

@@ -39,7 +39,7 @@ def replay(
         None, "--out", "-o", help="With --on-rig: folder for the fresh frames (default: ./replay/TRIAL)."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print machine-readable JSON instead of a table."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot, and an earlier replay in --out."),
 ) -> None:
     """Summarise a recorded trial; optionally run a controller over it, plot it, or replay it on a rig."""
     from ..collect.dataset import open_dataset
@@ -63,7 +63,7 @@ def replay(
     out = out or Path("replay") / recorded.name
     if on_rig:  # refuse what would fail on the rig before any frame is encoded
         check_replayable_on_rig(recorded)
-        check_replay_out_dir(recorded, out)
+        check_replay_out_dir(recorded, out, force=force)
         if sim and sim_object is None:
             sim_object = recorded.meta.get("sim_object")
             if not sim_object:
@@ -75,7 +75,7 @@ def replay(
         predictions = _demo_predictions(recorded)
     else:
         predictions = None
-    rig_result = _replay_on_rig(recorded, sim, sim_object, rig_file, out) if on_rig else None
+    rig_result = _replay_on_rig(recorded, sim, sim_object, rig_file, out, force) if on_rig else None
     if plot is not None:
         plot_trial(recorded, plot, predictions=predictions, rig_result=rig_result, dpi=dpi)
 
@@ -121,7 +121,7 @@ def _check_plot_path(plot: Path, force: bool, dpi: int) -> None:
 
 
 def _replay_on_rig(
-    recorded: Trial, sim: bool, sim_object: str | None, rig_file: Path | None, out: Path
+    recorded: Trial, sim: bool, sim_object: str | None, rig_file: Path | None, out: Path, force: bool
 ) -> RigReplayResult:
     """Open the rig asked for (never a silent fallback to simulation), replay, and close it."""
     from ..interrupts import stop_signals_as_interrupt
@@ -133,7 +133,7 @@ def _replay_on_rig(
         try:
             rig.check_ready()
             with _Progress() as display:
-                return replay_on_rig(recorded, rig, out, progress=display.update)
+                return replay_on_rig(recorded, rig, out, progress=display.update, force=force)
         finally:
             rig.close()
 
