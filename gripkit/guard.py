@@ -59,7 +59,7 @@ def guarded(
 ) -> Iterator[None]:
     """Run the block as `activity` on `rig`. `where()` names the point reached (a tick, a frame) for the stop
     line, `on_stop(line)` records it (a tick log) before it is raised as `error(line, cause=...)`
-    (`ActivityInterrupted` for a stop).
+    (`ActivityInterrupted` for a stop); a bug's line is recorded too, and the bug leaves as itself.
     `safe_at_end`: also go to the safe state when the block ends normally (collection, replay), logging any
     gripper that could not reach it. `note` ends the stop line (what was kept, how to go on)."""
     try:
