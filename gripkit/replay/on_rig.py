@@ -117,8 +117,8 @@ def check_replay_out_dir(trial: Trial, out_dir: Path, *, force: bool = False) ->
         raise UsageError(f"replay output {out_dir} exists and is not a folder")
     earlier = _earlier_replay(out_dir)
     if earlier is not None and not force:
-        raise UsageError(f"replay output {out_dir} already holds a replay ({earlier}): choose another folder or "
-                         "remove it")
+        raise UsageError(f"replay output {out_dir} already holds a replay ({earlier}): choose another --out, or "
+                         "pass --force to overwrite it")
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
