@@ -135,6 +135,41 @@ def test_staging_keeps_the_old_export_until_the_new_one_is_complete(tmp_path: Pa
         pass
 
 
+def test_staging_puts_the_old_export_back_when_the_new_one_cannot_take_its_place(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import gripkit.export.staging as staging
+
+    out = tmp_path / "export"
+    out.mkdir()
+    (out / "old.txt").write_text("weeks of work")
+    real_replace, calls = staging.os.replace, []
+
+    def second_rename_fails(src, dst):  # noqa: ANN001, ANN202 - the disk fills between the two renames
+        calls.append((src, dst))
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(staging.os, "replace", second_rename_fails)
+    with pytest.raises(DataError, match="No space left"), staged(out) as tmp:
+        tmp.mkdir()
+        (tmp / "new.txt").write_text("new")
+    assert (out / "old.txt").read_text() == "weeks of work"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["export"]
+
+
+def test_staging_restores_an_old_export_a_killed_run_had_moved_aside(tmp_path: Path) -> None:
+    out = tmp_path / "export"
+    aside = tmp_path / ".export.replaced"  # killed between its two renames: the old export sits aside
+    aside.mkdir()
+    (aside / "old.txt").write_text("weeks of work")
+    with pytest.raises(RuntimeError, match="stop"), staged(out) as tmp:
+        tmp.mkdir()
+        raise RuntimeError("stop")
+    assert (out / "old.txt").read_text() == "weeks of work" and not aside.exists()
+
+
 def test_output_folder_rules(tmp_path: Path) -> None:
     (tmp_path / "file").write_text("x")
     (tmp_path / "folder").mkdir()

@@ -40,6 +40,8 @@ def staged(out: Path) -> Iterator[Path]:
     exit move it to `out`, replacing what was there, and on any error or stop remove it."""
     tmp = out.with_name(f".{out.name}.partial")
     old = out.with_name(f".{out.name}.replaced")
+    if old.exists() and not (out.exists() or out.is_symlink()):
+        os.replace(old, out)  # an earlier run was killed between its two renames: its old export goes back
     for leftover in (tmp, old):  # what an earlier killed run left: ours by its name
         _remove(leftover)
     try:
@@ -48,9 +50,15 @@ def staged(out: Path) -> Iterator[Path]:
         if not tmp.exists():
             raise DataError(f"{out}: the export wrote nothing")
         _fsync(tmp)
-        if out.exists() or out.is_symlink():
+        aside = out.exists() or out.is_symlink()
+        if aside:
             os.replace(out, old)  # only now, with the new export complete
-        os.replace(tmp, out)
+        try:
+            os.replace(tmp, out)
+        except OSError:
+            if aside:
+                os.replace(old, out)  # the new export could not take its place: the old one keeps it
+            raise
     except OSError as exc:
         raise DataError(f"cannot write {out}: {exc.strerror or exc}") from None
     finally:
