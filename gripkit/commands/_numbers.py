@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 from ..errors import UsageError
+from ..sim.latency import MAX_LATENCY_S
 
 
 @dataclass(frozen=True)
@@ -75,8 +76,8 @@ STIFFNESS_N_MM = Span(0, 10_000, "N/mm", low_open=True)
 TRIALS = Span(1, 10_000, integer=True)
 LOOP_RATE_HZ = Span(1, 60, "Hz")
 """A loop reading GelSight frames (25 fps on a Mini): LeTac-MPC ran its camera-bound loops at 25-60 Hz."""
-FRAME_LATENCY_MS = Span(0, 400, "ms")
-"""The simulated sensors' frame latency: up to ten frames at 25 fps (`gripkit.sim.sensor.MAX_LATENCY_S`)."""
+FRAME_LATENCY_MS = Span(0, MAX_LATENCY_S * 1000.0, "ms")
+"""The simulated sensors' frame latency (`gripkit.sim.latency`)."""
 
 
 def check(option: str, value: float | None, span: Span) -> None:

@@ -23,12 +23,11 @@ from ..drivers.agents import agent_index
 from ..drivers.base import TactileFrame, TactileSensor
 from ..drivers.sensor_bookkeeping import ReadStats, SensorBookkeeping
 from ..errors import SensorError, UsageError
+from .latency import MAX_LATENCY_S
 from .tactile import RenderedFrame, TactileRenderer
 from .world import ContactState, World, WorldState
 
 _EPS = 1e-9
-MAX_LATENCY_S = 0.4
-"""Longest frame latency the world's record of its past steps can serve (`world.HISTORY_S`), with a margin."""
 
 
 @dataclass(frozen=True)
