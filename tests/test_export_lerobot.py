@@ -14,6 +14,7 @@ import pytest
 
 from gripkit.collect.dataset import DatasetWriter, open_dataset
 from gripkit.errors import UsageError
+from gripkit.export.lerobot import _one_element_arrays_are_scalars
 from tests.dataset_builder import RIG, begin, commit_sub_trial, small_protocol, write_sub_trial, write_trial
 from tests.test_letac_import import tree  # noqa: F401 - the fixture: a small LeTac-MPC tree
 
@@ -71,14 +72,6 @@ def test_lerobot_export_loads_back_with_its_episode_and_frame_counts(root: Path,
                 assert np.array_equal(np.rint(pixels * 255).astype(np.uint8).transpose(1, 2, 0), image)
             assert item["task"] == f"{trial.material}/{trial.meta['sim_object']}"
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
-
-
-def _one_element_arrays_are_scalars() -> bool:
-    try:
-        float(np.zeros(1))
-    except TypeError:
-        return False
-    return True
 
 
 @pytest.mark.skipif(not LEROBOT, reason="LeRobot's dataset API does not import here; the refusal is tested instead")
