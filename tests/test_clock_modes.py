@@ -64,3 +64,9 @@ def test_bad_frame_latency_is_one_line(
 ) -> None:
     code, _, err = run_in_process(capsys, "run-controller", "-c", "pd", *args)
     assert_one_line_error(code, err, fragment)
+
+
+@pytest.mark.parametrize("value", ["-1", "nan", "500"])
+def test_evaluate_refuses_a_bad_frame_latency_in_one_line(capsys: pytest.CaptureFixture[str], value: str) -> None:
+    code, _, err = run_in_process(capsys, "evaluate", "--sim", "--runs", "1", "--frame-latency-ms", value)
+    assert_one_line_error(code, err, f"--frame-latency-ms {value}")
