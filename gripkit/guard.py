@@ -65,11 +65,9 @@ def guarded(
     try:
         with stop_signals_as_interrupt():
             yield
-    except ActivityStopped as exc:
-        if exc.grippers_sent_safe:
-            raise  # an inner guard has already stopped the grippers and said so
-        raise _stopped(rig, activity, exc, where, on_stop, error, note) from exc
     except (GripkitError, KeyboardInterrupt) as exc:
+        if isinstance(exc, ActivityStopped) and exc.grippers_sent_safe:
+            raise  # an inner guard has already stopped the grippers and said so
         raise _stopped(rig, activity, exc, where, on_stop, error, note) from (
             None if isinstance(exc, KeyboardInterrupt) else exc)
     except BaseException as exc:
