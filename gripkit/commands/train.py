@@ -1,8 +1,15 @@
-"""`gripkit train`: learn the encoder and the MPC from datasets and write the weights bundle (needs torch)."""
+"""`gripkit train`: learn the encoder and the MPC from datasets into a run folder (needs torch).
+
+The training options are not written here: they are built from the settings' declaration
+(`gripkit.train.settings.TrainConfig`), each with its one name, default, range and help. An option given on
+the command line overrides `--config FILE`, which overrides the defaults; `--resume DIR` continues DIR's run
+with its own configuration (only epochs, early stopping, device and threads may change).
+"""
 
 from __future__ import annotations
 
 import importlib.util
+import inspect
 import json
 import logging
 from pathlib import Path
@@ -10,9 +17,11 @@ from typing import Any
 
 import typer
 
-from ..console import live_display, stderr_console
+from ..console import live_display
+from ..train import settings
 
 INSTALL_HINT = "pip install 'gripkit[train]'"
+log = logging.getLogger("gripkit.train")
 
 
 def register(app: typer.Typer) -> None:
@@ -20,140 +29,152 @@ def register(app: typer.Typer) -> None:
     app.command("train")(train)
 
 
-def train(
-    data: list[Path] = typer.Argument(..., help="Dataset folders or .h5 packs (recorded on one rig)."),
-    out: Path = typer.Option(..., "--out", "-o", help="Weights bundle to write (.npz)."),
-    kind: str = typer.Option("two-agent", "--kind", help="two-agent (the paper's) or single (LeTac-MPC)."),
-    backbone: str = typer.Option("small", "--backbone", help="small (trained end to end), resnet18, resnet152."),
-    backbone_weights: Path | None = typer.Option(
-        None, "--backbone-weights", help="ImageNet weights of a ResNet (torchvision's .pth); else torch's cache."
-    ),
-    head_norm: str = typer.Option(
-        "layer", "--head-norm", help="Head normalisation: layer, batch (the authors' code) or none."
-    ),
-    image_px: int | None = typer.Option(None, "--image-px", help="Network input side (default 112 small, 224 ResNet)."),
-    epochs: int = typer.Option(200, "--epochs", help="Epochs (the paper: 200)."),
-    batch_size: int = typer.Option(256, "--batch-size", help="Samples per batch."),
-    lr: float = typer.Option(1e-4, "--lr", help="Adam learning rate."),
-    weight_decay: float = typer.Option(1e-4, "--weight-decay", help="Adam weight decay."),
-    plateau_factor: float = typer.Option(0.5, "--plateau-factor", help="LR factor when validation stalls."),
-    plateau_patience: int = typer.Option(10, "--plateau-patience", help="Epochs without progress before that."),
-    seed: int = typer.Option(0, "--seed", help="Fixes the split, the initial weights and the batch order."),
-    val_fraction: float = typer.Option(0.2, "--val-fraction", help="Share of trials (not frames) that validate."),
-    val_material: str | None = typer.Option(None, "--val-material", help="Hold this whole material out instead."),
-    horizon: int = typer.Option(15, "--horizon", help="MPC horizon N (the paper: 15)."),
-    embedding_size: int = typer.Option(20, "--embedding-size", help="Embedding size M (the paper: 20)."),
-    dt: float = typer.Option(0.1, "--dt", help="MPC period in s: the control rate it will run at (paper: 10 Hz)."),
-    threads: int = typer.Option(2, "--threads", help="CPU threads for torch."),
-    cache: Path | None = typer.Option(None, "--cache", help="Feature cache of frozen backbones (~/.cache/gripkit)."),
-    resume: bool = typer.Option(False, "--resume", help="Continue from the last checkpoint of this run."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing bundle, log and checkpoints."),
-    json_output: bool = typer.Option(False, "--json", help="Print the final summary as one JSON object."),
+def _train(
+    data: list[Path] | None,
+    out: Path | None,
+    resume: Path | None,
+    config_file: Path | None,
+    force: bool,
+    cache: Path | None,
+    json_output: bool,
+    **given: Any,
 ) -> None:
-    """Train the tactile encoder and the MPC (Sec. III-B of the paper) and export the weights bundle."""
-    from ..errors import Interrupted, UsageError
+    """Train the tactile encoder and the MPC (Sec. III-B of the paper) into a run folder."""
+    from ..errors import GripkitError, Interrupted, UsageError
 
-    try:  # gripkit.train is the one package that imports torch
-        from ..train import checkpoint
+    try:  # gripkit.train's trainer is the one package that imports torch
+        from ..train.device import resolve_device
         from ..train.export import export
-        from ..train.layer import MPCConstants
-        from ..train.trainer import TrainConfig
         from ..train.trainer import train as run_training
     except ModuleNotFoundError as exc:
         if (exc.name or "").split(".")[0] != "torch":
             raise
         raise UsageError(f"gripkit train needs the training extra (torch): {INSTALL_HINT}") from None
     from ..interrupts import stop_signals_as_interrupt
-    from ..train.metrics import summary_lines
+    from ..train.config_file import config_text
+    from ..train.metrics import summary_lines, verdict
+    from ..train.run_folder import claim_new, claim_resume
+    from ._train_progress import TrainProgress
 
-    config = TrainConfig(
-        kind=kind, backbone=backbone, backbone_weights=None if backbone_weights is None else str(backbone_weights),
-        head_norm=head_norm, image_px=image_px, epochs=epochs, batch_size=batch_size, lr=lr, weight_decay=weight_decay,
-        plateau_factor=plateau_factor, plateau_patience=plateau_patience, seed=seed, val_fraction=val_fraction,
-        val_material=val_material, threads=threads,
-        constants=MPCConstants(horizon=horizon, embedding_size=embedding_size, dt=dt),
-    )
-    config.check()
-    paths = _Outputs(out)
-    paths.claim(resume=resume, force=force)
-    display = _Display(enabled=live_display(json_output))
-    with stop_signals_as_interrupt(), paths.open_log(resume) as log, display:
-        try:
-            run = run_training(
-                data, config, checkpoints=paths.checkpoints, log=log, resume=resume, cache_dir=cache,
-                progress=display.update,
-            )
-        except KeyboardInterrupt:
-            kept = checkpoint.saved_epochs(paths.checkpoints)
-            where = (
-                f"epoch {kept[-1]}'s checkpoint in {paths.checkpoints} is kept: continue with --resume"
-                if kept else "no epoch had finished"
-            )
-            raise Interrupted(f"training stopped by the user; no bundle written; {where}") from None
-        written, difference = export(run, out)
-        plot = _plot(run, paths.plot)
-        log({"type": "result", "weights": str(written), "validation": run.metrics})
+    config, datasets = _configuration(data, out, resume, config_file, force, given)
+    resolve_device(config.device)  # `--device cuda` without one: refused before any folder is touched
+    claim = claim_resume(resume) if resume is not None else claim_new(out, force=force)  # type: ignore[arg-type]
+    work = claim.work
+    text = config_text(config, [str(d.resolve()) for d in datasets])
+    if resume is None:
+        _write_atomic(work.config, text)
+    run_log = _Log(work.log, append=resume is not None,
+                   first=None if resume is None else lambda: _write_atomic(work.config, text))
+    progress = TrainProgress(live=live_display(json_output), early_stop=config.early_stop)
+    try:
+        with stop_signals_as_interrupt(), run_log, progress:
+            run = run_training(datasets, config, checkpoints=work.checkpoints, log=run_log, resume=resume is not None,
+                               cache_dir=cache, progress=progress.update)
+            written, difference = export(run, work.weights)
+            plot = _plot(run, work.plot)
+            judged = verdict(run.metrics)
+            run_log({"type": "result", "weights": str(claim.target.weights), "exported_epoch": run.exported_epoch,
+                     "validation": run.metrics, "verdict": judged.to_json()})
+    except KeyboardInterrupt:
+        where = claim.abandon() or "no epoch had finished"
+        raise Interrupted(f"training stopped by the user; no bundle written; {where}") from None
+    except GripkitError as exc:
+        where = claim.abandon()
+        raise type(exc)(f"{exc}; {where}" if where else str(exc)) from None
+    except BaseException:
+        claim.abandon()
+        raise
+    folder = claim.finish()
+    weights = folder.weights
     summary = {
-        "weights": str(written), "kind": config.kind, "backbone": config.backbone, "epochs": len(run.history),
+        "weights": str(weights), "run": str(folder.path), "config": str(folder.config), "kind": config.kind,
+        "backbone": config.backbone, "epochs": len(run.history), "exported_epoch": run.exported_epoch,
+        "stopped_early": run.stopped_early, "device": run.device,
         "samples": {"train": len(run.train), "validation": len(run.val)}, "split": run.split.rule,
-        "validation": run.metrics, "log": str(paths.log), "plot": None if plot is None else str(plot),
-        "checkpoints": str(paths.checkpoints), "onnx_max_difference": difference,
+        "validation": run.metrics, "verdict": judged.to_json(), "log": str(folder.log),
+        "plot": None if plot is None else str(folder.plot), "checkpoints": str(folder.checkpoints),
+        "onnx_max_difference": difference,
     }
+    warning = judged.warning()
+    if warning is not None:
+        log.warning(warning)
     if json_output:
         typer.echo(json.dumps(summary, allow_nan=False))
         return
     for line in summary_lines(run.metrics):
         typer.echo(line)
-    typer.echo(f"wrote {config.kind} weights to {written} (log {paths.log}, checkpoints {paths.checkpoints})")
+    typer.echo(judged.line())
+    stopped = ", stopped early" if run.stopped_early else ""
+    typer.echo(
+        f"wrote {config.kind} weights to {weights} (epoch {run.exported_epoch} of {len(run.history)}{stopped}, "
+        f"{run.device.get('type', '?')}); the run folder {folder.path} holds its config.toml, train.jsonl, "
+        "loss.png and checkpoints"
+    )
+    del written
 
 
-class _Outputs:
-    """The files a run writes beside the bundle; none is overwritten unless --force (or --resume for the log)."""
+def _configuration(
+    data: list[Path] | None, out: Path | None, resume: Path | None, config_file: Path | None, force: bool,
+    given: dict[str, Any],
+) -> tuple[settings.TrainConfig, list[Path]]:
+    """The run's settings and datasets: defaults < --config FILE < the command line; or --resume DIR's own."""
+    from ..errors import UsageError
+    from ..train.config_file import read_config
+    from ..train.run_folder import CONFIG
 
-    def __init__(self, out: Path) -> None:
-        from ..train.checkpoint import checkpoint_dir
-
-        self.out = out
-        self.log = out.with_name(out.stem + ".train.jsonl")
-        self.plot = out.with_name(out.stem + ".loss.png")
-        self.checkpoints = checkpoint_dir(out)
-
-    def claim(self, *, resume: bool, force: bool) -> None:
-        from ..errors import UsageError
-        from ..train.checkpoint import saved_epochs
-
-        if self.out.suffix != ".npz":
-            raise UsageError(f"--out {self.out}: a weights bundle is a .npz file")
-        if not self.out.parent.is_dir():
-            raise UsageError(f"--out {self.out}: folder {self.out.parent} does not exist")
-        if self.out.is_dir():
-            raise UsageError(f"--out {self.out} is a folder")
-        if resume and force:
-            raise UsageError("--resume continues a run and --force starts one over: give one of them")
-        # --resume continues (or extends) the run whose outputs these are: it may replace its own bundle and plot.
-        existing = [] if resume else [p for p in (self.out, self.plot, self.log) if p.exists()]
-        if not resume and saved_epochs(self.checkpoints):
-            existing.append(self.checkpoints)
-        if existing and not force:
+    given = {k: v for k, v in given.items() if v is not None}
+    if (out is None) == (resume is None):
+        raise UsageError("give --out DIR for a new run, or --resume DIR to continue one (not both)")
+    if resume is not None:
+        if force or config_file is not None:
+            raise UsageError("--resume continues a run with its own configuration: no --force or --config with it")
+        if not (resume / CONFIG).is_file():
+            raise UsageError(f"--resume {resume}: not a training run's folder (no {CONFIG})")
+        base, stored = read_config(resume / CONFIG)
+        for name, value in given.items():
+            rule = next(r for n, _, r in settings.declared() if n == name)
+            if rule.identity and base.get(name, settings.default_of(name)) != value:
+                raise UsageError(
+                    f"--resume {resume}: its run has {settings.flag(name)} {base.get(name)!r}, not {value!r}: that "
+                    "would be another run (start one with --out)"
+                )
+        if data and [p.resolve() for p in data] != [p.resolve() for p in stored]:
             raise UsageError(
-                f"{existing[0]} already exists (pass --force to start over, or --resume to continue that run)"
+                f"--resume {resume}: its run trains on {', '.join(map(str, stored))}, not {', '.join(map(str, data))}"
             )
-        if force:
-            for epoch_file in self.checkpoints.glob("epoch_*.pt") if self.checkpoints.is_dir() else []:
-                epoch_file.unlink()
-            self.log.unlink(missing_ok=True)
+        datasets = list(stored) if not data else list(data)
+        values = {**base, **given}
+    else:
+        base, stored = read_config(config_file) if config_file is not None else ({}, [])
+        datasets = list(data) if data else stored
+        values = {**base, **given}
+    if not datasets:
+        raise UsageError("no dataset given: name one or more dataset folders or .h5 packs (or a --config with some)")
+    config = settings.TrainConfig(**values)
+    config.check()
+    return config, datasets
 
-    def open_log(self, resume: bool) -> _Log:
-        return _Log(self.log, append=resume)
+
+def _write_atomic(path: Path, text: str) -> None:
+    from ..errors import DataError
+
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise DataError(f"cannot write {path}: {exc.strerror or exc}") from None
 
 
 class _Log:
     """JSON lines, one per epoch, flushed as written; the file is made by the first record (a run that fails
-    before its first epoch leaves none behind)."""
+    before its first epoch leaves none behind), and `first` runs then (a resumed run's new config.toml)."""
 
-    def __init__(self, path: Path, *, append: bool) -> None:
+    def __init__(self, path: Path, *, append: bool, first: Any = None) -> None:
         self.path = path
         self.append = append
+        self._first = first
         self._handle = None
 
     def __enter__(self) -> _Log:
@@ -164,6 +185,8 @@ class _Log:
 
         try:
             if self._handle is None:
+                if self._first is not None:
+                    self._first()
                 self._handle = open(self.path, "a" if self.append else "w", encoding="utf-8")  # noqa: SIM115
             self._handle.write(json.dumps(record, allow_nan=False) + "\n")
             self._handle.flush()
@@ -177,54 +200,58 @@ class _Log:
 
 def _plot(run, path: Path) -> Path | None:  # noqa: ANN001
     if importlib.util.find_spec("matplotlib") is None:
-        logging.getLogger("gripkit.train").warning(f"no loss plot written (matplotlib is missing: {INSTALL_HINT})")
+        log.warning(f"no loss plot written (matplotlib is missing: {INSTALL_HINT})")
         return None
     from ..train.plot import plot_history
 
     return plot_history(run.history, path, title=f"gripkit train: {run.config.kind}, {run.config.backbone}")
 
 
-class _Display:
-    """Epoch, batch, losses and ETA on stderr while it is a terminal (rich); nothing otherwise."""
+# ---------------------------------------------------------------- the command's signature, built from the settings
+_FIXED = [
+    ("data", list[Path] | None, typer.Argument(
+        None, help="Dataset folders or .h5 packs (recorded on one rig); with --resume or --config, optional.",
+        show_default=False)),
+    ("out", Path | None, typer.Option(
+        None, "--out", "-o", help="Run folder to create: weights.npz, config.toml, train.jsonl, loss.png, "
+        "checkpoints/.", show_default=False)),
+    ("resume", Path | None, typer.Option(
+        None, "--resume", help="Continue the run in this folder (with its own config.toml).", show_default=False)),
+    ("config_file", Path | None, typer.Option(
+        None, "--config", help="Settings from a TOML file (a run's config.toml repeats it); options override.",
+        show_default=False)),
+    ("force", bool, typer.Option(
+        False, "--force", help="Replace the run in --out, once the new run has finished (not before).")),
+    ("cache", Path | None, typer.Option(
+        None, "--cache", help="Feature cache of frozen backbones (~/.cache/gripkit/features).", show_default=False)),
+    ("json_output", bool, typer.Option(False, "--json", help="Print the final summary as one JSON object.")),
+]
 
-    def __init__(self, *, enabled: bool) -> None:
-        self.enabled = enabled
-        self._progress = None
-        self._tasks: dict[str, Any] = {}
 
-    def __enter__(self) -> _Display:
-        if self.enabled:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+def _option(name: str, kind: type, rule: settings.Rule) -> tuple[Any, Any]:
+    default = settings.default_of(name)
+    shown = "" if default is None else f" Default: {('on' if default else 'off') if kind is bool else default}."
+    flag = settings.flag(name)
+    declaration = f"{flag}/--no-{flag[2:]}" if kind is bool else flag
+    return kind | None, typer.Option(None, declaration, help=rule.help + shown, show_default=False)
 
-            self._progress = Progress(
-                TextColumn("{task.description:<10}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                TextColumn("{task.fields[info]}"), console=stderr_console(), transient=True,
-            )
-            self._progress.start()
-        return self
 
-    def _task(self, name: str, total: int) -> Any:
-        if name not in self._tasks:
-            self._tasks[name] = self._progress.add_task(name, total=total, info="")
-        return self._tasks[name]
+def _signature() -> tuple[inspect.Signature, dict[str, Any]]:
+    parameters, annotations = [], {}
+    for name, annotation, default in _FIXED:
+        parameters.append(inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default))
+        annotations[name] = annotation
+    for name, kind, rule in settings.declared():
+        annotation, default = _option(name, kind, rule)
+        parameters.append(inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default))
+        annotations[name] = annotation
+    return inspect.Signature(parameters), annotations
 
-    def update(self, event: str, fields: dict[str, Any]) -> None:
-        if self._progress is None:
-            return
-        if event == "prepare":
-            self._progress.update(self._task("loading", fields["total"]), completed=fields["done"])
-        elif event == "batch":
-            task = self._task("batch", fields["batches"])
-            self._progress.update(task, total=fields["batches"], completed=fields["batch"],
-                                  info=f"loss {fields['loss']:.4g}")
-        elif event == "epoch":
-            record = fields["record"]
-            mae = " / ".join(f"{x:.3f}" for x in record.val_terminal_mae_mm)
-            self._progress.update(
-                self._task("epochs", fields["epochs"]), completed=record.epoch,
-                info=f"train {record.train_loss:.4g}  val {record.val_loss:.4g}  terminal MAE {mae} mm",
-            )
 
-    def __exit__(self, *exc: object) -> None:
-        if self._progress is not None:
-            self._progress.stop()
+def train(**kwargs: Any) -> None:
+    """Train the tactile encoder and the MPC (Sec. III-B of the paper) into a run folder."""
+    fixed = {name: kwargs.pop(name) for name, _, _ in _FIXED}
+    _train(**fixed, **kwargs)
+
+
+train.__signature__, train.__annotations__ = _signature()  # type: ignore[attr-defined]

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from .paper import PAPER_CONSTANTS  # noqa: F401 - read from here by the demo weights and the layer
+
 KINDS = ("single", "two-agent")
 SCALARS = ("dt", "Q_v", "Q_a", "P", "eps")
 BOUNDS = ("a_max", "v_max", "p_min", "p_max")
@@ -25,7 +27,9 @@ REQUIRED = (
     "norm_std",
     "model_card",
 )
-KNOWN = (*REQUIRED, *TWO_AGENT_ONLY, *BOUNDS)
+OPTIONAL = ("encoder_input",)
+"""Absent in bundles of frame-fed encoders (and of older gripkits): "frame"."""
+KNOWN = (*REQUIRED, *TWO_AGENT_ONLY, *BOUNDS, *OPTIONAL)
 CARD_KEYS = ("agent_order", "sensor_serials", "image_size", "normalisation", "training_data_hash", "created", "notes")
 
 MAX_HORIZON = 100
@@ -35,8 +39,6 @@ MAX_EMBEDDING_SIZE = 128
 MAX_IMAGE_PX = 4096
 """Largest encoder image side accepted (the paper feeds 224×224)."""
 
-PAPER_CONSTANTS = {"P": 5.0, "Q_v": 200.0, "Q_a": 1.0, "M": 20, "N": 15, "eps": 1e-4, "dt": 0.1}
-"""Table I/II of the bi-manual paper (control at 10 Hz)."""
 
 INPUT_NAME = "image"
 OUTPUT_NAME = "embedding"
@@ -68,6 +70,8 @@ class WeightsBundle:
     image_size: tuple[int, int] = (224, 224)
     norm_mean: tuple[float, ...] = (0.0,)
     norm_std: tuple[float, ...] = (0.2,)
+    encoder_input: str = "frame"
+    """What the encoder is fed (`EncoderInput`): the frame, or the frame minus the sensor's no-contact reference."""
     source: str = field(default="weights bundle", compare=False)
 
     @property

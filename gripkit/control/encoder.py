@@ -1,9 +1,11 @@
 """Tactile frames → embeddings with onnxruntime, without the training stack.
 
 Preprocessing is the reference's: RGB frame → resize to the bundle's image size (224×224) → 0..1 →
-(x − mean) / std (mean 0, std 0.2 in the paper; both from the bundle) → NCHW float32. The frames of all
-agents go through the model in ONE batched call, in the fixed agent order of the weights. `Preprocessing`
-is that step alone: training (`gripkit.train`) prepares its inputs with the same object, not a copy.
+(x − mean) / std (mean 0, std 0.2 in the paper; both from the bundle) → NCHW float32. A bundle trained on the
+frame minus the sensor's no-contact reference (`EncoderInput.DIFFERENCE`) subtracts the reference, resized
+and scaled the same way, before normalising. The frames of all agents go through the model in ONE batched
+call, in the fixed agent order of the weights. `Preprocessing` is that step alone: training
+(`gripkit.train`) prepares its inputs with the same object, not a copy.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import onnxruntime as ort
 
 from ..errors import ConfigError, UsageError, one_line
 from .bundle import WeightsBundle
+from .encoder_input import EncoderInput
 
 GPU_PROVIDERS = ("CUDAExecutionProvider", "ROCMExecutionProvider", "CoreMLExecutionProvider")
 """onnxruntime providers used before the CPU where the installed build has them (onnxruntime-gpu etc.)."""
@@ -26,49 +29,81 @@ GPU_PROVIDERS = ("CUDAExecutionProvider", "ROCMExecutionProvider", "CoreMLExecut
 @dataclass(frozen=True)
 class Preprocessing:
     """Frame → network input: resize with `cv2.INTER_AREA` (antialiased) to (height, width), then per channel
-    (pixel/255 − mean)/std, NCHW float32. Split in two (`resize`, `normalise`) so that training can keep
-    resized uint8 frames in memory and normalise each batch with this same code."""
+    (pixel/255 − mean)/std, NCHW float32; with `EncoderInput.DIFFERENCE`, (pixel/255 − reference/255 −
+    mean)/std. Split in two (`resize`, `normalise`) so that training can keep resized uint8 frames in memory
+    and normalise each batch with this same code; a reference enters `normalise` as its `offsets` (one
+    array per sensor, made once by `reference_offsets`)."""
 
     image_size: tuple[int, int] = (224, 224)
     mean: tuple[float, ...] = (0.0,)
     std: tuple[float, ...] = (0.2,)
+    input: EncoderInput = EncoderInput.FRAME
     _scale: np.ndarray = field(init=False, repr=False, compare=False)
     _offset: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "image_size", (int(self.image_size[0]), int(self.image_size[1])))
+        object.__setattr__(self, "input", EncoderInput(self.input))
         mean = np.asarray(self.mean, dtype=np.float32).reshape(-1)
         std = np.asarray(self.std, dtype=np.float32).reshape(-1)
         # x_norm = (pixel/255 − mean)/std = pixel·scale − offset, per channel (CHW: long inner loops)
         object.__setattr__(self, "_scale", (1.0 / (255.0 * std)).reshape(-1, 1, 1))
         object.__setattr__(self, "_offset", (mean / std).reshape(-1, 1, 1))
 
-    def resize(self, image: np.ndarray, i: int = 0) -> np.ndarray:
+    def resize(self, image: np.ndarray, i: int = 0, what: str = "frame") -> np.ndarray:
         """One RGB uint8 frame (any size) at the network's size, still uint8 HWC; frame `i` names it in errors."""
         if not (isinstance(image, np.ndarray) and image.ndim == 3 and image.shape[2] == 3):
             shape = getattr(image, "shape", type(image).__name__)
-            raise UsageError(f"encoder frame {i + 1} must be an RGB image (H, W, 3), got {shape}")
+            raise UsageError(f"encoder {what} {i + 1} must be an RGB image (H, W, 3), got {shape}")
         if image.dtype != np.uint8:
-            raise UsageError(f"encoder frame {i + 1} must be uint8 RGB, got dtype {image.dtype}")
+            raise UsageError(f"encoder {what} {i + 1} must be uint8 RGB, got dtype {image.dtype}")
         height, width = self.image_size
         if image.shape[:2] != (height, width):
             image = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
         return image
 
-    def normalise(self, resized: Sequence[np.ndarray] | np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Resized uint8 HWC frames → (n, 3, H, W) float32 network input (into `out` if given)."""
+    @property
+    def needs_references(self) -> bool:
+        return self.input is EncoderInput.DIFFERENCE
+
+    def reference_offsets(self, references: Sequence[np.ndarray]) -> np.ndarray:
+        """No-contact references (any size) → what `normalise` subtracts for each: (n, 3, H, W) float32,
+        reference·scale + mean/std."""
+        height, width = self.image_size
+        out = np.empty((len(references), 3, height, width), np.float32)
+        for i, reference in enumerate(references):
+            out[i] = self.resize(reference, i, "reference").transpose(2, 0, 1)
+            out[i] *= self._scale
+            out[i] += self._offset
+        return out
+
+    def normalise(
+        self, resized: Sequence[np.ndarray] | np.ndarray, out: np.ndarray | None = None,
+        offsets: Sequence[np.ndarray] | np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Resized uint8 HWC frames → (n, 3, H, W) float32 network input (into `out` if given); for a
+        difference input `offsets` holds each frame's reference (`reference_offsets`)."""
+        if self.needs_references and offsets is None:
+            raise UsageError(
+                "this encoder takes the frame minus each sensor's no-contact reference, and no reference was given"
+            )
         height, width = self.image_size
         n = len(resized)
         batch = out if out is not None else np.empty((n, 3, height, width), np.float32)
         for i in range(n):
             batch[i] = resized[i].transpose(2, 0, 1)
             batch[i] *= self._scale
-            batch[i] -= self._offset
+            batch[i] -= self._offset if offsets is None or not self.needs_references else offsets[i]
         return batch
 
-    def __call__(self, images: Sequence[np.ndarray], out: np.ndarray | None = None) -> np.ndarray:
-        """RGB uint8 frames (any size) → (n, 3, H, W) float32 network input."""
-        return self.normalise([self.resize(image, i) for i, image in enumerate(images)], out)
+    def __call__(
+        self, images: Sequence[np.ndarray], out: np.ndarray | None = None,
+        references: Sequence[np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """RGB uint8 frames (any size) → (n, 3, H, W) float32 network input; `references`, one per frame,
+        for a difference input."""
+        offsets = None if references is None or not self.needs_references else self.reference_offsets(references)
+        return self.normalise([self.resize(image, i) for i, image in enumerate(images)], out, offsets)
 
 
 def execution_providers() -> list[str]:
@@ -91,12 +126,14 @@ class TactileEncoder:
         norm_std: Sequence[float] = (0.2,),
         threads: int = 1,
         source: str = "encoder",
+        encoder_input: EncoderInput | str = EncoderInput.FRAME,
     ) -> None:
         if threads not in (1, 2):
             raise UsageError(f"encoder threads must be 1 or 2, got {threads}")
         self.agents = agents
         self.embedding_size = embedding_size
-        self.preprocessing = Preprocessing(image_size, tuple(norm_mean), tuple(norm_std))
+        self.preprocessing = Preprocessing(image_size, tuple(norm_mean), tuple(norm_std), EncoderInput(encoder_input))
+        self._offsets: np.ndarray | None = None
         self.image_size = self.preprocessing.image_size
         self.source = source
         options = ort.SessionOptions()
@@ -132,26 +169,62 @@ class TactileEncoder:
             norm_std=bundle.norm_std,
             threads=threads,
             source=bundle.source,
+            encoder_input=bundle.encoder_input,
         )
+
+    @property
+    def needs_references(self) -> bool:
+        """Whether it encodes the frame minus each sensor's no-contact reference (`set_references` first)."""
+        return self.preprocessing.needs_references
+
+    def set_references(self, references: Sequence[np.ndarray]) -> None:
+        """Each sensor's no-contact reference, in the order frames will come (agent order; for a single-agent
+        model on each gripper, gripper order), resized and scaled once for every later call."""
+        if not references:
+            raise UsageError(f"{self.source}: set_references needs one no-contact reference per sensor")
+        self._offsets = self.preprocessing.reference_offsets(list(references))
 
     def preprocess(self, images: Sequence[np.ndarray]) -> np.ndarray:
         """The network input for `images` (RGB uint8, any size): (len(images), 3, H, W) float32."""
-        return self.preprocessing(images)
+        return self.preprocessing.normalise(
+            [self.preprocessing.resize(image, i) for i, image in enumerate(images)], None, self._offsets_for(images)
+        )
+
+    def _offsets_for(self, images: Sequence[np.ndarray]) -> np.ndarray | None:
+        if not self.needs_references:
+            return None
+        if self._offsets is None:
+            raise UsageError(
+                f"{self.source} encodes the frame minus each sensor's no-contact reference, and none was taken "
+                "(the loop takes them before the controller starts; replay uses the trial's)"
+            )
+        if len(self._offsets) != len(images):
+            raise UsageError(
+                f"{self.source}: {len(images)} frame(s) for {len(self._offsets)} no-contact reference(s)"
+            )
+        return self._offsets
 
     def _fill(self, images: Sequence[np.ndarray]) -> np.ndarray:
         """Preprocess into the preallocated batch (reused by the next call)."""
         out = self._buffer if len(images) == self.agents else None
-        return self.preprocessing(images, out)
+        resized = [self.preprocessing.resize(image, i) for i, image in enumerate(images)]
+        return self.preprocessing.normalise(resized, out, self._offsets_for(images))
 
     def tick_ms(self, repeats: int = 5) -> float:
         """Median time (ms) of one control tick's encoding on this machine: all agents' frames, one call."""
         height, width = self.image_size
         frames = [np.zeros((height, width, 3), np.uint8)] * self.agents
+        kept = self._offsets
+        if self.needs_references and kept is None:
+            self.set_references(frames)  # the cost does not depend on the reference
         samples = []
-        for _ in range(max(1, repeats)):
-            start = perf_counter()
-            self.encode(frames)
-            samples.append(perf_counter() - start)
+        try:
+            for _ in range(max(1, repeats)):
+                start = perf_counter()
+                self.encode(frames)
+                samples.append(perf_counter() - start)
+        finally:
+            self._offsets = kept
         return 1000.0 * float(np.median(samples))
 
     def encode(self, images: Sequence[np.ndarray]) -> np.ndarray:

@@ -47,6 +47,14 @@ class LearnedMPCController:
         self.last_plan_mm: np.ndarray | None = None
         self.last_embeddings: np.ndarray | None = None
 
+    def take_references(self, references: Sequence[np.ndarray]) -> None:
+        """Each sensor's no-contact reference, in gripper order, for an encoder fed the frame minus it (the loop
+        hands them over before the first step; see `control.loop.step.build_controller`)."""
+        if self.encoder.needs_references:
+            if len(references) != self.grippers:
+                raise UsageError(f"controller needs {self.grippers} no-contact references, got {len(references)}")
+            self.encoder.set_references(references)
+
     def step(
         self, frames: Sequence[np.ndarray], openings_mm: np.ndarray, velocities_mm_s: np.ndarray
     ) -> np.ndarray:

@@ -17,6 +17,8 @@ file and the array. Arrays (M = embedding size, N = horizon):
 | norm_mean, norm_std | float | () or (3,) | input normalisation after scaling to 0..1 (paper: 0, 0.2) |
 | model_card | str | () | JSON: agent_order, sensor_serials, image_size, normalisation, |
 | | | | training_data_hash, created, notes |
+| encoder_input | str | () | optional: "difference" when the encoder takes the frame minus the sensor's |
+| | | | no-contact reference; absent (= "frame") otherwise |
 
 The bundle in memory and these names are `bundle.py`'s, the value checks `bundle_checks.py`'s, and the
 untrained demo bundle `demo_weights.init_weights`.
@@ -35,6 +37,7 @@ import numpy as np
 from ..errors import ConfigError, UsageError, one_line
 from .bundle import BOUNDS, KINDS, KNOWN, REQUIRED, SCALARS, TWO_AGENT_ONLY, WeightsBundle
 from .bundle_checks import check_bundle
+from .encoder_input import EncoderInput
 from .npz_guard import check_archive
 
 
@@ -139,6 +142,9 @@ def _bundle_from_arrays(a: dict[str, np.ndarray], where: str) -> WeightsBundle:
         card = json.loads(text("model_card"))
     except json.JSONDecodeError as exc:
         raise ConfigError(f"{where}: array 'model_card' is not valid JSON ({exc.msg})") from exc
+    encoder_input = text("encoder_input") if "encoder_input" in a else EncoderInput.FRAME.value
+    if encoder_input not in {e.value for e in EncoderInput}:
+        raise ConfigError(f"{where}: array 'encoder_input' is {encoder_input!r}, expected frame or difference")
     two = kind == "two-agent"
     return WeightsBundle(
         kind=kind,
@@ -159,6 +165,7 @@ def _bundle_from_arrays(a: dict[str, np.ndarray], where: str) -> WeightsBundle:
         norm_mean=norms["norm_mean"],
         norm_std=norms["norm_std"],
         model_card=card,
+        encoder_input=encoder_input,
         source=where,
     )
 
@@ -196,6 +203,8 @@ def save_weights(path: str | Path, bundle: WeightsBundle) -> Path:
     for name in BOUNDS:
         if getattr(bundle, name) is not None:
             arrays[name] = np.array(getattr(bundle, name), dtype=np.float64)
+    if bundle.encoder_input != EncoderInput.FRAME.value:
+        arrays["encoder_input"] = np.array(bundle.encoder_input)
     tmp = path.with_name(f".{path.name}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

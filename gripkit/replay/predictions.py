@@ -4,7 +4,8 @@ The images go in the bundle's agent order, p = measured openings, v = recorded v
 predicted target per agent is its last planned opening p_N, set against each frame's target by the rule of
 `gripkit.collect.labels` (whatever the format version). The step is the closed loop's own
 (`LearnedMPCController` through `ControllerStep`), run unbounded and unclamped: the plan is the unconstrained
-layer, the one training fits. A single-agent bundle runs on each gripper alone.
+layer, the one training fits. An encoder fed the frame minus the no-contact reference gets the trial's
+own references. A single-agent bundle runs on each gripper alone.
 """
 
 from __future__ import annotations
@@ -127,6 +128,8 @@ def predict_over_trial(trial: Trial, weights_path: Path) -> TrialPredictions:
         velocities = np.where(np.isfinite(velocities), velocities, 0.0)
     labels = _targets_of(frames, agents)
     controller = LearnedMPCController(encoder, mpc, grippers=agents, bounded=False)
+    if encoder.needs_references:  # the trial's own no-contact references, in the controller's gripper order
+        controller.take_references([trial.load_reference(i + 1) for i in slots])
     plans = []
     with ControllerStep(controller) as step:
         for item, p, v in zip(frames, openings, velocities, strict=True):

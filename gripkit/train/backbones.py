@@ -16,11 +16,7 @@ import torch
 from torch import nn
 
 from ..errors import ConfigError, UsageError, one_line
-
-BACKBONES = ("small", "resnet18", "resnet152")
-DEFAULT_IMAGE_PX = {"small": 112, "resnet18": 224, "resnet152": 224}
-"""The paper feeds 224×224; the compact CNN defaults to 112 px, what a CPU trains in reasonable time."""
-
+from .settings import BACKBONES
 
 GROUPS = 8
 
@@ -125,13 +121,25 @@ class BackboneSpec:
     frozen: bool
     checkpoint_prefix: str | None = None
     """torchvision's file name prefix in torch's cache, e.g. "resnet152-" for resnet152-394f9c45.pth."""
+    imagenet_file: str | None = None
+    """The ImageNet file torchvision's `weights="IMAGENET1K_V1"` saves in its cache (another version, with the
+    same prefix and layout, loads as well)."""
 
 
 SPECS = {
     "small": BackboneSpec("small", SmallCNN, frozen=False),
-    "resnet18": BackboneSpec("resnet18", lambda: ResNet(_Basic, (2, 2, 2, 2)), True, "resnet18-"),
-    "resnet152": BackboneSpec("resnet152", lambda: ResNet(_Bottleneck, (3, 8, 36, 3)), True, "resnet152-"),
+    "resnet18": BackboneSpec("resnet18", lambda: ResNet(_Basic, (2, 2, 2, 2)), True, "resnet18-",
+                             "resnet18-f37072fd.pth"),
+    "resnet152": BackboneSpec("resnet152", lambda: ResNet(_Bottleneck, (3, 8, 36, 3)), True, "resnet152-",
+                              "resnet152-394f9c45.pth"),
 }
+TORCHVISION_URL = "https://download.pytorch.org/models/"
+"""Where torchvision fetches those files (named in the error; gripkit itself never downloads)."""
+
+
+def torch_cache_dir() -> Path:
+    """Where torchvision keeps downloaded weights: $TORCH_HOME/hub/checkpoints (~/.cache/torch/hub/checkpoints)."""
+    return Path(torch.hub.get_dir()) / "checkpoints"
 
 
 def spec(name: str) -> BackboneSpec:
@@ -146,15 +154,17 @@ def find_checkpoint(name: str, given: Path | None) -> Path:
         if not given.is_file():
             raise ConfigError(f"--backbone-weights {given}: no such file")
         return given
-    prefix = spec(name).checkpoint_prefix
-    cache = Path(torch.hub.get_dir()) / "checkpoints"
-    found = sorted(cache.glob(f"{prefix}*.pth")) if cache.is_dir() else []
+    wanted = spec(name)
+    cache = torch_cache_dir()
+    found = sorted(cache.glob(f"{wanted.checkpoint_prefix}*.pth")) if cache.is_dir() else []
     if not found:
         raise ConfigError(
-            f"--backbone {name} needs its ImageNet weights: pass --backbone-weights PATH (torchvision's "
-            f"{prefix}*.pth) or put that file in {cache}; nothing is downloaded"
+            f"--backbone {name} needs its ImageNet weights, torchvision's {wanted.imagenet_file} "
+            f"({TORCHVISION_URL}{wanted.imagenet_file}): put it in {cache} or pass --backbone-weights PATH; "
+            "nothing is downloaded"
         )
-    return found[-1]
+    exact = [p for p in found if p.name == wanted.imagenet_file]
+    return (exact or found)[-1]
 
 
 def load_frozen(name: str, path: Path) -> Frozen:

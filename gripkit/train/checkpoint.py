@@ -1,8 +1,11 @@
-"""Per-epoch checkpoints: written atomically, read with `weights_only=True`, refused if they belong to another run.
+"""The run's checkpoint: written atomically after every epoch, read with `weights_only=True`, refused if it
+belongs to another run.
 
 A checkpoint holds the trainable parameters (never a frozen backbone: that comes from its own file), the
-optimiser and scheduler state, the torch RNG state (dropout) and the run's fingerprint: the configuration,
-the training data hash and the split. `--resume` continues only a run with the same fingerprint.
+best epoch's parameters so far (early stopping exports those), the optimiser and scheduler state, the
+dropout generator's state and the run's fingerprint: the configuration, the training data hash and the
+split. `--resume` continues only a run with the same fingerprint. Only the last epoch's file is kept (each
+holds everything a resume needs): a run of 200 epochs does not leave 200 files.
 """
 
 from __future__ import annotations
@@ -16,14 +19,9 @@ from typing import Any
 
 import torch
 
-from ..errors import DataError, TrainingError, one_line
+from ..errors import DataError, UsageError, one_line
 
 NAME = re.compile(r"^epoch_(\d{4,})\.pt$")
-
-
-def checkpoint_dir(out: Path) -> Path:
-    """Checkpoints of the run that writes `out` (W.npz → W.ckpt/)."""
-    return out.with_name(out.stem + ".ckpt")
 
 
 def saved_epochs(folder: Path) -> list[int]:
@@ -45,6 +43,9 @@ def save(folder: Path, epoch: int, state: dict[str, Any]) -> Path:
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, final)
+        for older in saved_epochs(folder):
+            if older != epoch:
+                (folder / f"epoch_{older:04d}.pt").unlink(missing_ok=True)
     except OSError as exc:
         kept = saved_epochs(folder)
         last = f"; epoch {kept[-1]}'s checkpoint is intact (--resume continues from it)" if kept else ""
@@ -56,19 +57,18 @@ def save(folder: Path, epoch: int, state: dict[str, Any]) -> Path:
 
 
 def load_latest(folder: Path, fingerprint: dict[str, Any]) -> dict[str, Any]:
-    """The newest readable checkpoint of this run; `TrainingError` if there is none or it is another run's."""
+    """The newest readable checkpoint of this run; `UsageError` if there is none or it is another run's."""
     epochs = saved_epochs(folder)
     if not epochs:
-        raise TrainingError(f"--resume: no checkpoint in {folder} (nothing to continue)")
+        raise UsageError(f"--resume: no checkpoint in {folder} (no epoch had finished: nothing to continue)")
     path = folder / f"epoch_{epochs[-1]:04d}.pt"
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - torch.load raises many types for a damaged file
-        raise TrainingError(f"--resume: checkpoint {path} cannot be read ({one_line(exc)})") from None
+        raise DataError(f"--resume: checkpoint {path} cannot be read ({one_line(exc)})") from None
     theirs = state.get("fingerprint") if isinstance(state, dict) else None
     if theirs != fingerprint:
         key = next((k for k in fingerprint if not isinstance(theirs, dict) or theirs.get(k) != fingerprint[k]), "?")
-        raise TrainingError(
-            f"--resume: {path} belongs to another run (its {key} differs); start over with --force"
-        )
+        what = {"data_hash": "training data", "split": "split", "config": "settings"}.get(key, key)
+        raise UsageError(f"--resume: {path} belongs to another run (its {what} differs): nothing was changed")
     return state

@@ -8,7 +8,6 @@ from the file to the batch: there are never two streams to shuffle apart (the pu
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,10 +15,13 @@ from typing import Any
 
 import numpy as np
 
+from ..collect.dataset import reference_file_name
 from ..control.feedback import command_velocity_mm_s
 from ..errors import DataError
+from .pack_reader import MAX_FRAMES, PACK_FORMAT, PackFile, check_images, pack_image_loader, pack_reference_loader
 
 ImageLoader = Callable[[], list[tuple[np.ndarray, ...]]]
+ReferenceLoader = Callable[[], tuple[np.ndarray, ...]]
 MAX_OPENING_MM = 300.0
 MAX_SPEED_MM_S = 1000.0
 """Beyond these a recorded value is a damaged file, not a gripper (a 2F-140 opens 140 mm at ≤ 250 mm/s)."""
@@ -51,6 +53,8 @@ class SubTrialData:
     velocity_mm_s: np.ndarray
     target_mm: np.ndarray
     load_images: ImageLoader
+    load_references: ReferenceLoader | None = None
+    """Each agent's no-contact reference of the trial (None: the trial has none)."""
 
     @property
     def trial_key(self) -> str:
@@ -146,6 +150,7 @@ def _read_folder(path: Path) -> tuple[Source, list[SubTrialData]]:
     source = _rig_source(path, dataset.meta, agents)
     items: list[SubTrialData] = []
     for trial in dataset.trials():
+        references = _folder_references(trial, agents)
         for sub in trial.sub_trials():
             targets = sub.targets_mm
             if sub.status != "complete" or targets is None or not sub.frames:
@@ -163,9 +168,19 @@ def _read_folder(path: Path) -> tuple[Source, list[SubTrialData]]:
                     velocity_mm_s=command_velocity_mm_s(commanded, times),
                     target_mm=np.asarray(targets, dtype=np.float64).reshape(len(frames), agents),
                     load_images=_folder_loader(sub, [r.index for r in frames]),
+                    load_references=references,
                 )
             )
     return source, items
+
+
+def _folder_references(trial: Any, agents: int) -> ReferenceLoader | None:
+    """The trial's no-contact references, if trial.json lists one for every agent."""
+    listed = trial.meta.get("reference_images")
+    names = set(listed) if isinstance(listed, list) and all(isinstance(n, str) for n in listed) else set()
+    if not all(reference_file_name(a) in names for a in range(1, agents + 1)):
+        return None
+    return lambda: tuple(trial.load_reference(a) for a in range(1, agents + 1))
 
 
 def _folder_loader(sub: Any, indices: list[int]) -> ImageLoader:
@@ -183,51 +198,58 @@ def _read_pack(path: Path) -> tuple[Source, list[SubTrialData]]:
     except OSError as exc:
         raise DataError(f"{path}: not a readable HDF5 pack ({exc})") from None
     with h5:
-        if h5.attrs.get("format") != "gripkit-slippage-h5":
+        pack = PackFile(h5, path)
+        if h5.attrs.get("format") != PACK_FORMAT:
             raise DataError(f"{path}: not a gripkit pack (format {h5.attrs.get('format')!r})")
-        meta = json.loads(h5.attrs.get("dataset_json", "{}"))
-        agents = _pack_agents(h5)
+        meta = pack.json_attr(h5, "dataset_json", "/")
+        if not isinstance(meta, dict):
+            raise pack.fail("/", "attribute 'dataset_json' is not a JSON object")
+        agents = pack.attr(h5, "agents", (int,), "/")
+        if agents not in (1, 2):
+            raise pack.fail("/", f"attribute 'agents' is {agents}, not 1 or 2")
         source = _rig_source(path, meta, agents)
-        items = list(_pack_sub_trials(path, h5, source))
+        items = list(_pack_sub_trials(pack, source))
     return source, items
 
 
-def _pack_agents(h5: Any) -> int:
-    for trial in h5["trials"].values():
-        for sub in (g for k, g in trial.items() if k.startswith("sub_")):
-            return sum(1 for k in sub.keys() if k.startswith("images_"))
-    return 0
-
-
-def _pack_sub_trials(path: Path, h5: Any, source: Source) -> Iterator[SubTrialData]:
-    for trial_name, trial in h5["trials"].items():
-        for key, sub in trial.items():
-            if not key.startswith("sub_") or sub.attrs.get("status") != "complete":
+def _pack_sub_trials(pack: PackFile, source: Source) -> Iterator[SubTrialData]:
+    path, agents = pack.path, source.agents
+    trials = pack.group(pack.h5, "trials", "")
+    for trial_name in trials:
+        where = f"trials/{trial_name}"
+        trial = pack.group(trials, trial_name, "trials")
+        material = pack.attr(trial, "material", (str,), where)
+        has_references = all(f"reference_{a}" in trial for a in range(1, agents + 1))
+        if has_references:
+            for a in range(1, agents + 1):
+                pack.dataset(trial, f"reference_{a}", where, kind="u", shape=(None, None, 3))
+        references = pack_reference_loader(path, where, agents) if has_references else None
+        for key in trial:
+            if not key.startswith("sub_"):
+                continue
+            at = f"{where}/{key}"
+            sub = pack.group(trial, key, where)
+            if pack.attr(sub, "status", (str,), at) != "complete":
                 continue
             if "target_mm" not in sub:
-                raise DataError(
-                    f"{path}: {trial_name}/{key} has no target_mm (a pack of an older gripkit): pack the dataset again"
-                )
-            commanded = np.asarray(sub["commanded_opening_mm"], dtype=np.float64)
-            times = np.asarray(sub["sensor_timestamps_s"], dtype=np.float64)
+                raise DataError(f"{path}: {at} has no target_mm (a pack of an older gripkit): pack the dataset again")
+            index = pack.attr(sub, "index", (int,), at)
+            first = pack.dataset(sub, "commanded_opening_mm", at, kind="fiu", shape=(None, agents))
+            frames = int(first.shape[0])
+            if not 0 < frames <= MAX_FRAMES:
+                raise pack.fail(at, f"{frames} frames (at most {MAX_FRAMES} in a sub-trial)")
+            shape = (frames, agents)
+            commanded = pack.array(sub, "commanded_opening_mm", at, kind="fiu", shape=shape).astype(np.float64)
+            times = pack.array(sub, "sensor_timestamps_s", at, kind="fiu", shape=shape).astype(np.float64)
+            check_images(pack, sub, at, frames, agents)
             yield SubTrialData(
                 source=source,
                 trial=str(trial_name),
-                material=str(trial.attrs.get("material")),
-                sub_trial=int(sub.attrs.get("index")),
-                opening_mm=np.asarray(sub["measured_opening_mm"], dtype=np.float64),
+                material=material,
+                sub_trial=index,
+                opening_mm=pack.array(sub, "measured_opening_mm", at, kind="fiu", shape=shape).astype(np.float64),
                 velocity_mm_s=command_velocity_mm_s(commanded, times),
-                target_mm=np.asarray(sub["target_mm"], dtype=np.float64).reshape(len(commanded), source.agents),
-                load_images=_pack_loader(path, f"trials/{trial_name}/{key}", source.agents),
+                target_mm=pack.array(sub, "target_mm", at, kind="fiu", shape=shape).astype(np.float64),
+                load_images=pack_image_loader(path, at, agents),
+                load_references=references,
             )
-
-
-def _pack_loader(path: Path, group: str, agents: int) -> ImageLoader:
-    def load() -> list[tuple[np.ndarray, ...]]:
-        import h5py
-
-        with h5py.File(path, "r") as h5:
-            stacks = [np.asarray(h5[group][f"images_{a}"]) for a in range(1, agents + 1)]
-        return [tuple(stack[i] for stack in stacks) for i in range(stacks[0].shape[0])]
-
-    return load

@@ -20,6 +20,7 @@ from ..control.encoder import TactileEncoder
 from ..control.weights import save_weights
 from ..errors import TrainingError
 from .features import file_digest
+from .metrics import verdict
 from .model import Encoder
 from .trainer import TrainedRun
 
@@ -52,20 +53,22 @@ def encoder_onnx(encoder: Encoder, image_size: tuple[int, int]) -> bytes:
 def check_onnx(onnx_bytes: bytes, encoder: Encoder, run: TrainedRun) -> float:
     """Max |ONNX − torch| over real frames of the data, fed through the runtime's preprocessing; refuses a
     mismatch (the bundle would then not be the model that was validated)."""
-    frames = run.probe_frames
-    M = run.config.constants.embedding_size
+    frames, references = run.probe.frames, run.probe.references
     runtime = TactileEncoder(
         onnx_bytes,
         agents=1,
-        embedding_size=M,
+        embedding_size=run.config.embedding_size,
         image_size=run.preprocessing.image_size,
         norm_mean=run.preprocessing.mean,
         norm_std=run.preprocessing.std,
         source="exported encoder",
+        encoder_input=run.preprocessing.input,
     )
+    if references is not None:
+        runtime.set_references(references)
     got = runtime.encode_batch(frames)
     with torch.no_grad():
-        expected = encoder(torch.from_numpy(run.preprocessing(frames))).double().numpy()
+        expected = encoder(torch.from_numpy(run.preprocessing(frames, references=references))).double().numpy()
     worst = float(np.max(np.abs(got - expected)))
     if not np.allclose(got, expected, atol=ONNX_ATOL, rtol=ONNX_RTOL):
         raise TrainingError(
@@ -77,7 +80,7 @@ def check_onnx(onnx_bytes: bytes, encoder: Encoder, run: TrainedRun) -> float:
 def build_bundle(run: TrainedRun) -> tuple[WeightsBundle, float]:
     """The weights bundle of a trained run, and the ONNX-vs-torch difference it was checked to."""
     model = run.model
-    encoder = Encoder(run.backbone, model.head)
+    encoder = Encoder(run.backbone, model.head).cpu()
     onnx_bytes = encoder_onnx(encoder, run.preprocessing.image_size)
     difference = check_onnx(onnx_bytes, encoder, run)
     c = model.layer.constants
@@ -104,6 +107,11 @@ def build_bundle(run: TrainedRun) -> tuple[WeightsBundle, float]:
         "split": run.split.to_json(),
         "samples": {"train": len(run.train), "validation": len(run.val)},
         "validation": run.metrics,
+        "verdict": verdict(run.metrics).to_json(),
+        "exported_epoch": run.exported_epoch,
+        "stopped_early": run.stopped_early,
+        "device": run.device,
+        "preprocessing": {"input": run.preprocessing.input.value},
         "onnx_max_difference": difference,
     }
     bundle = WeightsBundle(
@@ -123,6 +131,7 @@ def build_bundle(run: TrainedRun) -> tuple[WeightsBundle, float]:
         image_size=run.preprocessing.image_size,
         norm_mean=tuple(run.preprocessing.mean),
         norm_std=tuple(run.preprocessing.std),
+        encoder_input=run.preprocessing.input.value,
         model_card=card,
         source="trained bundle",
     )
@@ -146,7 +155,8 @@ def _backbone_record(run: TrainedRun) -> dict | None:
 
 def _notes(run: TrainedRun) -> str:
     where = "simulated frames" if all(s.simulated for s in run.sources) else "recorded frames"
-    text = f"trained by gripkit train on {where} ({len(run.train)} samples, {len(run.history)} epochs)."
+    text = (f"trained by gripkit train on {where} ({len(run.train)} samples, {len(run.history)} epochs, "
+            f"weights of epoch {run.exported_epoch}).")
     if all(s.simulated for s in run.sources):
         text += " Simulated tactile images are plausible, not photometric: this model will not transfer to a real Mini."
     return text

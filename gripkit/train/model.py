@@ -21,15 +21,28 @@ TERMINAL_WEIGHT = 3.0
 """S of the paper's loss: MSE(S·ŷᵀ, S·yᵀ) on the last predicted opening."""
 
 
-HEAD_NORMS = ("layer", "batch", "none")
-
-
 def _norm(kind: str) -> nn.Module:
     return {"layer": nn.LayerNorm, "batch": nn.BatchNorm1d}[kind](HIDDEN) if kind != "none" else nn.Identity()
 
 
+class SeededDropout(nn.Module):
+    """Dropout whose masks come from its own CPU generator, whatever device the model is on: a CUDA run draws
+    the same masks as a CPU run of the same seed, and a checkpoint carries the generator's state."""
+
+    def __init__(self, p: float, seed: int = 0) -> None:
+        super().__init__()
+        self.p = p
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.p == 0.0:
+            return x
+        keep = torch.rand(x.shape, generator=self.generator) >= self.p
+        return x * keep.to(device=x.device, dtype=x.dtype) / (1.0 - self.p)
+
+
 class Head(nn.Sequential):
-    def __init__(self, features: int, embedding_size: int, norm: str = "layer") -> None:
+    def __init__(self, features: int, embedding_size: int, norm: str = "layer", *, seed: int = 0) -> None:
         super().__init__(
             nn.Linear(features, HIDDEN),
             _norm(norm),
@@ -37,9 +50,13 @@ class Head(nn.Sequential):
             nn.Linear(HIDDEN, HIDDEN),
             _norm(norm),
             nn.ReLU(),
-            nn.Dropout(DROPOUT),
+            SeededDropout(DROPOUT, seed),
             nn.Linear(HIDDEN, embedding_size),
         )
+
+    @property
+    def dropout(self) -> SeededDropout:
+        return next(m for m in self if isinstance(m, SeededDropout))
 
 
 class Encoder(nn.Module):

@@ -28,8 +28,10 @@ ControllerFactory = Callable[[Sequence[np.ndarray]], OpeningController]
 def build_controller(
     controller: OpeningController | ControllerFactory, references: Sequence[np.ndarray]
 ) -> OpeningController:
-    """The controller itself, or what the factory builds from the references."""
+    """The controller itself (given the references if it takes them), or what the factory builds from them."""
     if isinstance(controller, OpeningController):
+        if callable(take := getattr(controller, "take_references", None)):
+            take(references)
         return controller
     built = controller(references)
     if not isinstance(built, OpeningController):

@@ -1,0 +1,118 @@
+"""Rows of a sample set as tensors on the training device: frames normalised by the runtime's own
+preprocessing (minus their no-contact reference where the encoder takes the difference), or cached features;
+openings, velocities and targets in float64.
+
+A training batch may also carry the learning options: the fed velocity drawn U(±1 mm/s) instead of the
+measured one (LeTac-MPC's), and image augmentation for a backbone trained end to end (per-sample channel
+gains, shifts of a few pixels, sensor noise). Their randomness comes from (seed, epoch) alone, so a resumed
+run draws what the stopped one would have; validation batches never have either.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.nn import functional
+
+from ..control.encoder import Preprocessing
+from .samples import SampleSet
+from .settings import RANDOM_VELOCITY_MM_S, FedVelocity
+
+GAIN = 0.10
+"""Per-sample, per-channel gain U(1 ± GAIN): LED brightness and gel ageing between sessions."""
+SHIFT_FRACTION = 0.04
+"""Shifts up to this fraction of the side (at least 1 px), edges replicated: where the contact lands."""
+NOISE_GREY = 2.0
+"""Sensor noise, σ in grey levels of 0..255."""
+
+
+@dataclass
+class Draws:
+    """The randomness of one epoch's training batches."""
+
+    rng: np.random.Generator
+    noise: torch.Generator
+
+    @classmethod
+    def of(cls, seed: int, epoch: int, device: torch.device) -> Draws:
+        noise = torch.Generator(device=device).manual_seed(int(np.random.default_rng([seed, epoch, 2]).integers(2**62)))
+        return cls(np.random.default_rng([seed, epoch, 1]), noise)
+
+
+class Batcher:
+    """Rows → (inputs, p, v, target) on `device`."""
+
+    def __init__(
+        self,
+        samples: SampleSet,
+        preprocessing: Preprocessing,
+        *,
+        frozen: bool,
+        device: torch.device,
+        velocity: FedVelocity = FedVelocity.MEASURED,
+        augment: bool = False,
+    ) -> None:
+        self.samples = samples
+        self.preprocessing = preprocessing
+        self.frozen = frozen
+        self.device = device
+        self.velocity = velocity
+        self.augment = augment and not frozen  # cached features are computed once: nothing to augment
+        self._offsets = (
+            preprocessing.reference_offsets(list(samples.references))
+            if samples.references is not None and not frozen else None
+        )
+        self._noise_sigma = NOISE_GREY / (255.0 * float(np.mean(preprocessing.std)))
+
+    def get(
+        self, rows: np.ndarray, draws: Draws | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The batch of `rows`; `draws` (training only) brings the random velocity and augmentation."""
+        s = self.samples
+        if self.frozen:
+            inputs = torch.from_numpy(np.ascontiguousarray(s.inputs[rows], dtype=np.float32)).to(self.device)
+        else:
+            frames = s.inputs[rows]
+            batch, agents = frames.shape[:2]
+            flat_frames = frames.reshape(batch * agents, *frames.shape[2:])
+            offsets = None
+            if self._offsets is not None:
+                offsets = self._offsets[s.reference_row[rows].reshape(-1)]
+            flat = torch.from_numpy(self.preprocessing.normalise(flat_frames, None, offsets)).to(self.device)
+            if self.augment and draws is not None:
+                flat = self._augmented(flat, draws)
+            inputs = flat.reshape(batch, agents, *flat.shape[1:])
+        velocity = s.velocity_mm_s[rows]
+        if draws is not None and self.velocity is FedVelocity.RANDOM:
+            velocity = draws.rng.uniform(-RANDOM_VELOCITY_MM_S, RANDOM_VELOCITY_MM_S, velocity.shape)
+        return (
+            inputs,
+            torch.from_numpy(np.ascontiguousarray(s.opening_mm[rows], dtype=np.float64)).to(self.device),
+            torch.from_numpy(np.ascontiguousarray(velocity, dtype=np.float64)).to(self.device),
+            torch.from_numpy(np.ascontiguousarray(s.target_mm[rows], dtype=np.float64)).to(self.device),
+        )
+
+    def _augmented(self, images: torch.Tensor, draws: Draws) -> torch.Tensor:
+        """Per image: a gain per channel, an integer shift with replicated edges, then Gaussian noise."""
+        n, channels, height, width = images.shape
+        gains = draws.rng.uniform(1.0 - GAIN, 1.0 + GAIN, (n, channels, 1, 1)).astype(np.float32)
+        images = images * torch.from_numpy(gains).to(images.device)
+        reach = max(1, int(round(SHIFT_FRACTION * min(height, width))))
+        shifts = draws.rng.integers(-reach, reach + 1, (n, 2))
+        padded = functional.pad(images, (reach, reach, reach, reach), mode="replicate")
+        shifted = torch.stack([
+            padded[i, :, reach + dy : reach + dy + height, reach + dx : reach + dx + width]
+            for i, (dy, dx) in enumerate(shifts.tolist())
+        ])
+        noise = torch.randn(shifted.shape, generator=draws.noise, device=shifted.device, dtype=shifted.dtype)
+        return shifted + self._noise_sigma * noise
+
+
+def batches(order: np.ndarray, size: int) -> list[np.ndarray]:
+    """Batches of `order`; a last batch of one row joins the previous one (batch norm needs two)."""
+    out = [order[i : i + size] for i in range(0, len(order), size)]
+    if len(out) > 1 and len(out[-1]) < 2:
+        out[-2] = np.concatenate([out[-2], out.pop()])
+    return out

@@ -1,0 +1,227 @@
+"""A training run's folder: the bundle, the configuration as run, the log, the loss plot and the checkpoint.
+
+    RUN/weights.npz      the bundle the runtime loads
+    RUN/config.toml      the configuration as run (`train --config RUN/config.toml` repeats it)
+    RUN/train.jsonl      one JSON line per epoch, and the result
+    RUN/loss.png         the loss curves
+    RUN/checkpoints/     the last epoch's checkpoint (it also holds the best epoch's weights)
+
+One process trains in a folder at a time (an flock on RUN/.lock, released by kill -9 with the process).
+`--force` trains the new run in a staging folder beside RUN (`.RUN.replacing`) and swaps it into place only
+once it has finished: until then the old run is untouched, and a stopped or failed new run is removed.
+Stdlib only.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import shutil
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+
+from ..errors import DataError, UsageError
+
+WEIGHTS = "weights.npz"
+CONFIG = "config.toml"
+LOG = "train.jsonl"
+PLOT = "loss.png"
+CHECKPOINTS = "checkpoints"
+LOCK = ".lock"
+OURS = (WEIGHTS, CONFIG, LOG, PLOT, CHECKPOINTS, LOCK)
+
+
+class RunState(Enum):
+    NEW = "new"
+    """Absent, or an empty folder."""
+    UNFINISHED = "unfinished"
+    """Its configuration is written, its bundle not (stopped, failed, or still training)."""
+    FINISHED = "finished"
+    """Its bundle is written."""
+    FOREIGN = "foreign"
+    """A folder holding files a run does not write: never replaced."""
+
+
+@dataclass(frozen=True)
+class RunFolder:
+    path: Path
+
+    @property
+    def weights(self) -> Path:
+        return self.path / WEIGHTS
+
+    @property
+    def config(self) -> Path:
+        return self.path / CONFIG
+
+    @property
+    def log(self) -> Path:
+        return self.path / LOG
+
+    @property
+    def plot(self) -> Path:
+        return self.path / PLOT
+
+    @property
+    def checkpoints(self) -> Path:
+        return self.path / CHECKPOINTS
+
+    def state(self) -> RunState:
+        if not self.path.is_dir():
+            return RunState.NEW
+        names = {p.name for p in self.path.iterdir() if not _temporary(p.name)}
+        if names - set(OURS):
+            return RunState.FOREIGN
+        if self.weights.is_file():
+            return RunState.FINISHED
+        return RunState.UNFINISHED if names - {LOCK} else RunState.NEW
+
+
+def _temporary(name: str) -> bool:
+    """A run's own temporary files (`.weights.npz.tmp`, `.loss.tmp.png`): written and renamed, or removed."""
+    return name.startswith(".") and ".tmp" in name
+
+
+class _Lock:
+    """An exclusive flock on FOLDER/.lock; `UsageError` if another process holds it."""
+
+    def __init__(self, folder: Path, what: str) -> None:
+        try:
+            self._fd = os.open(folder / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise DataError(f"{folder}: cannot write ({exc.strerror or exc})") from None
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(self._fd)
+            raise UsageError(f"{what} {folder}: another gripkit train is running in this folder") from None
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+class RunClaim:
+    """The folder a run writes in, held for the run: `finish()` once the bundle is written (with --force,
+    the swap into place), `abandon()` on any stop or failure."""
+
+    def __init__(
+        self, target: RunFolder, work: RunFolder, locks: list[_Lock], *, created: bool, new: bool = True
+    ) -> None:
+        self.target = target
+        self.work = work
+        self._locks = locks
+        self._created = created
+        self._new = new
+
+    @property
+    def replacing(self) -> bool:
+        return self.work.path != self.target.path
+
+    def finish(self) -> RunFolder:
+        """The finished run in its place. With --force: the old run moved aside, the new one renamed in, the
+        old one deleted; if the rename fails the old one goes back."""
+        if self.replacing:
+            aside = self.target.path.with_name(f".{self.target.path.name}.replaced-{os.getpid()}")
+            try:
+                os.rename(self.target.path, aside)
+                try:
+                    os.rename(self.work.path, self.target.path)
+                except OSError:
+                    os.rename(aside, self.target.path)
+                    raise
+            except OSError as exc:
+                raise DataError(
+                    f"cannot put the new run in place of {self.target.path}: {exc.strerror or exc}; the old run is "
+                    f"untouched and the new one is in {self.work.path}"
+                ) from None
+            shutil.rmtree(aside, ignore_errors=True)
+        self._release()
+        return self.target
+
+    def abandon(self) -> str | None:
+        """Leave what is worth keeping and say where (None: nothing to say). A run that would have replaced
+        another is removed (the old one was never touched); a new run's checkpoint stays (resumable); a new
+        run stopped before its first epoch leaves nothing."""
+        self._release()
+        if self.replacing:
+            shutil.rmtree(self.work.path, ignore_errors=True)
+            return f"the run in {self.target.path} is untouched (the new run that was to replace it is removed)"
+        if _has_checkpoint(self.work):
+            return f"its checkpoint in {self.work.checkpoints} is kept: continue with --resume {self.work.path}"
+        if self._created:
+            shutil.rmtree(self.work.path, ignore_errors=True)
+        elif self._new:  # an empty folder given as --out: back to empty
+            for name in (CONFIG, LOG, PLOT, LOCK):
+                with contextlib.suppress(OSError):
+                    (self.work.path / name).unlink()
+            with contextlib.suppress(OSError):
+                self.work.checkpoints.rmdir()
+        return None
+
+    def _release(self) -> None:
+        for lock in self._locks:
+            lock.release()
+        self._locks.clear()
+
+
+def _has_checkpoint(folder: RunFolder) -> bool:
+    return folder.checkpoints.is_dir() and any(p.suffix == ".pt" for p in folder.checkpoints.iterdir())
+
+
+def claim_new(out: Path, *, force: bool) -> RunClaim:
+    """The folder a new run trains in: OUT itself, or with `force` over an existing run a staging folder."""
+    if out.suffix.lower() == ".npz":
+        raise UsageError(
+            f"--out {out}: a run writes a folder (its bundle is {out.with_suffix('')}/{WEIGHTS}): give --out "
+            f"{out.with_suffix('')}"
+        )
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} exists and is not a folder")
+    if not out.parent.is_dir():
+        raise UsageError(f"--out {out}: folder {out.parent} does not exist (gripkit does not create it)")
+    target = RunFolder(out)
+    state = target.state()
+    if state is RunState.FOREIGN:
+        raise UsageError(f"--out {out} holds files that are not a training run's; not used, even with --force")
+    if state is RunState.NEW:
+        created = not out.exists()
+        try:
+            out.mkdir(exist_ok=True)
+        except OSError as exc:
+            raise DataError(f"--out {out}: cannot create the folder ({exc.strerror or exc})") from None
+        return RunClaim(target, target, [_Lock(out, "--out")], created=created)
+    if not force:
+        what = "a finished run" if state is RunState.FINISHED else "an unfinished run"
+        raise UsageError(
+            f"--out {out} already holds {what} (--resume {out} continues it; --force replaces it once the new "
+            "run has finished)"
+        )
+    old = _Lock(out, "--out")  # nobody may resume the old run while the new one is training to replace it
+    staging = out.with_name(f".{out.name}.replacing")
+    try:
+        if staging.exists():
+            _Lock(staging, "--out").release()  # refused if a --force run is still writing there
+            shutil.rmtree(staging)  # left by a killed --force run: it never replaced anything
+        staging.mkdir()
+    except UsageError:
+        old.release()
+        raise
+    except OSError as exc:
+        old.release()
+        raise DataError(f"--out {out}: cannot create {staging} ({exc.strerror or exc})") from None
+    return RunClaim(target, RunFolder(staging), [old, _Lock(staging, "--out")], created=True)
+
+
+def claim_resume(folder: Path) -> RunClaim:
+    """The folder of the run to continue: it must be a run's, with its configuration."""
+    run = RunFolder(folder)
+    if not folder.is_dir():
+        raise UsageError(f"--resume {folder}: no such run folder")
+    state = run.state()
+    if state is RunState.FOREIGN or not run.config.is_file():
+        raise UsageError(f"--resume {folder}: not a training run's folder (no {CONFIG})")
+    return RunClaim(run, run, [_Lock(folder, "--resume")], created=False, new=False)

@@ -1,0 +1,190 @@
+"""The settings of a training run, each declared once: its name, type, default, range or choices and help.
+
+`TrainConfig` is the declaration; `gripkit train`'s options are built from its fields (`commands/train.py`),
+a run's `config.toml` is written and read back against it (`config_file.py`), and `TrainConfig.check` holds
+every value, wherever it came from, to its range. Stdlib only: `gripkit --help` builds the options without
+torch or numpy.
+"""
+
+from __future__ import annotations
+
+import math
+import typing
+from dataclasses import MISSING, asdict, dataclass, field, fields
+from enum import StrEnum
+from typing import Any
+
+from ..control.encoder_input import EncoderInput
+from ..control.paper import PAPER_CONSTANTS
+from ..errors import UsageError
+
+KINDS = ("two-agent", "single")
+BACKBONES = ("small", "resnet18", "resnet152")
+DEFAULT_IMAGE_PX = {"small": 112, "resnet18": 224, "resnet152": 224}
+"""The paper feeds 224×224 to its ResNet; the compact CNN defaults to less, what a CPU trains in reasonable time."""
+HEAD_NORMS = ("layer", "batch", "none")
+DEVICES = ("auto", "cpu", "cuda")
+
+
+class FedVelocity(StrEnum):
+    """The velocity fed to the MPC layer in training (validation always feeds the measured one)."""
+
+    MEASURED = "measured"
+    """The command velocity of the recording (`gripkit.control.feedback`), what the closed loop feeds."""
+    RANDOM = "random"
+    """Drawn U(−RANDOM_VELOCITY_MM_S, +RANDOM_VELOCITY_MM_S) per sample and agent, as LeTac-MPC trains."""
+
+
+RANDOM_VELOCITY_MM_S = 1.0
+"""LeTac-MPC's training draws the fed velocity uniformly in ±1 mm/s."""
+
+
+@dataclass(frozen=True)
+class Rule:
+    """What a setting accepts, and what it means."""
+
+    help: str
+    low: float | None = None
+    high: float | None = None
+    integer: bool = False
+    choices: tuple[str, ...] = ()
+    optional: bool = False
+    """None is a value (absent from the TOML file; its meaning is in the help)."""
+    identity: bool = True
+    """Part of what a run is: `--resume` refuses a change (epochs, device and threads may change)."""
+    unit: str = ""
+
+    def describe(self, kind: type) -> str:
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
+        if kind is bool:
+            return "true or false"
+        if kind is str:
+            return "a text"
+        noun = "a whole number" if kind is int else "a number"
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{noun} in {_show(self.low)}..{_show(self.high)}{unit}" if self.low is not None else noun
+
+    def accepts(self, kind: type, value: Any) -> bool:
+        if value is None:
+            return self.optional
+        if kind is bool:
+            return isinstance(value, bool)
+        if kind is str:
+            return isinstance(value, str) and bool(value) and (not self.choices or value in self.choices)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return False
+        if kind is int and not isinstance(value, int):
+            return False
+        if not math.isfinite(value):
+            return False
+        return (self.low is None or value >= self.low) and (self.high is None or value <= self.high)
+
+
+def _show(bound: float | None) -> str:
+    return "" if bound is None else str(int(bound)) if float(bound).is_integer() and abs(bound) < 1e15 else f"{bound:g}"
+
+
+def setting(default: Any, help: str, **rule: Any) -> Any:  # noqa: A002 - the declaration's own word
+    """A `TrainConfig` field with its rule."""
+    return field(default=default, metadata={"rule": Rule(help, **rule)})
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Every choice of a run. Defaults: the paper's where it states one (Sec. III-B, Tables I–II), else what
+    generalised best on real frames split by trial (docs/training.md)."""
+
+    kind: str = setting("two-agent", "two-agent (the paper's) or single (LeTac-MPC).", choices=KINDS)
+    backbone: str = setting("small", "small (trained end to end), resnet18 or resnet152 (frozen, ImageNet).",
+                            choices=BACKBONES)
+    backbone_weights: str | None = setting(
+        None, "A frozen ResNet's ImageNet weights: torchvision's .pth file (default: looked up in torch's cache, "
+        "TORCH_HOME/hub/checkpoints; never downloaded).", optional=True)
+    head_norm: str = setting("layer", "Head normalisation: layer, batch (the authors' code) or none.",
+                             choices=HEAD_NORMS)
+    image_px: int | None = setting(
+        None, f"Network input side in px (default {DEFAULT_IMAGE_PX['small']} small, 224 ResNet).",
+        low=32, high=1024, integer=True, optional=True, unit="px")
+    input: str = setting(
+        EncoderInput.FRAME.value, "Encoder input: frame, or difference (the frame minus the sensor's no-contact "
+        "reference).", choices=tuple(e.value for e in EncoderInput))
+    fed_velocity: str = setting(
+        FedVelocity.MEASURED.value, f"Velocity fed in training: measured, or random (U(±{RANDOM_VELOCITY_MM_S:g}) "
+        "mm/s, LeTac-MPC's).", choices=tuple(e.value for e in FedVelocity))
+    augment: bool = setting(
+        False, "Augment images (per-sample gains, shifts of a few px, noise); end-to-end backbones only.")
+    epochs: int = setting(200, "Most epochs (the paper: 200).", low=1, high=100_000, integer=True, identity=False)
+    early_stop: int = setting(
+        0, "Stop after this many epochs without a better validation error and keep the best epoch (0: run "
+        "every epoch, keep the last).", low=0, high=100_000, integer=True, identity=False, unit="epochs")
+    batch_size: int = setting(256, "Samples per batch.", low=2, high=65_536, integer=True)
+    lr: float = setting(1e-4, "Adam learning rate.", low=1e-12, high=10.0)
+    weight_decay: float = setting(1e-4, "Adam weight decay.", low=0.0, high=10.0)
+    plateau_factor: float = setting(0.5, "Learning-rate factor when validation stalls.", low=1e-6, high=0.999999)
+    plateau_patience: int = setting(10, "Epochs without progress before that.", low=0, high=100_000, integer=True,
+                                    unit="epochs")
+    seed: int = setting(0, "Fixes the split, the initial weights, the batch order, dropout and augmentation.",
+                        low=0, high=2**32 - 1, integer=True)
+    val_fraction: float = setting(
+        0.2, "Share of each material's trials (not frames) that validate (at least one where there are two).",
+        low=0.01, high=0.99)
+    val_material: str | None = setting(None, "Hold this whole material out instead.", optional=True)
+    horizon: int = setting(int(PAPER_CONSTANTS["N"]), "MPC horizon N (the paper: 15).", low=1, high=100,
+                           integer=True)
+    embedding_size: int = setting(int(PAPER_CONSTANTS["M"]), "Embedding size M (the paper: 20).", low=1, high=128,
+                                  integer=True)
+    dt: float = setting(float(PAPER_CONSTANTS["dt"]), "MPC period: the control rate it will run at (paper: 10 Hz).",
+                        low=1e-4, high=10.0, unit="s")
+    device: str = setting("auto", "auto (CUDA where torch sees a GPU), cpu or cuda.", choices=DEVICES,
+                          identity=False)
+    threads: int = setting(2, "CPU threads for torch.", low=1, high=256, integer=True, identity=False)
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        px = self.image_px or DEFAULT_IMAGE_PX[self.backbone]
+        return (px, px)
+
+    @property
+    def encoder_input(self) -> EncoderInput:
+        return EncoderInput(self.input)
+
+    @property
+    def velocity(self) -> FedVelocity:
+        return FedVelocity(self.fed_velocity)
+
+    def check(self) -> None:
+        """Every value in its range; `UsageError` naming the option otherwise."""
+        for name, kind, rule in declared():
+            value = getattr(self, name)
+            if not rule.accepts(kind, value):
+                raise UsageError(f"{flag(name)} {value!r}: must be {rule.describe(kind)}")
+
+    def to_json(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["image_size"] = list(self.image_size)
+        return out
+
+    def identity(self) -> dict[str, Any]:
+        """The settings that make a run what it is (a resumed run must have the same)."""
+        return {name: getattr(self, name) for name, _, rule in declared() if rule.identity}
+
+
+def flag(name: str) -> str:
+    """The command-line option of setting `name`."""
+    return "--" + name.replace("_", "-")
+
+
+def declared() -> list[tuple[str, type, Rule]]:
+    """(name, value type, rule) of every setting, in declaration order."""
+    hints = typing.get_type_hints(TrainConfig)
+    out = []
+    for item in fields(TrainConfig):
+        kinds = [k for k in typing.get_args(hints[item.name]) if k is not type(None)] or [hints[item.name]]
+        out.append((item.name, kinds[0], item.metadata["rule"]))
+    return out
+
+
+def default_of(name: str) -> Any:
+    item = next(f for f in fields(TrainConfig) if f.name == name)
+    return None if item.default is MISSING else item.default
