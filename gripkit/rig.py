@@ -1,7 +1,7 @@
 """The one place rigs and grippers are opened: a real rig from a rig file, or the simulated rig for `--sim`.
 
 Collection, control and replay receive the `Rig` this returns and never import the simulation; the commands
-hand them what only the simulated rig has (`ground_truth_of`, `place_object_of`).
+hand them what only the simulated rig has (`ground_truth_of`, `place_object_of`, `slip_probe_of`).
 """
 
 from __future__ import annotations
@@ -188,6 +188,14 @@ def ground_truth_of(rig: Rig) -> GroundTruth | None:
     from .sim.rig import SimulatedRig
 
     return rig.ground_truth if isinstance(rig, SimulatedRig) else None
+
+
+def slip_probe_of(rig: Rig) -> Callable[[int], bool] | None:
+    """Whether an agent's grip still holds without sliding, as the simulated world knows it (collection records
+    the widest opening that still holds); on hardware nothing tells (None: the routine's measured width)."""
+    from .sim.rig import SimulatedRig
+
+    return rig.simulation.world.holds if isinstance(rig, SimulatedRig) else None
 
 
 def place_object_of(rig: Rig) -> Callable[[], None] | None:

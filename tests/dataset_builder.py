@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from gripkit.collect.dataset import DatasetWriter, FrameRecord, SubTrialWriter, TrialWriter
-from gripkit.collect.labels import expected_slip
+from gripkit.collect.labels import FramePhase, SlipSource, frame_slips
 from gripkit.collect.protocol import Protocol, load_protocol, sub_trial_active_agent
 
 FRAME_H, FRAME_W = 48, 64
@@ -63,8 +63,10 @@ def record(
     material: str,
     slip_opening_mm: float,
     t0: float = 0.0,
+    phase: FramePhase | None = None,
 ) -> FrameRecord:
-    """A frame record whose slip labels follow the layout's rule."""
+    """A frame record whose slip labels follow the layout's rule (an opening step, or `phase`)."""
+    phase = phase or (FramePhase.CLOSE if material == "empty" else FramePhase.OPEN)
     return FrameRecord(
         index=index,
         sensor_timestamps_s=(t0 + index * 0.04, t0 + index * 0.04 + 0.001),
@@ -75,7 +77,8 @@ def record(
         object=("contact_closing", "contact_closing"),
         fault=(0, 0),
         current_ma=(120.0, 118.0),
-        slip=tuple(expected_slip(material, a, active, openings_mm[a - 1], slip_opening_mm) for a in (1, 2)),
+        slip=tuple(frame_slips(a, active, phase) for a in (1, 2)),
+        phase=phase,
     )
 
 
@@ -132,9 +135,12 @@ def fill_sub_trial(
             on_pair(f"{trial.name} {sub.index} {frame}")
 
 
+MM_PER_COUNT = (85.0 / 227, 85.0 / 227)
+
+
 def commit_sub_trial(trial: TrialWriter, sub: SubTrialWriter) -> Path:
-    """Commit: the writer labels the sub-trial from its last frame (the active gripper at the slippage opening)."""
-    return sub.commit()
+    """Commit: the writer labels the sub-trial from its widest opening step (the slippage opening)."""
+    return sub.commit(mm_per_count=MM_PER_COUNT, source=SlipSource.ROUTINE)
 
 
 def write_trial(
@@ -151,9 +157,37 @@ def write_trial(
     return trial.name
 
 
+FORMAT_3_KEYS = ("target_margin_counts", "mm_per_count", "slip_opening_source")
+
+
+def downgrade_to_v2(root: Path) -> None:
+    """Rewrite a format-3 dataset's JSON as format 2 wrote it: S as every frame's target, no phases, no margin,
+    slip flags from the slippage opening (a gripkit dataset of opening steps only)."""
+    meta = json.loads((root / "dataset.json").read_text())
+    meta["version"] = 2
+    (root / "dataset.json").write_text(json.dumps(meta))
+    for path in root.glob("trial_*/sub_*/frames.json"):
+        frames = json.loads(path.read_text())
+        empty = frames.get("target_rule") == "empty_displacement"
+        slip = None if frames["labels_mm"] is None else frames["labels_mm"][str(frames["active_agent"])]
+        for key in FORMAT_3_KEYS:
+            frames.pop(key, None)
+        if frames["status"] == "complete" and not empty:
+            frames["target_rule"] = "slippage_opening"
+        for frame in frames["frames"]:
+            frame.pop("phase", None)
+            if "target_mm" in frame and slip is not None:
+                frame["target_mm"] = [slip, slip]
+            openings = frame["measured_opening_mm"]
+            frame["slip"] = [a == frames["active_agent"] and slip is not None and openings[a - 1] >= slip - 0.05
+                             for a in (1, 2)]
+        path.write_text(json.dumps(frames))
+
+
 def downgrade_to_v1(root: Path) -> None:
-    """Rewrite a format-2 dataset's JSON as format 1 wrote it: each gripper's own last opening as its label
+    """Rewrite a format-3 dataset's JSON as format 1 wrote it: each gripper's own last opening as its label
     (also for `empty` and interrupted sub-trials), no target rule and no per-frame targets."""
+    downgrade_to_v2(root)
     meta = json.loads((root / "dataset.json").read_text())
     meta["version"] = 1
     (root / "dataset.json").write_text(json.dumps(meta))

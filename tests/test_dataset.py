@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from gripkit.collect.dataset import DatasetWriter, open_dataset
+from gripkit.collect.labels import PAPER_TARGETS, FramePhase, TargetRule, TargetSettings
 from gripkit.collect.validate import check_dataset, validate_dataset
 from gripkit.errors import DataError
 from tests.dataset_builder import (
@@ -23,6 +24,7 @@ from tests.dataset_builder import (
     begin,
     commit_sub_trial,
     downgrade_to_v1,
+    downgrade_to_v2,
     fill_sub_trial,
     image,
     record,
@@ -39,6 +41,9 @@ def protocol(tmp_path: Path):
     return small_protocol(tmp_path, pairs=5)
 
 
+COUNT = 85.0 / 227
+
+
 def new_writer(tmp_path: Path, protocol) -> DatasetWriter:
     return DatasetWriter.create(tmp_path / "ds", rig=RIG, protocol=protocol)
 
@@ -50,7 +55,7 @@ def test_trials_are_written_in_the_layout_and_read_back(tmp_path: Path, protocol
     root = tmp_path / "ds"
     meta = json.loads((root / "dataset.json").read_text())
     assert (meta["format"], meta["version"], meta["rig"], meta["protocol_sha256"]) == (
-        "gripkit-slippage", 2, RIG, protocol.sha256)
+        "gripkit-slippage", 3, RIG, protocol.sha256)
     assert meta["trials"] == [
         {"name": n, "material": m, "status": "complete", "sub_trials": 4}
         for n, m in zip(names, ("wood", "foam", "empty"), strict=True)
@@ -63,13 +68,16 @@ def test_trials_are_written_in_the_layout_and_read_back(tmp_path: Path, protocol
     assert [s["active_agent"] for s in trial["sub_trials"]] == [2, 1, 2, 1]
 
     frames = json.loads((root / "trial_002" / "sub_1_slip_23.50mm" / "frames.json").read_text())
-    # Both agents' label is the sub-trial's measured slippage opening (the stationary one's too), every frame's
-    # target both agents' S.
+    # Both agents' label is the sub-trial's observed slippage opening (the stationary one's too), every frame's
+    # target both agents' S less the default margin of two gripper counts.
     assert (frames["active_agent"], frames["stationary_agent"], frames["labels_mm"]) == (2, 1, {"1": 23.5, "2": 23.5})
-    assert frames["target_rule"] == "slippage_opening" and "empty_target_displacement_mm" not in frames
-    assert [f["target_mm"] for f in frames["frames"]] == [[23.5, 23.5]] * 5
+    assert (frames["target_rule"], frames["target_margin_counts"], frames["mm_per_count"]) == (
+        "margin", 2.0, [COUNT, COUNT])
+    assert frames["slip_opening_source"] == "routine" and "empty_target_displacement_mm" not in frames
+    assert [f["target_mm"] for f in frames["frames"]] == [[23.5 - 2 * COUNT] * 2] * 5
     assert frames["frames"][3]["files"] == ["1_w21.80mm_f03.png", "2_w23.07mm_f03.png"]
-    assert [f["slip"] for f in frames["frames"]] == [[False, False]] * 4 + [[False, True]]
+    assert [f["phase"] for f in frames["frames"]] == ["open"] * 5
+    assert [f["slip"] for f in frames["frames"]] == [[False, False]] * 5  # no frame past slip in these
     files = sorted(p.name for p in (root / "trial_002" / "sub_1_slip_23.50mm").iterdir())
     assert len(files) == 11 and files[-1] == "frames.json"
 
@@ -77,8 +85,10 @@ def test_trials_are_written_in_the_layout_and_read_back(tmp_path: Path, protocol
     assert [t.name for t in dataset.trials()] == names
     sub = dataset.trial("2").sub_trials()[0]
     assert (sub.index, sub.status, sub.active_agent, sub.labels_mm) == (1, "complete", 2, (23.5, 23.5))
-    assert sub.measured_slip_opening_mm == 23.5 and dataset.agents == 2 and dataset.version == 2
-    assert sub.targets_mm.dtype == np.float64 and sub.targets_mm.tolist() == [[23.5, 23.5]] * 5
+    assert sub.measured_slip_opening_mm == 23.5 and dataset.agents == 2 and dataset.version == 3
+    assert sub.targets_mm.dtype == np.float64 and sub.targets_mm.tolist() == [[23.5 - 2 * COUNT] * 2] * 5
+    assert sub.targets_for(PAPER_TARGETS).tolist() == [[23.5, 23.5]] * 5
+    assert sub.targets_for(TargetSettings(TargetRule.MARGIN, 1)).tolist() == [[23.5 - COUNT] * 2] * 5
     assert sub.frames[3].measured_opening_mm == pytest.approx((21.8, 23.075))
     info = dataset.info()
     assert info["materials"]["empty"] == {"in_progress": 0, "complete": 1, "interrupted": 0}
@@ -95,7 +105,7 @@ def test_both_agents_target_the_slippage_opening_and_empty_targets_are_displacem
     for sub in dataset.trial(1).sub_trials():
         last = sub.frames[-1].measured_opening_mm[sub.active_agent - 1]
         assert sub.measured_slip_opening_mm == round(last, 2) == 19.5
-        assert sub.labels_mm == (19.5, 19.5) and sub.targets_mm.tolist() == [[19.5, 19.5]] * 5
+        assert sub.labels_mm == (19.5, 19.5) and sub.targets_mm.tolist() == [[19.5 - 2 * COUNT] * 2] * 5
     for sub in dataset.trial(2).sub_trials():
         openings = np.array([r.measured_opening_mm for r in sub.frames])
         assert sub.labels_mm is None and sub.measured_slip_opening_mm is None
@@ -122,7 +132,7 @@ def test_a_format_1_folder_is_relabelled_on_load(tmp_path: Path, protocol) -> No
     assert dataset.version == 1 and dataset.agents == 2
     second = dataset.trial(1).sub_trials()[1]
     assert second.active_agent == 2 and second.labels_mm == (19.5, 19.5)
-    assert second.targets_mm.tolist() == [[19.5, 19.5]] * 5
+    assert second.targets_mm.tolist() == [[19.5 - 2 * COUNT] * 2] * 5  # the default rule, the rig's counts
     empty = dataset.trial(2).sub_trials()[0]
     assert empty.labels_mm is None
     np.testing.assert_array_equal(empty.targets_mm, np.array([r.measured_opening_mm for r in empty.frames]) - 1.5)
@@ -130,9 +140,26 @@ def test_a_format_1_folder_is_relabelled_on_load(tmp_path: Path, protocol) -> No
     assert interrupted.meta["labels_mm"] is not None  # format 1 stored the last openings of a stopped one
     assert (interrupted.labels_mm, interrupted.targets_mm) == (None, None)
     assert "relabelled on load" in dataset.info()["labels"]
-    with pytest.raises(DataError, match=r"the dataset is format 1 \(the old labels\) and this gripkit writes format 2: "
+    with pytest.raises(DataError, match=r"the dataset is format 1 \(the old labels\) and this gripkit writes format 3: "
                                         r"start a new dataset with another --out"):
         DatasetWriter.resume(root, rig=RIG, protocol=protocol)
+
+
+def test_a_format_2_folder_is_relabelled_inside_the_slippage_opening(tmp_path: Path, protocol) -> None:
+    """Format 2 stored S as every target: read back, the targets follow the rule (S less the margin)."""
+    writer = new_writer(tmp_path, protocol)
+    write_trial(writer, "wood", seed=1)
+    root = tmp_path / "ds"
+    downgrade_to_v2(root)
+    raw = json.loads(next((root / "trial_001").glob("sub_2_*/frames.json")).read_text())
+    assert raw["frames"][0]["target_mm"] == [19.5, 19.5] and "phase" not in raw["frames"][0]
+    dataset = open_dataset(root)
+    second = dataset.trial(1).sub_trials()[1]
+    assert dataset.version == 2 and second.phases == [FramePhase.OPEN] * 5
+    assert second.targets_mm.tolist() == [[19.5 - 2 * COUNT] * 2] * 5
+    assert second.targets_for(PAPER_TARGETS).tolist() == [[19.5, 19.5]] * 5
+    assert "format 2, relabelled on load" in dataset.info()["labels"]
+    assert validate_dataset(root) == []
 
 
 def test_images_are_lossless_rgb(tmp_path: Path, protocol) -> None:
@@ -182,7 +209,7 @@ def test_open_dataset_refuses_missing_or_foreign_folders(tmp_path: Path) -> None
     with pytest.raises(DataError, match="format 'other', expected 'gripkit-slippage'"):
         open_dataset(tmp_path)
     (tmp_path / "dataset.json").write_text('{"format": "gripkit-slippage", "version": 9, "trials": []}')
-    with pytest.raises(DataError, match="dataset format version 9, this gripkit reads 1 and 2"):
+    with pytest.raises(DataError, match="dataset format version 9, this gripkit reads 1, 2 and 3"):
         open_dataset(tmp_path)
     (tmp_path / "dataset.json").write_text("{broken")
     with pytest.raises(DataError, match=r"dataset\.json: broken JSON \(.* at line 1 column 2\)"):
@@ -205,7 +232,7 @@ def test_resume_refuses_another_protocol_or_rig(tmp_path: Path, protocol) -> Non
     root = tmp_path / "ds"
     write_trial(new_writer(tmp_path, protocol))
     other = small_protocol(tmp_path / "..", pairs=6)
-    with pytest.raises(DataError, match=r"protocol differs: the dataset was recorded with 'slippage' v1 \(sha256"):
+    with pytest.raises(DataError, match=r"protocol differs: the dataset was recorded with 'slippage' v2 \(sha256"):
         DatasetWriter.resume(root, rig=RIG, protocol=other)
     serial = copy.deepcopy(RIG)
     serial["agents"][1]["sensor"]["serial"] = "OTHER"
@@ -257,7 +284,8 @@ def test_the_writer_refuses_what_would_make_an_inconsistent_dataset(tmp_path: Pa
     with pytest.raises(DataError, match="measured openings must be finite"):
         sub.add_pair(pair, record(0, (float("nan"), 18.0), active=1, material="wood", slip_opening_mm=19.5))
     sub.add_pair(pair, record(0, (18.0, 18.0), active=1, material="wood", slip_opening_mm=19.5))
-    with pytest.raises(DataError, match="sub-trial 1 has 1 pairs, the protocol records 5; abort it instead"):
+    with pytest.raises(DataError, match=r"sub-trial 1 has 1 opening steps in 1 pairs \(at least 2 steps, at most "
+                                        r"200 pairs\); abort it instead"):
         sub.commit()
     with pytest.raises(DataError, match="cannot finish complete with 0 of 4 sub-trials done"):
         trial.finish("complete")

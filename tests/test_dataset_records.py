@@ -19,6 +19,7 @@ from gripkit.collect.dataset import (
     read_journal,
 )
 from gripkit.collect.dataset.fsio import json_bytes
+from gripkit.collect.labels import PAPER_TARGETS, SlipSource, TargetSettings
 from gripkit.collect.validate import validate_dataset
 from gripkit.errors import DataError
 from tests.dataset_builder import RIG, begin, commit_sub_trial, record, small_protocol, write_sub_trial, write_trial
@@ -75,12 +76,23 @@ def test_every_trial_and_frames_file_the_writer_writes_round_trips_to_the_same_b
 def test_a_complete_sub_trial_record_carries_labels_rule_and_targets_an_interrupted_one_none() -> None:
     header = SubTrialHeader(sub_trial=2, active_agent=2, slip_opening_mm=19.5)
     frames = [record(k, (18.7, 18.7 + 0.2 * k), active=2, material="wood", slip_opening_mm=19.5) for k in range(5)]
-    complete = SubTrialRecord.complete(header, frames, "wood", 19.5).to_json()
+    counts = (0.4, 0.35)
+    complete = SubTrialRecord.complete(header, frames, "wood", 19.5, settings=TargetSettings(),
+                                       mm_per_count=counts, source=SlipSource.WORLD).to_json()
     assert list(complete) == ["sub_trial", "active_agent", "stationary_agent", "slip_opening_mm", "labels_mm",
-                              "status", "interruption", "frames", "target_rule"]
+                              "status", "interruption", "frames", "target_rule", "target_margin_counts",
+                              "mm_per_count", "slip_opening_source"]
     assert (complete["stationary_agent"], complete["labels_mm"]) == (1, {"1": 19.5, "2": 19.5})
-    assert [f["target_mm"] for f in complete["frames"]] == [[19.5, 19.5]] * 5
-    empty = SubTrialRecord.complete(header, frames, "empty", 19.5).to_json()
+    assert (complete["target_rule"], complete["target_margin_counts"], complete["slip_opening_source"]) == (
+        "margin", 2.0, "world")
+    # each agent's target lies two of its own gripper's counts inside S
+    assert [f["target_mm"] for f in complete["frames"]] == [[pytest.approx(18.7), pytest.approx(18.8)]] * 5
+    paper = SubTrialRecord.complete(header, frames, "wood", 19.5, settings=PAPER_TARGETS, mm_per_count=counts,
+                                    source=SlipSource.ROUTINE).to_json()
+    assert [f["target_mm"] for f in paper["frames"]] == [[19.5, 19.5]] * 5 and paper["target_rule"] == "paper"
+    empty = SubTrialRecord.complete(header, frames, "empty", None, settings=TargetSettings(), mm_per_count=counts,
+                                    source=None).to_json()
+    assert "mm_per_count" not in empty and "target_margin_counts" not in empty
     assert empty["labels_mm"] is None and empty["empty_target_displacement_mm"] == -1.5
     assert empty["frames"][4]["target_mm"] == pytest.approx([17.2, 18.0])
     stopped = SubTrialRecord.interrupted(header, frames[:2], "operator stopped").to_json()
@@ -88,6 +100,7 @@ def test_a_complete_sub_trial_record_carries_labels_rule_and_targets_an_interrup
                                                                                  "operator stopped")
     assert "target_rule" not in stopped and all("target_mm" not in f for f in stopped["frames"])
     assert SubTrialRecord.from_json(json.loads(json.dumps(complete))).to_json() == complete
+    assert SubTrialRecord.from_json(json.loads(json.dumps(complete))).target_settings == TargetSettings()
 
 
 def test_records_refuse_a_malformed_file() -> None:

@@ -10,7 +10,9 @@ import pytest
 
 from gripkit.collect.grasp import GRASP_MIN_PX, tactile_change_px
 from gripkit.collect.protocol import load_materials
+from gripkit.collect.session import CollectionRequest, run_collection
 from gripkit.errors import ConfigError
+from gripkit.sim.rig import build_sim_rig
 from gripkit.sim.snapshot import render_snapshot
 from tests.test_collect_sim import assert_one_line_error, gripkit
 
@@ -62,15 +64,21 @@ def test_grasp_check_must_be_a_bool(tmp_path: Path) -> None:
 
 
 def test_validate_flags_complete_sub_trials_that_show_no_contact(tmp_path: Path) -> None:
-    """A presets file that turns the grasp check off records a grasp on nothing as complete; validate then says
-    so per sub-trial and agent, and exits 1."""
+    """A presets file that turns the grasp check off, on a rig that cannot tell slip (a real one: no slip probe),
+    records a grasp on nothing as complete; validate then says so per sub-trial and agent, and exits 1. On the
+    simulated rig the world's probe refuses such a trial at its first opening step."""
     presets = tmp_path / "m.toml"
     presets.write_text('[wood]\ndescription = "w"\ninitial_width_mm = 38.3\nslip_opening_mm = 39.9\n'
                        'sim_object = "wood_block"\ngrasp_check = false\n')
     out = tmp_path / "ds"
-    made = gripkit("collect", "--sim", "--material", "wood", "--materials", str(presets), "--object", "empty",
-                   "--trials", "1", "--out", str(out), "-q")
-    assert made.returncode == 0, made.stderr
+    refused = gripkit("collect", "--sim", "--material", "wood", "--materials", str(presets), "--object", "empty",
+                      "--trials", "1", "--out", str(tmp_path / "refused"), "-q")
+    assert refused.returncode == 3 and "nothing held at the first opening step" in refused.stderr
+    rig = build_sim_rig("empty")
+    try:  # the routine of a real rig: no slip probe
+        run_collection(rig, CollectionRequest(material="wood", out=out, trials=1, seed=1, materials_path=presets))
+    finally:
+        rig.close()
     result = gripkit("dataset", "validate", str(out))
     assert result.returncode == 1
     flagged = [line for line in result.stdout.splitlines() if "no frame shows contact" in line]

@@ -93,7 +93,7 @@ def test_a_tree_becomes_a_one_sensor_dataset_that_validates(tree: Path, tmp_path
     assert leftovers(tmp_path) == []
 
     meta = json.loads((out / "dataset.json").read_text())
-    assert (meta["version"], meta["source"], meta["protocol"]) == (2, "letac-mpc import", None)
+    assert (meta["version"], meta["source"], meta["protocol"]) == (3, "letac-mpc import", None)
     assert meta["import"]["skipped_unlabelled_trials"] == ["gel tr_3"] and meta["import"]["reference_frames"] is None
     assert meta["rig"]["agents"][0]["sensor"]["frame_size"] == [224, 224]
 

@@ -66,6 +66,7 @@ def test_pack_holds_every_frame_label_and_metadata(root: Path, tmp_path: Path) -
             assert data["object"][0].tolist() == ["contact_closing", "contact_closing"]
             assert data["labels_mm"].tolist() == list(sub.labels_mm)
             assert np.array_equal(data["target_mm"], sub.targets_mm) and data["target_mm"].shape == (5, 2)
+            assert data["phase"].tolist() == ["open"] * 5 and data["mm_per_count"].tolist() == [85 / 227] * 2
     index = packed["index"]
     assert len(index["frame"]) == (4 + 4 + 1) * 5  # complete sub-trials only
     assert index["trial"].tolist()[:5] == [1] * 5 and index["frame"].tolist()[:5] == [0, 1, 2, 3, 4]
@@ -75,8 +76,9 @@ def test_pack_holds_every_frame_label_and_metadata(root: Path, tmp_path: Path) -
     assert (index["trial"][row], index["sub_trial"][row], index["frame"][row]) == (1, 2, 2)
     assert index["group"][row] == "trials/trial_001/sub_2" and index["active_agent"][row] == 2
     assert index["labels_mm"][row].tolist() == [19.5, 19.5]  # both agents: the sub-trial's slippage opening
-    assert index["target_mm"].shape == (45, 2) and index["target_mm"][row].tolist() == [19.5, 19.5]
-    assert (packed["attrs"]["version"], packed["attrs"]["agents"], packed["attrs"]["dataset_version"]) == (2, 2, 2)
+    assert index["target_mm"].shape == (45, 2)
+    assert index["target_mm"][row].tolist() == [19.5 - 2 * 85 / 227] * 2  # S less the default margin
+    assert (packed["attrs"]["version"], packed["attrs"]["agents"], packed["attrs"]["dataset_version"]) == (3, 2, 3)
 
 
 def test_a_training_script_reads_pairs_through_the_index(root: Path, tmp_path: Path) -> None:
@@ -123,7 +125,8 @@ def test_a_format_1_folder_packs_relabelled(root: Path, tmp_path: Path) -> None:
     index = packed["index"]
     row = 7  # trial 1, sub-trial 2 (agent 2 active): format 1 stored agent 1's own 18.70 mm
     assert json.loads(packed["trials"]["trial_001"]["sub_2"]["attrs"]["frames_json"])["labels_mm"]["1"] == 18.7
-    assert index["labels_mm"][row].tolist() == [19.5, 19.5] and index["target_mm"][row].tolist() == [19.5, 19.5]
+    assert index["labels_mm"][row].tolist() == [19.5, 19.5]
+    assert index["target_mm"][row].tolist() == [19.5 - 2 * 85 / 227] * 2
 
 
 def test_pack_refuses_a_dataset_with_problems(root: Path, tmp_path: Path) -> None:

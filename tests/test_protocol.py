@@ -209,10 +209,10 @@ def test_jitter_is_uniform_within_its_half_ranges_and_seeded() -> None:
     protocol, wood = load_protocol(), load_materials()["wood"]
     draws = np.array([draw_trial_widths(wood, protocol, np.random.default_rng(seed)) for seed in range(400)])
     initial, slip = draws[:, 0] - wood.initial_width_mm, draws[:, 1] - wood.slip_opening_mm
-    assert np.all(np.abs(initial) <= 0.7) and np.all(np.abs(slip) <= 0.35)
-    # Uniform over the whole range, both sides: the extremes are reached and the mean is near the nominal.
-    assert initial.min() < -0.6 and initial.max() > 0.6 and slip.min() < -0.3 and slip.max() > 0.3
-    assert abs(initial.mean()) < 0.1 and abs(slip.mean()) < 0.05
+    assert np.all(np.abs(initial) <= 0.7) and np.all((-0.35 <= slip) & (slip <= 0))
+    # The initial width uniform over both sides; the slippage opening only inward (never past the measured one).
+    assert initial.min() < -0.6 and initial.max() > 0.6 and slip.min() < -0.3 and slip.max() > -0.05
+    assert abs(initial.mean()) < 0.1 and abs(slip.mean() + 0.175) < 0.05
     same = [draw_trial_widths(wood, protocol, np.random.default_rng(7)) for _ in range(2)]
     assert same[0] == same[1]
 

@@ -86,9 +86,10 @@ def test_wrong_label(root: Path) -> None:
     assert problems(root) == [
         f"{SUB}/frames.json: labels_mm[1] is 23.50 mm, expected 23.90 mm: every agent's label is the sub-trial's "
         "slippage opening (the active agent's)",
-        f"{SUB}/frames.json: labels_mm 23.90 mm is not the slippage opening: the active gripper's last measured "
-        "opening is 23.50 mm",
-        f"{SUB}/frames.json: frame 0: target_mm is [23.5, 23.5], the rule gives [23.9, 23.9]; 5 frames differ",
+        f"{SUB}/frames.json: labels_mm 23.90 mm is not the slippage opening: the active gripper's widest opening "
+        "step is 23.50 mm",
+        f"{SUB}/frames.json: frame 0: target_mm is [{23.5 - 2 * 85 / 227}, {23.5 - 2 * 85 / 227}], the rule gives "
+        "[23.1511, 23.1511]; 5 frames differ",
         f"{SUB}: folder name does not match the active agent's label 23.90 mm (expected sub_1_slip_23.90mm)",
     ]
 
@@ -109,10 +110,30 @@ def test_stored_targets_must_follow_the_rule(root: Path) -> None:
 
     edit_json(root / SUB / "frames.json", edit)
     assert problems(root) == [
-        f"{SUB}/frames.json: frame 2: target_mm is [21.8, 23.5], the rule gives [23.5, 23.5]; 2 frames differ"
+        f"{SUB}/frames.json: frame 2: target_mm is [21.8, 23.5], the rule gives [22.7511, 22.7511]; 2 frames differ"
     ]
     edit_json(root / SUB / "frames.json", lambda d: d.update(target_rule="empty_displacement"))
-    assert f"{SUB}/frames.json: target_rule is 'empty_displacement', expected 'slippage_opening'" in problems(root)
+    assert any(p.startswith(f"{SUB}/frames.json: target_rule 'empty_displacement' with target_margin_counts 2.0 is "
+                            "not a rule") for p in problems(root))
+
+
+def test_format_3_rule_fields_and_phases(root: Path) -> None:
+    """The margin, the counts and how S was observed are checked; frames past slip lie past S, in order."""
+    edit_json(root / SUB / "frames.json", lambda d: d.update(target_margin_counts=11, mm_per_count=[0.37]))
+    found = problems(root)
+    assert any("target_margin_counts 11 is not a rule (target margin must be 0 to 10" in p for p in found)
+    assert f"{SUB}/frames.json: mm_per_count must list each agent's gripper count in mm (or null), got [0.37]" in found
+    edit_json(root / SUB / "frames.json", lambda d: d.update(target_margin_counts=2.0, mm_per_count=[0.374, 0.374],
+                                                             slip_opening_source="guess"))
+    assert any("slip_opening_source must be one of world, routine, got 'guess'" in p for p in problems(root))
+
+    def past_slip_too_early(d: dict) -> None:
+        d.update(slip_opening_source="routine", mm_per_count=[85 / 227, 85 / 227])
+        d["frames"][1]["phase"] = "past_slip"
+        d["frames"][1]["slip"][d["active_agent"] - 1] = True
+
+    edit_json(root / SUB / "frames.json", past_slip_too_early)
+    assert f"{SUB}/frames.json: phases are out of the routine's order (grasp, open, past_slip)" in problems(root)
 
 
 def test_empty_targets_are_displacements_of_each_frame(root: Path) -> None:
@@ -165,8 +186,7 @@ def test_a_format_1_dataset_validates_by_its_own_rule(root: Path) -> None:
 def test_wrong_slip_flag(root: Path) -> None:
     edit_json(root / SUB / "frames.json", lambda d: d["frames"][2]["slip"].__setitem__(0, True))
     assert problems(root) == [
-        f"{SUB}/frames.json: frame 2: slip[1] is True, expected False (opening 21.80 mm, slippage opening "
-        "23.50 mm, active agent 2)"
+        f"{SUB}/frames.json: frame 2: slip[1] is True, expected False (phase open, active agent 2)"
     ]
 
 
@@ -174,8 +194,7 @@ def test_slip_never_labelled_in_an_empty_trial(root: Path) -> None:
     sub = next((root / "trial_003").glob("sub_1_*"))
     edit_json(sub / "frames.json", lambda d: d["frames"][0]["slip"].__setitem__(0, True))
     assert problems(root) == [
-        f"trial_003/{sub.name}/frames.json: frame 0: slip[1] is True, expected False (opening 40.30 mm, "
-        "slippage opening 29.90 mm, active agent 1)"
+        f"trial_003/{sub.name}/frames.json: frame 0: slip[1] is True, expected False (phase close, active agent 1)"
     ]
 
 
@@ -244,9 +263,9 @@ def test_info_of_a_dataset_whose_rig_or_protocol_was_edited_away(root: Path) -> 
 
 
 def test_json_of_another_version_or_format(root: Path) -> None:
-    edit_json(root / "dataset.json", lambda d: d.update(version=3))
-    assert problems(root) == ["dataset.json: version is 3, this gripkit reads versions 1 and 2"]
-    edit_json(root / "dataset.json", lambda d: d.update(version=2, format="lerobot"))
+    edit_json(root / "dataset.json", lambda d: d.update(version=4))
+    assert problems(root) == ["dataset.json: version is 4, this gripkit reads versions 1, 2 and 3"]
+    edit_json(root / "dataset.json", lambda d: d.update(version=3, format="lerobot"))
     assert problems(root) == ["dataset.json: format is 'lerobot', expected 'gripkit-slippage'"]
 
 
@@ -276,8 +295,10 @@ def test_frame_count_and_indices(root: Path) -> None:
     edit_json(root / SUB / "frames.json", lambda d: d["frames"].pop(2))
     found = problems(root)
     assert f"{SUB}/frames.json: frame 2 has index 3: indices run 0..count-1" in found
-    assert f"{SUB}/frames.json: a complete sub-trial has 5 frames, found 4" in found
     assert f"{SUB}/1_w21.80mm_f02.png: not referenced by frames.json" in found
+    edit_json(root / SUB / "frames.json", lambda d: d.update(frames=d["frames"][-1:]))
+    assert (f"{SUB}/frames.json: a complete sub-trial has at least 2 opening steps and at most 200 frames, found 1 "
+            "in 1") in problems(root)
 
 
 def test_jitter_outside_the_protocol_range(root: Path) -> None:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..errors import DataError
+from .labels import FramePhase
 
 _FIELDS = (
     "sensor_timestamps_s", "sensor_counters", "commanded_opening_mm", "measured_opening_mm", "velocity_mm_s",
@@ -38,10 +39,17 @@ class FrameRecord:
     fault: tuple[int | None, ...]
     current_ma: tuple[float, ...]
     slip: tuple[bool, ...]
+    phase: FramePhase | None = None
+    """What the routine was doing (format 3); None in formats 1 and 2, whose frames are all opening steps."""
 
     @property
     def agents(self) -> int:
         return len(self.measured_opening_mm)
+
+    @property
+    def opening_phase(self) -> FramePhase:
+        """The phase, an older format's frame counted as an opening step."""
+        return FramePhase.OPEN if self.phase is None else self.phase
 
     @property
     def files(self) -> tuple[str, ...]:
@@ -61,6 +69,7 @@ class FrameRecord:
             "fault": [None if f is None else int(f) for f in self.fault],
             "current_ma": _floats_out(self.current_ma),
             "slip": [bool(s) for s in self.slip],
+            **({} if self.phase is None else {"phase": self.phase.value}),
         }
 
     @classmethod
@@ -90,6 +99,7 @@ class FrameRecord:
             fault=values("fault", int),
             current_ma=values("current_ma", float),
             slip=values("slip", bool, nullable=False),
+            phase=None if data.get("phase") is None else FramePhase(data["phase"]),
         )
 
     def check(self, agents: int | None = None) -> None:

@@ -2,7 +2,7 @@
 
 Layout of the file::
 
-    /                        attrs: format "gripkit-slippage-h5", version 2, agents (A: 2, or 1 for a
+    /                        attrs: format "gripkit-slippage-h5", version 3, agents (A: 2, or 1 for a
                              one-sensor import), dataset_version (the folder's format), dataset_json
     /trials/trial_012        attrs: trial_json, name, material, status, first_active_agent
         reference_1, reference_2           (H, W, 3) uint8, the no-contact reference frames (none if imported)
@@ -12,10 +12,13 @@ Layout of the file::
             sensor_counters, fault         (F, A) int64 (-1 where not recorded)
             object                         (F, A) strings (gOBJ; "" where not recorded)
             slip                           (F, A) bool
+            phase                          (F,) strings: what the routine did (grasp, open, past_slip, close)
             target_mm                      (F, A) f8: each frame's terminal target per agent, by the rule of
                                            `gripkit.collect.labels` (NaN in an interrupted sub-trial)
             labels_mm                      (A,) f8: the sub-trial's label, S for every agent (NaN where there is
                                            none: interrupted, or `empty`, whose targets are displacements)
+            mm_per_count                   (A,) f8: each gripper's position count (NaN: unknown, an import),
+                                           so that a reader can compute the targets by another rule
     /index/                  one row per frame, for training:
         trial, sub_trial, frame, active_agent (N,) int32; target_mm (N, A) f8; labels_mm (N, A) f8; material,
         group (N,) strings (group = "trials/trial_012/sub_2", images at group/images_k[frame]); interrupted (N,)
@@ -42,7 +45,8 @@ from .dataset import SubTrial, Trial, open_dataset
 from .validate import check_dataset
 
 PACK_FORMAT = "gripkit-slippage-h5"
-PACK_VERSION = 2
+PACK_VERSION = 3
+"""2: no phase and mm_per_count per sub-trial."""
 _ARRAYS = (
     ("measured_opening_mm", np.float64),
     ("commanded_opening_mm", np.float64),
@@ -197,6 +201,10 @@ def _pack_sub_trial(parent: Any, trial: Trial, sub: SubTrial, pool: ThreadPoolEx
     targets = np.full((count, agents), np.nan) if targets is None else targets
     group.create_dataset("labels_mm", data=labels)
     group.create_dataset("target_mm", data=targets)
+    group.create_dataset("phase", data=np.asarray([p.value for p in sub.phases], dtype=object),
+                         dtype=h5py.string_dtype())
+    counts = [np.nan if c is None else c for c in sub.mm_per_count]
+    group.create_dataset("mm_per_count", data=np.asarray(counts, dtype=np.float64))
     index.add(trial, sub, f"trials/{trial.name}/{name}", labels, targets)
 
 

@@ -64,6 +64,27 @@ class EmptyRoutine:
 
 
 @dataclass(frozen=True)
+class Supervision:
+    """Frames on both sides of slip beyond the paper's opening steps (`gripkit.collect.labels.FramePhase`), so that
+    training sees "too open: close" as well as "hold": light contact while the grasp closes in, and frames past
+    the slippage opening."""
+
+    light_contact_frames: int
+    """Pairs recorded while both grippers close in count steps onto the object, from the first visible contact
+    toward the initial width (sub-trial 1 of every trial); 0: none."""
+    light_contact_from_mm: float
+    """The count steps start this far wider than the nominal slippage opening (the object's width lies there)."""
+    past_slip_counts: int
+    """Frames at one, two, ... this many counts past the slippage opening, ending at the first frame whose sensor
+    shows no contact; 0: none."""
+
+    @classmethod
+    def off(cls) -> Supervision:
+        """The paper's routine: no frames beyond the opening steps (what a protocol without [supervision] runs)."""
+        return cls(light_contact_frames=0, light_contact_from_mm=0.0, past_slip_counts=0)
+
+
+@dataclass(frozen=True)
 class Protocol:
     """One collection routine as loaded from its TOML file; `source` is where it came from (not hashed)."""
 
@@ -78,6 +99,7 @@ class Protocol:
     jitter: Jitter
     motion: Motion
     empty: EmptyRoutine
+    supervision: Supervision = field(default_factory=Supervision.off)
     source: str = field(default="", compare=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -171,7 +193,9 @@ def get_material(name: str, materials: dict[str, MaterialPreset]) -> MaterialPre
 def draw_trial_widths(
     preset: MaterialPreset, protocol: Protocol, rng: np.random.Generator
 ) -> tuple[float, float]:
-    """Draw one trial's (initial_width_mm, slip_opening_mm): nominal + U(-half_range, +half_range) each.
+    """Draw one trial's (initial_width_mm, slip_opening_mm): the initial width nominal + U(-half, +half), the
+    slippage opening nominal - U(0, half), only inward (the routine never opens past the measured opening to
+    find it; the authors' code jittered it outward, past where the object falls).
 
     Refuses a preset whose slippage opening could be drawn at or below its initial width: the active gripper
     must always open from one to the other.
@@ -186,7 +210,7 @@ def draw_trial_widths(
             "slippage opening"
         )
     initial = preset.initial_width_mm + rng.uniform(-jitter.initial_width_mm, jitter.initial_width_mm)
-    slip = preset.slip_opening_mm + rng.uniform(-jitter.slip_opening_mm, jitter.slip_opening_mm)
+    slip = preset.slip_opening_mm - rng.uniform(0.0, jitter.slip_opening_mm)
     return float(initial), float(slip)
 
 
@@ -281,6 +305,14 @@ _SECTION_SPECS: dict[str, tuple[type, dict[str, _Field]]] = {
             "frame_timeout_s": _FRAME_TIMEOUT,
         },
     ),
+    "supervision": (
+        Supervision,
+        {
+            "light_contact_frames": _Field("integer", 0, 50),
+            "light_contact_from_mm": _number(0, 20),
+            "past_slip_counts": _Field("integer", 0, 10),
+        },
+    ),
     "empty": (
         EmptyRoutine,
         {
@@ -291,6 +323,8 @@ _SECTION_SPECS: dict[str, tuple[type, dict[str, _Field]]] = {
         },
     ),
 }
+
+_OPTIONAL_SECTIONS = frozenset({"supervision"})
 
 _MATERIAL_SPEC: dict[str, _Field] = {
     "description": _Field("string"),
@@ -352,6 +386,8 @@ def _protocol_from_dict(data: Any, source: str) -> Protocol:
     sections: dict[str, Any] = {}
     for name, (kind, section_spec) in _SECTION_SPECS.items():
         table = data.get(name)
+        if table is None and name in _OPTIONAL_SECTIONS:
+            continue  # a protocol written before the section existed runs without it (`Supervision.off`)
         if table is None:
             raise ConfigError(f"{source}: missing table [{name}]")
         if not isinstance(table, dict):

@@ -22,13 +22,16 @@ import numpy as np
 from ..drivers.base import GripperStatus, ObjectState, Rig, TactileFrame
 from ..errors import DeviceError, GripkitError, LimitError
 from .dataset import DatasetWriter, FrameRecord, SubTrialWriter, TrialWriter
-from .grasp import confirm_grasp
-from .labels import expected_slip
+from .grasp import confirm_grasp, shows_contact
+from .labels import FramePhase, SlipSource, expected_slip, frame_slips
 from .protocol import EMPTY_MATERIAL, MaterialPreset, Protocol, draw_trial_widths, sub_trial_active_agent
 
 NUDGE_MM = 0.1
 MAX_NUDGES = 10
 """How the last step of a sub-trial closes the gap a gripper's position resolution leaves (1 mm at most)."""
+SlipProbe = Callable[[int], bool]
+"""Whether an agent's grip still holds the object without sliding: the simulated world's truth
+(`gripkit.rig.slip_probe_of`); a real rig has none, and its slippage opening is the routine's measured width."""
 
 
 @dataclass(frozen=True)
@@ -124,9 +127,12 @@ class SlippageRunner:
         progress: ProgressCallback | None = None,
         place_object: Callable[[], None] | None = None,
         lift: Lift | None = None,
+        slip_probe: SlipProbe | None = None,
     ) -> None:
         self.rig = rig
         self.place_object = place_object
+        self.slip_probe = slip_probe
+        """On the simulated rig: opening steps go on until the world says the active grip slides."""
         """Puts the object back between the open fingers before each grasp: on a simulated rig the world's
         reset (a dropped object stays dropped otherwise); None on hardware, where it rests on the rig's support."""
         self.lift = lift
@@ -141,6 +147,9 @@ class SlippageRunner:
         self._last_status: list[GripperStatus | None] = [None, None]
         self._commanded_mm = [math.nan, math.nan]
         self._frame_times: list[float] = []
+        self._frame = 0
+        self._references: list[np.ndarray] = []
+        self._last_shots: list[TactileFrame] = []
 
     # ---- public -------------------------------------------------------------------------------------------
 
@@ -161,15 +170,23 @@ class SlippageRunner:
         try:
             self.position = f"in {trial.name} (grasp)"
             self._start_trial(plan, trial)
+            grasped = _Pending()
+            if plan.material != EMPTY_MATERIAL:
+                self._frame = 0
+                self._grasp(plan, trial.name, plan.active_agent(1), grasped)
             for index in range(1, self.protocol.sub_trials + 1):
                 self.position = f"in {trial.name} sub-trial {index}"
                 active = plan.active_agent(index)
                 sub = trial.begin_sub_trial(index, active, plan.slip_opening_mm)
+                self._frame = len(grasped.pairs) if index == 1 else 0
+                source = None
                 if plan.material == EMPTY_MATERIAL:
                     self._empty_sub_trial(plan, trial.name, index, active, sub)
                 else:
-                    self._slip_sub_trial(plan, trial.name, index, active, sub)
-                sub.commit()  # labelled by the writer from the last frame: `gripkit.collect.labels`
+                    for pair in grasped.pairs if index == 1 else ():
+                        sub.add_pair(*pair)
+                    source = self._slip_sub_trial(plan, trial.name, index, active, sub)
+                sub.commit(mm_per_count=self._mm_per_count(), source=source)  # labelled: `gripkit.collect.labels`
                 sub = None
                 if index < self.protocol.sub_trials and plan.material != EMPTY_MATERIAL:
                     self._between_sub_trials(plan, active)
@@ -189,42 +206,108 @@ class SlippageRunner:
     # ---- the routine --------------------------------------------------------------------------------------
 
     def _start_trial(self, plan: TrialPlan, trial: TrialWriter) -> None:
-        """Open, take the references, place the object, grasp, confirm the grasp, lift."""
+        """Open, take the references, place the object."""
         if plan.material == EMPTY_MATERIAL:
             start = self.protocol.empty.start_width_mm
         else:
             start = pregrasp_opening_mm(self.rig, self.protocol, plan)
         self._move_both(start, self.protocol.motion.return_speed_mm_s)
         self.rig.clock.sleep(self.protocol.motion.settle_after_grasp_s)
-        references = []
+        self._references = []
         for agent, sensor in enumerate(self.rig.sensors, start=1):
-            references.append(sensor.capture_reference(self.protocol.reference_frames))
-            trial.write_reference(agent, references[-1])
+            self._references.append(sensor.capture_reference(self.protocol.reference_frames))
+            trial.write_reference(agent, self._references[-1])
         if self.place_object is not None and plan.material != EMPTY_MATERIAL:
             self.place_object()
-        if plan.material != EMPTY_MATERIAL:
-            self._move_both(plan.initial_width_mm, self.protocol.motion.grasp_speed_mm_s)
-            self.rig.clock.sleep(self.protocol.motion.settle_after_grasp_s)
-            if plan.grasp_check:
-                statuses = [self._status(1), self._status(2)]
-                confirm_grasp(self.rig, references, statuses, plan.material, plan.initial_width_mm,
-                              frame_timeout_s=self.protocol.motion.frame_timeout_s)
-            if self.lift is not None:
-                self.lift.lift()
 
-    def _slip_sub_trial(self, plan: TrialPlan, trial_name: str, index: int, active: int, sub: SubTrialWriter) -> None:
+    def _grasp(self, plan: TrialPlan, trial_name: str, active: int, sub: _Pending) -> None:
+        """Close both onto the object (keeping light-contact pairs in count steps, `Supervision`, for sub-trial 1,
+        which begins once the grasp is confirmed), confirm, lift."""
+        m, supervision = self.protocol.motion, self.protocol.supervision
+        if supervision.light_contact_frames:
+            opening = light_contact_start_mm(self.rig, self.protocol, plan)
+            self._move_both(opening, m.grasp_speed_mm_s)
+            self._restart_velocities()
+            step = self._count_mm()
+            recorded = 0
+            while recorded < supervision.light_contact_frames and opening > plan.initial_width_mm:
+                opening = max(opening - step, plan.initial_width_mm)
+                self._move_both(opening, m.step_speed_mm_s)
+                self.rig.clock.sleep(m.settle_after_step_s)
+                before = list(self._last_status)
+                shots = self._read_pair()
+                statuses = [self._status(1), self._status(2)]
+                if any(self._touching(a, shots[a - 1], statuses[a - 1]) for a in (1, 2)):
+                    self._record(plan, trial_name, 1, active, sub, FramePhase.GRASP, shots, statuses, before)
+                    recorded += 1
+        self._move_both(plan.initial_width_mm, m.grasp_speed_mm_s)
+        self.rig.clock.sleep(m.settle_after_grasp_s)
+        if plan.grasp_check:
+            statuses = [self._status(1), self._status(2)]
+            confirm_grasp(self.rig, self._references, statuses, plan.material, plan.initial_width_mm,
+                          frame_timeout_s=m.frame_timeout_s)
+        if self.lift is not None:
+            self.lift.lift()
+
+    def _slip_sub_trial(
+        self, plan: TrialPlan, trial_name: str, index: int, active: int, sub: SubTrialWriter
+    ) -> SlipSource:
+        """The active gripper opens step by step toward the slippage opening while the stationary one holds, then
+        goes past it (`Supervision.past_slip_counts`). With a slip probe the steps stop at the first that no
+        longer holds, or go on count by count past the planned opening until one does."""
+        m, probe = self.protocol.motion, self.slip_probe
+        gripper = self.rig.grippers[active - 1]
         pairs = self.protocol.pairs_per_sub_trial
         self._restart_velocities()
-        start_mm = self._status(active).opening_mm
-        start_mm = min(max(start_mm, plan.initial_width_mm), plan.slip_opening_mm)
-        targets = np.linspace(start_mm, plan.slip_opening_mm, pairs)
-        for frame, target in enumerate(targets):
-            self._command(active, float(target), self.protocol.motion.step_speed_mm_s)
-            ended = self.rig.grippers[active - 1].wait_motion(self.protocol.motion.move_timeout_s)
-            if frame == pairs - 1:
+        start_mm = min(max(self._status(active).opening_mm, plan.initial_width_mm), plan.slip_opening_mm)
+        held_mm: float | None = None
+        slid = False
+        targets = [float(t) for t in np.linspace(start_mm, plan.slip_opening_mm, pairs)]
+        while not slid:
+            if targets:
+                target = targets.pop(0)
+            elif probe is None:
+                break
+            else:  # the planned opening still holds: open on by a count until the grip slides
+                target = self._last_status[active - 1].opening_mm + self._count_mm()
+                if target > gripper.limits.max_opening_mm:
+                    raise DeviceError(
+                        f"{gripper.name}: the object still holds at {self._last_status[active - 1].opening_mm:.2f} "
+                        f"mm, the limit; its slippage opening lies beyond (check the material's slip_opening_mm)"
+                    )
+            self._command(active, target, m.step_speed_mm_s)
+            ended = gripper.wait_motion(m.move_timeout_s)
+            if probe is None and not targets:
                 self._reach_slip_opening(plan, active, ended)
-            self.rig.clock.sleep(self.protocol.motion.settle_after_step_s)
-            self._record(plan, trial_name, index, frame, active, sub)
+            self.rig.clock.sleep(m.settle_after_step_s)
+            slid = probe is not None and not probe(active)
+            self._record(plan, trial_name, index, active, sub, FramePhase.PAST_SLIP if slid else FramePhase.OPEN)
+            if not slid:
+                held_mm = self._last_status[active - 1].opening_mm
+        if held_mm is None:
+            raise DeviceError(f"{gripper.name}: nothing held at the first opening step "
+                              f"({self._last_status[active - 1].opening_mm:.2f} mm): the object is not between the "
+                              "fingers, or the grasp is too light (--initial-width); the sub-trial is kept as "
+                              "interrupted")
+        self._past_slip(plan, trial_name, index, active, sub, held_mm, already=1 if slid else 0)
+        return SlipSource.ROUTINE if probe is None else SlipSource.WORLD
+
+    def _past_slip(
+        self, plan: TrialPlan, trial_name: str, index: int, active: int, sub: SubTrialWriter, held_mm: float,
+        already: int,
+    ) -> None:
+        """Frames one, two, ... counts past the slippage opening (`held_mm`), ending at the first whose sensor
+        shows no contact: what the grip looks like when it is too open."""
+        m, gripper = self.protocol.motion, self.rig.grippers[active - 1]
+        for counts in range(already + 1, self.protocol.supervision.past_slip_counts + 1):
+            if already and not self._touching(active, self._last_shots[active - 1], self._last_status[active - 1]):
+                return
+            self._command(active, min(held_mm + counts * self._count_mm(), gripper.limits.max_opening_mm),
+                          m.step_speed_mm_s)
+            gripper.wait_motion(m.move_timeout_s)
+            self.rig.clock.sleep(m.settle_after_step_s)
+            self._record(plan, trial_name, index, active, sub, FramePhase.PAST_SLIP)
+            already = counts
 
     def _reach_slip_opening(self, plan: TrialPlan, active: int, ended: GripperStatus) -> None:
         """The last step must end at or past the slippage opening: a gripper's position resolution (0.37 mm
@@ -259,7 +342,7 @@ class SlippageRunner:
                 ended = gripper.wait_motion(self.protocol.motion.move_timeout_s)
                 touching[agent - 1] = e.stop_on_contact and ended.object is ObjectState.CONTACT_CLOSING
             self.rig.clock.sleep(self.protocol.motion.settle_after_step_s)
-            self._record(plan, trial_name, index, frame, active, sub)
+            self._record(plan, trial_name, index, active, sub, FramePhase.CLOSE)
 
     def _between_sub_trials(self, plan: TrialPlan, active: int) -> None:
         stationary = 3 - active
@@ -294,28 +377,48 @@ class SlippageRunner:
         self._last_status[agent - 1] = status
         return status
 
+    def _count_mm(self) -> float:
+        """One position step of the coarser gripper (a Robotiq count), or `NUDGE_MM` for continuous ones."""
+        steps = [g.opening_step_mm for g in self.rig.grippers if g.opening_step_mm]
+        return max(steps) if steps else NUDGE_MM
+
+    def _mm_per_count(self) -> tuple[float | None, ...]:
+        return tuple(g.opening_step_mm for g in self.rig.grippers)
+
+    def _touching(self, agent: int, shot: TactileFrame, status: GripperStatus) -> bool:
+        """The gripper stopped on something, or its sensor shows an imprint against this trial's reference."""
+        stopped = status.object in (ObjectState.CONTACT_CLOSING, ObjectState.CONTACT_OPENING)
+        return stopped or shows_contact(shot.image, self._references[agent - 1])
+
+    def _read_pair(self) -> list[TactileFrame]:
+        frames: list[TactileFrame] = []
+        for i, sensor in enumerate(self.rig.sensors):
+            shot = sensor.read_next(self._last_counters[i], self.protocol.motion.frame_timeout_s)
+            self._last_counters[i] = shot.counter
+            frames.append(shot)
+        self._last_shots = frames
+        return frames
+
     def _restart_velocities(self) -> None:
         """A sub-trial's first velocities are measured from here: not over the moves between sub-trials."""
         self._status(1)
         self._status(2)
 
     def _record(
-        self, plan: TrialPlan, trial_name: str, sub_index: int, frame: int, active: int, sub: SubTrialWriter
+        self, plan: TrialPlan, trial_name: str, sub_index: int, active: int, sub: SubTrialWriter | _Pending,
+        phase: FramePhase,
+        frames: list[TactileFrame] | None = None, statuses: list[GripperStatus] | None = None,
+        previous: list[GripperStatus | None] | None = None,
     ) -> None:
-        frames: list[TactileFrame] = []
-        for i, sensor in enumerate(self.rig.sensors):
-            shot = sensor.read_next(self._last_counters[i], self.protocol.motion.frame_timeout_s)
-            self._last_counters[i] = shot.counter
-            frames.append(shot)
-        previous = list(self._last_status)
-        statuses = [self._status(1), self._status(2)]
+        """Write one pair (read now unless given, with the statuses read after it, and those before them for the
+        velocities) as frame `self._frame`."""
+        previous = list(self._last_status) if previous is None else previous
+        frames = frames if frames is not None else self._read_pair()
+        statuses = statuses if statuses is not None else [self._status(1), self._status(2)]
         velocities = [_velocity(before, now) for before, now in zip(previous, statuses, strict=True)]
-        slip = [
-            expected_slip(plan.material, agent, active, statuses[agent - 1].opening_mm, plan.slip_opening_mm)
-            for agent in (1, 2)
-        ]
+        slip = [frame_slips(agent, active, phase) for agent in (1, 2)]
         record = FrameRecord(
-            index=frame,
+            index=self._frame,
             sensor_timestamps_s=(frames[0].timestamp_s, frames[1].timestamp_s),
             sensor_counters=(frames[0].counter, frames[1].counter),
             commanded_opening_mm=(self._commanded_mm[0], self._commanded_mm[1]),
@@ -325,9 +428,11 @@ class SlippageRunner:
             fault=(statuses[0].fault, statuses[1].fault),
             current_ma=(statuses[0].current_ma, statuses[1].current_ma),
             slip=(slip[0], slip[1]),
+            phase=phase,
         )
         sub.add_pair((frames[0].image, frames[1].image), record)
-        self._report(trial_name, sub_index, frame, active, statuses, frames)
+        self._report(trial_name, sub_index, self._frame, active, statuses, frames)
+        self._frame += 1
 
     def _report(
         self, trial_name: str, sub_index: int, frame: int, active: int, statuses: list[GripperStatus],
@@ -353,6 +458,16 @@ class SlippageRunner:
             )
 
 
+class _Pending:
+    """Pairs of the grasp, kept until sub-trial 1 begins (a grasp on nothing leaves no sub-trial behind)."""
+
+    def __init__(self) -> None:
+        self.pairs: list[tuple[tuple[np.ndarray, ...], FrameRecord]] = []
+
+    def add_pair(self, images: tuple[np.ndarray, ...], record: FrameRecord) -> None:
+        self.pairs.append((images, record))
+
+
 def check_plan(rig: Rig, protocol: Protocol, plan: TrialPlan) -> None:
     """Refuse, before anything moves, a plan or protocol that would leave either gripper's limits."""
     m = protocol.motion
@@ -360,6 +475,7 @@ def check_plan(rig: Rig, protocol: Protocol, plan: TrialPlan) -> None:
         "initial width": plan.initial_width_mm,
         "slippage opening": plan.slip_opening_mm,
         "pre-grasp opening": pregrasp_opening_mm(rig, protocol, plan),
+        "light-contact start": light_contact_start_mm(rig, protocol, plan),
     }
     if plan.material == EMPTY_MATERIAL:
         e = protocol.empty
@@ -405,6 +521,13 @@ def pregrasp_opening_mm(rig: Rig, protocol: Protocol, plan: TrialPlan) -> float:
     """Both grippers open this far before the grasp, so the no-contact references see no contact."""
     limit = min(g.limits.max_opening_mm for g in rig.grippers)
     return min(limit, plan.slip_opening_mm + protocol.motion.pregrasp_margin_mm)
+
+
+def light_contact_start_mm(rig: Rig, protocol: Protocol, plan: TrialPlan) -> float:
+    """Where the grasp's count steps begin: the nominal slippage opening plus `light_contact_from_mm`, between
+    the initial width and the pre-grasp opening."""
+    start = plan.nominal_slip_opening_mm + protocol.supervision.light_contact_from_mm
+    return max(plan.initial_width_mm, min(start, pregrasp_opening_mm(rig, protocol, plan)))
 
 
 def _velocity(before: GripperStatus | None, now: GripperStatus) -> float:

@@ -14,7 +14,7 @@ from ..drivers.base import Rig
 from ..guard import guarded
 from .dataset import DatasetWriter, check_destination
 from .protocol import MaterialPreset, Protocol, get_material, load_materials, load_protocol
-from .runner import Lift, ProgressCallback, SlippageRunner, TrialPlan, check_plan, plan_trial
+from .runner import Lift, ProgressCallback, SlippageRunner, SlipProbe, TrialPlan, check_plan, plan_trial
 
 
 @dataclass(frozen=True)
@@ -57,6 +57,7 @@ def run_collection(
     progress: ProgressCallback | None = None,
     place_object: Callable[[], None] | None = None,
     lift: Lift | None = None,
+    slip_probe: SlipProbe | None = None,
     prepared: tuple[Protocol, MaterialPreset] | None = None,
 ) -> CollectionResult:
     """Run `request.trials` trials on `rig`; on any failure or Ctrl-C the grippers go to the rig's safe state.
@@ -70,7 +71,8 @@ def run_collection(
         writer = DatasetWriter.resume(request.out, rig=rig.describe(), protocol=protocol, clock=rig.clock)
     else:
         writer = DatasetWriter.create(request.out, rig=rig.describe(), protocol=protocol, clock=rig.clock)
-    runner = SlippageRunner(rig, writer, protocol, progress=progress, place_object=place_object, lift=lift)
+    runner = SlippageRunner(rig, writer, protocol, progress=progress, place_object=place_object, lift=lift,
+                            slip_probe=slip_probe)
     written: list[str] = []
     kept = f"everything written in {request.out} is kept (continue with --resume)"
     # The grippers go safe first, then the writer gives the dataset's lock back, however the session ends.

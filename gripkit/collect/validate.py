@@ -95,7 +95,7 @@ def _check_dataset_json(ctx: Checking) -> dict[str, Any] | None:
         return None
     version = meta.get("version")
     if isinstance(version, bool) or version not in READABLE_VERSIONS:
-        readable = " and ".join(str(v) for v in READABLE_VERSIONS)
+        readable = ", ".join(str(v) for v in READABLE_VERSIONS[:-1]) + f" and {READABLE_VERSIONS[-1]}"
         ctx.problem(path, f"version is {version!r}, this gripkit reads versions {readable}")
         return None
     ctx.version = int(version)

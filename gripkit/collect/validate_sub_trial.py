@@ -13,12 +13,14 @@ from .dataset import (
     FRAMES_FILE,
     INTERRUPTED_SUB,
     JOURNAL_FILE,
+    MAX_PAIRS,
+    MIN_OPENING_STEPS,
     PARTIAL_SUB,
     FrameRecord,
     complete_folder_name,
     read_journal,
 )
-from .labels import expected_slip
+from .labels import FramePhase, expected_slip, frame_slips
 from .protocol import EMPTY_MATERIAL
 from .validate_state import Checking, Folder, finite_number
 from .validate_targets import SubTrialLabels, folder_slip_opening_mm, interrupted_label_problems, label_problems
@@ -92,7 +94,7 @@ def _check_labels(
         return  # trial.json is broken (reported on its own): which rule applies is unknown
     labels = SubTrialLabels(
         version=ctx.version, material=str(trial.get("material")), active_agent=active, agents=ctx.agents,
-        imported=ctx.imported, trial_slip_opening_mm=trial.get("slip_opening_mm"),
+        imported=ctx.imported, trial_slip_opening_mm=trial.get("slip_opening_mm"), sub_trial=index,
     )
     for what in label_problems(meta, raw_frames if isinstance(raw_frames, list) else [], records, labels):
         ctx.problem(path / FRAMES_FILE, what)
@@ -136,6 +138,16 @@ def _check_frames(
             )
         if not all(math.isfinite(v) for v in record.measured_opening_mm):
             ctx.problem(frames_path, f"frame {record.index}: measured_opening_mm must be finite")
+        elif ctx.version >= 3 and not ctx.imported:
+            wanted_phase = material == EMPTY_MATERIAL
+            if wanted_phase != (record.opening_phase is FramePhase.CLOSE) or record.phase is None:
+                ctx.problem(frames_path, f"frame {record.index}: phase {raw.get('phase')!r} in a "
+                            f"{'n empty' if wanted_phase else ' slip'} sub-trial".replace("a n", "an"))
+            for agent in ctx.agent_numbers():
+                wanted = frame_slips(agent, active, record.opening_phase)
+                if record.slip[agent - 1] != wanted:
+                    ctx.problem(frames_path, f"frame {record.index}: slip[{agent}] is {record.slip[agent - 1]}, "
+                                f"expected {wanted} (phase {record.opening_phase.value}, active agent {active})")
         elif finite_number(slip_opening) or material == EMPTY_MATERIAL:
             slip_opening = slip_opening if finite_number(slip_opening) else math.inf  # empty: nothing ever slips
             for agent in ctx.agent_numbers():
@@ -157,8 +169,15 @@ def _check_frames(
         records.append(record)
     ctx.report.pairs += len(records)
     wanted_pairs = len(raw_frames) if ctx.protocol is None else ctx.protocol.pairs_per_sub_trial
-    if kind == "complete" and len(raw_frames) != wanted_pairs:
-        ctx.problem(frames_path, f"a complete sub-trial has {wanted_pairs} frames, found {len(raw_frames)}")
+    steps = sum(r.opening_phase is FramePhase.OPEN for r in records)
+    if kind != "complete":
+        pass
+    elif ctx.version < 3 or material == EMPTY_MATERIAL or ctx.imported:
+        if len(raw_frames) != wanted_pairs:
+            ctx.problem(frames_path, f"a complete sub-trial has {wanted_pairs} frames, found {len(raw_frames)}")
+    elif steps < MIN_OPENING_STEPS or len(raw_frames) > MAX_PAIRS:
+        ctx.problem(frames_path, f"a complete sub-trial has at least {MIN_OPENING_STEPS} opening steps and at most "
+                    f"{MAX_PAIRS} frames, found {steps} in {len(raw_frames)}")
     for entry in sorted(path.iterdir()):
         if entry.name in referenced:
             continue

@@ -2,8 +2,11 @@
 `gripkit.collect.labels`, for each format version.
 
 Format 1 is checked as it was written (each gripper's label within 0.05 mm of its own last opening; the
-reader relabels it). Format 2 is checked against the rule itself: both agents' label and every frame's stored
+reader relabels it). Format 2 is checked against its rule: both agents' label and every frame's stored
 target_mm agree with the slippage opening S (or, for `empty`, with each frame's opening plus the displacement).
+Format 3 also checks the phases (light contact first and only in sub-trial 1, then the opening steps, then the
+frames past slip, each past S), that S is the widest opening step, and the targets by the recorded rule, margin
+and gripper counts.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import UsageError
 from . import labels as rule
 from .frame_record import FrameRecord
 from .protocol import EMPTY_MATERIAL
@@ -35,6 +39,7 @@ class SubTrialLabels:
     imported: bool
     trial_slip_opening_mm: Any
     """trial.json's slip_opening_mm: an imported trial's label, which its sub-trials' S must equal."""
+    sub_trial: int = 1
 
 
 def folder_slip_opening_mm(meta: dict[str, Any], records: list[FrameRecord], ctx: SubTrialLabels) -> float | None:
@@ -84,6 +89,15 @@ def label_problems(
                 f"labels_mm {slip:.2f} mm is not the trial's label (trial.json slip_opening_mm "
                 f"{ctx.trial_slip_opening_mm!r})"
             )
+    elif records and ctx.version >= 3:
+        active = [r.measured_opening_mm[ctx.active_agent - 1] for r in records]
+        widest = rule.observed_slip_opening_mm(active, [r.opening_phase for r in records])
+        if widest is None or abs(widest - slip) > _EXACT_MM:
+            found.append(
+                f"labels_mm {slip:.2f} mm is not the slippage opening: the active gripper's widest opening step is "
+                + ("missing" if widest is None else f"{widest:.2f} mm")
+            )
+        found += _phase_problems(records, ctx, slip)
     elif records:
         last = records[-1].measured_opening_mm[ctx.active_agent - 1]
         if abs(rule.slippage_opening_mm(last) - slip) > _EXACT_MM:
@@ -91,6 +105,9 @@ def label_problems(
                 f"labels_mm {slip:.2f} mm is not the slippage opening: the active gripper's last measured opening "
                 f"is {last:.2f} mm"
             )
+    if ctx.version >= 3 and not ctx.imported:
+        settings, counts, more = _format_3_rule(meta, ctx.agents)
+        return found + more + _target_problems(raw_frames, records, ctx, slip, settings, counts)
     found += _rule_fields(meta, rule.SLIPPAGE_RULE)
     return found + _target_problems(raw_frames, records, ctx, slip)
 
@@ -123,13 +140,58 @@ def _rule_fields(meta: dict[str, Any], wanted: str) -> list[str]:
     return []
 
 
+def _format_3_rule(
+    meta: dict[str, Any], agents: int
+) -> tuple[rule.TargetSettings | None, tuple[float | None, ...] | None, list[str]]:
+    """The recorded rule, margin and gripper counts of a format-3 sub-trial, with what is wrong with them."""
+    found: list[str] = []
+    settings = None
+    try:
+        settings = rule.TargetSettings(rule.TargetRule(meta.get("target_rule")), meta.get("target_margin_counts"))
+    except (ValueError, UsageError) as exc:
+        found.append(f"target_rule {meta.get('target_rule')!r} with target_margin_counts "
+                     f"{meta.get('target_margin_counts')!r} is not a rule ({exc})")
+    counts = meta.get("mm_per_count")
+    if not (isinstance(counts, list) and len(counts) == agents
+            and all(c is None or (_finite(c) and 0 < c < 10) for c in counts)):
+        found.append(f"mm_per_count must list each agent's gripper count in mm (or null), got {counts!r}")
+        counts = None
+    if meta.get("slip_opening_source") not in {s.value for s in rule.SlipSource}:
+        found.append(f"slip_opening_source must be one of {', '.join(s.value for s in rule.SlipSource)}, got "
+                     f"{meta.get('slip_opening_source')!r}")
+    return settings, None if counts is None else tuple(counts), found
+
+
+def _phase_problems(records: list[FrameRecord], ctx: SubTrialLabels, slip: float) -> list[str]:
+    """Format 3: the phases in the routine's order, light contact only in sub-trial 1, past-slip frames past S."""
+    order = {rule.FramePhase.GRASP: 0, rule.FramePhase.OPEN: 1, rule.FramePhase.PAST_SLIP: 2}
+    phases = [r.opening_phase for r in records]
+    if any(p not in order for p in phases):
+        wrong = next(r for r in records if r.opening_phase not in order)
+        return [f"frame {wrong.index}: phase {wrong.opening_phase.value!r} in a slip sub-trial"]
+    ranks = [order[p] for p in phases]
+    if ranks != sorted(ranks):
+        return ["phases are out of the routine's order (grasp, open, past_slip)"]
+    found = []
+    if ctx.sub_trial != 1 and rule.FramePhase.GRASP in phases:
+        found.append(f"light-contact (grasp) frames in sub-trial {ctx.sub_trial}: the grasp is in sub-trial 1")
+    for r in records:
+        opening = r.measured_opening_mm[ctx.active_agent - 1]
+        if r.opening_phase is rule.FramePhase.PAST_SLIP and opening <= slip + _EXACT_MM:
+            found.append(f"frame {r.index}: past slip at {opening:.2f} mm, not past the slippage opening {slip:.2f} mm")
+            break
+    return found
+
+
 def _target_problems(
-    raw_frames: list[Any], records: list[FrameRecord], ctx: SubTrialLabels, slip_opening_mm: float | None
+    raw_frames: list[Any], records: list[FrameRecord], ctx: SubTrialLabels, slip_opening_mm: float | None,
+    settings: rule.TargetSettings | None = rule.PAPER_TARGETS, mm_per_count: tuple[float | None, ...] | None = None,
 ) -> list[str]:
     """Every frame's stored target_mm against the rule; one line for the first wrong frame and how many are."""
-    if not records or len(records) != len(raw_frames):
-        return []  # malformed frames are reported on their own
-    expected = rule.frame_targets_mm(ctx.material, [r.measured_opening_mm for r in records], slip_opening_mm)
+    if not records or len(records) != len(raw_frames) or settings is None:
+        return []  # malformed frames (or rule fields) are reported on their own
+    expected = rule.frame_targets_mm(ctx.material, [r.measured_opening_mm for r in records], slip_opening_mm,
+                                     settings=settings, mm_per_count=mm_per_count)
     wrong: list[tuple[int, Any, list[float]]] = []
     for record, raw, want in zip(records, raw_frames, expected, strict=True):
         stored = raw.get("target_mm") if isinstance(raw, dict) else None

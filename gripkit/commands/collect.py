@@ -49,7 +49,7 @@ def collect(
     from ..config import load_rig_file
     from ..errors import UsageError
     from ..interrupts import stop_signals_as_interrupt
-    from ..rig import open_rig, place_object_of, resolve_rig_file
+    from ..rig import open_rig, place_object_of, resolve_rig_file, slip_probe_of
     from ..view.live import CollectDisplay
     from ._collect_progress import CollectProgress, print_summary, summarise
     from ._numbers import SEED, TRIALS, WIDTH_MM, check
@@ -92,7 +92,7 @@ def collect(
                 place = place_object_of(rig)
                 progress = status.update if view is None else _both(status.update, view.update)
                 result = run_collection(rig, request, progress=progress, place_object=place, lift=lift,
-                                        prepared=prepared)
+                                        slip_probe=slip_probe_of(rig), prepared=prepared)
         finally:
             rig.close()
     summaries = summarise(result.dataset, result.trials, status.warnings)

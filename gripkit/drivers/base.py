@@ -120,6 +120,13 @@ class Gripper(ABC):
     limits: GripperLimits
     min_speed_mm_s: float = 0.0
     """The slowest speed the hardware moves at (a Robotiq's speed count 0 is its minimum, not zero)."""
+    opening_step_mm: float | None = None
+    """The opening one position count moves (a 2F-85's ≈ 0.37 mm); None for a gripper commanded continuously."""
+
+    def nearest_opening_mm(self, opening_mm: float) -> float:
+        """The opening a command for `opening_mm` actually requests (a whole count of a Robotiq); itself for a
+        gripper commanded continuously."""
+        return opening_mm
 
     @abstractmethod
     def activate(self, timeout_s: float = 5.0) -> GripperStatus:

@@ -322,6 +322,16 @@ class RobotiqGripper(Gripper):
     def where(self) -> str:
         return self._where
 
+    @property
+    def opening_step_mm(self) -> float:  # type: ignore[override]
+        """One position count of this gripper's calibration, in mm of opening."""
+        return self.profile.stroke_mm / (self.calibration.counts_closed - self.calibration.counts_open)
+
+    def nearest_opening_mm(self, opening_mm: float) -> float:
+        """The opening of the count `move(opening_mm)` requests (inside the limits)."""
+        counts = self._position_request(opening_mm)
+        return counts_to_opening_mm(counts, self.calibration, self.profile.stroke_mm)
+
     def describe(self) -> dict[str, Any]:
         data = super().describe()
         data["connection"] = self._where

@@ -18,6 +18,8 @@ from ..errors import ConfigError, UsageError
 DEFAULT_CATALOG = Path(__file__).with_name("objects.toml")
 SHAPES = ("block", "cylinder", "bag", "none")
 """Contact shapes the world and the renderer know; "none" is the empty catalog entry (nothing to touch)."""
+TEXTURES = ("smooth", "grain", "print", "peel", "cells")
+"""Surface textures the renderer presses into the gel (`gripkit.sim.texture`)."""
 VARIED_KEYS = ("mass_kg", "friction", "stiffness_n_per_mm", "width_mm", "surface_modulus_mpa")
 """What an object's `[objects.NAME.ranges]` table may give a range for: a run's variation draws within it."""
 
@@ -40,6 +42,17 @@ class ObjectSpec:
     curvature_radius_mm: float | None = None
     surface_modulus_mpa: float = math.inf
     """Young's modulus of the object's surface where the gel presses it (local contact); inf: rigid."""
+    kinetic_friction: float | None = None
+    """Kinetic friction coefficient while the contact slides; None: `friction` times the gel's
+    `kinetic_friction_ratio`."""
+    texture: str = "smooth"
+    """What the surface presses into the gel beyond its shape (`TEXTURES`; see `gripkit.sim.texture`)."""
+    texture_relief_mm: float = 0.0
+    """Depth of the surface relief (grain ridges, ink, a peel's veins, a foam's open cells)."""
+    texture_pitch_mm: float = 0.0
+    """Spacing of the relief's features."""
+    texture_contact_radius_mm: float = 0.0
+    """A cellular surface's strut tips, which press the gel as small loaded discs (texture "cells" only)."""
     ranges: tuple[tuple[str, float, float], ...] = ()
     """(key, low, high) for each key of `VARIED_KEYS` a run may vary; the nominal value lies inside."""
 
@@ -51,6 +64,12 @@ class ObjectSpec:
     def is_empty(self) -> bool:
         """The "empty" entry: no object, the fingers close on air."""
         return self.shape == "none"
+
+    def kinetic_mu(self, gel: GelSpec) -> float:
+        """The kinetic friction coefficient against this gel: the entry's own, else the gel's ratio of it."""
+        if self.kinetic_friction is not None:
+            return min(self.kinetic_friction, self.friction)
+        return self.friction * gel.kinetic_friction_ratio
 
     def range_of(self, key: str) -> tuple[float, float] | None:
         """The stated range of one varied key, or None where the catalog states none (the value is fixed)."""
@@ -78,6 +97,8 @@ class GelSpec:
     thickness_mm: float
     max_indentation_mm: float
     bottom_out_factor: float
+    kinetic_friction_ratio: float
+    """Kinetic over static friction of an object sliding on the gel, where its entry gives no kinetic value."""
     mm_per_px: float
     frame_width_px: int
     frame_height_px: int
@@ -110,7 +131,8 @@ class Catalog:
             raise UsageError(f"unknown object {name!r} in {self.path.name}; valid objects: {valid}") from None
 
 
-_OPTIONAL_OBJECT_KEYS = {"curvature_radius_mm", "surface_modulus_mpa", "ranges"}
+_OPTIONAL_OBJECT_KEYS = {"curvature_radius_mm", "surface_modulus_mpa", "ranges", "kinetic_friction", "texture",
+                         "texture_relief_mm", "texture_pitch_mm", "texture_contact_radius_mm"}
 _OBJECT_KEYS = {f.name for f in fields(ObjectSpec)} - {"name"}
 _GEL_KEYS = {f.name for f in fields(GelSpec)}
 _GEL_ZERO_ALLOWED = {"face_tilt_deg"}
@@ -200,6 +222,9 @@ def _parse_gel(table: dict[str, Any], file: str) -> GelSpec:
         raise ConfigError(f"{where}: key 'max_indentation_mm' must be less than thickness_mm")
     if numbers["face_tilt_deg"] > 5:
         raise ConfigError(f"{where}: key 'face_tilt_deg' must be at most 5 degrees, got {table['face_tilt_deg']!r}")
+    if numbers["kinetic_friction_ratio"] > 1:
+        raise ConfigError(f"{where}: key 'kinetic_friction_ratio' must be at most 1 (kinetic friction never exceeds "
+                          f"static), got {table['kinetic_friction_ratio']!r}")
     return GelSpec(
         stiffness_n_per_mm=numbers["stiffness_n_per_mm"],
         youngs_modulus_mpa=numbers["youngs_modulus_mpa"],
@@ -207,6 +232,7 @@ def _parse_gel(table: dict[str, Any], file: str) -> GelSpec:
         thickness_mm=numbers["thickness_mm"],
         max_indentation_mm=numbers["max_indentation_mm"],
         bottom_out_factor=numbers["bottom_out_factor"],
+        kinetic_friction_ratio=numbers["kinetic_friction_ratio"],
         mm_per_px=numbers["mm_per_px"],
         frame_width_px=int(table["frame_width_px"]),
         frame_height_px=int(table["frame_height_px"]),
@@ -241,9 +267,36 @@ def _parse_object(name: str, table: dict[str, Any], file: str) -> ObjectSpec:
     modulus = math.inf
     if "surface_modulus_mpa" in table:
         modulus = _number(table, "surface_modulus_mpa", where, minimum=0.0, strict=True)
+    kinetic = None
+    if "kinetic_friction" in table:
+        kinetic = _number(table, "kinetic_friction", where, minimum=0.0, strict=True)
+        if kinetic > values["friction"]:
+            raise ConfigError(f"{where}: key 'kinetic_friction' ({kinetic:g}) must not exceed 'friction' "
+                              f"({values['friction']:g}): kinetic friction never exceeds static")
     spec = ObjectSpec(name=name, description=description.strip(), shape=shape, com_offset_mm=float(com),
-                      curvature_radius_mm=radius, surface_modulus_mpa=modulus, **values)
+                      curvature_radius_mm=radius, surface_modulus_mpa=modulus, kinetic_friction=kinetic,
+                      **_parse_texture(table, where), **values)
     return replace(spec, ranges=_parse_ranges(table.get("ranges"), spec, where))
+
+
+def _parse_texture(table: dict[str, Any], where: str) -> dict[str, Any]:
+    """The texture keys: a kind of `TEXTURES`; all but "smooth" need a relief and a pitch, "cells" a contact
+    radius too (smaller than the pitch)."""
+    kind = table.get("texture", "smooth")
+    if kind not in TEXTURES:
+        raise ConfigError(f"{where}: key 'texture' must be one of {', '.join(TEXTURES)}, got {kind!r}")
+    keys = {"texture_relief_mm", "texture_pitch_mm"} | ({"texture_contact_radius_mm"} if kind == "cells" else set())
+    if kind == "smooth":
+        keys = set()
+    given = {k for k in ("texture_relief_mm", "texture_pitch_mm", "texture_contact_radius_mm") if k in table}
+    if given - keys:
+        raise ConfigError(f"{where}: key {sorted(given - keys)[0]!r} does not apply to texture {kind!r}")
+    if keys - given:
+        raise ConfigError(f"{where}: texture {kind!r} needs key {sorted(keys - given)[0]!r}")
+    values = {k: _number(table, k, where, minimum=0.0, strict=True) for k in keys}
+    if values.get("texture_contact_radius_mm", 0.0) * 2 >= values.get("texture_pitch_mm", math.inf):
+        raise ConfigError(f"{where}: key 'texture_contact_radius_mm' must be under half of 'texture_pitch_mm'")
+    return {"texture": kind, **values}
 
 
 def _parse_ranges(table: Any, spec: ObjectSpec, where: str) -> tuple[tuple[str, float, float], ...]:

@@ -20,6 +20,8 @@ import numpy as np
 
 from ..errors import UsageError
 from .catalog import GelSpec, ObjectSpec, default_gel
+from .profiles import band, blur_profile, dome, gaussian_kernel, hertz_profile
+from .texture import texture_depth_mm, texture_pattern
 from .world import BEAN_LENGTH_MM, BEAN_WIDTH_MM, GRASP_DEPTH_MM, ContactState
 
 MARKER_COLUMNS = 9
@@ -57,6 +59,9 @@ EDGE_RADIUS_MM = 0.8
 compression on top of this, so its edge fades out."""
 CONTACT_THRESHOLD = 0.02
 """Ground-truth contact: where the object's own profile reaches this fraction of the indentation."""
+ANNULUS_LAG = 0.5
+"""Partial slip (Cattaneo–Mindlin): the gel under the stick zone moves with the object, under the slipping annulus
+it lags, by up to this share of the stick zone's displacement at the contact's edge (ASSUMED 0.3-0.7)."""
 NOISE_MARGIN_PX = 48
 """Sensor noise is cut from one field this much larger than the frame, at a random offset per frame."""
 STICK_SLIP_JITTER_PX = 0.6
@@ -134,14 +139,15 @@ class TactileRenderer:
         self._marker_canvas = np.empty_like(self._background_bgr)
         self._marker_canvas[:] = self._marker_bgr
         self._rest_alpha = self._marker_alpha(self.marker_base_px)
-        self._kernels = [_gaussian_kernel(s * self._scale) for s in BLUR_SIGMAS_PX]
-        self._dilate_kernel = _gaussian_kernel(DILATE_SIGMA_PX * self._scale)
-        self._bulge_kernel = _gaussian_kernel(BULGE_SIGMA_PX * self._scale)
+        self._kernels = [gaussian_kernel(s * self._scale) for s in BLUR_SIGMAS_PX]
+        self._dilate_kernel = gaussian_kernel(DILATE_SIGMA_PX * self._scale)
+        self._bulge_kernel = gaussian_kernel(BULGE_SIGMA_PX * self._scale)
         if effects.noise_sigma > 0:
             self._noise = self._rng.normal(
                 0.0, effects.noise_sigma, (height + NOISE_MARGIN_PX, width + NOISE_MARGIN_PX, 3)
             ).astype(np.float32)
         self._bag_textures: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._textures: dict[str, np.ndarray] = {}
         self._reference: np.ndarray | None = None
 
     # -- per-sensor constants -------------------------------------------------------------------------------
@@ -224,6 +230,17 @@ class TactileRenderer:
         self._bag_textures[obj.name] = (texture, spread.astype(np.float32))
         return self._bag_textures[obj.name]
 
+    def _texture(self, obj: ObjectSpec) -> np.ndarray | None:
+        """The object's unit surface relief on a canvas taller than the pad (slip slides it), None if smooth."""
+        if obj.texture == "smooth":
+            return None
+        if obj.name not in self._textures:
+            width, height = self.frame_size
+            rows = height + int(math.ceil(GRASP_DEPTH_MM / self._mm_per_px_y)) + 8
+            pattern = texture_pattern(obj, (width, rows), (self._mm_per_px_x, self._mm_per_px_y), self.serial)
+            self._textures[obj.name] = cv2.GaussianBlur(pattern, (0, 0), 0.7 * self._scale)  # the gel's coating
+        return self._textures[obj.name]
+
     # -- per-frame rendering --------------------------------------------------------------------------------
 
     def reference_image(self) -> np.ndarray:
@@ -240,9 +257,11 @@ class TactileRenderer:
         touching = contact.in_contact and obj is not None and not obj.is_empty and depth_mm > 1e-4
         if touching:
             raw, spread, wide_x, wide_y = self._height_maps(contact, obj)
+            shear_rows = self._shear_rows_px(contact, wide_y)
+            spread = self._dragged(spread, shear_rows, wide_x[0])
             canvas = self._shade(spread)
             mask = raw > CONTACT_THRESHOLD * depth_mm
-            displacement = self._marker_displacement(contact, wide_x, wide_y, frame_index)
+            displacement = self._marker_displacement(contact, wide_x, wide_y, shear_rows, frame_index)
         else:
             canvas = self._background_bgr
             spread = np.zeros((height, width), dtype=np.float32)
@@ -278,23 +297,23 @@ class TactileRenderer:
         edge = contact.imprint_edge_fraction
         if obj.shape == "cylinder":
             # Hertz: the gel follows the cylinder across the patch, then relaxes; flat along the axis
-            py, raw_y = _hertz_profile(self._ys, axis_y, imprint_half_y, edge)
-            px = _band(self._xs, width / 2, length_px / 2, 0.5 / self._mm_per_px_x, width)
+            py, raw_y = hertz_profile(self._ys, axis_y, imprint_half_y, edge)
+            px = band(self._xs, width / 2, length_px / 2, 0.5 / self._mm_per_px_x, width)
         elif obj.shape == "bag":
-            py = raw_y = _dome(self._ys, axis_y, imprint_half_y)
-            px = _dome(self._xs, width / 2, length_px / 2)
+            py = raw_y = dome(self._ys, axis_y, imprint_half_y)
+            px = dome(self._xs, width / 2, length_px / 2)
         else:
             # the band of a tilted face: deepest at the edge that touched first, shallower (or nothing) towards
             # its far end; a soft block's edge rounds off by its own compression
             rounding_mm = EDGE_RADIUS_MM + contact.object_compression_mm
             ramp = np.clip(1 - (1 - edge) * (self._ys - axis_y) / max(2 * imprint_half_y, 1e-3), edge, 1.0)
-            py = raw_y = _band(self._ys, centre_y, half_y, rounding_mm / self._mm_per_px_y, height) * ramp
-            px = _band(self._xs, width / 2, length_px / 2, rounding_mm / self._mm_per_px_x, width)
+            py = raw_y = band(self._ys, centre_y, half_y, rounding_mm / self._mm_per_px_y, height) * ramp
+            px = band(self._xs, width / 2, length_px / 2, rounding_mm / self._mm_per_px_x, width)
         py, px, raw_y = py.astype(np.float32), px.astype(np.float32), raw_y.astype(np.float32)
         if obj.shape == "block":
             spread_y, spread_x = self._spread(py), self._spread(px)
         else:
-            spread_y, spread_x = _blur_profile(py, self._kernels[0]), _blur_profile(px, self._kernels[0])
+            spread_y, spread_x = blur_profile(py, self._kernels[0]), blur_profile(px, self._kernels[0])
         if obj.shape == "bag":
             texture, texture_spread = self._bag_texture(obj)
             top = int(round(texture.shape[0] - height - contact.slip_mm / self._mm_per_px_y))
@@ -304,15 +323,21 @@ class TactileRenderer:
         else:
             raw = depth * np.multiply.outer(raw_y, px)
             spread = depth * np.multiply.outer(spread_y, spread_x)
+            texture = self._texture(obj)
+            if texture is not None:
+                top = int(round(texture.shape[0] - height - contact.slip_mm / self._mm_per_px_y))
+                top = min(max(top, 0), texture.shape[0] - height)
+                pressure = contact.peak_pressure_mpa / max(depth, 1e-9) * raw
+                spread += texture_depth_mm(obj, self.gel.youngs_modulus_mpa, pressure) * texture[top:top + height]
         if obj.shape == "block":
             # a face wider than the gel is thick presses a thin incompressible layer: what it pushes in rises in a
             # ring around it (a difference of the gel's spread and a wider blur, positive inside, negative just
             # outside). A Hertz contact is narrower than the layer is thick: its profile already sinks in outside.
             wider = depth * np.multiply.outer(
-                _blur_profile(py, self._bulge_kernel), _blur_profile(px, self._bulge_kernel)
+                blur_profile(py, self._bulge_kernel), blur_profile(px, self._bulge_kernel)
             )
             spread += BULGE_FRACTION * (spread - wider)
-        wide_y, wide_x = _blur_profile(py, self._dilate_kernel), _blur_profile(px, self._dilate_kernel)
+        wide_y, wide_x = blur_profile(py, self._dilate_kernel), blur_profile(px, self._dilate_kernel)
         return (
             raw.astype(np.float32),
             spread.astype(np.float32),
@@ -325,7 +350,7 @@ class TactileRenderer:
         return min(contact.gel_indentation_mm, self.gel.max_indentation_mm)
 
     def _spread(self, profile: np.ndarray) -> np.ndarray:
-        return sum(w * _blur_profile(profile, k) for w, k in zip(BLUR_WEIGHTS, self._kernels, strict=True))
+        return sum(w * blur_profile(profile, k) for w, k in zip(BLUR_WEIGHTS, self._kernels, strict=True))
 
     def _shade(self, surface_mm: np.ndarray) -> np.ndarray:
         """Background plus three-light shading of the indented gel and a lighter interior (BGR float32).
@@ -342,15 +367,42 @@ class TactileRenderer:
         shading = cv2.transform(cv2.merge(terms), self._shading_matrix)
         return cv2.add(self._background_bgr, cv2.resize(shading, (width, height), interpolation=cv2.INTER_LINEAR))
 
+    def _shear_rows_px(self, contact: ContactState, wide_y: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """Per image row, the gel's displacement along gravity (px) under the tangential load, for a column at the
+        middle of the contact: the stick zone moves with the object, the slipping annulus outside it lags
+        (`ANNULUS_LAG`), and the gel beyond the contact follows as it spreads (Cattaneo–Mindlin)."""
+        height = self.frame_size[1]
+        shear_px = contact.shear_mm / self._mm_per_px_y
+        if shear_px <= 0:
+            return np.zeros(height, np.float32)
+        centre = height - contact.patch_centre_mm / self._mm_per_px_y
+        half = max(contact.contact_width_mm / self._mm_per_px_y / 2, 1.0)
+        reach = np.abs(self._ys - centre) / half
+        stick = min(max(contact.stick_fraction, 0.0), 1.0)
+        lag = np.clip((reach - stick) / max(1.0 - stick, 1e-6), 0.0, 1.0)
+        return (shear_px * wide_y[0] * (1.0 - ANNULUS_LAG * lag)).astype(np.float32)
+
+    def _dragged(self, surface: np.ndarray, shear_rows: np.ndarray, along_x: np.ndarray) -> np.ndarray:
+        """The imprint carried along by the gel's tangential displacement (the stick zone drags it)."""
+        if float(shear_rows.max(initial=0.0)) < 0.05:
+            return surface
+        width, height = self.frame_size
+        grid_x = np.broadcast_to(self._xs[None, :], (height, width))
+        grid_y = self._ys[:, None] - np.multiply.outer(shear_rows, along_x.astype(np.float32))
+        return cv2.remap(surface, np.ascontiguousarray(grid_x), grid_y.astype(np.float32), cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+
     def _marker_displacement(
         self,
         contact: ContactState,
         wide_x: tuple[np.ndarray, np.ndarray],
         wide_y: tuple[np.ndarray, np.ndarray],
+        shear_rows: np.ndarray,
         frame_index: int,
     ) -> np.ndarray:
-        """Dilate (away from the indentation, with its slope) plus shear along gravity (with the load), both
-        Gaussian-spread fields sampled at the markers; a slipping contact adds stick-slip flicker."""
+        """Dilate (away from the indentation, with its slope) plus shear along gravity (with the load, the annulus
+        lagging the stick zone), both Gaussian-spread fields sampled at the markers; a sliding contact adds
+        stick-slip flicker."""
         cx, cy = self._marker_cells
         depth = self._depth_mm(contact)
         weight = wide_y[0][cy] * wide_x[0][cx]
@@ -361,7 +413,7 @@ class TactileRenderer:
         size = np.linalg.norm(dilate, axis=-1, keepdims=True)
         dilate *= limit * np.tanh(size / limit) / np.maximum(size, 1e-9)  # the gel stretches only so far
         displacement = dilate
-        displacement[:, 1] += contact.shear_mm / self._mm_per_px_y * weight
+        displacement[:, 1] += shear_rows[cy] * wide_x[0][cx]
         if contact.slipping:
             displacement += self._rng.normal(0, STICK_SLIP_JITTER_PX * self._scale, displacement.shape) * weight[
                 :, None
@@ -394,44 +446,3 @@ class TactileRenderer:
             if ok:
                 image = cv2.imdecode(encoded, cv2.IMREAD_COLOR)
         return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-
-
-def _gaussian_kernel(sigma_px: float) -> np.ndarray:
-    radius = max(1, int(math.ceil(3 * sigma_px)))
-    x = np.arange(-radius, radius + 1, dtype=np.float32)
-    kernel = np.exp(-0.5 * (x / sigma_px) ** 2)
-    return (kernel / kernel.sum()).astype(np.float32)
-
-
-def _blur_profile(profile: np.ndarray, kernel: np.ndarray) -> np.ndarray:
-    """Blur a 1-D profile, extending its end values: a contact running off the frame has no edge there."""
-    radius = kernel.size // 2
-    return np.convolve(np.pad(profile, radius, mode="edge"), kernel, "valid")
-
-
-def _smoothstep(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3 - 2 * x)
-
-
-def _band(coords: np.ndarray, centre: float, half: float, edge_px: float, extent: int) -> np.ndarray:
-    """1 inside [centre − half, centre + half] with rounded ends; ends beyond the frame stay full."""
-    low, high = centre - half, centre + half
-    rise = np.ones_like(coords) if low <= 0 else _smoothstep((coords - low) / max(edge_px, 1e-3))
-    fall = np.ones_like(coords) if high >= extent - 1 else _smoothstep((high - coords) / max(edge_px, 1e-3))
-    return rise * fall
-
-
-def _hertz_profile(coords: np.ndarray, centre: float, half: float, edge: float) -> tuple[np.ndarray, np.ndarray]:
-    """(gel surface, object profile) across a line contact, 1 on its axis: a parabola down to `edge` at the patch
-    edge, then relaxing outside with the same slope (the object's own profile stops at the edge)."""
-    u = np.abs(coords - centre) / max(half, 1e-3)
-    inside = 1 - (1 - edge) * u * u
-    outside = edge * np.exp(np.minimum(-2 * (1 - edge) * (u - 1) / max(edge, 1e-3), 0.0))
-    return np.where(u <= 1, inside, outside), np.where(u <= 1, inside, 0.0)
-
-
-def _dome(coords: np.ndarray, centre: float, half: float) -> np.ndarray:
-    """A bulging face pressed flat-ish: sqrt(1 − u²) across the patch."""
-    u = (coords - centre) / max(half, 1e-3)
-    return np.sqrt(np.clip(1 - u * u, 0, None))

@@ -6,9 +6,17 @@ closure (object width minus finger opening), so a soft object needs a deep squee
 that force leaves on the gel comes from elastic contact of the two surfaces (`gripkit.sim.contact`: Hertz for
 curved objects, a tilted flat face on the gel layer for blocks, rigid beans for a bag), so an object softer
 than the gel leaves a wider, fainter imprint (the paper's stated limitation). The object's weight is shared by the
-lever rule; a gripper whose friction capacity (two faces, 2·μ·N) falls below its share slips, and what it
-cannot carry moves to the other; when both together cannot carry the weight the object slides out and drops.
-Slip is a viscous law: the slip speed grows with the load the grip cannot carry.
+lever rule.
+
+Friction has a static and a kinetic coefficient. While a grip carries its tangential load Q below its static
+capacity (two faces, 2·μs·N) it sticks, yet only in part: Cattaneo–Mindlin, the contact's centre sticks and an
+annulus at its edge slips, the stick zone shrinking as Q nears the capacity (c/a = √(1 − Q/2μsN) for the line
+and band contacts of cylinders and blocks, ∛ for a bag's point contact; Johnson, *Contact Mechanics*, 1985,
+§7.1–7.2). That partial slip is what the sensor sees before anything slides. When Q exceeds the static capacity
+the whole contact slides (gross slip) and carries only its kinetic capacity 2·μk·N, until the load falls to that
+again; what a sliding grip cannot carry moves to the other gripper, and when both together cannot carry the
+weight the object slides out and drops. Gross slip is a viscous law: the slip speed grows with the load the grip
+cannot carry.
 
 The world advances on demand (`state(t)`), reading each gripper's opening through the callable attached to
 it, so the emulated grippers, the sensors and the tests all see one consistent, clock-driven history.
@@ -23,6 +31,7 @@ import threading
 from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from enum import StrEnum
 from typing import Any
 
 from ..clock import Clock
@@ -59,6 +68,17 @@ HISTORY_S = 0.5
 exposure, which is up to its delivery latency (tens of ms) before the read that asks for it."""
 
 
+class SlipState(StrEnum):
+    """How one grip holds its tangential load (Cattaneo–Mindlin)."""
+
+    STICK = "stick"
+    """No tangential load (the object rests on its support) or no contact: nothing slips."""
+    PARTIAL = "partial"
+    """The grip carries its load; an annulus at the contact's edge slips (incipient slip), the centre sticks."""
+    GROSS = "gross"
+    """The whole contact slides: the object moves against this gripper's fingers."""
+
+
 @dataclass(frozen=True)
 class ContactState:
     """One gripper's contact with the object at one instant, as the sensor and the dataset see it."""
@@ -86,7 +106,14 @@ class ContactState:
     peak_pressure_mpa: float
     tangential_load_n: float
     friction_capacity_n: float
+    """What the grip can carry now: static 2·μs·N while it sticks, kinetic 2·μk·N while it slides."""
     slipping: bool
+    """Gross slip (`slip_state` is GROSS): kept as the one flag older readers know."""
+    slip_state: SlipState
+    load_ratio: float
+    """Tangential load over the static capacity 2·μs·N (0: no load; past 1 the contact slides)."""
+    stick_fraction: float
+    """Cattaneo–Mindlin c/a: the sticking share of the contact's half-width (1: all sticks; 0: gross slip)."""
     slip_mm: float
     """Slip accumulated at this gripper since the object was placed (it slides down, towards the fingertip)."""
     shear_mm: float
@@ -202,6 +229,12 @@ class ContactModel:
         if high <= low:
             return 0.0, 0.0, 0.0, axis
         return length, high - low, (low + high) / 2, axis
+
+    def stick_fraction(self, load_ratio: float) -> float:
+        """Cattaneo–Mindlin: the sticking share c/a of the contact for a tangential load at `load_ratio` of the
+        static capacity; √(1 − ratio) for a line or band contact, ∛(1 − ratio) for a point contact (a bag)."""
+        free = max(0.0, 1.0 - min(load_ratio, 1.0))
+        return free ** (1 / 3) if self.obj.shape == "bag" else math.sqrt(free)
 
     def shear_mm(self, load_n: float, capacity_n: float) -> float:
         """Elastic gel shear under a tangential load: linear at first, steepening as partial slip spreads
@@ -325,9 +358,11 @@ class World:
         if self.object is not None:
             self._model: ContactModel | None = ContactModel(self.object, self.gel)
             self._shares = lever_shares_n(self.object, grasp_span_mm)
+            self._kinetic_mu = self.object.kinetic_mu(self.gel)
         else:
             self._model = None
             self._shares = (0.0, 0.0)
+            self._kinetic_mu = 0.0
         self._time_s = clock.now()
         self._history: deque[WorldState] = deque(maxlen=math.ceil(HISTORY_S / STEP_S) + 1)
         self.reset()
@@ -339,6 +374,7 @@ class World:
             self._released = (False, False)  # slid out of that gripper: replaced whole, read lock-free
             self._lifted = False
             self._dropped = False
+            self._sliding = [False, False]
             self._damaged = [False, False]
             self._state = self._compute(self._time_s, self._sample_openings(self._time_s), advance_s=0.0)
             self._history.append(self._state)
@@ -394,26 +430,38 @@ class World:
         for i in range(2):
             if forces[i] > obj.damage_force_n:
                 self._damaged[i] = True
-        capacity = [2 * obj.friction * f for f in forces]
+        static = [2 * obj.friction * f for f in forces]
+        kinetic = [2 * self._kinetic_mu * f for f in forces]
         weight = obj.weight_n
-        if not self._lifted and not self._dropped and sum(capacity) >= weight:
+        if not self._lifted and not self._dropped and sum(static) >= weight:
             self._lifted = True  # the grasp carries the weight: the rig lifts it off its support
+        capacity = [kinetic[i] if self._sliding[i] else static[i] for i in range(2)]
         loads, excess = [0.0, 0.0], [0.0, 0.0]
         if self._lifted and not self._dropped:
             loads, excess = self._share_out(capacity)
+            for i in range(2):  # a sticking grip asked for more than it holds starts to slide
+                if not self._sliding[i] and excess[i] > 0:
+                    self._sliding[i] = True
+                    capacity[i] = kinetic[i]
+            if any(self._sliding):
+                loads, excess = self._share_out(capacity)
             speed_factor = math.exp(self._rng.gauss(0.0, SLIP_JITTER)) if any(excess) else 1.0
             released = list(self._released)
             for i in range(2):
                 if forces[i] > 0 and excess[i] > 0:
                     self._slip_mm[i] += SLIP_SPEED_MM_S * excess[i] / weight * speed_factor * advance_s
                     released[i] = self._slip_mm[i] >= model.slide_out_mm()
+                elif excess[i] <= 0:
+                    self._sliding[i] = False  # the load is back within the kinetic capacity: it sticks again
             self._released = (released[0], released[1])
             if all(self._normal_force_n(i, openings[i]) == 0.0 for i in range(2)):
                 self._dropped = True  # nothing touches it any more: it falls
                 self._released = (True, True)
+        else:
+            self._sliding = [False, False]
         agents = (
-            self._contact(0, forces[0], loads[0], capacity[0], excess[0] > 0),
-            self._contact(1, forces[1], loads[1], capacity[1], excess[1] > 0),
+            self._contact(0, forces[0], loads[0], capacity[0], static[0]),
+            self._contact(1, forces[1], loads[1], capacity[1], static[1]),
         )
         held = self._lifted and not self._dropped and sum(capacity) >= weight
         return WorldState(t, agents, held=held, dropped=self._dropped, damaged=any(self._damaged),
@@ -434,13 +482,23 @@ class World:
         shortfall = weight - c[0] - c[1]  # neither can make up for the other: the object slides in both
         return [c[0], c[1]], [shortfall if c[0] > 0 else 0.0, shortfall if c[1] > 0 else 0.0]
 
-    def _contact(self, i: int, force_n: float, load_n: float, capacity_n: float, slipping: bool) -> ContactState:
+    def _contact(
+        self, i: int, force_n: float, load_n: float, capacity_n: float, static_n: float
+    ) -> ContactState:
         model = self._model
         assert model is not None
         if force_n <= 0:
             return _no_contact(self._slip_mm[i], self._damaged[i])
         imprint = model.imprint(force_n, self._slip_mm[i])
         length, width, centre, axis = model.patch_mm(imprint, self._slip_mm[i])
+        sliding = self._sliding[i]
+        ratio = load_n / static_n if static_n > 0 else 0.0
+        if sliding:
+            state, stick = SlipState.GROSS, 0.0
+        elif load_n > 0:
+            state, stick = SlipState.PARTIAL, model.stick_fraction(ratio)
+        else:
+            state, stick = SlipState.STICK, 1.0
         return ContactState(
             in_contact=True,
             normal_force_n=force_n,
@@ -455,11 +513,20 @@ class World:
             peak_pressure_mpa=imprint.peak_pressure_mpa,
             tangential_load_n=load_n,
             friction_capacity_n=capacity_n,
-            slipping=slipping,
+            slipping=sliding,
+            slip_state=state,
+            load_ratio=ratio,
+            stick_fraction=stick,
             slip_mm=self._slip_mm[i],
-            shear_mm=model.shear_mm(load_n, capacity_n),
+            shear_mm=model.shear_mm(load_n, static_n),
             damaged=self._damaged[i],
         )
+
+    def holds(self, agent: int) -> bool:
+        """This agent's grip carries its load without sliding (gross slip): the truth the simulated rig's slip
+        probe reads, so collection records the widest opening that still holds (`gripkit.rig.slip_probe_of`)."""
+        state = self.state().agent(agent)
+        return state.in_contact and state.slip_state is not SlipState.GROSS
 
 
 def _no_contact(slip_mm: float, damaged: bool) -> ContactState:
@@ -467,5 +534,6 @@ def _no_contact(slip_mm: float, damaged: bool) -> ContactState:
         in_contact=False, normal_force_n=0.0, gel_indentation_mm=0.0, object_compression_mm=0.0,
         contact_length_mm=0.0, contact_width_mm=0.0, patch_centre_mm=0.0, imprint_axis_mm=0.0,
         imprint_half_width_mm=0.0, imprint_edge_fraction=1.0, peak_pressure_mpa=0.0, tangential_load_n=0.0,
-        friction_capacity_n=0.0, slipping=False, slip_mm=slip_mm, shear_mm=0.0, damaged=damaged,
+        friction_capacity_n=0.0, slipping=False, slip_state=SlipState.STICK, load_ratio=0.0, stick_fraction=1.0,
+        slip_mm=slip_mm, shear_mm=0.0, damaged=damaged,
     )

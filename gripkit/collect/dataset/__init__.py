@@ -26,6 +26,8 @@ from .names import (
     INTERRUPTED_SUB,
     JOURNAL_FILE,
     LOCK_FILE,
+    MAX_PAIRS,
+    MIN_OPENING_STEPS,
     PARTIAL_SUB,
     PARTIAL_TRIAL,
     READABLE_VERSIONS,
@@ -48,11 +50,11 @@ from .writer import DatasetWriter, check_destination
 
 __all__ = [
     "AGENTS", "COMPLETE_SUB", "DATASET_FILE", "FORMAT", "FRAMES_FILE", "INTERRUPTED_SUB", "JOURNAL_FILE",
-    "LOCK_FILE", "PARTIAL_SUB", "PARTIAL_TRIAL", "READABLE_VERSIONS", "SLIP_TOLERANCE_MM", "TRIAL_FILE",
-    "TRIAL_NAME", "TRIAL_STATUSES", "VERSION", "Dataset", "DatasetWriter", "FrameRecord", "IndexEntry", "SubTrial",
-    "SubTrialEntry", "SubTrialHeader", "SubTrialRecord", "SubTrialWriter", "Timestamp", "Trial", "TrialRecord",
-    "TrialWriter", "check_destination", "complete_folder_name", "encode_png", "expected_slip", "frame_file_name",
-    "fsync_dir", "interrupted_folder_name", "labels_note", "load_png", "open_dataset", "partial_folder_name",
-    "read_journal", "read_json", "read_json_object", "reference_file_name", "rig_difference", "trial_folder_name",
-    "write_atomic", "write_json_atomic",
+    "LOCK_FILE", "MAX_PAIRS", "MIN_OPENING_STEPS", "PARTIAL_SUB", "PARTIAL_TRIAL", "READABLE_VERSIONS",
+    "SLIP_TOLERANCE_MM", "TRIAL_FILE", "TRIAL_NAME", "TRIAL_STATUSES", "VERSION", "Dataset", "DatasetWriter",
+    "FrameRecord", "IndexEntry", "SubTrial", "SubTrialEntry", "SubTrialHeader", "SubTrialRecord", "SubTrialWriter",
+    "Timestamp", "Trial", "TrialRecord", "TrialWriter", "check_destination", "complete_folder_name", "encode_png",
+    "expected_slip", "frame_file_name", "fsync_dir", "interrupted_folder_name", "labels_note", "load_png",
+    "open_dataset", "partial_folder_name", "read_journal", "read_json", "read_json_object", "reference_file_name",
+    "rig_difference", "trial_folder_name", "write_atomic", "write_json_atomic",
 ]

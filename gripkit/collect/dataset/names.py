@@ -8,9 +8,17 @@ import re
 FORMAT = "gripkit-slippage"
 AGENTS = 2
 """The writer records the bi-manual rig; an imported dataset may have one agent (`gripkit.collect.letac`)."""
-VERSION = 2
-READABLE_VERSIONS = (1, 2)
-"""Format 1 stored each gripper's own final opening as its label; it is read and relabelled by the rule."""
+VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
+"""Format 1 stored each gripper's own final opening as its label, format 2 the slippage opening S as every
+frame's target; both are read and relabelled by the rule. Format 3 records each frame's phase, the rule's
+margin, the grippers' counts and how S was observed."""
+
+MIN_OPENING_STEPS = 2
+"""Format 3: a complete slip sub-trial opens in at least this many recorded steps (its slippage opening is the
+widest of them)."""
+MAX_PAIRS = 200
+"""Format 3: pairs a sub-trial may hold: its opening steps, the light-contact frames of the grasp, those past slip."""
 
 DATASET_FILE = "dataset.json"
 TRIAL_FILE = "trial.json"

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import DataError
+from ...errors import DataError, GripkitError
 from .. import labels as _labels
 from ..frame_record import FrameRecord
 from ..protocol import EMPTY_MATERIAL, Protocol
@@ -35,7 +35,7 @@ from .names import (
     trial_number,
 )
 from .png import load_png
-from .rigcheck import agent_count, identity, table_or_empty
+from .rigcheck import agent_count, identity, mm_per_count, table_or_empty
 
 
 class SubTrial:
@@ -73,21 +73,54 @@ class SubTrial:
             where = path / FRAMES_FILE if (path / FRAMES_FILE).exists() else path / JOURNAL_FILE
             raise DataError(f"{where}: malformed sub_trial or labels_mm ({type(exc).__name__}: {exc})") from None
         self.measured_slip_opening_mm: float | None = slip
-        """S: the sub-trial's measured slippage opening (None: interrupted, or `empty`)."""
+        """S: the sub-trial's observed slippage opening (None: interrupted, or `empty`)."""
         self.labels_mm: tuple[float, ...] | None = None if slip is None else (slip,) * self.agents
         """Every agent's label, by the rule (a format-1 stationary label is replaced by S)."""
         self._targets: np.ndarray | None = None
 
     @property
+    def phases(self) -> list[_labels.FramePhase]:
+        """What the routine did at each frame (formats 1 and 2: every frame an opening step)."""
+        return [r.opening_phase for r in self.frames]
+
+    @property
+    def mm_per_count(self) -> tuple[float | None, ...]:
+        """Each agent's gripper count (mm): as frames.json records it (format 3), else from the rig."""
+        stored = self.meta.get("mm_per_count")
+        if isinstance(stored, list) and len(stored) == self.agents:
+            return tuple(float(c) if isinstance(c, int | float) and not isinstance(c, bool) else None
+                         for c in stored)
+        if self.trial.dataset.source is not None:  # an import: its gripper's counts are unknown
+            return (None,) * self.agents
+        return mm_per_count(self.trial.dataset.meta.get("rig"), self.agents)
+
+    @property
+    def target_settings(self) -> _labels.TargetSettings:
+        """The rule the stored targets follow (format 3), else the default rule an older format is relabelled by."""
+        rule, margin = self.meta.get("target_rule"), self.meta.get("target_margin_counts")
+        if rule in {r.value for r in _labels.TargetRule} and isinstance(margin, int | float):
+            try:
+                return _labels.TargetSettings(_labels.TargetRule(rule), float(margin))
+            except GripkitError:
+                pass
+        return _labels.TargetSettings()
+
+    @property
     def targets_mm(self) -> np.ndarray | None:
-        """(frames, agents) float64: the terminal target of each frame for each agent in mm, by the rule of
-        `gripkit.collect.labels` whatever the format version; None for an interrupted or in-flight sub-trial."""
+        """(frames, agents) float64: the terminal target of each frame for each agent in mm, by the rule the
+        sub-trial records (format 3) or the default rule (older formats, relabelled); None for an interrupted or
+        in-flight sub-trial."""
         if self._targets is None:
-            openings = [r.measured_opening_mm for r in self.frames]
-            self._targets = _labels.sub_trial_targets_mm(
-                self.trial.material, self.status == "complete", openings, self.measured_slip_opening_mm
-            )
+            self._targets = self.targets_for(self.target_settings)
         return None if self._targets is None else self._targets.copy()
+
+    def targets_for(self, settings: _labels.TargetSettings) -> np.ndarray | None:
+        """The targets by another rule than the recorded one (training asks for its own)."""
+        openings = [r.measured_opening_mm for r in self.frames]
+        return _labels.sub_trial_targets_mm(
+            self.trial.material, self.status == "complete", openings, self.measured_slip_opening_mm,
+            settings=settings, mm_per_count=self.mm_per_count,
+        )
 
     def load_images(self, index: int) -> tuple[np.ndarray, ...]:
         """The RGB images of frame `index`, one per agent (sensor 1, sensor 2; one image for a one-sensor set)."""
@@ -208,12 +241,16 @@ class Dataset:
 
 def labels_note(version: Any) -> str:
     """How the labels a reader returns relate to the files, for `dataset info`."""
+    default = _labels.TargetSettings()
     rule = (
-        "every agent's target is the sub-trial's measured slippage opening; empty: each frame's opening "
-        f"{_labels.EMPTY_TARGET_DISPLACEMENT_MM:+g} mm"
+        "every agent's target is the sub-trial's observed slippage opening S minus a margin of gripper counts "
+        f"(default {default.margin_counts:g}; `gripkit train --target-rule paper` trains on S itself); empty: each "
+        f"frame's opening {_labels.EMPTY_TARGET_DISPLACEMENT_MM:+g} mm"
     )
     if version == 1:
         return f"format 1, relabelled on load (the files give the stationary gripper its own opening): {rule}"
+    if version == 2:
+        return f"format 2, relabelled on load (the files hold S as the target): {rule}"
     return f"as stored: {rule}"
 
 
@@ -238,7 +275,7 @@ def read_dataset_meta(root: Path) -> dict[str, Any]:
         found = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
         raise DataError(f"{path}: not a gripkit dataset (format {found!r}, expected {FORMAT!r})")
     if isinstance(meta.get("version"), bool) or meta.get("version") not in READABLE_VERSIONS:
-        readable = " and ".join(str(v) for v in READABLE_VERSIONS)
+        readable = ", ".join(str(v) for v in READABLE_VERSIONS[:-1]) + f" and {READABLE_VERSIONS[-1]}"
         raise DataError(f"{path}: dataset format version {meta.get('version')!r}, this gripkit reads {readable}")
     if not isinstance(meta.get("trials"), list):
         raise DataError(f"{path}: trials must be a list")

@@ -159,7 +159,8 @@ class SubTrialHeader:
 @dataclass(frozen=True)
 class SubTrialRecord:
     """frames.json. A complete sub-trial carries its labels (S for every agent, or None for `empty`), its
-    target rule and every frame's targets (mm); an interrupted one has none of them, and a reason."""
+    target rule and every frame's targets (mm); an interrupted one has none of them, and a reason. Format 3 also
+    records the rule's margin, each agent's gripper count and how S was observed."""
 
     header: SubTrialHeader
     status: str
@@ -169,26 +170,49 @@ class SubTrialRecord:
     target_rule: str | None = None
     empty_target_displacement_mm: float | None = None
     targets_mm: tuple[tuple[float, ...], ...] | None = None
+    target_margin_counts: float | None = None
+    mm_per_count: tuple[float | None, ...] | None = None
+    slip_opening_source: str | None = None
 
     @classmethod
     def complete(
-        cls, header: SubTrialHeader, frames: list[FrameRecord], material: str, slip_opening_mm: float
+        cls,
+        header: SubTrialHeader,
+        frames: list[FrameRecord],
+        material: str,
+        slip_opening_mm: float | None,
+        *,
+        settings: _labels.TargetSettings,
+        mm_per_count: tuple[float | None, ...],
+        source: _labels.SlipSource | None,
     ) -> SubTrialRecord:
-        """Labelled by the rule from S, the sub-trial's measured slippage opening."""
-        rule = _labels.rule_fields(material)
-        targets = _labels.frame_targets_mm(material, [r.measured_opening_mm for r in frames], slip_opening_mm)
+        """Labelled by the rule from S, the sub-trial's observed slippage opening (None for `empty`)."""
+        rule = _labels.rule_fields(material, settings, mm_per_count)
+        targets = _labels.frame_targets_mm(material, [r.measured_opening_mm for r in frames], slip_opening_mm,
+                                           settings=settings, mm_per_count=mm_per_count)
+        empty = material == _labels.EMPTY_MATERIAL
         return cls(
             header=header, status="complete", interruption=None, frames=tuple(frames),
             labels_mm=_labels.sub_trial_labels_mm(material, slip_opening_mm, AGENTS),
             target_rule=rule["target_rule"],
             empty_target_displacement_mm=rule.get("empty_target_displacement_mm"),
             targets_mm=tuple(tuple(float(t) for t in row) for row in targets),
+            target_margin_counts=None if empty else settings.margin_counts,
+            mm_per_count=None if empty else mm_per_count,
+            slip_opening_source=None if source is None or empty else source.value,
         )
 
     @classmethod
     def interrupted(cls, header: SubTrialHeader, frames: list[FrameRecord], reason: str | None) -> SubTrialRecord:
         """The pairs written before a stop; never labelled (its last opening is no slippage opening)."""
         return cls(header=header, status="interrupted", interruption=reason, frames=tuple(frames))
+
+    @property
+    def target_settings(self) -> _labels.TargetSettings | None:
+        """The format-3 rule the stored targets follow; None for older formats and `empty`."""
+        if self.target_margin_counts is None or self.target_rule is None:
+            return None
+        return _labels.TargetSettings(_labels.TargetRule(self.target_rule), self.target_margin_counts)
 
     def to_json(self) -> dict[str, Any]:
         frames = [r.to_json() for r in self.frames]
@@ -205,6 +229,12 @@ class SubTrialRecord:
             data["target_rule"] = self.target_rule
         if self.empty_target_displacement_mm is not None:
             data["empty_target_displacement_mm"] = self.empty_target_displacement_mm
+        if self.target_margin_counts is not None:
+            data["target_margin_counts"] = self.target_margin_counts
+        if self.mm_per_count is not None:
+            data["mm_per_count"] = list(self.mm_per_count)
+        if self.slip_opening_source is not None:
+            data["slip_opening_source"] = self.slip_opening_source
         return data
 
     @classmethod
@@ -218,6 +248,7 @@ class SubTrialRecord:
         labels = data["labels_mm"]
         if labels is not None and not isinstance(labels, dict):
             raise TypeError(f"labels_mm must be an object or null, got {type(labels).__name__}")
+        counts = data.get("mm_per_count")
         return cls(
             header=SubTrialHeader.from_json(data),
             status=_text(data["status"]),
@@ -227,6 +258,9 @@ class SubTrialRecord:
             target_rule=_optional(_text, data.get("target_rule")),
             empty_target_displacement_mm=_optional(_number, data.get("empty_target_displacement_mm")),
             targets_mm=targets_mm,
+            target_margin_counts=_optional(_number, data.get("target_margin_counts")),
+            mm_per_count=None if counts is None else tuple(_optional(_number, c) for c in _list(counts)),
+            slip_opening_source=_optional(_text, data.get("slip_opening_source")),
         )
 
 

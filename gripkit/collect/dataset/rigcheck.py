@@ -61,3 +61,27 @@ def rig_difference(recorded: Any, current: dict[str, Any]) -> str | None:
                 what = key.replace("_", " ")
                 return f"agent {agent} {what} is {now[key]!r} here, {was[key]!r} in the dataset"
     return None
+
+
+def mm_per_count(rig: Any, agents: int) -> tuple[float | None, ...]:
+    """Each agent's gripper count in mm as the recorded rig describes it (its model's stroke over its calibrated
+    counts), the 2F-85's nominal where the description lacks them (formats 1 and 2, hand-edited files); None for a
+    gripper of an unknown model."""
+    from ...drivers.robotiq_codec import PROFILES
+    from ..labels import NOMINAL_MM_PER_COUNT
+
+    listed = table_or_empty(rig).get("agents")
+    listed = listed if isinstance(listed, list) else []
+    counts: list[float | None] = []
+    for index in range(agents):
+        gripper = table_or_empty(table_or_empty(listed[index] if index < len(listed) else None).get("gripper"))
+        calibration = table_or_empty(gripper.get("calibration"))
+        profile = PROFILES.get(str(gripper.get("model", "2F-85")).upper())
+        ends = (calibration.get("counts_open"), calibration.get("counts_closed"))
+        if profile is None:
+            counts.append(None)
+        elif all(isinstance(e, int) and not isinstance(e, bool) for e in ends) and 0 <= ends[0] < ends[1] <= 255:
+            counts.append(profile.stroke_mm / (ends[1] - ends[0]))
+        else:
+            counts.append(NOMINAL_MM_PER_COUNT * profile.stroke_mm / 85.0)
+    return tuple(counts)

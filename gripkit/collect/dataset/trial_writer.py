@@ -23,6 +23,8 @@ from .names import (
     AGENTS,
     FRAMES_FILE,
     JOURNAL_FILE,
+    MAX_PAIRS,
+    MIN_OPENING_STEPS,
     TRIAL_FILE,
     complete_folder_name,
     partial_folder_name,
@@ -73,23 +75,43 @@ class SubTrialWriter:
         self._sink.put(images, record)
         self._count += 1
 
-    def commit(self) -> Path:
-        """Finish a complete sub-trial: wait for its pairs, label it by the rule (`gripkit.collect.labels`: S =
-        the active gripper's last measured opening, for both agents), write frames.json, rename it into place."""
+    def commit(
+        self, *, mm_per_count: tuple[float | None, ...] = (None, None), source: _labels.SlipSource | None = None,
+        settings: _labels.TargetSettings | None = None,
+    ) -> Path:
+        """Finish a complete sub-trial: wait for its pairs, label it by the rule (`gripkit.collect.labels`: S = the
+        widest measured opening of the active gripper over its opening steps, every one of which held; the
+        targets by `settings`, the default rule unless given, with each agent's gripper count), write
+        frames.json, rename it into place."""
         if self._done:
             raise DataError(f"{self.path}: sub-trial {self.index} is already closed")
         records = self._sink.close()
         if self._sink.error is not None:
             raise self._sink.error
-        wanted = self.trial.dataset.protocol.pairs_per_sub_trial
-        if len(records) != wanted:
-            raise DataError(
-                f"{self.path}: sub-trial {self.index} has {len(records)} pairs, the protocol records {wanted}; "
-                "abort it instead"
-            )
-        slip_opening = _labels.slippage_opening_mm(records[-1].measured_opening_mm[self.active_agent - 1])
-        final = self.trial.path / complete_folder_name(self.index, slip_opening)
-        frames = SubTrialRecord.complete(self.header, records, self.trial.record.material, slip_opening)
+        material = self.trial.record.material
+        active = [r.measured_opening_mm[self.active_agent - 1] for r in records]
+        if material == _labels.EMPTY_MATERIAL:
+            wanted = self.trial.dataset.protocol.pairs_per_sub_trial
+            if len(records) != wanted:
+                raise DataError(
+                    f"{self.path}: sub-trial {self.index} has {len(records)} pairs, the protocol records {wanted}; "
+                    "abort it instead"
+                )
+            slip_opening, folder_mm = None, _labels.slippage_opening_mm(active[-1])
+        else:
+            phases = [r.opening_phase for r in records]
+            opening_steps = phases.count(_labels.FramePhase.OPEN)
+            if opening_steps < MIN_OPENING_STEPS or len(records) > MAX_PAIRS:
+                raise DataError(
+                    f"{self.path}: sub-trial {self.index} has {opening_steps} opening steps in {len(records)} pairs "
+                    f"(at least {MIN_OPENING_STEPS} steps, at most {MAX_PAIRS} pairs); abort it instead"
+                )
+            slip_opening = folder_mm = _labels.observed_slip_opening_mm(active, phases)
+        final = self.trial.path / complete_folder_name(self.index, folder_mm)
+        frames = SubTrialRecord.complete(
+            self.header, records, material, slip_opening, settings=settings or _labels.TargetSettings(),
+            mm_per_count=tuple(mm_per_count), source=source,
+        )
         write_json_atomic(self.path / FRAMES_FILE, frames.to_json())
         try:
             (self.path / JOURNAL_FILE).unlink()
