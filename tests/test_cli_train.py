@@ -18,83 +18,79 @@ import pytest
 torch = pytest.importorskip("torch", reason="the training extra (torch) is not installed")
 
 from gripkit.cli import main  # noqa: E402
-from gripkit.collect.protocol import load_protocol  # noqa: E402
 from gripkit.control.weights import load_weights  # noqa: E402
+from tests.train_data import FAST, one_error_line, run, sim_data  # noqa: E402
 
-FAST = ["--epochs", "2", "--batch-size", "32", "--image-px", "48", "--threads", "1"]
-
-
-def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
-    try:
-        main(list(args))
-        code = 0
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
-
-
-def one_error_line(err: str) -> str:
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1, err
-    assert lines[0].startswith("gripkit: error: "), err
-    assert "Traceback" not in err
-    return lines[0]
 
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Wood (4 trials) and empty (2 trials) recorded on the simulated rig with 5 pairs per sub-trial."""
-    root = tmp_path_factory.mktemp("train-data")
-    protocol = root / "five.toml"
-    text = Path(load_protocol().source).read_text().replace("pairs_per_sub_trial = 25", "pairs_per_sub_trial = 5")
-    protocol.write_text(text)
-    out = {}
-    for material, trials in (("wood", 4), ("empty", 2)):
-        folder = root / material
-        main(["collect", "--sim", "--material", material, "--trials", str(trials), "--seed", "3",
-              "--protocol", str(protocol), "--out", str(folder), "--quiet"])
-        out[material] = folder
-    return out
+    return sim_data(tmp_path_factory)
 
 
 @pytest.fixture(scope="module")
 def trained(data: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("trained") / "w.npz"
+    """A finished run folder (the bundle is run/weights.npz)."""
+    out = tmp_path_factory.mktemp("trained") / "run"
     main(["train", str(data["wood"]), str(data["empty"]), "--out", str(out), *FAST])
     return out
 
 
-def test_train_writes_a_bundle_the_runtime_loads(trained: Path, data: dict[str, Path]) -> None:
-    bundle = load_weights(trained)
+def test_train_writes_a_run_folder_the_runtime_loads(trained: Path, data: dict[str, Path]) -> None:
+    bundle = load_weights(trained / "weights.npz")
     card = bundle.model_card
     assert bundle.kind == "two-agent" and bundle.embedding_size == 20 and bundle.horizon == 15
     assert bundle.dt == pytest.approx(0.1) and bundle.image_size == (48, 48)
     assert card["sensor_serials"] == ["SIM1-0001", "SIM2-0002"]
-    assert card["backbone"] == "small" and card["epochs"] == 2 and card["seed"] == 0
+    assert card["backbone"] == "small" and card["epochs"] == 2 and card["seed"] == 0 and card["exported_epoch"] == 2
+    assert card["device"]["type"] == "cpu" and card["preprocessing"] == {"input": "frame"}
     split = card["split"]
     assert split["val_trials"] and not set(split["val_trials"]) & set(split["train_trials"])
     assert len(split["val_trials"]) + len(split["train_trials"]) == 6  # whole trials, never frames
+    # drawn per material: wood (4 trials) and empty (2) each validate at least one
+    assert {t.split("::")[0] for t in split["val_trials"]} == {str(data["wood"]), str(data["empty"])}
     metrics = card["validation"]
     assert set(metrics["overall"]) == {"model", "constant_target", "constant_displacement"}
+    assert card["verdict"]["outcome"] in ("better", "not better")
     assert card["onnx_max_difference"] < 1e-3
-    for name in ("w.train.jsonl", "w.loss.png"):
-        assert (trained.parent / name).stat().st_size > 0
-    epochs = [json.loads(line) for line in (trained.parent / "w.train.jsonl").read_text().splitlines()]
+    assert sorted(p.name for p in trained.iterdir()) == [
+        ".lock", "checkpoints", "config.toml", "loss.png", "train.jsonl", "weights.npz"]
+    epochs = [json.loads(line) for line in (trained / "train.jsonl").read_text().splitlines()]
     assert [r["epoch"] for r in epochs if r["type"] == "epoch"] == [1, 2]
-    assert sorted(p.name for p in (trained.parent / "w.ckpt").iterdir()) == ["epoch_0001.pt", "epoch_0002.pt"]
+    assert epochs[-1]["type"] == "result" and epochs[-1]["verdict"] == card["verdict"]
+    assert [p.name for p in (trained / "checkpoints").iterdir()] == ["epoch_0002.pt"]  # the last one only
+
+
+def test_the_config_as_run_repeats_the_run(
+    trained: Path, data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """config.toml names the data and every setting: `--config` alone trains the same weights again."""
+    text = (trained / "config.toml").read_text()
+    assert f'"{data["wood"].resolve()}"' in text and "image_px = 48" in text and "epochs = 2" in text
+    code, _, err = run(capsys, "train", "--config", str(trained / "config.toml"), "--out", str(tmp_path / "again"))
+    assert code == 0, err
+    first, again = load_weights(trained / "weights.npz"), load_weights(tmp_path / "again" / "weights.npz")
+    np.testing.assert_allclose(again.L_q, first.L_q, atol=1e-10)
+    assert (tmp_path / "again" / "config.toml").read_text() == text
+    # an option given beside --config overrides the file's value
+    code, _, err = run(capsys, "train", "--config", str(trained / "config.toml"), "--out", str(tmp_path / "more"),
+                       "--epochs", "3")
+    assert code == 0, err
+    assert load_weights(tmp_path / "more" / "weights.npz").model_card["epochs"] == 3
 
 
 def test_the_bundle_runs_in_weights_info_replay_and_run_controller(
     trained: Path, data: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    code, out, err = run(capsys, "weights", "info", str(trained))
+    weights = trained / "weights.npz"
+    code, out, err = run(capsys, "weights", "info", str(weights))
     assert code == 0, err
     assert "constant_displacement" in out and "two-agent weights" in out
-    code, out, err = run(capsys, "replay", "trial_001", "--dataset", str(data["wood"]), "--weights", str(trained))
+    assert "verdict: " in out  # the card's verdict, as training printed it
+    code, out, err = run(capsys, "replay", "trial_001", "--dataset", str(data["wood"]), "--weights", str(weights))
     assert code == 0, err
     code, out, err = run(
-        capsys, "run-controller", "--weights", str(trained), "--sim", "--object", "wood_block", "--duration", "1",
+        capsys, "run-controller", "--weights", str(weights), "--sim", "--object", "wood_block", "--duration", "1",
         "--grasp-timeout", "3", "--log", str(tmp_path / "run.jsonl"), "--json",
     )
     assert code in (0, 10, 11, 12, 13), err  # a 2-epoch model's verdict is not the point: it ran the bundle
@@ -103,16 +99,16 @@ def test_the_bundle_runs_in_weights_info_replay_and_run_controller(
 
 
 def test_the_authors_batch_norm_head_trains_and_exports(data: dict[str, Path], tmp_path: Path) -> None:
-    out = tmp_path / "bn.npz"
+    out = tmp_path / "bn"
     main(["train", str(data["wood"]), "--head-norm", "batch", "--out", str(out), *FAST])
-    bundle = load_weights(out)
+    bundle = load_weights(out / "weights.npz")
     assert bundle.model_card["config"]["head_norm"] == "batch" and bundle.model_card["onnx_max_difference"] < 1e-3
 
 
 def test_single_agent_training_learns_from_each_gripper(data: dict[str, Path], tmp_path: Path) -> None:
-    out = tmp_path / "single.npz"
+    out = tmp_path / "single"
     main(["train", str(data["wood"]), "--kind", "single", "--out", str(out), *FAST, "--json"])
-    bundle = load_weights(out)
+    bundle = load_weights(out / "weights.npz")
     assert bundle.kind == "single" and bundle.model_card["sensor_serials"] == []
     # each frame of both sensors is a sample: 4 trials × 4 sub-trials × 5 frames × 2 agents
     samples = bundle.model_card["samples"]
@@ -120,60 +116,107 @@ def test_single_agent_training_learns_from_each_gripper(data: dict[str, Path], t
 
 
 def test_json_summary(data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, err = run(capsys, "train", str(data["wood"]), "--out", str(tmp_path / "w.npz"), *FAST, "--json")
+    code, out, err = run(capsys, "train", str(data["wood"]), "--out", str(tmp_path / "w"), *FAST, "--json")
     assert code == 0, err
     summary = json.loads(out)
-    assert summary["epochs"] == 2 and summary["weights"].endswith("w.npz")
+    assert summary["epochs"] == 2 and summary["weights"] == str(tmp_path / "w" / "weights.npz")
+    assert summary["config"] == str(tmp_path / "w" / "config.toml")
     assert summary["validation"]["overall"]["model"]["mae_mm"] >= 0
+    assert summary["verdict"]["overall"]["scope"] == "overall"
 
 
-def test_outputs_are_never_overwritten_unasked(
+def test_runs_are_never_overwritten_unasked(
     trained: Path, data: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    before = trained.read_bytes()
+    before = {p.name: p.read_bytes() for p in trained.iterdir() if p.is_file()}
     code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(trained), *FAST)
-    assert code == 2 and "already exists" in one_error_line(err)
-    assert trained.read_bytes() == before
-    other = tmp_path / "notes.npz"
-    other.write_text("mine")
-    code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(other), *FAST)
-    assert code == 2 and other.read_text() == "mine"
-    code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(other), *FAST, "--force")
-    assert code == 0, err
-    assert load_weights(other).kind == "two-agent"
-    code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(tmp_path / "no" / "w.npz"), *FAST)
+    assert code == 2 and "already holds a finished run" in one_error_line(err)
+    assert {p.name: p.read_bytes() for p in trained.iterdir() if p.is_file()} == before
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    for extra in ([], ["--force"]):
+        code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(mine), *FAST, *extra)
+        assert code == 2 and "not a training run's" in one_error_line(err)
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
+    code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(tmp_path / "w.npz"), *FAST)
+    assert code == 2 and "a run writes a folder" in one_error_line(err)
+    code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(tmp_path / "no" / "w"), *FAST)
     assert code == 2 and "does not exist" in one_error_line(err)
     assert not (tmp_path / "no").exists()
 
 
+def test_force_replaces_a_finished_run_only_once_the_new_one_finished(
+    data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "run"
+    main(["train", str(data["wood"]), "--out", str(out), *FAST])
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+
+    from gripkit.train import trainer
+
+    real = trainer.paper_loss
+    monkeypatch.setattr(trainer, "paper_loss", lambda o, t: real(o, t) * float("nan"))  # the new run diverges
+    code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(out), *FAST, "--seed", "4", "--force")
+    line = one_error_line(err)
+    assert code == 6 and "diverged" in line and f"the run in {out} is untouched" in line
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # the staging folder is gone
+    monkeypatch.setattr(trainer, "paper_loss", real)
+    code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(out), *FAST, "--seed", "4", "--force")
+    assert code == 0, err
+    assert load_weights(out / "weights.npz").model_card["seed"] == 4
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
 def test_resume_continues_exactly_where_a_run_stopped(data: dict[str, Path], tmp_path: Path) -> None:
-    straight, split = tmp_path / "straight.npz", tmp_path / "split.npz"
-    args = [str(data["wood"]), "--batch-size", "32", "--image-px", "48", "--threads", "1"]
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    args = [str(data["wood"]), "--batch-size", "32", "--image-px", "48", "--threads", "1", "--early-stop", "0"]
     main(["train", *args, "--epochs", "2", "--out", str(straight)])
     main(["train", *args, "--epochs", "1", "--out", str(split)])
-    main(["train", *args, "--epochs", "2", "--out", str(split), "--resume"])
-    a, b = load_weights(straight), load_weights(split)
+    main(["train", "--resume", str(split), "--epochs", "2"])  # the data and settings come from its config.toml
+    a, b = load_weights(straight / "weights.npz"), load_weights(split / "weights.npz")
     for name in ("A_f", "L_q", "C_f", "L_qc"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-10)
-    log = [json.loads(line) for line in (tmp_path / "split.train.jsonl").read_text().splitlines()]
+    log = [json.loads(line) for line in (split / "train.jsonl").read_text().splitlines()]
     assert [r["epoch"] for r in log if r["type"] == "epoch"] == [1, 2]
+    assert "epochs = 2" in (split / "config.toml").read_text()  # the configuration as run, extended
 
 
-def test_resume_refuses_another_runs_checkpoints(
-    data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+def test_resume_refuses_another_runs_folder_and_changes_nothing(
+    trained: Path, data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    out = tmp_path / "w.npz"
-    code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(out), *FAST, "--resume")
-    assert code == 6 and "no checkpoint" in one_error_line(err)
-    main(["train", str(data["wood"]), "--out", str(out), *FAST])
-    code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(out), *FAST, "--seed", "5", "--resume")
-    assert code == 6 and "belongs to another run" in one_error_line(err)
+    before = {p.relative_to(trained): p.read_bytes() for p in trained.rglob("*") if p.is_file()}
+    cases = [
+        (["--resume", str(trained), "--seed", "5"], "its run has --seed 0, not 5"),
+        (["--resume", str(trained), "--lr", "0.5"], "that would be another run"),
+        ([str(data["empty"]), "--resume", str(trained)], "its run trains on"),
+        (["--resume", str(tmp_path)], "not a training run's folder"),
+        (["--resume", str(trained), "--force"], "no --force or --config"),
+        (["--resume", str(trained), "--out", str(tmp_path / "x")], "not both"),
+    ]
+    for args, words in cases:
+        code, _, err = run(capsys, "train", *args)
+        assert code == 2 and words in one_error_line(err), (args, err)
+    assert {p.relative_to(trained): p.read_bytes() for p in trained.rglob("*") if p.is_file()} == before
+    # the same paths holding other data: the checkpoint's fingerprint refuses it, before anything is written
+    wood = tmp_path / "wood"
+    shutil.copytree(data["wood"], wood)
+    main(["train", str(wood), "--out", str(tmp_path / "run"), *FAST])
+    sub = sorted(wood.glob("trial_001/sub_1_slip_*"))[0]
+    frames = json.loads((sub / "frames.json").read_text())
+    frames["frames"][0]["measured_opening_mm"][0] += 0.01
+    (sub / "frames.json").write_text(json.dumps(frames))
+    log = (tmp_path / "run" / "train.jsonl").read_bytes()
+    code, _, err = run(capsys, "train", "--resume", str(tmp_path / "run"), "--epochs", "3")
+    assert code == 2 and "belongs to another run (its training data differs)" in one_error_line(err)
+    assert (tmp_path / "run" / "train.jsonl").read_bytes() == log
 
 
 def test_bad_inputs_end_in_one_line(
     data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    out = str(tmp_path / "w.npz")
+    out = str(tmp_path / "w")
     wood = str(data["wood"])
     cases = [
         ([str(tmp_path / "missing"), "--out", out], [], 5, "no such dataset"),
@@ -181,21 +224,47 @@ def test_bad_inputs_end_in_one_line(
         ([wood, "--out", out], ["--kind", "triple"], 2, "--kind"),
         ([wood, "--out", out], ["--backbone", "vgg"], 2, "--backbone"),
         ([wood, "--out", out], ["--head-norm", "group"], 2, "--head-norm"),
+        ([wood, "--out", out], ["--input", "edges"], 2, "--input"),
+        ([wood, "--out", out], ["--fed-velocity", "fast"], 2, "--fed-velocity"),
+        ([wood, "--out", out], ["--device", "tpu"], 2, "--device"),
         ([wood, "--out", out], ["--epochs", "0"], 2, "--epochs"),
         ([wood, "--out", out], ["--lr", "nan"], 2, "--lr"),
         ([wood, "--out", out], ["--image-px", "8"], 2, "--image-px"),
-        ([wood, "--out", out], ["--val-fraction", "0.01"], 2, "validation or training would be empty"),
         ([wood, "--out", out], ["--val-material", "wood"], 2, "leaves no trial to train on"),
         ([wood, wood, "--out", out], [], 5, "named twice"),
-        ([wood, "--out", str(tmp_path / "w.txt")], [], 2, ".npz"),
+        ([wood], [], 2, "give --out DIR"),
+        (["--out", out], [], 2, "no dataset given"),
         ([wood, "--out", out], ["--backbone", "resnet18", "--backbone-weights", str(tmp_path / "x.pth")],
          2, "no such file"),
+        ([wood, "--out", out], ["--backbone", "resnet18", "--augment"], 2, "--augment is for backbones"),
     ]
     for args, extra, code, words in cases:
         got, _, err = run(capsys, "train", *args, *FAST, *extra)
         assert got == code, (args, extra, err)
         assert words in one_error_line(err), (args, extra, err)
-    assert not list(tmp_path.glob("w.*")), "a refused run left files behind"
+    assert not (tmp_path / "w").exists(), "a refused run left its folder behind"
+
+
+def test_device_cuda_without_a_gpu_is_refused_before_anything_is_written(
+    data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA: the refusal cannot happen here")
+    code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(tmp_path / "w"), *FAST, "--device", "cuda")
+    assert code == 2 and "--device cuda" in one_error_line(err) and "sees no CUDA device" in err
+    assert not (tmp_path / "w").exists()
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_a_cuda_run_agrees_with_a_cpu_run_of_the_same_seed(data: dict[str, Path], tmp_path: Path) -> None:
+    for device in ("cpu", "cuda"):
+        main(["train", str(data["wood"]), "--out", str(tmp_path / device), *FAST, "--device", device])
+    cpu, cuda = (load_weights(tmp_path / d / "weights.npz") for d in ("cpu", "cuda"))
+    assert cuda.model_card["device"]["type"] == "cuda" and cpu.model_card["device"]["type"] == "cpu"
+    for name in ("A_f", "L_q", "C_f", "L_qc"):
+        np.testing.assert_allclose(getattr(cuda, name), getattr(cpu, name), rtol=1e-3, atol=1e-4)
+    mae = [b.model_card["validation"]["overall"]["model"]["mae_mm"] for b in (cpu, cuda)]
+    assert mae[1] == pytest.approx(mae[0], abs=1e-3)
 
 
 def test_datasets_of_different_rigs_are_refused(
@@ -207,7 +276,7 @@ def test_datasets_of_different_rigs_are_refused(
     sensors = [agent["sensor"] for agent in meta["rig"]["agents"]]
     sensors[0]["serial"], sensors[1]["serial"] = "SIM2-0002", "SIM1-0001"
     (other / "dataset.json").write_text(json.dumps(meta))
-    code, _, err = run(capsys, "train", str(data["wood"]), str(other), "--out", str(tmp_path / "w.npz"), *FAST)
+    code, _, err = run(capsys, "train", str(data["wood"]), str(other), "--out", str(tmp_path / "w"), *FAST)
     line = one_error_line(err)
     assert code == 5 and "agent 1 = SIM2-0002" in line and "agent 1 = SIM1-0001" in line
 
@@ -222,7 +291,7 @@ def test_only_interrupted_data_is_refused(
         frames["status"] = "interrupted"
         (sub / "frames.json").write_text(json.dumps(frames))
         sub.rename(sub.with_name(f"sub_{frames['sub_trial']}_interrupted"))
-    code, _, err = run(capsys, "train", str(broken), "--out", str(tmp_path / "w.npz"), *FAST)
+    code, _, err = run(capsys, "train", str(broken), "--out", str(tmp_path / "w"), *FAST)
     assert code == 5 and "no complete sub-trial" in one_error_line(err)
 
 
@@ -241,12 +310,12 @@ def test_a_non_finite_loss_stops_the_run_and_keeps_the_last_checkpoint(
         return loss * float("nan") if calls["n"] > batches_per_epoch + 1 else loss  # +1: epoch 1's validation
 
     monkeypatch.setattr(trainer, "paper_loss", failing)
-    out = tmp_path / "w.npz"
+    out = tmp_path / "w"
     code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(out), *FAST)
     line = one_error_line(err)
-    assert code == 6 and "diverged at epoch 2" in line and "nan" in line
-    assert not out.exists()
-    assert [p.name for p in (tmp_path / "w.ckpt").iterdir()] == ["epoch_0001.pt"]
+    assert code == 6 and "diverged at epoch 2" in line and "nan" in line and f"--resume {out}" in line
+    assert not (out / "weights.npz").exists()
+    assert [p.name for p in (out / "checkpoints").iterdir()] == ["epoch_0001.pt"]
 
 
 def test_absurd_recorded_values_are_refused_naming_the_frame(
@@ -258,7 +327,7 @@ def test_absurd_recorded_values_are_refused_naming_the_frame(
     frames = json.loads((sub / "frames.json").read_text())
     frames["frames"][3]["commanded_opening_mm"][0] = 1e300
     (sub / "frames.json").write_text(json.dumps(frames))
-    code, _, err = run(capsys, "train", str(broken), "--out", str(tmp_path / "w.npz"), *FAST)
+    code, _, err = run(capsys, "train", str(broken), "--out", str(tmp_path / "w"), *FAST)
     line = one_error_line(err)
     assert code == 5 and "trial_002" in line and "velocity" in line
 
@@ -271,36 +340,76 @@ def _cli(*args: str, **kwargs) -> subprocess.Popen:  # noqa: ANN003
 
 
 def test_ctrl_c_keeps_the_last_checkpoint_and_resume_finishes(data: dict[str, Path], tmp_path: Path) -> None:
-    out = tmp_path / "w.npz"
+    out = tmp_path / "w"
     args = ["train", str(data["wood"]), "--out", str(out), "--batch-size", "32", "--image-px", "48", "--threads", "1"]
-    proc = _cli(*args, "--epochs", "500")
+    proc = _cli(*args, "--epochs", "500", "--early-stop", "0")
     deadline = time.monotonic() + 240
-    while not list((tmp_path / "w.ckpt").glob("epoch_*.pt")) and time.monotonic() < deadline:
+    while not list((out / "checkpoints").glob("epoch_*.pt")) and time.monotonic() < deadline:
         assert proc.poll() is None, proc.communicate()
         time.sleep(0.1)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130
     line = one_error_line(err)
-    assert "--resume" in line and "no bundle written" in line
-    assert not out.exists()
-    kept = sorted((tmp_path / "w.ckpt").glob("epoch_*.pt"))
-    assert kept and not list((tmp_path / "w.ckpt").glob(".*.tmp"))
+    assert f"--resume {out}" in line and "no bundle written" in line
+    assert not (out / "weights.npz").exists()
+    kept = sorted((out / "checkpoints").glob("epoch_*.pt"))
+    assert len(kept) == 1 and not list((out / "checkpoints").glob(".*.tmp"))
     torch.load(kept[-1], weights_only=True)  # loadable
     last = int(kept[-1].stem.split("_")[1])
-    main([*args, "--epochs", str(last + 1), "--resume"])
-    assert load_weights(out).model_card["epochs"] == last + 1
+    main(["train", "--resume", str(out), "--epochs", str(last + 1)])
+    assert load_weights(out / "weights.npz").model_card["epochs"] == last + 1
+
+
+def test_a_killed_forced_run_leaves_the_old_run_whole(data: dict[str, Path], tmp_path: Path) -> None:
+    """kill -9 in the middle of a --force run: the old run is untouched, and the next --force clears the staging
+    folder the killed run left."""
+    out = tmp_path / "run"
+    main(["train", str(data["wood"]), "--out", str(out), *FAST])
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    args = ["train", str(data["wood"]), "--out", str(out), "--batch-size", "32", "--image-px", "48", "--threads", "1",
+            "--force", "--seed", "7"]
+    proc = _cli(*args, "--epochs", "500", "--early-stop", "0")
+    staging = tmp_path / ".run.replacing"
+    deadline = time.monotonic() + 240
+    while not list((staging / "checkpoints").glob("epoch_*.pt")) and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.1)
+    proc.kill()
+    proc.communicate(timeout=60)
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    main([*args, "--epochs", "1"])
+    assert load_weights(out / "weights.npz").model_card["seed"] == 7
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_two_runs_in_one_folder_are_refused(data: dict[str, Path], tmp_path: Path) -> None:
+    out = tmp_path / "w"
+    proc = _cli("train", str(data["wood"]), "--out", str(out), "--batch-size", "32", "--image-px", "48",
+                "--threads", "1", "--epochs", "500", "--early-stop", "0")
+    try:
+        deadline = time.monotonic() + 240
+        while not list((out / "checkpoints").glob("epoch_*.pt")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        second = subprocess.run(
+            [sys.executable, "-c", "from gripkit.cli import main; main()", "train", "--resume", str(out)],
+            capture_output=True, text=True, timeout=120,
+        )
+        assert second.returncode == 2 and "another gripkit train is running" in one_error_line(second.stderr)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=120)
 
 
 def test_a_full_disk_while_checkpointing_is_one_line(data: dict[str, Path], tiny_disk: Path) -> None:
-    out = tiny_disk / "w.npz"
+    out = tiny_disk / "w"
     proc = _cli("train", str(data["wood"]), "--out", str(out), *FAST, "--epochs", "5")
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 5, err
     line = one_error_line(err)
-    assert "cannot write checkpoint" in line and "No space left on device" in line
-    assert not out.exists() and not list((tiny_disk / "w.ckpt").glob(".*.tmp"))
-    kept = sorted((tiny_disk / "w.ckpt").glob("epoch_*.pt"))
+    assert "cannot write" in line and "No space left on device" in line
+    assert not (out / "weights.npz").exists() and not list(out.rglob(".*.tmp"))
+    kept = sorted((out / "checkpoints").glob("epoch_*.pt"))
     if kept:  # whatever fitted is whole
         assert "is intact" in line
         torch.load(kept[-1], weights_only=True)
@@ -317,7 +426,7 @@ def test_without_torch_the_command_names_the_extra(data: dict[str, Path], tmp_pa
         "from gripkit.cli import main; main()\n"
     )
     proc = subprocess.run(
-        [sys.executable, "-c", hide, "train", str(data["wood"]), "--out", str(tmp_path / "w.npz")],
+        [sys.executable, "-c", hide, "train", str(data["wood"]), "--out", str(tmp_path / "w")],
         capture_output=True, text=True, timeout=60, env={**os.environ},
     )
     assert proc.returncode == 2
@@ -363,7 +472,7 @@ def distinct_images(root: Path) -> set[bytes]:
 def test_frozen_resnet_features_are_cached_and_reused(
     data: dict[str, Path], resnet18_file: Path, tmp_path: Path
 ) -> None:
-    cache, out = tmp_path / "cache", tmp_path / "w.npz"
+    cache, out = tmp_path / "cache", tmp_path / "w"
     args = ["train", str(data["wood"]), "--backbone", "resnet18", "--backbone-weights", str(resnet18_file),
             "--cache", str(cache), "--out", str(out), *FAST]
     main(args)
@@ -371,12 +480,12 @@ def test_frozen_resnet_features_are_cached_and_reused(
     assert shards
     cached = sum(len(np.load(s)["keys"]) for s in shards)
     assert cached == len(distinct_images(data["wood"]))  # every image of the dataset, once
-    first = load_weights(out)
+    first = load_weights(out / "weights.npz")
     assert first.model_card["backbone"] == "resnet18"
     assert first.model_card["backbone_weights"]["file"] == resnet18_file.name
     main([*args, "--force"])
     assert sorted(cache.rglob("shard_*.npz")) == shards  # the second run computed nothing
-    second = load_weights(out)
+    second = load_weights(out / "weights.npz")
     assert second.model_card["training_data_hash"] == first.model_card["training_data_hash"]
     np.testing.assert_allclose(second.A_f, first.A_f, atol=1e-10)  # same features, same seed: same run
 
@@ -388,12 +497,13 @@ def test_a_resnet_is_found_in_torchs_cache_and_never_downloaded(
     home = tmp_path / "torch-home"
     monkeypatch.setenv("TORCH_HOME", str(home))
     base = ["train", str(data["wood"]), "--backbone", "resnet18", "--cache", str(tmp_path / "c"), *FAST]
-    code, _, err = run(capsys, *base, "--out", str(tmp_path / "a.npz"))
+    code, _, err = run(capsys, *base, "--out", str(tmp_path / "a"))
     line = one_error_line(err)
     assert code == 2 and "nothing is downloaded" in line and str(home / "hub" / "checkpoints") in line
+    assert "resnet18-f37072fd.pth" in line  # the file torchvision's ImageNet weights come as, by name
     (home / "hub" / "checkpoints").mkdir(parents=True)
     shutil.copy(resnet18_file, home / "hub" / "checkpoints" / resnet18_file.name)
-    code, _, err = run(capsys, *base, "--out", str(tmp_path / "b.npz"))
+    code, _, err = run(capsys, *base, "--out", str(tmp_path / "b"))
     assert code == 0, err
 
 
@@ -406,7 +516,7 @@ def test_backbone_weights_of_the_wrong_kind_are_refused(
         backbone = "resnet152" if given == resnet18_file else "resnet18"
         code, _, err = run(
             capsys, "train", str(data["wood"]), "--backbone", backbone, "--backbone-weights", str(given),
-            "--out", str(tmp_path / "w.npz"), *FAST,
+            "--out", str(tmp_path / "w"), *FAST,
         )
         assert code == 2 and words in one_error_line(err), err
 
@@ -414,9 +524,9 @@ def test_backbone_weights_of_the_wrong_kind_are_refused(
 def test_a_pack_trains_like_its_folder(data: dict[str, Path], tmp_path: Path) -> None:
     pack = tmp_path / "wood.h5"
     main(["dataset", "pack", str(data["wood"]), "--out", str(pack)])
-    main(["train", str(pack), "--out", str(tmp_path / "p.npz"), *FAST])
-    main(["train", str(data["wood"]), "--out", str(tmp_path / "f.npz"), *FAST])
-    from_pack, from_folder = load_weights(tmp_path / "p.npz"), load_weights(tmp_path / "f.npz")
+    main(["train", str(pack), "--out", str(tmp_path / "p"), *FAST])
+    main(["train", str(data["wood"]), "--out", str(tmp_path / "f"), *FAST])
+    from_pack, from_folder = load_weights(tmp_path / "p" / "weights.npz"), load_weights(tmp_path / "f" / "weights.npz")
     assert from_pack.model_card["training_data_hash"] == from_folder.model_card["training_data_hash"]
     np.testing.assert_allclose(from_pack.L_q, from_folder.L_q, atol=1e-10)
 
@@ -425,7 +535,7 @@ def test_run_controller_warns_when_the_encoder_cannot_keep_up(trained: Path) -> 
     from gripkit.commands.control import _warn_if_encoder_slow
     from gripkit.control.encoder import TactileEncoder
 
-    encoder = TactileEncoder.from_bundle(load_weights(trained))
+    encoder = TactileEncoder.from_bundle(load_weights(trained / "weights.npz"))
     proc_err = []
 
     class Err:

@@ -8,7 +8,13 @@ What it becomes (dataset format 2 with one agent, dataset.json "source": "letac-
 - the label S (the trial's target opening, to 0.01 mm) is every frame's target, and slip = opening >= S - 0.05;
   `empty` trials have no label: each frame's target is its opening - 1.5 mm (`gripkit.collect.labels`);
 - what LeTac-MPC never recorded stays unknown (null): capture timestamps, counters, gOBJ, faults, currents,
-  reference frames, the protocol. Nothing is invented.
+  the protocol. Nothing is invented.
+- it recorded no no-contact reference per trial either, but its `empty` trials are the same sensor with
+  nothing held: each trial's `reference_1.png` is the per-pixel median of the empty trials' frames (for an
+  empty trial, of the other empty trials' frames, so that its reference is not its own frames), and
+  dataset.json says so. A source without empty trials gets no references.
+- every JPEG's header is checked before it is decoded (`jpeg_check`): a declared size no tactile frame has
+  is refused without allocating it.
 - A trial without a label (not `empty`) has no target to train toward: it is skipped and counted, and
   dataset.json lists it.
 
@@ -46,17 +52,26 @@ from .dataset import (
     complete_folder_name,
     encode_png,
     fsync_dir,
+    reference_file_name,
     trial_folder_name,
 )
 from .frame_record import FrameRecord
+from .jpeg_check import jpeg_problem
 from .letac import SourceFolder, SourceFrame, SourceTrial, scan_letac
 from .protocol import EMPTY_MATERIAL
 
 SOURCE = "letac-mpc import"
 NOT_RECORDED = (
     "LeTac-MPC recorded no capture timestamps, frame counters, gOBJ, faults, currents, velocities or no-contact "
-    "reference frames: they are null here (velocities 0: each folder's frames are taken at rest)"
+    "reference frames: they are null here (velocities 0: each folder's frames are taken at rest; references "
+    "derived from the empty trials, see reference_frames)"
 )
+REFERENCE_RULE = (
+    "derived: the per-pixel median of the empty trials' frames (for an empty trial, of the other empty "
+    "trials' frames), the same sensor with nothing held; LeTac-MPC recorded none per trial"
+)
+REFERENCE_FRAMES_MAX = 200
+"""Empty frames the median is taken over (evenly spread): enough for the sensor's shading, bounded memory."""
 Progress = Callable[[int, int], None]
 """Called with (frames written, frames to write)."""
 
@@ -98,14 +113,16 @@ def import_letac(src: Path, out: Path, *, force: bool = False, progress: Progres
     except OSError as exc:
         raise DataError(f"cannot write {out}: {exc.strerror or exc} (creating a folder in {out.parent})") from None
     total = sum(len(f.frames) for t in kept for f in t.folders)
+    references = _references(kept)
     # A stop signal is only recorded while the frames are written and checked after each one, so the
     # staging folder is always removed (see gripkit.interrupts).
     with deferred_stop():
         try:
             with ThreadPoolExecutor(max_workers=2, thread_name_prefix="gripkit-import") as pool:  # waits on failure
                 writer = _Writer(tmp, total, pool, progress)
-                entries = [writer.write_trial(number, trial) for number, trial in enumerate(kept, start=1)]
-                dataset = _dataset_json(source.root, source.labels_from, writer, entries, skipped)
+                entries = [writer.write_trial(number, trial, references.get(id(trial)))
+                           for number, trial in enumerate(kept, start=1)]
+                dataset = _dataset_json(source.root, source.labels_from, writer, entries, skipped, bool(references))
                 writer.write_json(tmp / DATASET_FILE, dataset)
             fsync_dir(tmp)
             check_stop()
@@ -163,11 +180,13 @@ class _Writer:
         self.frame_size: tuple[int, int] | None = None
         self._pool = pool
 
-    def write_trial(self, number: int, trial: SourceTrial) -> dict[str, Any]:
-        """Write one trial; return its entry of the dataset index."""
+    def write_trial(self, number: int, trial: SourceTrial, reference: np.ndarray | None) -> dict[str, Any]:
+        """Write one trial (with its derived reference, if any); return its entry of the dataset index."""
         name = trial_folder_name(number)
         path = self.root / name
         self._mkdir(path)
+        if reference is not None:
+            self._write(path / reference_file_name(1), encode_png(reference))
         slip = None if trial.material == EMPTY_MATERIAL else rule.slippage_opening_mm(trial.label_mm)  # type: ignore[arg-type]
         subs = [self._write_sub_trial(path, index, folder, trial.material, slip)
                 for index, folder in enumerate(trial.folders, start=1)]
@@ -175,7 +194,7 @@ class _Writer:
             "trial": number, "name": name, "material": trial.material, "sim_object": None, "seed": None,
             "nominal": None, "initial_width_mm": None, "slip_opening_mm": slip, "first_active_agent": 1,
             "started": None, "ended": None, "status": "complete", "interruption": None, "sub_trials": subs,
-            "reference_images": [],
+            "reference_images": [] if reference is None else [reference_file_name(1)],
             "source": {"material_folder": trial.material, "trial": trial.trial, "label_mm": trial.label_mm,
                        "folders": [f.describe() for f in trial.folders]},
         }
@@ -210,17 +229,8 @@ class _Writer:
 
     def _convert(self, png: Path, frame: SourceFrame) -> tuple[int, ...]:
         """Decode one JPEG to RGB exactly as stored (no EXIF rotation, no resampling) and write it as PNG."""
-        import cv2
-
-        try:
-            data = frame.path.read_bytes()
-        except OSError as exc:
-            raise DataError(f"{frame.path}: cannot read ({exc.strerror or exc})") from None
-        flags = cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION
-        image = cv2.imdecode(np.frombuffer(data, np.uint8), flags) if data else None
-        if image is None:
-            raise DataError(f"{frame.path}: not a decodable JPEG")
-        self._write(png, encode_png(cv2.cvtColor(image, cv2.COLOR_BGR2RGB)))
+        image = decode_jpeg(frame.path)
+        self._write(png, encode_png(image))
         return tuple(image.shape)
 
     def _check_size(self, shape: tuple[int, ...], folder: SourceFolder) -> None:
@@ -252,6 +262,46 @@ class _Writer:
             raise _WriteFailed(path, exc.strerror or str(exc)) from None
 
 
+def decode_jpeg(path: Path) -> np.ndarray:
+    """One source JPEG as RGB, exactly as stored; its header is checked before anything is decoded."""
+    import cv2
+
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    problem = jpeg_problem(data)
+    if problem is not None:
+        raise DataError(f"{path}: {problem}")
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
+    if image is None:
+        raise DataError(f"{path}: not a decodable JPEG")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def _references(trials: list[SourceTrial]) -> dict[int, np.ndarray]:
+    """Each trial's derived no-contact reference (keyed by id of the trial), from the empty trials' frames."""
+    empties = [t for t in trials if t.material == EMPTY_MATERIAL]
+    if not empties:
+        return {}
+
+    def median(of: list[SourceTrial]) -> np.ndarray:
+        frames = [f.path for t in of for folder in t.folders for f in folder.frames]
+        step = max(1, len(frames) // REFERENCE_FRAMES_MAX)
+        images = [decode_jpeg(p) for p in frames[::step][:REFERENCE_FRAMES_MAX]]
+        shapes = {image.shape for image in images}
+        if len(shapes) != 1:
+            raise DataError(f"{of[0].folders[0].path}: the empty trials' frames differ in size ({sorted(shapes)})")
+        return np.median(np.stack(images), axis=0).round().astype(np.uint8)
+
+    everyone = median(empties)
+    out = {id(t): everyone for t in trials if t.material != EMPTY_MATERIAL}
+    for trial in empties:
+        others = [t for t in empties if t is not trial]
+        out[id(trial)] = median(others) if others else everyone
+    return out
+
+
 def _record(index: int, frame: SourceFrame, material: str, slip: float | None) -> FrameRecord:
     """What LeTac-MPC recorded of one frame: its opening. Everything else it did not record is unknown."""
     opening = frame.opening_mm
@@ -264,7 +314,8 @@ def _record(index: int, frame: SourceFrame, material: str, slip: float | None) -
 
 
 def _dataset_json(
-    src: Path, labels_from: str, writer: _Writer, trials: list[dict[str, Any]], skipped: tuple[str, ...]
+    src: Path, labels_from: str, writer: _Writer, trials: list[dict[str, Any]], skipped: tuple[str, ...],
+    references: bool,
 ) -> dict[str, Any]:
     width, height = writer.frame_size or (0, 0)
     return {
@@ -273,7 +324,7 @@ def _dataset_json(
         "source": SOURCE,
         "import": {
             "from": str(src.resolve()), "labels_from": labels_from, "not_recorded": NOT_RECORDED,
-            "reference_frames": None, "skipped_unlabelled_trials": list(skipped),
+            "reference_frames": REFERENCE_RULE if references else None, "skipped_unlabelled_trials": list(skipped),
             "target_rule": "the trial's label (to 0.01 mm) for every frame; empty: each frame's opening "
                            f"{rule.EMPTY_TARGET_DISPLACEMENT_MM:+g} mm",
         },
