@@ -110,9 +110,13 @@ def test_single_agent_training_learns_from_each_gripper(data: dict[str, Path], t
     main(["train", str(data["wood"]), "--kind", "single", "--out", str(out), *FAST, "--json"])
     bundle = load_weights(out / "weights.npz")
     assert bundle.kind == "single" and bundle.model_card["sensor_serials"] == []
-    # each frame of both sensors is a sample: 4 trials × 4 sub-trials × 5 frames × 2 agents
+    # each frame of both sensors is a sample of its own
+    from gripkit.collect.dataset import open_dataset
+
+    frames = sum(len(sub.frames) for trial in open_dataset(data["wood"]).trials() for sub in trial.sub_trials()
+                 if sub.status == "complete")
     samples = bundle.model_card["samples"]
-    assert samples["train"] + samples["validation"] == 160
+    assert samples["train"] + samples["validation"] == 2 * frames
 
 
 def test_json_summary(data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -150,7 +154,7 @@ def test_force_replaces_a_finished_run_only_once_the_new_one_finished(
     data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     out = tmp_path / "run"
-    main(["train", str(data["wood"]), "--out", str(out), *FAST])
+    assert run(capsys, "train", str(data["wood"]), "--out", str(out), *FAST)[0] == 0
     before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
 
     from gripkit.train import trainer
@@ -202,10 +206,10 @@ def test_resume_refuses_another_runs_folder_and_changes_nothing(
     # the same paths holding other data: the checkpoint's fingerprint refuses it, before anything is written
     wood = tmp_path / "wood"
     shutil.copytree(data["wood"], wood)
-    main(["train", str(wood), "--out", str(tmp_path / "run"), *FAST])
+    assert run(capsys, "train", str(wood), "--out", str(tmp_path / "run"), *FAST)[0] == 0
     sub = sorted(wood.glob("trial_001/sub_1_slip_*"))[0]
     frames = json.loads((sub / "frames.json").read_text())
-    frames["frames"][0]["measured_opening_mm"][0] += 0.01
+    frames["frames"][1]["commanded_opening_mm"][0] += 0.01  # another fed velocity: other data
     (sub / "frames.json").write_text(json.dumps(frames))
     log = (tmp_path / "run" / "train.jsonl").read_bytes()
     code, _, err = run(capsys, "train", "--resume", str(tmp_path / "run"), "--epochs", "3")
@@ -298,24 +302,42 @@ def test_only_interrupted_data_is_refused(
 def test_a_non_finite_loss_stops_the_run_and_keeps_the_last_checkpoint(
     data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Adam's bounded steps do not diverge on demand, so the loss is made NaN from epoch 2 on."""
+    """Adam's bounded steps do not diverge on demand, so the loss is made NaN once epoch 1 is checkpointed."""
     from gripkit.train import trainer
 
-    real_loss, calls = trainer.paper_loss, {"n": 0}
-    batches_per_epoch = 2  # 3 training trials × 20 frames = 60 rows in batches of 32
+    real_loss = trainer.paper_loss
+    out = tmp_path / "w"
 
     def failing(openings, target):  # noqa: ANN001, ANN202
-        calls["n"] += 1
         loss = real_loss(openings, target)
-        return loss * float("nan") if calls["n"] > batches_per_epoch + 1 else loss  # +1: epoch 1's validation
+        return loss * float("nan") if (out / "checkpoints" / "epoch_0001.pt").exists() else loss
 
     monkeypatch.setattr(trainer, "paper_loss", failing)
-    out = tmp_path / "w"
     code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(out), *FAST)
     line = one_error_line(err)
     assert code == 6 and "diverged at epoch 2" in line and "nan" in line and f"--resume {out}" in line
     assert not (out / "weights.npz").exists()
     assert [p.name for p in (out / "checkpoints").iterdir()] == ["epoch_0001.pt"]
+
+
+def test_a_non_finite_validation_loss_is_divergence_too(
+    data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Training batches finite, validation NaN (evaluated without gradients): exit 6 naming it, not a log
+    that cannot be written."""
+    from gripkit.train import trainer
+
+    real_loss = trainer.paper_loss
+
+    def failing(openings, target):  # noqa: ANN001, ANN202
+        loss = real_loss(openings, target)
+        return loss if torch.is_grad_enabled() else loss * float("nan")
+
+    monkeypatch.setattr(trainer, "paper_loss", failing)
+    code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(tmp_path / "w"), *FAST)
+    line = one_error_line(err)
+    assert code == 6 and "diverged at epoch 1: the validation loss is nan" in line
+    assert not (tmp_path / "w").exists()  # no epoch finished: nothing is left
 
 
 def test_absurd_recorded_values_are_refused_naming_the_frame(

@@ -80,6 +80,8 @@ def _train(
         raise Interrupted(f"training stopped by the user; no bundle written; {where}") from None
     except GripkitError as exc:
         where = claim.abandon()
+        if isinstance(exc, UsageError) and not claim.replacing:
+            where = None  # refused input: nothing of the folder was touched, so nothing to say about it
         raise type(exc)(f"{exc}; {where}" if where else str(exc)) from None
     except BaseException:
         claim.abandon()

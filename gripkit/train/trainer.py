@@ -202,8 +202,11 @@ def train(
             break
         epoch_start = time.perf_counter()
         order = np.random.default_rng([config.seed, epoch]).permutation(len(train_set))
-        train_loss, train_mae = _train_epoch(model, optimiser, batcher, order, config, epoch, checkpoints, progress)
+        train_loss, train_mae = _train_epoch(model, optimiser, batcher, order, config, epoch, progress)
         val_loss, terminal = evaluate(model, val_batcher, len(val_set))
+        if not np.isfinite(val_loss):
+            raise TrainingError(f"training diverged at epoch {epoch}: the validation loss is {val_loss} "
+                                f"(try a smaller --lr than {config.lr:g})")
         mae = [float(x) for x in np.mean(np.abs(terminal - val_set.target_mm), axis=0)]
         scheduler.step(val_loss)
         improved = best.update(epoch, float(np.mean(mae)), model)
@@ -279,7 +282,6 @@ def _train_epoch(
     order: np.ndarray,
     config: TrainConfig,
     epoch: int,
-    checkpoints: Path,
     progress: Progress,
 ) -> tuple[float, list[float]]:
     """One pass over the training rows in `order`: the mean loss and each agent's terminal MAE (mm, in train
@@ -295,7 +297,7 @@ def _train_epoch(
         if not torch.isfinite(loss):
             raise TrainingError(
                 f"training diverged at epoch {epoch}, batch {number}: the loss is {loss.item()} "
-                f"(try a smaller --lr than {config.lr:g}); the last checkpoint is kept in {checkpoints}"
+                f"(try a smaller --lr than {config.lr:g})"
             )
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
