@@ -15,8 +15,9 @@ import typer
 weights_app = typer.Typer(help="Create and inspect controller weights files (.npz).", no_args_is_help=True)
 
 
-CARD_DETAILS = ("validation", "config", "split")
-"""Model-card entries too long for one line: validation is printed as a table, the others are in the file."""
+CARD_DETAILS = ("validation", "config", "split", "verdict")
+"""Model-card entries too long for one line: validation is printed as a table with its verdict, the others are
+in the file."""
 
 
 def _split_rule(card: dict) -> str:
@@ -80,15 +81,7 @@ def weights_info(
             typer.echo(f"  {key}: {json.dumps(value, ensure_ascii=False)}")
     validation = bundle.model_card.get("validation")
     if isinstance(validation, dict):
-        from ..train.metrics import summary_lines
-
-        try:
-            lines = summary_lines(validation)
-        except (KeyError, TypeError, ValueError):
-            lines = ["(the card's validation metrics are not in gripkit's layout)"]
-        typer.echo(f"validation ({validation.get('rows', '?')} samples, split {_split_rule(bundle.model_card)}):")
-        for line in lines:
-            typer.echo(f"  {line}")
+        _print_validation(validation, bundle.model_card)
     typer.echo(
         f"cost: P={bundle.P:g} Q_v={bundle.Q_v:g} Q_a={bundle.Q_a:g} eps={bundle.eps:g}"
         + (f" alpha={bundle.alpha:g}" if bundle.alpha is not None else "")
@@ -107,6 +100,27 @@ def weights_info(
     )
 
 
+def _print_validation(validation: dict, card: dict) -> None:
+    """The card's validation table and the verdict training printed (recomputed from the same metrics, so a
+    card written before verdicts existed gets one too); a warning line when the model is not better."""
+    import logging
+
+    from ..train.metrics import summary_lines, verdict
+
+    try:
+        lines, judged = summary_lines(validation), verdict(validation)
+    except (KeyError, TypeError, ValueError, ZeroDivisionError):
+        typer.echo("validation: (the card's validation metrics are not in gripkit's layout)")
+        return
+    typer.echo(f"validation ({validation.get('rows', '?')} samples, split {_split_rule(card)}):")
+    for line in lines:
+        typer.echo(f"  {line}")
+    typer.echo(f"  {judged.line()}")
+    warning = judged.warning()
+    if warning is not None:
+        logging.getLogger("gripkit.weights").warning(warning)
+
+
 def _info_json(path: Path, bundle) -> dict:  # noqa: ANN001 - WeightsBundle
     """What `weights info` prints, as data: the card whole, the cost, the bounds and the arrays' shapes."""
     import numpy as np
@@ -114,7 +128,17 @@ def _info_json(path: Path, bundle) -> dict:  # noqa: ANN001 - WeightsBundle
     from ..control.weights import BOUNDS
 
     arrays = {"A_f": bundle.A_f, "L_q": bundle.L_q, "C_f": bundle.C_f, "L_qc": bundle.L_qc}
+    judged = None
+    validation = bundle.model_card.get("validation")
+    if isinstance(validation, dict):
+        from ..train.metrics import verdict
+
+        try:
+            judged = _finite_or_null(verdict(validation).to_json())
+        except (KeyError, TypeError, ValueError, ZeroDivisionError):
+            judged = None
     return {
+        "verdict": judged,
         "path": str(path), "kind": bundle.kind, "embedding_size": bundle.embedding_size, "horizon": bundle.horizon,
         "dt_s": bundle.dt, "model_card": _finite_or_null(bundle.model_card),
         "cost": {"P": bundle.P, "Q_v": bundle.Q_v, "Q_a": bundle.Q_a, "eps": bundle.eps, "alpha": bundle.alpha},
