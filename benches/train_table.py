@@ -86,10 +86,12 @@ def main() -> None:
             with open(args.jsonl, "a", encoding="utf-8") as handle:
                 handle.write(json.dumps(result) + "\n")
             runs.append(result)
-        print(f"| {name} | {cell([r['model_mm'] for r in runs])} | {cell([r['baseline_mm'] for r in runs])} | "
-              f"{cell([r['ratio'] for r in runs], '{:.2f}')} | {cell([len(r['not_better']) for r in runs], '{:.0f}')} "
-              f"| {cell([r['exported_epoch'] for r in runs], '{:.0f}')} | {cell([r['s_per_epoch'] for r in runs], '{:.2f}')} |",
-              flush=True)
+        columns = [
+            cell([r["model_mm"] for r in runs]), cell([r["baseline_mm"] for r in runs]),
+            cell([r["ratio"] for r in runs], "{:.2f}"), cell([len(r["not_better"]) for r in runs], "{:.0f}"),
+            cell([r["exported_epoch"] for r in runs], "{:.0f}"), cell([r["s_per_epoch"] for r in runs], "{:.2f}"),
+        ]
+        print(f"| {name} | " + " | ".join(columns) + " |", flush=True)
 
 
 if __name__ == "__main__":

@@ -22,7 +22,6 @@ from gripkit.control.weights import load_weights  # noqa: E402
 from tests.train_data import FAST, one_error_line, run, sim_data  # noqa: E402
 
 
-
 @pytest.fixture(scope="module")
 def data(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return sim_data(tmp_path_factory)

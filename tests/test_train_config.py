@@ -23,7 +23,7 @@ def test_every_setting_is_an_option_with_its_declared_default(capsys: pytest.Cap
     from gripkit.commands import train
 
     parameters = inspect.signature(train.train).parameters
-    for name, kind, rule in declared():
+    for name, kind, _ in declared():
         option = parameters[name].default
         assert flag(name) in option.param_decls[0], name
         assert option.default is None  # "not given": the declaration's default applies
