@@ -89,12 +89,13 @@ def test_a_tree_becomes_a_one_sensor_dataset_that_validates(tree: Path, tmp_path
     assert (summary.frame_size, summary.labels_from) == ((224, 224), "gel.npy")
     report = check_dataset(out)
     assert report.problems == [] and report.notes == []
-    assert (report.trials, report.sub_trials, report.pairs, report.images) == (3, 4, 11, 11)
+    assert (report.trials, report.sub_trials, report.pairs, report.images) == (3, 4, 11, 14)  # + 3 references
     assert leftovers(tmp_path) == []
 
     meta = json.loads((out / "dataset.json").read_text())
     assert (meta["version"], meta["source"], meta["protocol"]) == (3, "letac-mpc import", None)
-    assert meta["import"]["skipped_unlabelled_trials"] == ["gel tr_3"] and meta["import"]["reference_frames"] is None
+    assert meta["import"]["skipped_unlabelled_trials"] == ["gel tr_3"]
+    assert meta["import"]["reference_frames"].startswith("derived: the per-pixel median of the empty trials' frames")
     assert meta["rig"]["agents"][0]["sensor"]["frame_size"] == [224, 224]
 
     dataset = open_dataset(out)
@@ -107,7 +108,8 @@ def test_a_tree_becomes_a_one_sensor_dataset_that_validates(tree: Path, tmp_path
                                                                      for k, gp in ((1, 8.7), (2, 9.3))]
     assert gel_1.meta["source"]["folders"][0]["x"] == 0.22041096300963026
     assert gel_1.meta["source"]["folders"][0]["y"] == -9.2218
-    assert (gel_1.meta["started"], gel_1.meta["reference_images"], gel_1.meta["slip_opening_mm"]) == (None, [], 9.45)
+    assert (gel_1.meta["started"], gel_1.meta["reference_images"], gel_1.meta["slip_opening_mm"]) == (
+        None, ["reference_1.png"], 9.45)
 
     first, second = gel_1.sub_trials()
     assert [s.folder for s in (first, second)] == ["sub_1_slip_9.45mm", "sub_2_slip_9.45mm"]
@@ -128,6 +130,71 @@ def test_a_tree_becomes_a_one_sensor_dataset_that_validates(tree: Path, tmp_path
     jpg = sorted((tree / "gel" / GEL.format(t=1, k=1, gp=8.7)).iterdir())[2]
     decoded = cv2.cvtColor(cv2.imdecode(np.frombuffer(jpg.read_bytes(), np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
     assert np.array_equal(images[0], decoded)  # the very pixels of the JPEG, losslessly
+
+
+def decode(path: Path) -> np.ndarray:
+    return cv2.cvtColor(cv2.imdecode(np.frombuffer(path.read_bytes(), np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
+def test_each_trial_gets_a_reference_from_the_empty_trials_never_its_own_frames(tree: Path, tmp_path: Path) -> None:
+    """LeTac-MPC recorded no no-contact reference: the empty trials are the same sensor with nothing held."""
+    rng = np.random.default_rng(5)
+    write_folder(tree, "empty", EMPTY.replace("tr_1", "tr_2"), [30, 30], rng, noise=20.0)
+    dataset = open_dataset(import_letac(tree, tmp_path / "ds").out)
+    first = [decode(p) for p in sorted((tree / "empty" / EMPTY).iterdir())]
+    second = [decode(p) for p in sorted((tree / "empty" / EMPTY.replace("tr_1", "tr_2")).iterdir())]
+    median = np.median(np.stack(first + second), axis=0).round().astype(np.uint8)
+    empty_1, empty_2, gel_1, gel_2 = dataset.trials()
+    for trial in (gel_1, gel_2):
+        assert trial.meta["reference_images"] == ["reference_1.png"]
+        assert np.array_equal(trial.load_reference(1), median)
+    # an empty trial's reference is the other empty trials' frames: at run time a reference is taken before
+    assert np.array_equal(empty_1.load_reference(1), np.median(np.stack(second), axis=0).round().astype(np.uint8))
+    assert np.array_equal(empty_2.load_reference(1), np.median(np.stack(first), axis=0).round().astype(np.uint8))
+    assert check_dataset(tmp_path / "ds").problems == []
+
+
+def test_a_source_without_empty_trials_gets_no_references(tree: Path, tmp_path: Path) -> None:
+    import shutil
+
+    shutil.rmtree(tree / "empty")
+    out = import_letac(tree, tmp_path / "ds").out
+    assert json.loads((out / "dataset.json").read_text())["import"]["reference_frames"] is None
+    assert all(t.meta["reference_images"] == [] for t in open_dataset(out).trials())
+
+
+def jpeg_declaring(width: int, height: int) -> bytes:
+    """A real small JPEG whose frame header (SOF0) is edited to declare another size."""
+    data = bytearray(jpeg(np.random.default_rng(0), size=(16, 16)))
+    at = data.index(b"\xff\xc0")
+    data[at + 5 : at + 9] = height.to_bytes(2, "big") + width.to_bytes(2, "big")
+    return bytes(data)
+
+
+def test_a_jpeg_bomb_is_refused_from_its_header(tree: Path, tmp_path: Path, capsys) -> None:
+    """A 30000×30000 frame declared in a few hundred bytes: refused before libjpeg allocates 2.6 GB."""
+    bomb = sorted((tree / "gel" / GEL.format(t=2, k=1, gp=8.7)).iterdir())[1]
+    bomb.write_bytes(jpeg_declaring(30000, 30000))
+    assert refused(capsys, tree, tmp_path / "ds") == (
+        f"{bomb}: JPEG declares 30000x30000 pixels, not a tactile frame's (at most 1280x960; not decoded)")
+    assert not (tmp_path / "ds").exists() and leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize(
+    ("data", "words"),
+    [
+        (b"GIF89a", "not a JPEG file"),
+        (b"\xff\xd8\xff\xe0\x00\x10JFIF", "truncated JPEG"),
+        (b"\xff\xd8\xff\xda\x00\x08" + bytes(8), "image data before its frame header"),
+        (b"\xff\xd8\x00\x00\x00\x00", "no marker where one belongs"),
+    ],
+)
+def test_jpeg_headers_that_say_nothing_usable(data: bytes, words: str) -> None:
+    from gripkit.collect.jpeg_check import jpeg_problem
+
+    assert words in jpeg_problem(data)
+    assert jpeg_problem(jpeg_declaring(224, 224)) is None
+    assert "declares 0x224" in jpeg_problem(jpeg_declaring(0, 224))
 
 
 def test_the_import_packs_and_replays(tree: Path, tmp_path: Path) -> None:
@@ -188,7 +255,7 @@ def test_the_cli_prints_one_summary_line_and_json(tree: Path, tmp_path: Path, ca
     code, out, _ = run_cli(capsys, "dataset", "import-letac", tree, "--out", tmp_path / "ds", "--force", "--json")
     assert code == 0 and json.loads(out)["skipped_unlabelled"] == ["gel tr_3"]
     code, out, _ = run_cli(capsys, "dataset", "validate", tmp_path / "ds")
-    assert (code, out) == (0, "ok: 3 trials, 4 sub-trials, 11 pairs, 11 images checked\n")
+    assert (code, out) == (0, "ok: 3 trials, 4 sub-trials, 11 pairs, 14 images checked\n")
     code, out, _ = run_cli(capsys, "dataset", "info", tmp_path / "ds")
     assert code == 0 and "source    letac-mpc import (no protocol, timestamps, counters or reference frames)" in out
     code, out, _ = run_cli(capsys, "replay", "2", "--dataset", tmp_path / "ds")
@@ -235,7 +302,7 @@ def test_a_stray_folder_or_frame_is_named(tree: Path, tmp_path: Path, capsys) ->
 def test_an_unreadable_jpeg_leaves_nothing(tree: Path, tmp_path: Path, capsys) -> None:
     broken = sorted((tree / "gel" / GEL.format(t=2, k=1, gp=8.7)).iterdir())[1]
     broken.write_bytes(broken.read_bytes()[:40])  # a JPEG header, no image
-    assert refused(capsys, tree, tmp_path / "ds") == f"{broken}: not a decodable JPEG"
+    assert refused(capsys, tree, tmp_path / "ds") == f"{broken}: truncated JPEG (a header segment is cut short)"
     assert not (tmp_path / "ds").exists() and leftovers(tmp_path) == []
 
 
@@ -371,7 +438,7 @@ def test_the_whole_sample_imports_with_its_counts_and_pixels(letac_sample: Path,
     assert (summary.labelled_trials, summary.empty_trials, summary.skipped_unlabelled) == (21, 3, ())
     assert (summary.frame_size, summary.labels_from) == ((224, 224), "labels.json")
     report = check_dataset(out)
-    assert report.problems == [] and (report.sub_trials, report.pairs, report.images) == (51, 510, 510)
+    assert report.problems == [] and (report.sub_trials, report.pairs, report.images) == (51, 510, 534)
     dataset = open_dataset(out)
     labels = json.loads((letac_sample / "labels.json").read_text())
     for trial in dataset.trials():
@@ -388,6 +455,22 @@ def test_the_whole_sample_imports_with_its_counts_and_pixels(letac_sample: Path,
     decoded = cv2.cvtColor(cv2.imdecode(np.frombuffer(jpg.read_bytes(), np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
     assert np.array_equal(sub.load_images(4)[0], decoded)
     assert float(jpg.name.split("_")[1]) == sub.frames[4].measured_opening_mm[0]
+
+
+def test_the_sample_keeps_every_frame_past_its_label(letac_sample: Path, sample_import) -> None:
+    """LeTac-MPC's data says "too open: close" in its frames past the label: none of them is dropped."""
+    _, out, _ = sample_import
+    labels = json.loads((letac_sample / "labels.json").read_text())
+    imported = past = 0
+    for trial in open_dataset(out).trials():
+        if trial.material == "empty":
+            continue
+        label = labels[trial.material][str(trial.meta["source"]["trial"])]
+        imported += sum(1 for s in trial.sub_trials() for r in s.frames if r.measured_opening_mm[0] > label)
+        past += sum(1 for f in trial.meta["source"]["folders"]
+                    for jpg in (letac_sample / trial.material / f["name"]).glob("*.jpg")
+                    if float(jpg.name.split("_")[1]) > label)
+    assert past > 100 and imported == past
 
 
 def test_the_sample_packs_with_its_targets(sample_import, tmp_path: Path) -> None:

@@ -68,7 +68,7 @@ NOT_RECORDED = (
 )
 REFERENCE_RULE = (
     "derived: the per-pixel median of the empty trials' frames (for an empty trial, of the other empty "
-    "trials' frames), the same sensor with nothing held; LeTac-MPC recorded none per trial"
+    "trials' frames where there are others), the same sensor with nothing held; LeTac-MPC recorded none per trial"
 )
 REFERENCE_FRAMES_MAX = 200
 """Empty frames the median is taken over (evenly spread): enough for the sensor's shading, bounded memory."""
@@ -108,12 +108,12 @@ def import_letac(src: Path, out: Path, *, force: bool = False, progress: Progres
     skipped = tuple(f"{t.material} tr_{t.trial}" for t in source.trials if t not in kept)
     if not kept:
         raise DataError(f"{src}: no trial has a label (labels from {source.labels_from}); nothing to import")
+    references = _references(kept)  # before the staging folder: a bad empty frame leaves nothing behind
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.importing-", dir=out.parent))
     except OSError as exc:
         raise DataError(f"cannot write {out}: {exc.strerror or exc} (creating a folder in {out.parent})") from None
     total = sum(len(f.frames) for t in kept for f in t.folders)
-    references = _references(kept)
     # A stop signal is only recorded while the frames are written and checked after each one, so the
     # staging folder is always removed (see gripkit.interrupts).
     with deferred_stop():
