@@ -1,5 +1,6 @@
-"""What training costs on this CPU: the trainer's own epoch over 8,000 pairs with the compact CNN at 112 px,
-an epoch of head + MPC on cached features, and the rate at which a frozen ResNet-18 caches features.
+"""What training costs on this CPU: the trainer's own epoch over 8,000 pairs with the compact CNN at 112 and 64 px
+(with and without augmentation), an epoch of head + MPC on cached features, and the rate at which a frozen
+ResNet-18 caches features.
 
     .venv/bin/python benches/bench_train.py [--pairs 8000] [--threads 2]
 
@@ -25,10 +26,10 @@ from _timing import p99  # noqa: E402
 
 from gripkit.control.encoder import Preprocessing  # noqa: E402
 from gripkit.train import backbones  # noqa: E402
+from gripkit.train.batches import Batcher, Draws, batches  # noqa: E402
 from gripkit.train.layer import MPCConstants, MPCLayer  # noqa: E402
 from gripkit.train.model import Head, TactileModel, paper_loss  # noqa: E402
 from gripkit.train.samples import SampleSet  # noqa: E402
-from gripkit.train.trainer import _Batcher, _batches  # noqa: E402
 
 
 def samples(pairs: int, inputs: np.ndarray) -> SampleSet:
@@ -41,14 +42,15 @@ def samples(pairs: int, inputs: np.ndarray) -> SampleSet:
     )
 
 
-def epoch(model: TactileModel, batcher: _Batcher, pairs: int, batch_size: int) -> tuple[float, list[float]]:
+def epoch(model: TactileModel, batcher: Batcher, pairs: int, batch_size: int) -> tuple[float, list[float]]:
     optimiser = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=1e-4, weight_decay=1e-4)
     model.train()
     steps: list[float] = []
+    draws = Draws.of(0, 1, batcher.device)
     start = time.perf_counter()
-    for rows in _batches(np.random.default_rng(1).permutation(pairs), batch_size):
+    for rows in batches(np.random.default_rng(1).permutation(pairs), batch_size):
         t0 = time.perf_counter()
-        inputs, p, v, target = batcher.get(rows)
+        inputs, p, v, target = batcher.get(rows, draws)
         loss = paper_loss(model(inputs, p, v), target)
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
@@ -67,6 +69,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--batch-size", type=int, default=256)
     parser.add_argument("--cache-images", type=int, default=256)
+    parser.add_argument("--image-px", type=int, nargs="+", default=[112, 64], help="Sides of the end-to-end runs.")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores, torch {torch.__version__}, "
@@ -74,16 +77,23 @@ def main() -> None:
     print("| what | epoch | batch median | batch p99 | target |")
     print("|---|---|---|---|---|")
     rng = np.random.default_rng(0)
+    cpu = torch.device("cpu")
+    for px in args.image_px:
+        pre = Preprocessing((px, px))
+        frames = rng.integers(0, 256, (args.pairs, 2, px, px, 3), dtype=np.uint8)
+        for augment in (False, True):
+            model = TactileModel(Head(128, 20), MPCLayer(MPCConstants()).double(), backbones.SmallCNN())
+            batcher = Batcher(samples(args.pairs, frames), pre, frozen=False, device=cpu, augment=augment)
+            seconds, steps = epoch(model, batcher, args.pairs, args.batch_size)
+            what = ", augmented" if augment else ""
+            report(f"small CNN + MPC, {px} px, end to end{what}", seconds, steps, "≤ 30 s" if px == 112 else "")
+        del frames
     pre = Preprocessing((112, 112))
-    frames = rng.integers(0, 256, (args.pairs, 2, 112, 112, 3), dtype=np.uint8)
-    model = TactileModel(Head(128, 20), MPCLayer(MPCConstants()).double(), backbones.SmallCNN())
-    seconds, steps = epoch(model, _Batcher(samples(args.pairs, frames), pre, False), args.pairs, args.batch_size)
-    report("small CNN + MPC, 112 px, end to end", seconds, steps, "≤ 30 s")
-    del frames
     for name, width in (("resnet18", 512), ("resnet152", 2048)):
         features = rng.normal(size=(args.pairs, 2, width)).astype(np.float32)
         model = TactileModel(Head(width, 20), MPCLayer(MPCConstants()).double())
-        seconds, steps = epoch(model, _Batcher(samples(args.pairs, features), pre, True), args.pairs, args.batch_size)
+        batcher = Batcher(samples(args.pairs, features), pre, frozen=True, device=cpu)
+        seconds, steps = epoch(model, batcher, args.pairs, args.batch_size)
         report(f"head + MPC on cached {name} features ({width})", seconds, steps, "≤ 2 s")
     backbone = backbones.Frozen(backbones.SPECS["resnet18"].build())
     images = torch.from_numpy(Preprocessing((224, 224)).normalise(
