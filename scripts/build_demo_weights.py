@@ -54,10 +54,11 @@ def main() -> int:
                     "--seed", str(args.seed + i), "--out", material, "--quiet")
         datasets.append(material)
     for kind in kinds:
-        bundle = args.work / KINDS[kind]
+        run = Path(KINDS[kind]).stem  # the run folder; its bundle is RUN/weights.npz
+        bundle = args.work / run / "weights.npz"
         if not bundle.exists():
             gripkit(args.work, "train", *datasets, "--kind", kind, *TRAIN_ARGS, "--epochs", str(args.epochs),
-                    "--seed", str(args.seed), "--out", KINDS[kind])
+                    "--seed", str(args.seed), "--out", run)
         if not args.no_install:
             PACKAGE_DIR.mkdir(exist_ok=True)
             shutil.copyfile(bundle, PACKAGE_DIR / KINDS[kind])

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from torch.nn import functional
 
 from ..control.encoder import Preprocessing
 from .samples import SampleSet
@@ -80,9 +79,12 @@ class Batcher:
             offsets = None
             if self._offsets is not None:
                 offsets = self._offsets[s.reference_row[rows].reshape(-1)]
+            augment = self.augment and draws is not None
+            if augment:
+                flat_frames = _shifted(flat_frames, draws.rng)
             flat = torch.from_numpy(self.preprocessing.normalise(flat_frames, None, offsets)).to(self.device)
-            if self.augment and draws is not None:
-                flat = self._augmented(flat, draws)
+            if augment:
+                flat = self._gain_and_noise(flat, draws)
             inputs = flat.reshape(batch, agents, *flat.shape[1:])
         velocity = s.velocity_mm_s[rows]
         if draws is not None and self.velocity is FedVelocity.RANDOM:
@@ -94,20 +96,26 @@ class Batcher:
             torch.from_numpy(np.ascontiguousarray(s.target_mm[rows], dtype=np.float64)).to(self.device),
         )
 
-    def _augmented(self, images: torch.Tensor, draws: Draws) -> torch.Tensor:
-        """Per image: a gain per channel, an integer shift with replicated edges, then Gaussian noise."""
-        n, channels, height, width = images.shape
+    def _gain_and_noise(self, images: torch.Tensor, draws: Draws) -> torch.Tensor:
+        """Per image a gain per channel, then Gaussian noise."""
+        n, channels = images.shape[:2]
         gains = draws.rng.uniform(1.0 - GAIN, 1.0 + GAIN, (n, channels, 1, 1)).astype(np.float32)
         images = images * torch.from_numpy(gains).to(images.device)
-        reach = max(1, int(round(SHIFT_FRACTION * min(height, width))))
-        shifts = draws.rng.integers(-reach, reach + 1, (n, 2))
-        padded = functional.pad(images, (reach, reach, reach, reach), mode="replicate")
-        shifted = torch.stack([
-            padded[i, :, reach + dy : reach + dy + height, reach + dx : reach + dx + width]
-            for i, (dy, dx) in enumerate(shifts.tolist())
-        ])
-        noise = torch.randn(shifted.shape, generator=draws.noise, device=shifted.device, dtype=shifted.dtype)
-        return shifted + self._noise_sigma * noise
+        noise = torch.randn(images.shape, generator=draws.noise, device=images.device, dtype=images.dtype)
+        return images + self._noise_sigma * noise
+
+
+def _shifted(frames: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Each uint8 frame moved by a whole number of pixels (up to SHIFT_FRACTION of its side), edges replicated;
+    on the uint8 frames, where a copy costs a quarter of a float one."""
+    n, height, width = frames.shape[:3]
+    reach = max(1, int(round(SHIFT_FRACTION * min(height, width))))
+    shifts = rng.integers(-reach, reach + 1, (n, 2)) + reach
+    padded = np.pad(frames, ((0, 0), (reach, reach), (reach, reach), (0, 0)), mode="edge")
+    out = np.empty_like(frames)
+    for i, (dy, dx) in enumerate(shifts.tolist()):
+        out[i] = padded[i, dy : dy + height, dx : dx + width]
+    return out
 
 
 def batches(order: np.ndarray, size: int) -> list[np.ndarray]:
