@@ -30,6 +30,7 @@ from gripkit.train.batches import Batcher, Draws, batches  # noqa: E402
 from gripkit.train.layer import MPCConstants, MPCLayer  # noqa: E402
 from gripkit.train.model import Head, TactileModel, paper_loss  # noqa: E402
 from gripkit.train.samples import SampleSet  # noqa: E402
+from gripkit.train.settings import Augment  # noqa: E402
 
 
 def samples(pairs: int, inputs: np.ndarray) -> SampleSet:
@@ -81,11 +82,11 @@ def main() -> None:
     for px in args.image_px:
         pre = Preprocessing((px, px))
         frames = rng.integers(0, 256, (args.pairs, 2, px, px, 3), dtype=np.uint8)
-        for augment in (False, True):
+        for augment in (Augment.NONE, Augment.PHOTOMETRIC, Augment.ALL):
             model = TactileModel(Head(128, 20), MPCLayer(MPCConstants()).double(), backbones.SmallCNN())
             batcher = Batcher(samples(args.pairs, frames), pre, frozen=False, device=cpu, augment=augment)
             seconds, steps = epoch(model, batcher, args.pairs, args.batch_size)
-            what = ", augmented" if augment else ""
+            what = "" if augment is Augment.NONE else f", augment {augment.value}"
             report(f"small CNN + MPC, {px} px, end to end{what}", seconds, steps, "≤ 30 s" if px == 112 else "")
         del frames
     pre = Preprocessing((112, 112))

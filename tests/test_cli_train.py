@@ -239,7 +239,8 @@ def test_bad_inputs_end_in_one_line(
         (["--out", out], [], 2, "no dataset given"),
         ([wood, "--out", out], ["--backbone", "resnet18", "--backbone-weights", str(tmp_path / "x.pth")],
          2, "no such file"),
-        ([wood, "--out", out], ["--backbone", "resnet18", "--augment"], 2, "--augment is for backbones"),
+        ([wood, "--out", out], ["--backbone", "resnet18", "--augment", "photometric"], 2, "--augment is for backbones"),
+        ([wood, "--out", out], ["--augment", "rotate"], 2, "--augment"),
     ]
     for args, extra, code, words in cases:
         got, _, err = run(capsys, "train", *args, *FAST, *extra)

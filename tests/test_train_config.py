@@ -35,7 +35,7 @@ def test_every_setting_is_an_option_with_its_declared_default(capsys: pytest.Cap
 
 
 def test_a_config_file_round_trips(tmp_path: Path) -> None:
-    config = TrainConfig(kind="single", image_px=64, lr=3e-4, augment=True, input="difference", val_material="gel",
+    config = TrainConfig(kind="single", image_px=64, lr=3e-4, augment="all", input="difference", val_material="gel",
                          backbone_weights="/data/resnet18-f37072fd.pth", seed=2**32 - 1)
     path = tmp_path / "config.toml"
     path.write_text(config_text(config, ["/data/letac", "/data/my rig's \"wood\""]))
@@ -52,7 +52,7 @@ def test_a_config_file_round_trips(tmp_path: Path) -> None:
         ("lrr = 0.001\n", "unknown key 'lrr' (did you mean lr?)"),
         ('lr = "fast"\n', "lr must be a number in 1e-12..10, got 'fast'"),
         ("epochs = 2.5\n", "epochs must be a whole number in 1..100000"),
-        ('augment = "yes"\n', "augment must be true or false"),
+        ('augment = true\n', "augment must be one of none, photometric, all"),
         ('kind = "triple"\n', "kind must be one of two-agent, single"),
         ("lr = nan\n", "lr must be a number"),
         ("lr = 0\n", "lr must be a number in 1e-12..10, got 0"),

@@ -137,14 +137,31 @@ def test_random_fed_velocity_is_drawn_for_training_batches_only() -> None:
 
 def test_augmentation_changes_training_images_a_little_and_never_validation() -> None:
     from gripkit.train.batches import Batcher, Draws
+    from gripkit.train.settings import Augment
 
     samples, rows, cpu = _samples(), np.arange(6), torch.device("cpu")
-    plain = Batcher(samples, Preprocessing((32, 32)), frozen=False, device=cpu)
-    augmented = Batcher(samples, Preprocessing((32, 32)), frozen=False, device=cpu, augment=True)
-    clean = plain.get(rows)[0]
-    changed = augmented.get(rows, Draws.of(0, 1, cpu))[0]
-    assert changed.shape == clean.shape and not torch.allclose(changed, clean)
-    assert float((changed - clean).abs().mean()) < 0.15 * float(clean.abs().mean())  # a perturbation
-    torch.testing.assert_close(augmented.get(rows)[0], clean)  # validation batches are never augmented
-    frozen = Batcher(samples, Preprocessing((32, 32)), frozen=True, device=cpu, augment=True)
-    assert not frozen.augment  # cached features are computed once
+    clean = Batcher(samples, Preprocessing((32, 32)), frozen=False, device=cpu).get(rows)[0]
+    for kind in (Augment.PHOTOMETRIC, Augment.ALL):
+        augmented = Batcher(samples, Preprocessing((32, 32)), frozen=False, device=cpu, augment=kind)
+        changed = augmented.get(rows, Draws.of(0, 1, cpu))[0]
+        assert changed.shape == clean.shape and not torch.allclose(changed, clean)
+        assert float((changed - clean).abs().mean()) < 0.15 * float(clean.abs().mean())  # a perturbation
+        torch.testing.assert_close(augmented.get(rows)[0], clean)  # validation batches are never augmented
+    frozen = Batcher(samples, Preprocessing((32, 32)), frozen=True, device=cpu, augment=Augment.ALL)
+    assert frozen.augment is Augment.NONE  # cached features are computed once
+
+
+def test_a_shift_moves_a_frame_and_its_reference_together() -> None:
+    """With a difference input the shift is applied to the difference: a frame equal to its reference stays
+    all zeros however it is shifted (a shifted frame minus an unshifted reference would not)."""
+    from gripkit.train.batches import _shifted
+
+    samples = _samples()
+    diff = Preprocessing((32, 32), (0.0,), (0.2,), EncoderInput.DIFFERENCE)
+    offsets = diff.reference_offsets(list(samples.inputs[:, 0]))
+    difference = diff.normalise(samples.inputs[:, 0], None, offsets)
+    shifted = _shifted(difference, np.random.default_rng(0))
+    np.testing.assert_allclose(shifted, 0.0, atol=1e-5)
+    ramp = Preprocessing((32, 32)).normalise(samples.inputs[:, 0])
+    moved = _shifted(ramp, np.random.default_rng(3))
+    assert not np.allclose(moved, ramp) and np.abs(moved - ramp).max() <= 2 * np.abs(np.diff(ramp, axis=3)).max() + 1e-6

@@ -4,8 +4,9 @@ openings, velocities and targets in float64.
 
 A training batch may also carry the learning options: the fed velocity drawn U(±1 mm/s) instead of the
 measured one (LeTac-MPC's), and image augmentation for a backbone trained end to end (per-sample channel
-gains, shifts of a few pixels, sensor noise). Their randomness comes from (seed, epoch) alone, so a resumed
-run draws what the stopped one would have; validation batches never have either.
+gains and sensor noise; with `all`, shifts of a pixel or two, applied to the network input, so that a frame
+and its reference move together). Their randomness comes from (seed, epoch) alone, so a resumed run draws
+what the stopped one would have; validation batches never have either.
 """
 
 from __future__ import annotations
@@ -17,11 +18,11 @@ import torch
 
 from ..control.encoder import Preprocessing
 from .samples import SampleSet
-from .settings import RANDOM_VELOCITY_MM_S, FedVelocity
+from .settings import RANDOM_VELOCITY_MM_S, Augment, FedVelocity
 
 GAIN = 0.10
 """Per-sample, per-channel gain U(1 ± GAIN): LED brightness and gel ageing between sessions."""
-SHIFT_FRACTION = 0.04
+SHIFT_FRACTION = 0.02
 """Shifts up to this fraction of the side (at least 1 px), edges replicated: where the contact lands."""
 NOISE_GREY = 2.0
 """Sensor noise, σ in grey levels of 0..255."""
@@ -51,14 +52,14 @@ class Batcher:
         frozen: bool,
         device: torch.device,
         velocity: FedVelocity = FedVelocity.MEASURED,
-        augment: bool = False,
+        augment: Augment = Augment.NONE,
     ) -> None:
         self.samples = samples
         self.preprocessing = preprocessing
         self.frozen = frozen
         self.device = device
         self.velocity = velocity
-        self.augment = augment and not frozen  # cached features are computed once: nothing to augment
+        self.augment = Augment.NONE if frozen else Augment(augment)  # cached features: computed once
         self._offsets = (
             preprocessing.reference_offsets(list(samples.references))
             if samples.references is not None and not frozen else None
@@ -79,12 +80,13 @@ class Batcher:
             offsets = None
             if self._offsets is not None:
                 offsets = self._offsets[s.reference_row[rows].reshape(-1)]
-            augment = self.augment and draws is not None
-            if augment:
-                flat_frames = _shifted(flat_frames, draws.rng)
-            flat = torch.from_numpy(self.preprocessing.normalise(flat_frames, None, offsets)).to(self.device)
-            if augment:
-                flat = self._gain_and_noise(flat, draws)
+            augment = self.augment if draws is not None else Augment.NONE
+            normalised = self.preprocessing.normalise(flat_frames, None, offsets)
+            if augment is Augment.ALL:
+                normalised = _shifted(normalised, draws.rng)  # type: ignore[union-attr]
+            flat = torch.from_numpy(normalised).to(self.device)
+            if augment is not Augment.NONE:
+                flat = self._gain_and_noise(flat, draws)  # type: ignore[arg-type]
             inputs = flat.reshape(batch, agents, *flat.shape[1:])
         velocity = s.velocity_mm_s[rows]
         if draws is not None and self.velocity is FedVelocity.RANDOM:
@@ -105,16 +107,16 @@ class Batcher:
         return images + self._noise_sigma * noise
 
 
-def _shifted(frames: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Each uint8 frame moved by a whole number of pixels (up to SHIFT_FRACTION of its side), edges replicated;
-    on the uint8 frames, where a copy costs a quarter of a float one."""
-    n, height, width = frames.shape[:3]
+def _shifted(images: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Each (3, H, W) network input moved by a whole number of pixels (up to SHIFT_FRACTION of its side),
+    edges replicated."""
+    n, _, height, width = images.shape
     reach = max(1, int(round(SHIFT_FRACTION * min(height, width))))
     shifts = rng.integers(-reach, reach + 1, (n, 2)) + reach
-    padded = np.pad(frames, ((0, 0), (reach, reach), (reach, reach), (0, 0)), mode="edge")
-    out = np.empty_like(frames)
+    padded = np.pad(images, ((0, 0), (0, 0), (reach, reach), (reach, reach)), mode="edge")
+    out = np.empty_like(images)
     for i, (dy, dx) in enumerate(shifts.tolist()):
-        out[i] = padded[i, dy : dy + height, dx : dx + width]
+        out[i] = padded[i, :, dy : dy + height, dx : dx + width]
     return out
 
 

@@ -35,6 +35,17 @@ class FedVelocity(StrEnum):
     """Drawn U(−RANDOM_VELOCITY_MM_S, +RANDOM_VELOCITY_MM_S) per sample and agent, as LeTac-MPC trains."""
 
 
+class Augment(StrEnum):
+    """Image augmentation of the training batches (backbones trained end to end only)."""
+
+    NONE = "none"
+    PHOTOMETRIC = "photometric"
+    """Per-sample channel gains and sensor noise: what differs between sessions and sensors."""
+    ALL = "all"
+    """Those and shifts of a pixel or two. On real GelSight frames this erased what the model learns (the
+    markers' positions carry the contact): docs/training.md."""
+
+
 RANDOM_VELOCITY_MM_S = 1.0
 """LeTac-MPC's training draws the fed velocity uniformly in ±1 mm/s."""
 
@@ -112,8 +123,9 @@ class TrainConfig:
     fed_velocity: str = setting(
         FedVelocity.MEASURED.value, f"Velocity fed in training: measured, or random (U(±{RANDOM_VELOCITY_MM_S:g}) "
         "mm/s, LeTac-MPC's).", choices=tuple(e.value for e in FedVelocity))
-    augment: bool = setting(
-        False, "Augment images (per-sample gains, shifts of a few px, noise); end-to-end backbones only.")
+    augment: str = setting(
+        Augment.NONE.value, "Augment training images (end-to-end backbones): none, photometric (per-sample gains "
+        "and noise) or all (and shifts of a pixel or two).", choices=tuple(e.value for e in Augment))
     epochs: int = setting(200, "Most epochs (the paper: 200).", low=1, high=100_000, integer=True, identity=False)
     early_stop: int = setting(
         0, "Stop after this many epochs without a better validation error and keep the best epoch (0: run "
@@ -152,6 +164,10 @@ class TrainConfig:
     @property
     def velocity(self) -> FedVelocity:
         return FedVelocity(self.fed_velocity)
+
+    @property
+    def augmentation(self) -> Augment:
+        return Augment(self.augment)
 
     def check(self) -> None:
         """Every value in its range; `UsageError` naming the option otherwise."""

@@ -30,7 +30,7 @@ from .layer import MPCConstants, MPCLayer
 from .metrics import baselines, report
 from .model import Head, TactileModel, paper_loss
 from .samples import SampleSet, build_samples
-from .settings import TrainConfig
+from .settings import Augment, TrainConfig
 from .split import Split, split_by_trial
 
 NORM_MEAN = (0.0,)
@@ -145,7 +145,7 @@ def train(
         raise UsageError(f"--kind two-agent needs two-agent data; {sources[0].path} has {agents} agent(s)")
     preprocessing = Preprocessing(config.image_size, NORM_MEAN, NORM_STD, config.encoder_input)
     spec = backbones.spec(config.backbone)
-    if config.augment and spec.frozen:
+    if config.augmentation is not Augment.NONE and spec.frozen:
         raise UsageError(f"--augment is for backbones trained end to end; {config.backbone}'s features are cached")
     backbone, features_fn, cache, backbone_file = _backbone(config, preprocessing, cache_dir, device)
     samples = build_samples(
@@ -193,7 +193,7 @@ def train(
         best = _Best(**state["best"])
         start_epoch = int(state["epoch"]) + 1
     batcher = Batcher(train_set, preprocessing, frozen=spec.frozen, device=device, velocity=config.velocity,
-                      augment=config.augment)
+                      augment=config.augmentation)
     val_batcher = Batcher(val_set, preprocessing, frozen=spec.frozen, device=device)
     started = time.perf_counter() - sum(r.seconds for r in history)
     stopped_early = _stopping(config, best)
