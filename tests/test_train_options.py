@@ -59,6 +59,21 @@ def test_a_difference_bundle_records_its_input_and_encodes_against_the_reference
     assert not np.allclose(encoder.encode(frames), zeros, atol=1e-3)
 
 
+def test_a_bundle_says_what_its_encoder_takes(difference: Path, tmp_path: Path) -> None:
+    """Old bundles have no encoder_input (a frame); a value gripkit does not know is refused on load."""
+    with np.load(difference, allow_pickle=False) as archive:
+        arrays = {name: archive[name] for name in archive.files}
+    assert str(arrays["encoder_input"]) == "difference"
+    np.savez(tmp_path / "edges.npz", **{**arrays, "encoder_input": np.array("edges")})
+    from gripkit.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="array 'encoder_input' is 'edges', expected frame or difference"):
+        load_weights(tmp_path / "edges.npz")
+    del arrays["encoder_input"]
+    np.savez(tmp_path / "old.npz", **arrays)
+    assert load_weights(tmp_path / "old.npz").encoder_input == "frame"
+
+
 def test_the_loop_hands_the_references_to_a_learned_controller_that_asks(difference: Path) -> None:
     from gripkit.control.baselines import make_controller
     from gripkit.control.loop.step import build_controller

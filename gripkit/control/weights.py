@@ -180,6 +180,8 @@ def save_weights(path: str | Path, bundle: WeightsBundle) -> Path:
     cannot be written with a one-line `UsageError` naming it)."""
     path = Path(path)
     check_bundle(bundle, f"weights bundle for {path}")
+    if bundle.encoder_input not in {e.value for e in EncoderInput}:
+        raise UsageError(f"weights bundle for {path}: encoder_input {bundle.encoder_input!r} is not frame or difference")
     if path.is_dir():
         raise UsageError(f"cannot write weights file {path}: it is a folder")
     if path.parent.exists() and not path.parent.is_dir():
