@@ -4,8 +4,8 @@
     python scripts/build_demo_weights.py --work /tmp/demo --no-install
 
 Collects `--trials` trials of each training material on the simulated rig (`gripkit collect --sim`), trains a
-two-agent and a single-agent model on them (`gripkit train`, backbone `small`, one torch thread so that the
-same seed gives the same weights), and copies the bundles into the package. Every step is a CLI command, so
+two-agent and a single-agent model on them (`gripkit train` with its defaults but for TRAIN_ARGS), and copies
+the bundles into the package. Every step is a CLI command, so
 what this script does is what a user can do by hand. Needs the `train` extra (torch).
 """
 
@@ -21,9 +21,10 @@ MATERIALS = ("wood", "gel", "foam", "hard_rubber", "empty")
 """The four training blocks and `empty`: the paper's training materials. Evaluation uses other objects."""
 KINDS = {"two-agent": "two_agent.npz", "single": "single.npz"}
 PACKAGE_DIR = Path(__file__).resolve().parent.parent / "gripkit" / "control" / "demo"
-TRAIN_ARGS = ("--backbone", "small", "--image-px", "64", "--lr", "1e-3", "--threads", "1")
-"""64 px and a larger rate than the paper's 112 px / 1e-4: the simulated frames' contact band survives the
-downscale, and it trains in minutes on a laptop CPU (README, "Training")."""
+TRAIN_ARGS = ("--image-px", "64", "--threads", "1")
+"""The command's defaults (docs/training.md: measured on real frames split by trial) except two: one torch
+thread, so that the same seed gives the same weights; and 64 px instead of 112, because 8,000 simulated pairs
+train ~3× faster there and the simulated contact band survives the downscale."""
 
 
 def gripkit(work: Path, *args: str) -> None:
@@ -36,7 +37,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--work", type=Path, default=Path("demo-weights-build"), help="Folder for data and runs.")
     parser.add_argument("--trials", type=int, default=16, help="Trials per material.")
-    parser.add_argument("--epochs", type=int, default=60)
+    parser.add_argument("--epochs", type=int, default=None, help="Most epochs (default: the command's, with its "
+                        "early stopping).")
     parser.add_argument("--seed", type=int, default=0, help="Seeds collection (seed + material index) and training.")
     parser.add_argument("--kinds", default="two-agent,single")
     parser.add_argument("--no-install", action="store_true", help="Leave the bundles in --work.")
@@ -57,8 +59,9 @@ def main() -> int:
         run = Path(KINDS[kind]).stem  # the run folder; its bundle is RUN/weights.npz
         bundle = args.work / run / "weights.npz"
         if not bundle.exists():
-            gripkit(args.work, "train", *datasets, "--kind", kind, *TRAIN_ARGS, "--epochs", str(args.epochs),
-                    "--seed", str(args.seed), "--out", run)
+            epochs = () if args.epochs is None else ("--epochs", str(args.epochs))
+            gripkit(args.work, "train", *datasets, "--kind", kind, *TRAIN_ARGS, *epochs, "--seed", str(args.seed),
+                    "--out", run)
         if not args.no_install:
             PACKAGE_DIR.mkdir(exist_ok=True)
             shutil.copyfile(bundle, PACKAGE_DIR / KINDS[kind])

@@ -133,13 +133,15 @@ def _configuration(
         if not (resume / CONFIG).is_file():
             raise UsageError(f"--resume {resume}: not a training run's folder (no {CONFIG})")
         base, stored = read_config(resume / CONFIG)
-        for name, value in given.items():
-            rule = next(r for n, _, r in settings.declared() if n == name)
-            if rule.identity and base.get(name, settings.default_of(name)) != value:
-                raise UsageError(
-                    f"--resume {resume}: its run has {settings.flag(name)} {base.get(name)!r}, not {value!r}: that "
-                    "would be another run (start one with --out)"
-                )
+        candidate = settings.TrainConfig(**{**base, **given})
+        candidate.check()  # a bad value is named as such before it is compared
+        theirs, mine = settings.TrainConfig(**base).identity(), candidate.identity()
+        changed = next((name for name in theirs if theirs[name] != mine[name]), None)
+        if changed is not None:
+            raise UsageError(
+                f"--resume {resume}: its run has {settings.flag(changed)} {theirs[changed]!r}, not {mine[changed]!r}: "
+                "that would be another run (start one with --out)"
+            )
         if data and [p.resolve() for p in data] != [p.resolve() for p in stored]:
             raise UsageError(
                 f"--resume {resume}: its run trains on {', '.join(map(str, stored))}, not {', '.join(map(str, data))}"

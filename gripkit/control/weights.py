@@ -181,7 +181,9 @@ def save_weights(path: str | Path, bundle: WeightsBundle) -> Path:
     path = Path(path)
     check_bundle(bundle, f"weights bundle for {path}")
     if bundle.encoder_input not in {e.value for e in EncoderInput}:
-        raise UsageError(f"weights bundle for {path}: encoder_input {bundle.encoder_input!r} is not frame or difference")
+        raise UsageError(
+            f"weights bundle for {path}: encoder_input {bundle.encoder_input!r} is not frame or difference"
+        )
     if path.is_dir():
         raise UsageError(f"cannot write weights file {path}: it is a folder")
     if path.parent.exists() and not path.parent.is_dir():

@@ -22,6 +22,8 @@ KINDS = ("two-agent", "single")
 BACKBONES = ("small", "resnet18", "resnet152")
 DEFAULT_IMAGE_PX = {"small": 112, "resnet18": 224, "resnet152": 224}
 """The paper feeds 224×224 to its ResNet; the compact CNN defaults to less, what a CPU trains in reasonable time."""
+FROZEN_BACKBONES = ("resnet18", "resnet152")
+"""ImageNet backbones whose features are computed once and cached (`backbones.SPECS` marks them frozen)."""
 HEAD_NORMS = ("layer", "batch", "none")
 DEVICES = ("auto", "cpu", "cuda")
 
@@ -46,6 +48,8 @@ class Augment(StrEnum):
     markers' positions carry the contact): docs/training.md."""
 
 
+DEFAULT_AUGMENT = Augment.PHOTOMETRIC
+"""The one learning option that helped on real frames split by trial (docs/training.md)."""
 RANDOM_VELOCITY_MM_S = 1.0
 """LeTac-MPC's training draws the fed velocity uniformly in ±1 mm/s."""
 
@@ -123,15 +127,16 @@ class TrainConfig:
     fed_velocity: str = setting(
         FedVelocity.MEASURED.value, f"Velocity fed in training: measured, or random (U(±{RANDOM_VELOCITY_MM_S:g}) "
         "mm/s, LeTac-MPC's).", choices=tuple(e.value for e in FedVelocity))
-    augment: str = setting(
-        Augment.NONE.value, "Augment training images (end-to-end backbones): none, photometric (per-sample gains "
-        "and noise) or all (and shifts of a pixel or two).", choices=tuple(e.value for e in Augment))
+    augment: str | None = setting(
+        None, "Augment training images: none, photometric (per-sample gains and noise) or all (and shifts of a "
+        "pixel or two). Default: photometric for the small backbone, none for a frozen ResNet (its features "
+        "are cached).", choices=tuple(e.value for e in Augment), optional=True)
     epochs: int = setting(200, "Most epochs (the paper: 200).", low=1, high=100_000, integer=True, identity=False)
     early_stop: int = setting(
-        0, "Stop after this many epochs without a better validation error and keep the best epoch (0: run "
+        40, "Stop after this many epochs without a better validation error and keep the best epoch (0: run "
         "every epoch, keep the last).", low=0, high=100_000, integer=True, identity=False, unit="epochs")
     batch_size: int = setting(256, "Samples per batch.", low=2, high=65_536, integer=True)
-    lr: float = setting(1e-4, "Adam learning rate.", low=1e-12, high=10.0)
+    lr: float = setting(1e-3, "Adam learning rate (the paper: 1e-4).", low=1e-12, high=10.0)
     weight_decay: float = setting(1e-4, "Adam weight decay.", low=0.0, high=10.0)
     plateau_factor: float = setting(0.5, "Learning-rate factor when validation stalls.", low=1e-6, high=0.999999)
     plateau_patience: int = setting(10, "Epochs without progress before that.", low=0, high=100_000, integer=True,
@@ -167,7 +172,9 @@ class TrainConfig:
 
     @property
     def augmentation(self) -> Augment:
-        return Augment(self.augment)
+        if self.augment is not None:
+            return Augment(self.augment)
+        return Augment.NONE if self.backbone in FROZEN_BACKBONES else DEFAULT_AUGMENT
 
     def check(self) -> None:
         """Every value in its range; `UsageError` naming the option otherwise."""
@@ -179,11 +186,13 @@ class TrainConfig:
     def to_json(self) -> dict[str, Any]:
         out = asdict(self)
         out["image_size"] = list(self.image_size)
+        out["augmentation"] = self.augmentation.value
         return out
 
     def identity(self) -> dict[str, Any]:
-        """The settings that make a run what it is (a resumed run must have the same)."""
-        return {name: getattr(self, name) for name, _, rule in declared() if rule.identity}
+        """The settings that make a run what it is (a resumed run must have the same), defaults resolved."""
+        out = {name: getattr(self, name) for name, _, rule in declared() if rule.identity}
+        return {**out, "image_px": self.image_size[0], "augment": self.augmentation.value}
 
 
 def flag(name: str) -> str:

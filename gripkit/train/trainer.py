@@ -177,8 +177,7 @@ def train(
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
         optimiser, mode="min", factor=config.plateau_factor, patience=config.plateau_patience
     )
-    identity = {**config.identity(), "image_px": config.image_size[0]}
-    fingerprint = {"config": json.loads(json.dumps(identity)), "data_hash": samples.data_hash,
+    fingerprint = {"config": json.loads(json.dumps(config.identity())), "data_hash": samples.data_hash,
                    "split": split.to_json()}
     history: list[EpochRecord] = []
     best = _Best()
