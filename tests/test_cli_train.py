@@ -114,9 +114,12 @@ def test_single_agent_training_learns_from_each_gripper(data: dict[str, Path], t
     main(["train", str(data["wood"]), "--kind", "single", "--out", str(out), *FAST, "--json"])
     bundle = load_weights(out)
     assert bundle.kind == "single" and bundle.model_card["sensor_serials"] == []
-    # each frame of both sensors is a sample: 4 trials × 4 sub-trials × 5 frames × 2 agents
+    # each frame of both sensors is a sample: every frame of the 4 trials' complete sub-trials, twice
+    from gripkit.collect.dataset import open_dataset
+
+    frames = sum(len(s.frames) for t in open_dataset(data["wood"]).trials() for s in t.sub_trials())
     samples = bundle.model_card["samples"]
-    assert samples["train"] + samples["validation"] == 160
+    assert frames >= 4 * 4 * 5 and samples["train"] + samples["validation"] == 2 * frames
 
 
 def test_json_summary(data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -232,14 +235,17 @@ def test_a_non_finite_loss_stops_the_run_and_keeps_the_last_checkpoint(
     """Adam's bounded steps do not diverge on demand, so the loss is made NaN from epoch 2 on."""
     from gripkit.train import trainer
 
-    real_loss, calls = trainer.paper_loss, {"n": 0}
-    batches_per_epoch = 2  # 3 training trials × 20 frames = 60 rows in batches of 32
+    real_loss, real_epoch, epochs = trainer.paper_loss, trainer._train_epoch, {"n": 0}
+
+    def counted(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        epochs["n"] += 1
+        return real_epoch(*args, **kwargs)
 
     def failing(openings, target):  # noqa: ANN001, ANN202
-        calls["n"] += 1
         loss = real_loss(openings, target)
-        return loss * float("nan") if calls["n"] > batches_per_epoch + 1 else loss  # +1: epoch 1's validation
+        return loss * float("nan") if epochs["n"] >= 2 else loss
 
+    monkeypatch.setattr(trainer, "_train_epoch", counted)
     monkeypatch.setattr(trainer, "paper_loss", failing)
     out = tmp_path / "w.npz"
     code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(out), *FAST)

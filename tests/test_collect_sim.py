@@ -91,7 +91,7 @@ def test_layout_labels_and_alternation(two_wood_trials: Path) -> None:
         trial = json.loads((folder / "trial.json").read_text())
         assert trial["status"] == "complete"
         assert abs(trial["initial_width_mm"] - preset.initial_width_mm) <= protocol.jitter.initial_width_mm
-        assert abs(trial["slip_opening_mm"] - preset.slip_opening_mm) <= protocol.jitter.slip_opening_mm
+        assert 0 <= preset.slip_opening_mm - trial["slip_opening_mm"] <= protocol.jitter.slip_opening_mm  # inward
         assert (folder / "reference_1.png").is_file() and (folder / "reference_2.png").is_file()
         first_active.append(trial["first_active_agent"])
         subs = sorted(p for p in folder.iterdir() if p.is_dir())
@@ -103,31 +103,42 @@ def test_layout_labels_and_alternation(two_wood_trials: Path) -> None:
             active = frames["active_agent"]
             k = int(match.group(1))
             assert active == (trial["first_active_agent"] if k % 2 == 1 else 3 - trial["first_active_agent"])
-            # The folder carries the active gripper's measured slippage opening S (its last frame's opening), which
-            # is both agents' label and every frame's target.
-            slip = round(frames["frames"][-1]["measured_opening_mm"][active - 1], 2)
+            # The folder carries the observed slippage opening S: the widest opening step of the active gripper,
+            # every one of which the world said still held. It is both agents' label; every frame's target lies
+            # the default margin of gripper counts inside it.
+            phases = [f["phase"] for f in frames["frames"]]
+            steps = [f for f in frames["frames"] if f["phase"] == "open"]
+            slip = round(max(f["measured_opening_mm"][active - 1] for f in steps), 2)
             assert float(match.group(2)) == slip and frames["labels_mm"] == {"1": slip, "2": slip}
-            assert [f["target_mm"] for f in frames["frames"]] == [[slip, slip]] * protocol.pairs_per_sub_trial
-            assert slip >= trial["slip_opening_mm"] - 0.2
-            assert len(frames["frames"]) == protocol.pairs_per_sub_trial
-            openings = [f["measured_opening_mm"][active - 1] for f in frames["frames"]]
-            assert openings[-1] > openings[0] + 1.0, "the active gripper opens toward the slippage opening"
-            stationary = [f["measured_opening_mm"][2 - active] for f in frames["frames"]]
+            assert frames["slip_opening_source"] == "world" and frames["target_rule"] == "margin"
+            count = frames["mm_per_count"]
+            assert count == pytest.approx([85 / 227] * 2)
+            assert [f["target_mm"] for f in frames["frames"]] == [[slip - 2 * count[0], slip - 2 * count[1]]] * len(
+                phases)
+            assert abs(slip - preset.slip_opening_mm) <= 0.5, "within a count of the world's slip opening"
+            # light contact first (the grasp, sub-trial 1 only), then the opening steps, then past slip
+            grasped = phases.count("grasp")
+            assert (1 <= grasped <= protocol.supervision.light_contact_frames) if k == 1 else grasped == 0
+            past = phases.count("past_slip")
+            assert phases == ["grasp"] * grasped + ["open"] * len(steps) + ["past_slip"] * past
+            assert 1 <= past <= protocol.supervision.past_slip_counts and len(steps) >= protocol.pairs_per_sub_trial
+            openings = [f["measured_opening_mm"][active - 1] for f in steps]
+            assert openings[-1] > openings[0] + 0.3, "the active gripper opens toward the slippage opening"
+            assert all(f["measured_opening_mm"][active - 1] > slip for f in frames["frames"][-past:])
+            stationary = [f["measured_opening_mm"][2 - active] for f in steps]
             assert max(stationary) - min(stationary) < 0.5, "the stationary gripper holds"
             # velocities are over each frame's own step: the stationary gripper, at rest since the roles
             # swapped, has none (not the return motion between sub-trials)
-            assert [f["velocity_mm_s"][2 - active] for f in frames["frames"]] == [0.0] * len(stationary)
+            assert [f["velocity_mm_s"][2 - active] for f in steps] == [0.0] * len(stationary)
             for f in frames["frames"]:
                 assert f["slip"][2 - active] is False
-                at_slip = f["measured_opening_mm"][active - 1] >= trial["slip_opening_mm"] - 0.05
-                assert f["slip"][active - 1] == at_slip
+                assert f["slip"][active - 1] == (f["phase"] == "past_slip")
                 for agent, name in enumerate(f["files"], start=1):
                     m = FRAME_FILE.match(name)
                     assert m and int(m.group(1)) == agent and int(m.group(3)) == f["index"]
                     assert float(m.group(2)) == pytest.approx(f["measured_opening_mm"][agent - 1], abs=0.005)
                     assert (sub / name).is_file()
                 assert f["sensor_timestamps_s"][0] > 0 and f["sensor_counters"][0] >= 0
-            assert frames["frames"][-1]["slip"][active - 1] is True
     assert first_active == [1, 2], "the first active gripper alternates between trials"
     assert validate_dataset(two_wood_trials) == []
 
@@ -244,7 +255,7 @@ def test_gripper_fault_mid_sub_trial(tmp_path: Path) -> None:
     rig = build_sim_rig("wood_block")
 
     def overcurrent(progress) -> None:
-        if progress.sub_trial == 1 and progress.frame == 5:
+        if progress.sub_trial == 1 and progress.frame == 10:
             rig.simulation.emulators[0].raise_fault(0x0E)
 
     try:

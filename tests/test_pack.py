@@ -121,7 +121,7 @@ def test_empty_trials_pack_displacement_targets_and_no_label(tmp_path: Path) -> 
 def test_a_format_1_folder_packs_relabelled(root: Path, tmp_path: Path) -> None:
     downgrade_to_v1(root)
     packed = read_packed(pack_dataset(root, tmp_path / "v1.h5"))
-    assert (packed["attrs"]["version"], packed["attrs"]["dataset_version"]) == (2, 1)
+    assert (packed["attrs"]["version"], packed["attrs"]["dataset_version"]) == (3, 1)
     index = packed["index"]
     row = 7  # trial 1, sub-trial 2 (agent 2 active): format 1 stored agent 1's own 18.70 mm
     assert json.loads(packed["trials"]["trial_001"]["sub_2"]["attrs"]["frames_json"])["labels_mm"]["1"] == 18.7

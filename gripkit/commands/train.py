@@ -45,6 +45,14 @@ def train(
     embedding_size: int = typer.Option(20, "--embedding-size", help="Embedding size M (the paper: 20)."),
     dt: float = typer.Option(0.1, "--dt", help="MPC period in s: the control rate it will run at (paper: 10 Hz)."),
     threads: int = typer.Option(2, "--threads", help="CPU threads for torch."),
+    target_rule: str = typer.Option(
+        "margin", "--target-rule",
+        help="margin: every frame's target is the slippage opening less --target-margin-counts gripper counts "
+        "(inside the holding region); paper: the slippage opening itself, as the paper labels.",
+    ),
+    target_margin_counts: float = typer.Option(
+        2.0, "--target-margin-counts", help="The margin of the margin rule, in gripper position counts (0-10).",
+    ),
     cache: Path | None = typer.Option(None, "--cache", help="Feature cache of frozen backbones (~/.cache/gripkit)."),
     resume: bool = typer.Option(False, "--resume", help="Continue from the last checkpoint of this run."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing bundle, log and checkpoints."),
@@ -70,7 +78,8 @@ def train(
         kind=kind, backbone=backbone, backbone_weights=None if backbone_weights is None else str(backbone_weights),
         head_norm=head_norm, image_px=image_px, epochs=epochs, batch_size=batch_size, lr=lr, weight_decay=weight_decay,
         plateau_factor=plateau_factor, plateau_patience=plateau_patience, seed=seed, val_fraction=val_fraction,
-        val_material=val_material, threads=threads,
+        val_material=val_material, threads=threads, target_rule=target_rule,
+        target_margin_counts=target_margin_counts,
         constants=MPCConstants(horizon=horizon, embedding_size=embedding_size, dt=dt),
     )
     config.check()

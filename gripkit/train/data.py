@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from ..collect.dataset.rigcheck import mm_per_count
+from ..collect.labels import TargetSettings, sub_trial_targets_mm
 from ..control.feedback import command_velocity_mm_s
 from ..errors import DataError
 
@@ -62,8 +64,12 @@ class SubTrialData:
         return int(self.target_mm.shape[0])
 
 
-def open_sources(paths: Sequence[Path]) -> tuple[list[Source], list[SubTrialData]]:
-    """Every complete sub-trial of the given datasets; refuses datasets whose rigs disagree on the agents."""
+def open_sources(
+    paths: Sequence[Path], targets: TargetSettings | None = None
+) -> tuple[list[Source], list[SubTrialData]]:
+    """Every complete sub-trial of the given datasets, its targets by `targets` (default: the default rule);
+    refuses datasets whose rigs disagree on the agents."""
+    targets = targets or TargetSettings()
     if not paths:
         raise DataError("no dataset given: name one or more dataset folders or .h5 packs")
     sources: list[Source] = []
@@ -75,9 +81,9 @@ def open_sources(paths: Sequence[Path]) -> tuple[list[Source], list[SubTrialData
             raise DataError(f"{path}: named twice (its frames would count double)")
         seen.add(path.resolve())
         if path.is_dir():
-            source, items = _read_folder(path)
+            source, items = _read_folder(path, targets)
         elif path.is_file() and path.suffix in (".h5", ".hdf5"):
-            source, items = _read_pack(path)
+            source, items = _read_pack(path, targets)
         elif not path.exists():
             raise DataError(f"{path}: no such dataset folder or pack")
         else:
@@ -138,7 +144,7 @@ def _rig_source(path: Path, meta: dict[str, Any], agents: int) -> Source:
     return Source(path, agents, tuple(serials), bool(rig.get("simulated")))
 
 
-def _read_folder(path: Path) -> tuple[Source, list[SubTrialData]]:
+def _read_folder(path: Path, settings: TargetSettings) -> tuple[Source, list[SubTrialData]]:
     from ..collect.dataset import open_dataset
 
     dataset = open_dataset(path)
@@ -147,7 +153,7 @@ def _read_folder(path: Path) -> tuple[Source, list[SubTrialData]]:
     items: list[SubTrialData] = []
     for trial in dataset.trials():
         for sub in trial.sub_trials():
-            targets = sub.targets_mm
+            targets = sub.targets_for(settings)
             if sub.status != "complete" or targets is None or not sub.frames:
                 continue
             frames = sub.frames
@@ -175,7 +181,7 @@ def _folder_loader(sub: Any, indices: list[int]) -> ImageLoader:
     return load
 
 
-def _read_pack(path: Path) -> tuple[Source, list[SubTrialData]]:
+def _read_pack(path: Path, settings: TargetSettings) -> tuple[Source, list[SubTrialData]]:
     import h5py
 
     try:
@@ -188,7 +194,8 @@ def _read_pack(path: Path) -> tuple[Source, list[SubTrialData]]:
         meta = json.loads(h5.attrs.get("dataset_json", "{}"))
         agents = _pack_agents(h5)
         source = _rig_source(path, meta, agents)
-        items = list(_pack_sub_trials(path, h5, source))
+        counts = mm_per_count(meta.get("rig"), agents) if meta.get("source") is None else (None,) * agents
+        items = list(_pack_sub_trials(path, h5, source, settings, counts))
     return source, items
 
 
@@ -199,7 +206,9 @@ def _pack_agents(h5: Any) -> int:
     return 0
 
 
-def _pack_sub_trials(path: Path, h5: Any, source: Source) -> Iterator[SubTrialData]:
+def _pack_sub_trials(
+    path: Path, h5: Any, source: Source, settings: TargetSettings, rig_counts: tuple[float | None, ...]
+) -> Iterator[SubTrialData]:
     for trial_name, trial in h5["trials"].items():
         for key, sub in trial.items():
             if not key.startswith("sub_") or sub.attrs.get("status") != "complete":
@@ -210,14 +219,24 @@ def _pack_sub_trials(path: Path, h5: Any, source: Source) -> Iterator[SubTrialDa
                 )
             commanded = np.asarray(sub["commanded_opening_mm"], dtype=np.float64)
             times = np.asarray(sub["sensor_timestamps_s"], dtype=np.float64)
+            openings = np.asarray(sub["measured_opening_mm"], dtype=np.float64)
+            material = str(trial.attrs.get("material"))
+            label = float(np.asarray(sub["labels_mm"], dtype=np.float64)[int(sub.attrs.get("active_agent")) - 1])
+            counts = rig_counts
+            if "mm_per_count" in sub:  # a version-3 pack: each gripper's own count
+                counts = tuple(None if not np.isfinite(c) else float(c) for c in np.asarray(sub["mm_per_count"]))
+            targets = sub_trial_targets_mm(material, True, openings, label if np.isfinite(label) else None,
+                                           settings=settings, mm_per_count=counts)
+            if targets is None:
+                continue
             yield SubTrialData(
                 source=source,
                 trial=str(trial_name),
-                material=str(trial.attrs.get("material")),
+                material=material,
                 sub_trial=int(sub.attrs.get("index")),
-                opening_mm=np.asarray(sub["measured_opening_mm"], dtype=np.float64),
+                opening_mm=openings,
                 velocity_mm_s=command_velocity_mm_s(commanded, times),
-                target_mm=np.asarray(sub["target_mm"], dtype=np.float64).reshape(len(commanded), source.agents),
+                target_mm=np.asarray(targets, dtype=np.float64).reshape(len(commanded), source.agents),
                 load_images=_pack_loader(path, f"trials/{trial_name}/{key}", source.agents),
             )
 

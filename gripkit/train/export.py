@@ -99,6 +99,7 @@ def build_bundle(run: TrainedRun) -> tuple[WeightsBundle, float]:
         "epochs": len(run.history),
         "seed": run.config.seed,
         "config": run.config.to_json(),
+        "targets": run.config.targets.to_json(),
         "datasets": [str(s.path) for s in run.sources],
         "simulated_data": all(s.simulated for s in run.sources),
         "split": run.split.to_json(),

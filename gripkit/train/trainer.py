@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..collect.labels import DEFAULT_MARGIN_COUNTS, TargetRule, TargetSettings
 from ..control.encoder import Preprocessing
 from ..errors import TrainingError, UsageError
 from . import backbones, checkpoint
@@ -61,6 +62,13 @@ class TrainConfig:
     val_material: str | None = None
     constants: MPCConstants = field(default_factory=MPCConstants)
     threads: int = 2
+    target_rule: str = TargetRule.MARGIN.value
+    target_margin_counts: float = DEFAULT_MARGIN_COUNTS
+
+    @property
+    def targets(self) -> TargetSettings:
+        """The rule the targets are computed with (`gripkit.collect.labels`)."""
+        return TargetSettings.parse(self.target_rule, self.target_margin_counts)
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -71,6 +79,7 @@ class TrainConfig:
         if self.kind not in KINDS:
             raise UsageError(f"--kind {self.kind!r} is not one of {', '.join(KINDS)}")
         backbones.spec(self.backbone)
+        self.targets  # noqa: B018 - parses the rule and its margin, refusing bad ones
         if self.head_norm not in HEAD_NORMS:
             raise UsageError(f"--head-norm {self.head_norm!r} is not one of {', '.join(HEAD_NORMS)}")
         checks = {
@@ -151,7 +160,7 @@ def train(
     config.check()
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    sources, subs = open_sources(paths)
+    sources, subs = open_sources(paths, config.targets)
     agents = sources[0].agents
     if config.kind == "two-agent" and agents != 2:
         raise UsageError(f"--kind two-agent needs two-agent data; {sources[0].path} has {agents} agent(s)")
