@@ -23,11 +23,10 @@ import pytest
 import gripkit.commands.control as control_command
 import gripkit.rig as rig_module
 from gripkit.cli import main
-from gripkit.commands.control import sim_start_width_mm
 from gripkit.control.demo_weights import init_weights
 from gripkit.control.loop import DEFAULT_APPROACH_SPEED_MM_S
 from gripkit.control.weights import save_weights
-from gripkit.drivers.base import GripperLimits, ObjectState, Rig
+from gripkit.drivers.base import ObjectState, Rig
 
 SIM = ("--sim", "--object", "wood_block", "--start-width", "42")
 
@@ -156,13 +155,7 @@ def test_approach_speed_0_hands_the_start_opening_to_the_controller(
     assert ticks[0]["openings_mm"] == pytest.approx(records[0]["start_openings_mm"])
 
 
-def test_the_sim_start_width_stays_inside_the_stroke() -> None:
-    lim = GripperLimits(min_opening_mm=2.0, max_opening_mm=85.0, max_speed_mm_s=150.0, max_force_pct=100.0)
-    narrow = replace(lim, min_opening_mm=10.0, max_opening_mm=60.0)
-    assert sim_start_width_mm(40.0, [lim, lim]) == 45.0
-    assert sim_start_width_mm(83.0, [lim, lim]) == 85.0
-    assert sim_start_width_mm(58.0, [lim, narrow]) == 60.0
-    assert sim_start_width_mm(0.0, [lim, narrow]) == 10.0
+def test_the_cli_approach_speed_is_the_loops() -> None:
     assert control_command.DEFAULT_APPROACH_SPEED_MM_S == DEFAULT_APPROACH_SPEED_MM_S, "the CLI's default is the loop's"
 
 

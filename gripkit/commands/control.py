@@ -1,14 +1,16 @@
 """`gripkit run-controller`: grasp, hold and report with a learned controller or a contact-area baseline.
 
 Everything that can be refused is refused before anything moves: the weights file (kind, shapes, NaNs, the
-encoder's embedding size), the rig (unknown object, missing device) and the controller for it. A completed
-run exits 0 whether or not the grasp succeeded (the result says which); faults exit non-zero in one line
-with the grippers in the safe state.
+encoder's embedding size), the rig (unknown object, missing device) and the controller for it. The exit code
+says how the grasp ended (`RunExit`); faults exit non-zero in one line with the grippers in the safe state.
 
-Start opening: `--start-width`, else on the simulated rig with `--object` the catalog object's width +
-`gripkit.sim.variation.START_CLEARANCE_MM` (as the paper's controllers start, close to the object), else the
-grippers' maximum opening. The loop's approach (`--approach-speed`, 0 = off) then closes to first contact before
-the controller takes over.
+On the simulated rig a run is one `gripkit evaluate` run (`gripkit.evaluate.runs.run_judged`) of the object, seed
+and variation asked for, judged by the world's truth as evaluate judges it: the two commands give one verdict.
+On a real rig the loop's own judge decides (contact and settled openings; slip and damage are not observable).
+
+Start opening: `--start-width`, else on the simulated rig the object's width plus the run's clearance (as the
+paper's controllers start, close to the object), else the grippers' maximum opening. The loop's approach
+(`--approach-speed`, 0 = off) then closes to first contact before the controller takes over.
 """
 
 from __future__ import annotations
@@ -31,9 +33,8 @@ from ..control.defaults import (
 from .view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
 
-    from ..drivers.base import GripperLimits
+    pass
 
 
 _log = logging.getLogger(__name__)
@@ -53,7 +54,16 @@ def run_controller(
         "two-agent", "--controller", "-c", help="two-agent, single (learned MPC), pd or model-mpc (baselines)."
     ),
     sim: bool = typer.Option(False, "--sim", help="Run on the simulated rig instead of hardware."),
-    sim_object: str | None = typer.Option(None, "--object", help="With --sim: the catalog object to grasp."),
+    sim_object: str | None = typer.Option(None, "--object", help="With --sim (required there): the catalog object "
+                                          "to grasp."),
+    seed: int = typer.Option(0, "--seed", help="With --sim: the run's seed (evaluate's run of this seed draws the "
+                             "same object, grasp, start and sensors)."),
+    vary: str = typer.Option("none", "--vary", help="With --sim: what the seed varies: none (the catalog's values), "
+                             "all, or some of object, grasp, start, sensors."),
+    catalog: Path | None = typer.Option(None, "--catalog", help="With --sim: a TOML file of your own objects "
+                                        "([objects.NAME] as in the packaged catalog), beside the packaged ones."),
+    no_box: bool = typer.Option(False, "--no-box", help="Learned controllers: no plan box around first touch "
+                                "(the plan is bounded by the gripper's limits only)."),
     rig_file: Path | None = typer.Option(None, "--rig", help="Rig file (default: ./gripkit.toml)."),
     duration: float = typer.Option(DEFAULT_HOLD_S, "--duration", help="How long to hold the stable grasp (s)."),
     start_width: float | None = typer.Option(
@@ -89,10 +99,10 @@ def run_controller(
     display_connect: str | None = typer.Option(None, "--display-connect", help=DISPLAY_CONNECT_HELP),
 ) -> None:
     """Grasp with a controller, hold for --duration and report success, time to grasp and tick statistics."""
-    from ..control.loop import run_closed_loop
+    from ..control.loop import LoopSettings, run_loop
     from ..errors import UsageError
     from ..interrupts import stop_signals_as_interrupt
-    from ..rig import ground_truth_of, open_rig
+    from ..rig import open_rig
     from ..view.live import ControlDisplay
     from ._numbers import FRAME_LATENCY_MS, LOOP_RATE_HZ, WAIT_S, WIDTH_MM, Span, check
     from ._outputs import check_output_file
@@ -102,6 +112,11 @@ def run_controller(
         raise UsageError(f"--controller {controller!r} is not one of {', '.join(CONTROLLERS)}")
     if sim_object is not None and not sim:
         raise UsageError("--object needs --sim (a real rig holds whatever you put in it)")
+    if sim and sim_object is None:
+        raise UsageError("--sim needs --object NAME: the catalog object to grasp (gripkit evaluate lists them)")
+    for option, given in (("--catalog", catalog is not None), ("--vary", vary != "none"), ("--seed", seed != 0)):
+        if given and not sim:
+            raise UsageError(f"{option} needs --sim (it describes the simulated world)")
     if realtime and not sim:
         raise UsageError("--realtime needs --sim (a real rig always runs on the wall clock)")
     if frame_latency_ms and not sim:
@@ -128,47 +143,93 @@ def run_controller(
     if log is not None:
         check_output_file(log, "--log", force=force)
     view_target = display_target(display, display_save, display_connect, force=force)
-    with stop_signals_as_interrupt():
-        rig = open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object, realtime=realtime,
-                       frame_latency_s=frame_latency_ms / 1000.0)
-        try:
-            rig.check_ready()
-            if bundle is not None and controller == "two-agent":
-                _check_agent_order(bundle, rig)
-            if start_width is None and sim_object is not None:
-                from ..sim.catalog import get_object
+    meta: dict[str, Any] = {"weights": str(weights) if weights else None, "sim_object": sim_object}
+    if bundle is not None:
+        meta["model_card"] = bundle.model_card
+    progress = None if json_output else _Progress(duration).update
+    if sim:
+        assert sim_object is not None
+        judged = _run_simulated(
+            controller, weights, bundle, sim_object, seed=seed, vary=vary, catalog=catalog, hold_s=duration,
+            grasp_timeout_s=grasp_timeout, start_width_mm=start_width, approach_speed_mm_s=approach_speed,
+            frame_latency_ms=frame_latency_ms, plan_box=not no_box, realtime=realtime, log=log, meta=meta,
+            progress=progress, view_target=view_target, rate_hz=rate,
+        )
+        result, code = judged.loop, sim_exit_code(judged)
+        assert result is not None
+        _report(result, json_output, judged)
+    else:
+        with stop_signals_as_interrupt():
+            rig = open_rig(rig_file=rig_file, sim=False)
+            try:
+                rig.check_ready()
+                if bundle is not None and controller == "two-agent":
+                    _check_agent_order(bundle, rig)
+                chosen = _controller_for(controller, bundle, rig, rate)
+                with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
+                    result = run_loop(
+                        rig, chosen,
+                        LoopSettings(duration_s=duration, start_width_mm=start_width,
+                                     approach_speed_mm_s=approach_speed, grasp_timeout_s=grasp_timeout,
+                                     plan_box_mm=LoopSettings.plan_box_mm if not no_box else None),
+                        log=log, on_tick=progress, log_meta=meta, on_frames=None if view is None else view.on_frames,
+                    )
+            finally:
+                rig.close()
+        code = run_exit_code(result)
+        _report(result, json_output, None)
+    if code is not RunExit.HELD:
+        sys.stderr.write(f"gripkit: run-controller: {result.outcome if not sim else judged.reason} "
+                         f"(exit {int(code)})\n")
+        raise typer.Exit(int(code))
 
-                start_width = sim_start_width_mm(get_object(sim_object).width_mm, [g.limits for g in rig.grippers])
-            chosen = _controller_for(controller, bundle, rig, rate)
-            meta: dict[str, Any] = {"weights": str(weights) if weights else None, "sim_object": sim_object}
-            if bundle is not None:
-                meta["model_card"] = bundle.model_card
-            with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
-                result = run_closed_loop(
-                    rig,
-                    chosen,
-                    duration_s=duration,
-                    start_width_mm=start_width,
-                    approach_speed_mm_s=approach_speed,
-                    log=log,
-                    grasp_timeout_s=grasp_timeout,
-                    on_tick=None if json_output else _Progress(duration).update,
-                    log_meta=meta,
-                    on_frames=None if view is None else view.on_frames,
-                    ground_truth=ground_truth_of(rig),
-                )
-        finally:
-            rig.close()
+
+def _run_simulated(controller, weights, bundle, sim_object, *, seed, vary, catalog, hold_s, grasp_timeout_s,  # noqa: ANN001, ANN202
+                   start_width_mm, approach_speed_mm_s, frame_latency_ms, plan_box, realtime, log, meta, progress,
+                   view_target, rate_hz):
+    """One evaluation run of the object (the world's verdict), with this command's log, progress and live view."""
+    from ..evaluate.runs import RunHooks, RunSpec, run_judged
+    from ..interrupts import stop_signals_as_interrupt
+    from ..sim.catalog import catalog_for
+    from ..sim.variation import parse_vary
+    from ..view.live import ControlDisplay
+    from .view import work_display
+
+    catalog_for(catalog).get(sim_object)  # an unknown object or a bad catalog is refused before anything starts
+    spec = RunSpec(
+        object_name=sim_object, controller=controller, index=0, seed=seed, parts=parse_vary(vary), hold_s=hold_s,
+        grasp_timeout_s=grasp_timeout_s, weights_path=str(weights) if weights else None,
+        frame_latency_s=frame_latency_ms / 1000.0, plan_box=plan_box,
+        catalog_path=None if catalog is None else str(catalog), start_width_mm=start_width_mm,
+        approach_speed_mm_s=approach_speed_mm_s, rate_hz=rate_hz,
+    )
+
+    def around(rig, start):  # noqa: ANN001, ANN202
+        rig.check_ready()
+        if bundle is not None and controller == "two-agent":
+            _check_agent_order(bundle, rig)
+        with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
+            return start(None if view is None else view.on_frames)
+
+    hooks = RunHooks(log=log, log_meta=meta, on_tick=progress, realtime=realtime, around=around,
+                     stop_when_decided=False)
+    with stop_signals_as_interrupt():
+        return run_judged(spec, hooks)
+
+
+def _report(result, json_output: bool, judged) -> None:  # noqa: ANN001 - LoopResult, RunResult | None
     if json_output:
         import json
 
-        typer.echo(json.dumps(result.to_json(), allow_nan=False))
+        data = result.to_json()
+        if judged is not None:  # the world's verdict, as evaluate gives it
+            data = {**data, "success": judged.success, "outcome": judged.outcome.value, "reason": judged.reason,
+                    "loop_outcome": result.outcome, "judged_by": "the simulated world (as gripkit evaluate)",
+                    "time_to_stable_grasp_s": judged.time_to_stable_grasp_s, "held_s": judged.held_s,
+                    "peak_force_n": judged.peak_force_n, "variation": judged.variation}
+        typer.echo(json.dumps(data, allow_nan=False))
     else:
-        _print_table(result)
-    code = run_exit_code(result)
-    if code is not RunExit.HELD:
-        sys.stderr.write(f"gripkit: run-controller: {result.outcome} (exit {int(code)})\n")
-        raise typer.Exit(int(code))
+        _print_table(result, judged)
 
 
 class RunExit(IntEnum):
@@ -177,10 +238,28 @@ class RunExit(IntEnum):
     HELD = 0
     NO_STABLE_GRASP = 10
     GRASP_LOST = 11
+    """Lost, unsettled or held too short during the hold."""
     NO_CONTACT = 12
     """The approach reached the safe minimum or timed out without touching."""
-    CONTRADICTED = 13
-    """The loop held, but the simulated world's truth says dropped, damaged or slipped."""
+    DROPPED_DAMAGED_OR_SLIPPED = 13
+    """The simulated world says the object dropped, was damaged or slipped."""
+
+
+def sim_exit_code(judged) -> RunExit:  # noqa: ANN001 - RunResult, imported lazily
+    """The exit code of the world's verdict (`gripkit.evaluate.judge.Outcome`) of a simulated run."""
+    from ..evaluate.judge import Outcome
+
+    return {
+        Outcome.SUCCESS: RunExit.HELD,
+        Outcome.APPROACH_FAILED: RunExit.NO_CONTACT,
+        Outcome.NO_STABLE_GRASP: RunExit.NO_STABLE_GRASP,
+        Outcome.LOST: RunExit.GRASP_LOST,
+        Outcome.UNSETTLED: RunExit.GRASP_LOST,
+        Outcome.HOLD_TOO_SHORT: RunExit.GRASP_LOST,
+        Outcome.SLIPPED: RunExit.DROPPED_DAMAGED_OR_SLIPPED,
+        Outcome.DROPPED: RunExit.DROPPED_DAMAGED_OR_SLIPPED,
+        Outcome.DAMAGED: RunExit.DROPPED_DAMAGED_OR_SLIPPED,
+    }[judged.outcome]
 
 
 def run_exit_code(result) -> RunExit:  # noqa: ANN001 - LoopResult, imported lazily
@@ -189,21 +268,12 @@ def run_exit_code(result) -> RunExit:  # noqa: ANN001 - LoopResult, imported laz
     if result.success:
         return RunExit.HELD
     return {
-        Outcome.HELD: RunExit.CONTRADICTED,
+        Outcome.HELD: RunExit.DROPPED_DAMAGED_OR_SLIPPED,
         Outcome.NO_STABLE_GRASP: RunExit.NO_STABLE_GRASP,
         Outcome.GRASP_LOST: RunExit.GRASP_LOST,
         Outcome.APPROACH_SAFE_MINIMUM: RunExit.NO_CONTACT,
         Outcome.APPROACH_TIMED_OUT: RunExit.NO_CONTACT,
     }[result.ending]
-
-
-def sim_start_width_mm(object_width_mm: float, limits: Sequence[GripperLimits]) -> float:
-    """The start opening for a simulated object: its width + the nominal clearance
-    (`gripkit.sim.variation.START_CLEARANCE_MM`), within every gripper's stroke."""
-    from ..sim.variation import START_CLEARANCE_MM
-
-    widest = min(lim.max_opening_mm for lim in limits)
-    return max(min(object_width_mm + START_CLEARANCE_MM, widest), max(lim.min_opening_mm for lim in limits))
 
 
 def _load_weights(path: Path | None, controller: str):  # noqa: ANN202 - WeightsBundle, imported lazily
@@ -290,7 +360,7 @@ class _Progress:
         sys.stderr.write(f"{text.get(record.phase, record.phase)}\n")
 
 
-def _print_table(result) -> None:  # noqa: ANN001 - LoopResult
+def _print_table(result, judged=None) -> None:  # noqa: ANN001 - LoopResult, the world's RunResult on --sim
     from rich.console import Console
     from rich.table import Table
 
@@ -300,8 +370,13 @@ def _print_table(result) -> None:  # noqa: ANN001 - LoopResult
     table = Table(title=f"run-controller: {result.controller} at {result.rate_hz:g} Hz", show_header=False)
     table.add_column("what")
     table.add_column("value")
-    table.add_row("success", "yes" if result.success else "no")
-    table.add_row("outcome", result.outcome)
+    if judged is None:
+        table.add_row("success", "yes" if result.success else "no")
+        table.add_row("outcome", result.outcome)
+    else:  # the world judges, as gripkit evaluate does
+        table.add_row("success (the world's, as evaluate)", "yes" if judged.success else "no")
+        table.add_row("outcome", f"{judged.outcome.value}: {judged.reason}")
+        table.add_row("the loop's own view", result.outcome)
     approach = result.approach
     if approach is None:
         table.add_row("approach", "off")
@@ -309,9 +384,10 @@ def _print_table(result) -> None:  # noqa: ANN001 - LoopResult
         touched = " / ".join("-" if mm is None else f"{mm:.2f}" for mm in approach.contact_openings_mm)
         table.add_row("approach", f"{approach.duration_s:.2f} s at {approach.speed_mm_s[0]:g} mm/s, "
                       f"first contact at {touched} mm")
-    ttg = result.time_to_stable_grasp_s
+    ttg = result.time_to_stable_grasp_s if judged is None else judged.time_to_stable_grasp_s
     table.add_row("time to stable grasp (after the approach)", "never" if ttg is None else f"{ttg:.2f} s")
-    table.add_row("held", f"{result.held_s:.2f} of {result.hold_requested_s:g} s")
+    held = result.held_s if judged is None else judged.held_s
+    table.add_row("held", f"{held:.2f} of {judged.spec.hold_s if judged else result.hold_requested_s:g} s")
     table.add_row("final openings (agent 1 / 2)", f"{mm(result.final_openings_mm)} mm")
     diff = result.opening_difference_mm
     table.add_row("opening difference (hold mean)", "-" if diff is None else f"{diff:.2f} mm")

@@ -1,18 +1,21 @@
 """One evaluation run: a fresh simulated rig drawn from the run's seed, the closed loop, the world's verdict.
 
-Each run starts as `gripkit run-controller --sim --object` does (the grippers open a little wider than the
-object, the loop's approach to first touch, then the controller), on the rig's free-running clock, and
-records what the judge and the opening traces (the paper's Fig. 4) need from every tick.
+Each run opens the grippers a little wider than the object, approaches to first touch, then hands over to the
+controller, on the rig's free-running clock (or paced to the wall), and records what the judge and the opening
+traces (the paper's Fig. 4) need from every tick. `gripkit run-controller --sim` is one such run
+(`run_judged`), so it and `gripkit evaluate` give the same verdict for the same object, seed and variation.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from pathlib import Path
+from typing import IO, Any
 
 from ..control.defaults import LEARNED
-from ..control.loop import TickRecord
+from ..control.loop import LoopResult, TickRecord
 from ..errors import GripkitError, one_line
 from ..sim.variation import VaryPart
 from .judge import LoopView, Outcome, Verdict, WorldSample, judge
@@ -37,6 +40,16 @@ class RunSpec:
     weights_path: str | None = None
     """The learned controller's weights file; None: the untrained `weights init` demo bundle, built in the run."""
     frame_latency_s: float = 0.0
+    plan_box: bool = True
+    """A learned plan stays near first touch (`LoopSettings.plan_box_mm`); False measures what was learned alone."""
+    catalog_path: str | None = None
+    """A lab's own catalog file, whose objects join the shipped ones (`gripkit.sim.catalog.load_catalog`)."""
+    start_width_mm: float | None = None
+    """The grippers' start opening; None: the variation's (the object's width plus a drawn clearance)."""
+    approach_speed_mm_s: float | None = None
+    """None: the loop's default."""
+    rate_hz: float | None = None
+    """The baselines' loop rate; None: `BASELINE_RATE_HZ` (a learned controller runs at its weights' rate)."""
 
 
 @dataclass(frozen=True)
@@ -69,13 +82,16 @@ class RunResult:
     variation: dict[str, Any] = field(default_factory=dict)
     trace: Trace = field(default_factory=Trace)
     wall_s: float = 0.0
+    loop: LoopResult | None = field(default=None, compare=False)
+    """The loop's own report, when it ran to its end (not kept in JSON: the verdict above is the world's)."""
 
     @property
     def success(self) -> bool:
         return self.outcome is Outcome.SUCCESS
 
     def to_json(self) -> dict[str, Any]:
-        data = asdict(self)
+        data = asdict(replace(self, loop=None))
+        data.pop("loop")
         spec = data.pop("spec")
         spec["parts"] = sorted(p.value for p in self.spec.parts)
         data["outcome"] = self.outcome.value
@@ -104,7 +120,11 @@ class _Decided(Exception):  # noqa: N818 - not an error: the run's outcome is se
 class _Recorder:
     """Keeps, from the loop's `on_tick`, the world samples of the controller's ticks and the opening trace."""
 
-    def __init__(self, hold_s: float) -> None:
+    def __init__(
+        self, hold_s: float, also: Callable[[TickRecord], None] | None = None, *, stop_when_decided: bool = True
+    ) -> None:
+        self.also = also
+        self.stop_when_decided = stop_when_decided
         self.hold_s = hold_s
         self.samples: list[WorldSample] = []
         self.handover_s: float | None = None
@@ -115,6 +135,8 @@ class _Recorder:
         self.trace: tuple[list[float], list[float], list[float]] = ([], [], [])
 
     def __call__(self, record: TickRecord) -> None:
+        if self.also is not None:
+            self.also(record)
         if self.t0 is None:
             self.t0 = record.start_s
         truth = record.truth or {}
@@ -131,6 +153,8 @@ class _Recorder:
             times.append(round(t, 3))
             self.trace[1].append(round(record.status[0]["opening_mm"], 3))
             self.trace[2].append(round(record.status[1]["opening_mm"], 3))
+        if not self.stop_when_decided:
+            return
         if truth.get("dropped") or truth.get("damaged"):
             raise _Decided("stopped: the world dropped or damaged the object")
         if record.phase != "approach" and len(self.samples) % DECIDE_EVERY_TICKS == 0:
@@ -148,37 +172,77 @@ class _Recorder:
                      since(self.loop_hold_at_s))
 
 
+@dataclass(frozen=True)
+class RunHooks:
+    """What `gripkit run-controller --sim` adds to a run: its tick log, a progress or live-view hook, the wall."""
+
+    log: str | Path | IO[str] | None = None
+    log_meta: dict[str, Any] = field(default_factory=dict)
+    on_tick: Callable[[TickRecord], None] | None = None
+    realtime: bool = False
+    around: Callable[[Any, Callable[[Any], LoopResult]], LoopResult] | None = None
+    """Runs the loop: called with the rig (built, nothing moved yet) and `start(on_frames)`; it may check the rig
+    and open a live view around the run. None: `start(None)`."""
+    stop_when_decided: bool = True
+    """End the run once the world's verdict is settled (evaluate); False runs the loop to its own end, which
+    gives the same verdict (what happens after a drop, damage or a whole hold cannot change it)."""
+
+
 def run_one(spec: RunSpec) -> RunResult:
     """Run `spec` on its own simulated rig and judge it; a loop fault is that run's outcome, not an exception."""
-    from ..sim.catalog import default_gel, get_object
+    wall = time.perf_counter()
+    try:
+        return run_judged(spec)
+    except GripkitError as exc:  # ControlLoopError among them: the grippers were put in the safe state
+        result = failed(spec, Outcome.FAULT, one_line(exc), wall_s=time.perf_counter() - wall)
+        return replace(result, variation=getattr(exc, "variation", {}), trace=getattr(exc, "trace", Trace()))
+
+
+def run_judged(spec: RunSpec, hooks: RunHooks | None = None) -> RunResult:
+    """Run `spec` and judge it by the world's truth; a loop fault raises (its `variation` and `trace` attached)."""
+    from ..sim.catalog import catalog_for
     from ..sim.rig import build_sim_rig
     from ..sim.variation import draw_variation
 
+    hooks = hooks or RunHooks()
     wall = time.perf_counter()
-    variation = draw_variation(get_object(spec.object_name), default_gel(), spec.seed, spec.parts)
-    recorder = _Recorder(spec.hold_s)
+    catalog = catalog_for(spec.catalog_path)
+    variation = draw_variation(catalog.get(spec.object_name), catalog.gel, spec.seed, spec.parts)
+    recorder = _Recorder(spec.hold_s, hooks.on_tick, stop_when_decided=hooks.stop_when_decided)
     result = None
     decided: str | None = None
     try:
         rig = build_sim_rig(spec.object_name, seed=spec.seed, variation=variation,
-                            frame_latency_s=spec.frame_latency_s)
+                            frame_latency_s=spec.frame_latency_s, realtime=hooks.realtime,
+                            catalog_path=spec.catalog_path)
         try:
             from ..control.loop import LoopSettings, run_loop
 
             limits = [g.limits for g in rig.grippers]
-            start_mm = variation.start_width_mm(max(lim.min_opening_mm for lim in limits),
-                                                min(lim.max_opening_mm for lim in limits))
+            start_mm = spec.start_width_mm
+            if start_mm is None:
+                start_mm = variation.start_width_mm(max(lim.min_opening_mm for lim in limits),
+                                                    min(lim.max_opening_mm for lim in limits))
+            extra = {} if spec.approach_speed_mm_s is None else {"approach_speed_mm_s": spec.approach_speed_mm_s}
             # The loop's contact watch decides only the hand-over to the hold; the world's truth judges the rest.
             settings = LoopSettings(duration_s=spec.hold_s + HOLD_MARGIN_S, start_width_mm=start_mm,
-                                    grasp_timeout_s=spec.grasp_timeout_s, end_on_contact_loss=False)
-            result = run_loop(rig, _controller(spec, limits), settings, on_tick=recorder, ground_truth=rig.ground_truth)
+                                    grasp_timeout_s=spec.grasp_timeout_s, end_on_contact_loss=False,
+                                    plan_box_mm=LoopSettings.plan_box_mm if spec.plan_box else None, **extra)
+            meta = {"sim_object": spec.object_name, "seed": spec.seed, "variation": variation.to_json(),
+                    **hooks.log_meta}
+
+            def start(on_frames: Any) -> LoopResult:
+                return run_loop(rig, _controller(spec, limits), settings, on_tick=recorder,
+                                ground_truth=rig.ground_truth, log=hooks.log, on_frames=on_frames, log_meta=meta)
+
+            result = start(None) if hooks.around is None else hooks.around(rig, start)
         finally:
             rig.close()
     except _Decided as stop:
         decided = str(stop)
-    except GripkitError as exc:  # ControlLoopError among them: the grippers were put in the safe state
-        return replace(failed(spec, Outcome.FAULT, one_line(exc)), variation=variation.to_json(),
-                       trace=recorder.finished_trace(), wall_s=time.perf_counter() - wall)
+    except GripkitError as exc:
+        exc.variation, exc.trace = variation.to_json(), recorder.finished_trace()  # type: ignore[attr-defined]
+        raise
     if result is None:
         loop = LoopView(decided or "stopped", _since(recorder.loop_hold_at_s, recorder.handover_s), False,
                         recorder.peak_force_n)
@@ -200,6 +264,7 @@ def run_one(spec: RunSpec) -> RunResult:
         variation=variation.to_json(),
         trace=recorder.finished_trace(),
         wall_s=time.perf_counter() - wall,
+        loop=result,
     )
 
 
@@ -218,7 +283,9 @@ def _controller(spec: RunSpec, limits):  # noqa: ANN001, ANN202 - an OpeningCont
         bundle = load_weights(spec.weights_path) if spec.weights_path else init_weights(kind)
         return make_controller(kind, weights=bundle, limits=limits)
 
+    rate = spec.rate_hz or BASELINE_RATE_HZ
+
     def factory(references):  # noqa: ANN001, ANN202 - the loop's ControllerFactory
-        return make_controller(kind, references=references, limits=limits, dt_s=1.0 / BASELINE_RATE_HZ)
+        return make_controller(kind, references=references, limits=limits, dt_s=1.0 / rate)
 
     return factory

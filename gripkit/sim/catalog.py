@@ -16,6 +16,8 @@ from typing import Any
 from ..errors import ConfigError, UsageError
 
 DEFAULT_CATALOG = Path(__file__).with_name("objects.toml")
+MAX_CATALOG_BYTES = 1_000_000
+"""A catalog is a few kB; a larger file is not one (and is never read whole)."""
 SHAPES = ("block", "cylinder", "bag", "none")
 """Contact shapes the world and the renderer know; "none" is the empty catalog entry (nothing to touch)."""
 TEXTURES = ("smooth", "grain", "print", "peel", "cells")
@@ -146,9 +148,33 @@ def load_catalog(path: Path | str | None = None) -> Catalog:
     return _read_catalog(path)
 
 
-def get_object(name: str) -> ObjectSpec:
-    """The named object from the packaged catalog; `UsageError` listing the valid names if unknown."""
-    return load_catalog().get(name)
+def catalog_for(extra: Path | str | None = None) -> Catalog:
+    """The packaged catalog, with a lab's own objects beside its own (`--catalog FILE`: [objects.*] tables in the
+    packaged schema, no [gel]: the gel is the sensor's). A name the packaged catalog already has is refused."""
+    shipped = _default_catalog()
+    if extra is None:
+        return shipped
+    path = Path(extra)
+    data = _read_toml(path)
+    where = path.name
+    unknown = set(data) - {"objects"}
+    if unknown:
+        raise ConfigError(f"{where}: unknown table(s) {', '.join(sorted(unknown))}; a lab catalog holds "
+                          "[objects.NAME] tables only (the gel is the packaged catalog's)")
+    table = _table(data, "objects", where)
+    if not table:
+        raise ConfigError(f"{where}: [objects] has no entries")
+    clash = sorted(set(table) & set(shipped.objects))
+    if clash:
+        raise ConfigError(f"{where}: [objects.{clash[0]}] is a packaged object; give yours another name")
+    objects = {name: _parse_object(name, _table(table, name, where, "objects."), where) for name in table}
+    return Catalog(path=path, objects={**shipped.objects, **objects}, gel=shipped.gel)
+
+
+def get_object(name: str, catalog: Path | str | None = None) -> ObjectSpec:
+    """The named object from the packaged catalog (and a lab's, `catalog_for`); `UsageError` listing the valid
+    names if unknown."""
+    return catalog_for(catalog).get(name)
 
 
 def default_gel() -> GelSpec:
@@ -161,15 +187,25 @@ def _default_catalog() -> Catalog:
     return _read_catalog(DEFAULT_CATALOG)
 
 
-def _read_catalog(path: Path) -> Catalog:
+def _read_toml(path: Path) -> dict[str, Any]:
+    if path.exists() and not path.is_file():
+        raise ConfigError(f"object catalog {path} is not a regular file")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        if path.stat().st_size > MAX_CATALOG_BYTES:
+            raise ConfigError(f"object catalog {path} is larger than {MAX_CATALOG_BYTES // 1_000_000} MB")
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"object catalog {path} does not exist") from None
     except OSError as exc:
         raise ConfigError(f"object catalog {path} cannot be read: {exc.strerror or exc}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"object catalog {path} is not valid TOML: {exc}") from None
+        raise ConfigError(f"object catalog {path} is not valid TOML: {' '.join(str(exc).split())}") from None
+    except RecursionError:
+        raise ConfigError(f"object catalog {path} nests too deeply to be a catalog") from None
+
+
+def _read_catalog(path: Path) -> Catalog:
+    data = _read_toml(path)
     where = path.name
     unknown = set(data) - {"gel", "objects"}
     if unknown:

@@ -9,6 +9,7 @@ wall clock (`PacedClock`), so the two modes give the same run.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 from ..clock import Clock, PacedClock, SimClock
@@ -92,13 +93,15 @@ def build_sim_rig(
     limits: GripperLimits | tuple[GripperLimits, GripperLimits] | None = None,
     variation: RunVariation | None = None,
     frame_latency_s: float = 0.0,
+    catalog_path: str | Path | None = None,
 ) -> SimulatedRig:
     """Assemble the simulated rig around the named catalog object, grippers activated; the caller must `close()` it.
 
     With a `variation` (`gripkit.sim.variation.draw_variation`) the world holds that run's object and gel and the
     sensors take that run's appearance; `seed` still drives the world's slip jitter. `frame_latency_s`: how long
-    after exposure each sensor's frame reaches the controller (0: at once)."""
-    obj = get_object(object_name)
+    after exposure each sensor's frame reaches the controller (0: at once). `catalog_path`: a lab's own objects
+    beside the packaged ones (`gripkit.sim.catalog.catalog_for`)."""
+    obj = get_object(object_name, catalog_path)
     gel = None
     if variation is not None:
         if variation.obj.name != obj.name:

@@ -1,9 +1,12 @@
 """The controller's ticks (phases grasp and hold): step the controller, clamp and send its targets, watch
 contact, and let the grasp judge decide when the grasp is stable and when the run is over.
 
-Feedback: the controller gets the opening commanded last tick and the velocity of the commands, as the public
-deployments do (a Robotiq reports its opening in 0.37 mm counts: fed back, a slow plan would round to "no
-motion" and stall). The clamp keeps the commands within one period's travel of the fingers.
+Feedback: the controller gets the opening it asked for last tick (within the limits and one period's travel)
+and the velocity of those (`gripkit.control.feedback`), as the public deployments do, so a controller that moves
+by a fraction of a count a tick still integrates. The gripper is sent whole position counts (a Robotiq's 0.37 mm)
+with hysteresis: the count sent changes only once the opening asked for lies `HYSTERESIS_COUNTS` past the
+half-way point to the next count, so a plan hovering at a count boundary holds one count instead of toggling
+between two, tick after tick.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import numpy as np
 from ...clock import Clock
 from ...drivers.base import Gripper, GripperStatus, TactileFrame
 from ...errors import UsageError
+from ..feedback import fed_velocity_mm_s
 from .judge import GraspJudge, TactileContact, reports_contact
 from .moves import Moves, clamp_command_mm, move_call, speed_over_mm_s
 from .pair import BothGrippers
@@ -23,6 +27,10 @@ from .result import TickStats
 from .step import ControllerStep, StepOutput
 from .ticklog import TickLog, TickRecord, event_json
 from .truth import TruthObserver
+
+HYSTERESIS_COUNTS = 0.25
+"""A new count is commanded once the target lies 0.5 + this many counts from the one commanded (design choice:
+a quarter count keeps a plan on the boundary from toggling between two counts every tick)."""
 
 
 class GraspStep:
@@ -60,7 +68,10 @@ class GraspStep:
         self._truth = truth
         self._statuses = list(statuses)
         self._commands_mm = np.array([s.opening_mm for s in statuses])
+        """What the controller asked for last tick, clamped: what it is fed."""
         self._previous_mm = self._commands_mm.copy()
+        self._sent_mm = self._commands_mm.copy()
+        """The count each gripper was sent last (the hysteresis holds it)."""
         self._fed: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
@@ -69,7 +80,7 @@ class GraspStep:
 
     def plan(self, frames: Sequence[TactileFrame]) -> StepOutput:
         openings = self._commands_mm
-        velocities = (openings - self._previous_mm) / self._period_s
+        velocities = fed_velocity_mm_s(self._previous_mm, openings, self._period_s)
         self._fed = openings, velocities
         return self.controller_step([f.image for f in frames], openings, velocities)
 
@@ -80,9 +91,11 @@ class GraspStep:
             name = self.controller_step.controller.name
             raise UsageError(f"controller {name!r} returned {targets.shape} targets, expected 2")
         period_s = self._period_s
-        commands, speeds = [], []
-        for gripper, target, before in zip(self.grippers, targets, statuses, strict=True):
-            command = clamp_command_mm(gripper, float(target), before.opening_mm, period_s)
+        commands, speeds, asked = [], [], []
+        for gripper, target, before, held in zip(self.grippers, targets, statuses, self._sent_mm, strict=True):
+            wanted = clamp_command_mm(gripper, float(target), before.opening_mm, period_s)
+            command = whole_count_command_mm(gripper, wanted, float(held))
+            asked.append(wanted)
             commands.append(command)
             speeds.append(speed_over_mm_s(gripper, abs(command - before.opening_mm), period_s))
         after = self._both.run([
@@ -91,7 +104,7 @@ class GraspStep:
         ])
         self._statuses = after
         openings, velocities = self._fed
-        self._previous_mm, self._commands_mm = openings, np.array(commands)
+        self._previous_mm, self._commands_mm, self._sent_mm = openings, np.array(asked), np.array(commands)
         return Moves(
             openings_mm=openings.tolist(),
             velocities_mm_s=velocities.tolist(),
@@ -121,3 +134,14 @@ class GraspStep:
             self._log.write(event_json("stable_grasp", record.tick, time_s=judge.stable_after_s))
         return self.ending is not None
 
+
+
+def whole_count_command_mm(gripper: Gripper, wanted_mm: float, held_mm: float) -> float:
+    """The opening to send for one asked for (already inside the limits): the count nearest it, unless it lies
+    within the hysteresis band of the count sent now (`held_mm`), which is then kept."""
+    step = gripper.opening_step_mm
+    if not step:
+        return wanted_mm
+    if abs(wanted_mm - held_mm) < (0.5 + HYSTERESIS_COUNTS) * step and gripper.limits.min_opening_mm <= held_mm:
+        return held_mm
+    return gripper.nearest_opening_mm(wanted_mm)

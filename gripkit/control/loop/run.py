@@ -37,8 +37,15 @@ from .settings import (
     start_widths_mm,
 )
 from .start import open_to_start
-from .step import ControllerFactory, ControllerStep, bound_by_the_rig, build_controller, controller_period_s
-from .ticklog import TickLog, TickRecord, end_json, error_json, start_json
+from .step import (
+    ControllerFactory,
+    ControllerStep,
+    bound_by_the_rig,
+    bound_near_touch,
+    build_controller,
+    controller_period_s,
+)
+from .ticklog import TickLog, TickRecord, end_json, error_json, event_json, start_json
 from .truth import GroundTruth, TruthObserver
 
 
@@ -190,6 +197,11 @@ class ClosedLoop:
             approach, ending = run_approach(runner, step, grid)
             if ending is not None:
                 return self._result(controller, period_s, starts, ending, approach, None, None)
+            if settings.plan_box_mm is not None and bound_near_touch(
+                controller, rig, approach.contact_openings_mm, settings.plan_box_mm
+            ):
+                self.log.write(event_json("plan_box", runner.tick, low_mm=list(controller.mpc.bounds.p_min_mm),
+                                          high_mm=list(controller.mpc.bounds.p_max_mm)))
         grid = TickGrid(clock, period_s, settings.margin_s(period_s), first_tick=runner.tick + 1)
         judge = GraspJudge(
             settings.criteria, t0_s=grid.t0, hold_s=settings.duration_s, grasp_timeout_s=settings.grasp_timeout_s,

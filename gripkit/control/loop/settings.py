@@ -17,6 +17,10 @@ __all__ = [  # the defaults' home is `gripkit.control.defaults`; the loop's call
 
 FRAME_TIMEOUT_S = 0.25
 """A sensor that delivers no fresh frame for this long has stalled (about 6 frames of a Mini)."""
+PLAN_BOX_MM = (3.0, 1.0)
+"""The safety net around each gripper's first-touch opening: a learned plan may close at most the first this far
+past it and open at most the second beyond it (design choice, not a physical constant: 3 mm past first touch
+squeezes a 2-4 N/mm fruit with 6-12 N, about its bruising force)."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +46,9 @@ class LoopSettings:
     end_on_contact_loss: bool = True
     """False: a gripper the contact watch sees out of contact does not end the hold. `gripkit evaluate` runs so,
     as the world's truth judges there and the watch only decides the hand-over to the hold."""
+    plan_box_mm: tuple[float, float] | None = PLAN_BOX_MM
+    """A learned controller's bounded plan stays within (closing, opening) mm of each gripper's first-touch
+    opening once the approach found it; None: no box (the plan is bounded by the gripper's limits only)."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
@@ -50,6 +57,9 @@ class LoopSettings:
             raise UsageError(f"the grasp timeout must be a positive number of seconds, got {self.grasp_timeout_s}")
         if not self.frame_timeout_s > 0:
             raise UsageError(f"the frame timeout must be > 0 s, got {self.frame_timeout_s}")
+        box = self.plan_box_mm
+        if box is not None and not (len(box) == 2 and all(math.isfinite(b) and b > 0 for b in box)):
+            raise UsageError(f"the plan box must be two positive distances in mm (closing, opening), got {box}")
         speed = self.approach_speed_mm_s
         if not (math.isfinite(speed) and speed >= 0):
             raise UsageError(f"the approach speed must be >= 0 mm/s (0: no approach), got {speed}")

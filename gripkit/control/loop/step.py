@@ -62,6 +62,29 @@ def bound_by_the_rig(controller: OpeningController, rig: Rig) -> None:
         apply([gripper.limits for gripper in rig.grippers])
 
 
+def bound_near_touch(
+    controller: OpeningController, rig: Rig, touch_mm: Sequence[float | None], box_mm: tuple[float, float]
+) -> bool:
+    """Keep a learned controller's plan within `box_mm` (closing, opening) of each gripper's first-touch opening,
+    on top of the rig's limits (`bound_by_the_rig`); True if a box was set. A gripper without a first touch keeps
+    its limits."""
+    mpc = getattr(controller, "mpc", None)
+    if mpc is None or not hasattr(mpc, "bounds") or any(t is None for t in touch_mm):
+        return False
+    from ..mpc_bounds import MPCBounds
+
+    limits = [gripper.limits for gripper in rig.grippers]
+    low = tuple(max(lim.min_opening_mm, float(t) - box_mm[0]) for lim, t in zip(limits, touch_mm, strict=True))
+    high = tuple(min(lim.max_opening_mm, float(t) + box_mm[1]) for lim, t in zip(limits, touch_mm, strict=True))
+    inf = (math.inf,) * len(limits)
+    box = MPCBounds(inf, inf, low, high)
+    agents = getattr(mpc, "agents", len(limits))
+    if agents == 1:  # a single-agent MPC planning each gripper in turn: the box of both together
+        box = MPCBounds((math.inf,), (math.inf,), (min(low),), (max(high),))
+    mpc.bounds = mpc.bounds.tighten(box)
+    return True
+
+
 @dataclass(frozen=True)
 class StepOutput:
     """One controller step: a target opening per gripper, the plan behind them, and the encode time."""
