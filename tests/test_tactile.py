@@ -276,3 +276,48 @@ def test_snapshot_bad_input_is_one_line(tmp_path: Path) -> None:
     folder.mkdir()
     with pytest.raises(DataError, match="cannot write snapshot"):
         write_snapshot("pvc_pipe", 32.0, folder)
+
+
+def test_the_slip_annulus_lags_the_stick_zone_in_the_markers() -> None:
+    """Cattaneo-Mindlin: with the same tangential displacement, markers near the contact's edge move less than
+    those at its centre once an annulus slips (stick fraction 0.3), and as much with no annulus (1)."""
+    renderer = TactileRenderer("SIM1-0001", effects=CLEAN)
+    obj = get_object("hard_rubber_block")
+    contact = replace(held_contact("hard_rubber_block", 2.0), shear_mm=0.3)
+    centre = renderer.frame_size[1] - contact.patch_centre_mm / (renderer.gel.pad_height_mm / 240)
+    half = contact.contact_width_mm / (renderer.gel.pad_height_mm / 240) / 2
+    rows = renderer.marker_base_px[:, 1]
+    middle, edge = np.abs(rows - centre) < 0.3 * half, np.abs(np.abs(rows - centre) - 0.9 * half) < 0.15 * half
+    assert middle.any() and edge.any()
+
+    def lag(stick: float) -> float:
+        shift = renderer.render(replace(contact, stick_fraction=stick), obj, 20).marker_displacement_px[:, 1]
+        return float(shift[edge].mean() / shift[middle].mean())
+
+    assert lag(0.3) < 0.85 * lag(1.0)
+
+
+@pytest.mark.parametrize("material", ["wood", "gel", "foam", "hard_rubber", "dowel", "soft_rod"])
+def test_every_training_material_shows_an_imprint_where_it_is_held(material: str) -> None:
+    """At two gripper counts inside the world's slippage opening (the default target) every training material
+    changes thousands of its sensor's pixels by more than the noise (foam by its cells, the rest by their shape
+    too), where a frame of nothing pressed changes next to none: its frames do not look like `empty`'s."""
+    from gripkit.collect.labels import NOMINAL_MM_PER_COUNT
+    from gripkit.collect.protocol import load_materials
+    from gripkit.sim.world import slip_opening_mm
+
+    preset = load_materials()[material]
+    obj = get_object(preset.sim_object)
+    held = slip_opening_mm(obj, 1, preset.initial_width_mm) - 2 * NOMINAL_MM_PER_COUNT
+    world = World(obj, SimClock())
+    world.attach_opening(1, lambda _t: held)
+    world.attach_opening(2, lambda _t: preset.initial_width_mm)
+    renderer = TactileRenderer("SIM1-0001")
+    reference = renderer.reference_image().astype(np.int16)
+
+    def changed_px(image: np.ndarray) -> int:
+        return int((np.abs(image.astype(np.int16) - reference).max(axis=2) > 8).sum())
+
+    assert changed_px(renderer.render(world.state(0.5).agent(1), obj, 30).image) > 5000, material
+    empty = World(None, SimClock())
+    assert changed_px(renderer.render(empty.state(0.5).agent(1), None, 31).image) < 500

@@ -6,6 +6,7 @@ import threading
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gripkit.clock import SimClock
@@ -410,3 +411,73 @@ def test_state_to_json_names_both_agents() -> None:
     assert data["object_name"] == "pvc_pipe" and data["held"] is True
     assert [a["agent"] for a in data["agents"]] == [1, 2]
     assert data["agents"][0]["normal_force_n"] > 0
+
+
+# -- partial and gross slip (Cattaneo-Mindlin, static and kinetic friction) ----------------------------------
+
+
+@pytest.mark.parametrize("name", ("gel_block", "wood_block", "banana", "coffee_bean_bag"))
+def test_partial_slip_shrinks_the_stick_zone_before_the_whole_contact_slides(name: str) -> None:
+    """Opening the active gripper from a firm grasp toward its slip opening: the grip sticks in part (PARTIAL),
+    its stick zone shrinking with the load ratio, and nothing slides until the load passes the static capacity
+    (GROSS, then slip grows)."""
+    from gripkit.sim.world import SlipState
+
+    obj = get_object(name)
+    grip = obj.width_mm - ContactModel(obj, default_gel()).closure_mm(min(obj.damage_force_n / 2, 20.0))
+    slip_at = slip_opening_mm(obj, 1, other_opening_mm=grip)
+    clock = SimClock()
+    world = World(obj, clock)
+    ramp_s, start = 2.0, grip + 0.3 * (slip_at - grip)
+    world.attach_opening(1, lambda t: start + (slip_at + 0.02 - start) * min(t / ramp_s, 1.0))
+    world.attach_opening(2, lambda _t: grip)
+    states = [world.state(t).agent(1) for t in np.linspace(0.01, ramp_s * 0.999, 200)]
+    partial = [s for s in states if s.slip_state is SlipState.PARTIAL]
+    assert len(partial) > 100 and all(s.slip_mm == 0.0 and not s.slipping for s in partial)
+    sticks = [s.stick_fraction for s in partial]
+    assert all(b <= a + 1e-12 for a, b in zip(sticks, sticks[1:], strict=False)), "the stick zone only shrinks"
+    assert sticks[0] > 0.5 > sticks[-1] and partial[-1].load_ratio > 0.9
+    later = world.state(ramp_s + 0.3).agent(1)
+    assert later.slip_state is SlipState.GROSS and later.slipping and later.slip_mm > 0 and later.stick_fraction == 0
+
+
+def test_a_sliding_grip_needs_more_than_the_static_force_to_stop_sliding() -> None:
+    """Static friction starts the slide, kinetic friction (lower) governs it: closing back to a force that held
+    before the slide does not stop it while the kinetic capacity falls short of the load."""
+    from gripkit.sim.world import SlipState
+
+    obj = get_object("gel_block")
+    model = ContactModel(obj, default_gel())
+    gel = default_gel()
+    grip = obj.width_mm - model.closure_mm(10.0)
+    share = lever_shares_n(obj)[0]
+    static_holds = obj.width_mm - model.closure_mm(share / (2 * obj.friction) * 1.05)  # holds when sticking
+    kinetic_holds = obj.width_mm - model.closure_mm(share / (2 * obj.kinetic_mu(gel)) * 1.05)
+    assert kinetic_holds < static_holds
+    world, clock = held_world(obj, grip, grip)
+    world.attach_opening(1, lambda t: grip if t < 0.2 else (obj.width_mm - 0.05 if t < 0.3 else
+                                                           (static_holds if t < 0.6 else kinetic_holds)))
+    assert world.state(0.19).agent(1).slip_state is SlipState.PARTIAL
+    assert world.state(0.29).agent(1).slipping
+    assert world.state(0.59).agent(1).slip_state is SlipState.GROSS, "kinetic friction cannot stop it here"
+    stopped = world.state(0.9).agent(1)
+    assert stopped.slip_state is SlipState.PARTIAL and world.state(1.2).agent(1).slip_mm == stopped.slip_mm
+
+
+def test_the_kinetic_coefficient_comes_from_the_entry_or_the_gel(tmp_path: Path) -> None:
+    gel = default_gel()
+    wood = get_object("wood_block")
+    assert wood.kinetic_mu(gel) == pytest.approx(wood.friction * gel.kinetic_friction_ratio)
+    assert replace(wood, kinetic_friction=0.3).kinetic_mu(gel) == 0.3
+    with pytest.raises(ConfigError, match=r"wood_block.*'kinetic_friction' \(0.9\) must not exceed 'friction'"):
+        load_catalog(write_catalog(tmp_path, ("friction = 0.5\n", "friction = 0.5\nkinetic_friction = 0.9\n")))
+
+
+def test_textures_need_their_keys(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"wood_block\].*texture 'cells' needs key 'texture_contact_radius_mm'"):
+        load_catalog(write_catalog(tmp_path, ('texture = "grain"', 'texture = "cells"')))
+    with pytest.raises(ConfigError, match=r"key 'texture' must be one of smooth, grain, print, peel, cells"):
+        load_catalog(write_catalog(tmp_path, ('texture = "grain"', 'texture = "velvet"')))
+    with pytest.raises(ConfigError, match=r"pvc_pipe\].*key 'texture_pitch_mm' does not apply to texture 'smooth'"):
+        load_catalog(write_catalog(tmp_path, ("surface_modulus_mpa = 3000.0\n",
+                                              "surface_modulus_mpa = 3000.0\ntexture_pitch_mm = 1.0\n")))

@@ -48,6 +48,10 @@ def evaluate(
     markdown_file: Path | None = typer.Option(None, "--markdown", help="Also write the tables as markdown here."),
     traces_file: Path | None = typer.Option(None, "--traces", help="Write both grippers' opening traces per object "
                                             "(the paper's Fig. 4) as a PNG here."),
+    catalog: Path | None = typer.Option(None, "--catalog", help="A TOML file of your own objects ([objects.NAME] as "
+                                        "in the packaged catalog), evaluated beside the packaged ones."),
+    no_box: bool = typer.Option(False, "--no-box", help="Learned controllers: no plan box around first touch (what "
+                                "was learned alone, bounded by the grippers' limits)."),
     json_output: bool = typer.Option(False, "--json", help="Print the whole result as JSON on stdout (no table)."),
     force: bool = typer.Option(False, "--force", help="Overwrite existing --markdown / --traces files."),
 ) -> None:
@@ -56,7 +60,7 @@ def evaluate(
     from ..control.shipped import announce_demo, demo_weights_path
     from ..errors import Interrupted, UsageError
     from ..evaluate.plan import Settings, check_weights, make_specs, parse_controllers, parse_names
-    from ..sim.catalog import load_catalog
+    from ..sim.catalog import catalog_for
     from ..sim.variation import parse_vary
 
     if not sim:
@@ -71,7 +75,7 @@ def evaluate(
     from ._numbers import FRAME_LATENCY_MS, check
 
     check("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)
-    catalog_names = [name for name, obj in load_catalog().objects.items() if not obj.is_empty]
+    catalog_names = [name for name, obj in catalog_for(catalog).objects.items() if not obj.is_empty]
     chosen = parse_controllers(controllers)
     given = {"two-agent": weights, "single": single_weights}
     demo = [kind for kind in LEARNED if kind in chosen and given[kind] is None]
@@ -81,6 +85,7 @@ def evaluate(
         controllers=chosen,
         runs=runs, seed=seed, parts=parse_vary(vary), hold_s=hold, grasp_timeout_s=grasp_timeout, jobs=jobs,
         weights=check_weights(chosen, given), frame_latency_s=frame_latency_ms / 1000.0,
+        plan_box=not no_box, catalog_path=None if catalog is None else str(catalog),
     )
     outputs = [p for p in (markdown_file, traces_file) if p is not None]
     _check_outputs(outputs, traces_file, force)

@@ -38,12 +38,17 @@ class Settings:
     (what the library falls back to; `gripkit evaluate` always names a file, the shipped demo weights by default)."""
     frame_latency_s: float = 0.0
     """How long after exposure the simulated sensors' frames reach the controller."""
+    plan_box: bool = True
+    """Learned plans stay near first touch (`LoopSettings.plan_box_mm`); False: bounded by the limits alone."""
+    catalog_path: str | None = None
+    """A lab's own objects beside the packaged ones."""
 
     def to_json(self) -> dict[str, Any]:
         return {
             "objects": list(self.objects), "controllers": list(self.controllers), "runs": self.runs,
             "seed": self.seed, "vary": sorted(p.value for p in self.parts), "hold_s": self.hold_s,
             "grasp_timeout_s": self.grasp_timeout_s, "jobs": self.jobs, "frame_latency_ms": self.frame_latency_s * 1e3,
+            "plan_box": self.plan_box, "catalog": self.catalog_path,
             "weights": {k: v if v is not None else "untrained (gripkit weights init)"
                         for k, v in self.weights.items()},
         }
@@ -59,7 +64,9 @@ class Settings:
             f"slip; no stable grasp by then within {self.grasp_timeout_s:g} s of the hand-over is a failure.",
             f"Seed {self.seed}; varied per run: {vary}; frames reach the controller "
             + (f"{self.frame_latency_s * 1e3:g} ms after exposure." if self.frame_latency_s else "at exposure.")
-            + (f" Weights: {weights}." if weights else ""),
+            + (f" Weights: {weights}." if weights else "")
+            + (" Learned plans are bounded by the grippers' limits only (no box around first touch)."
+               if not self.plan_box else " Learned plans stay within the box around first touch."),
         ]
 
 
@@ -113,6 +120,7 @@ def make_specs(settings: Settings) -> list[RunSpec]:
             object_name=obj, controller=controller, index=index, seed=run_seed(settings.seed, obj, index),
             parts=settings.parts, hold_s=settings.hold_s, grasp_timeout_s=settings.grasp_timeout_s,
             weights_path=settings.weights.get(controller), frame_latency_s=settings.frame_latency_s,
+            plan_box=settings.plan_box, catalog_path=settings.catalog_path,
         )
         for index in range(settings.runs) for obj in settings.objects for controller in settings.controllers
     ]

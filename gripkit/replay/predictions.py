@@ -18,6 +18,7 @@ import numpy as np
 
 from ..collect.dataset import FRAMES_FILE, Trial
 from ..control.encoder import TactileEncoder
+from ..control.feedback import command_velocity_mm_s
 from ..control.learned import LearnedMPCController
 from ..control.loop.step import ControllerStep
 from ..control.mpc import TactileMPC
@@ -120,11 +121,7 @@ def predict_over_trial(trial: Trial, weights_path: Path) -> TrialPredictions:
     for item, row in zip(frames, openings, strict=True):
         if not np.isfinite(row).all():
             raise DataError(f"{item.sub.path / FRAMES_FILE}: frame {item.record.index} has no measured opening")
-    velocities = np.array([f.record.velocity_mm_s for f in frames], dtype=float)
-    missing = int((~np.isfinite(velocities)).sum())
-    if missing:
-        notes.append(f"{missing} recorded velocities are null: taken as 0 mm/s")
-        velocities = np.where(np.isfinite(velocities), velocities, 0.0)
+    velocities = _fed_velocities(frames)
     labels = _targets_of(frames, agents)
     controller = LearnedMPCController(encoder, mpc, grippers=agents, bounded=False)
     plans = []
@@ -146,6 +143,18 @@ def predict_over_trial(trial: Trial, weights_path: Path) -> TrialPredictions:
         plan_mm=np.stack(plans),
         notes=tuple(notes),
     )
+
+
+def _fed_velocities(frames: list[TrialFrame]) -> np.ndarray:
+    """(F, agents) the velocity the controller is fed at each frame: of the commanded openings over the capture
+    times, sub-trial by sub-trial, as training feeds it (`gripkit.control.feedback`)."""
+    subs = list(dict.fromkeys(f.sub for f in frames))
+    blocks = []
+    for sub in subs:
+        rows = [f.record for f in frames if f.sub is sub]
+        blocks.append(command_velocity_mm_s(np.array([r.commanded_opening_mm for r in rows], dtype=float),
+                                            np.array([r.sensor_timestamps_s for r in rows], dtype=float)))
+    return np.concatenate(blocks) if blocks else np.zeros((0, 1))
 
 
 def _targets_of(frames: list[TrialFrame], agents: int) -> np.ndarray:
