@@ -446,3 +446,37 @@ def test_run_controller_warns_when_the_encoder_cannot_keep_up(trained: Path) -> 
     finally:
         sys.stderr = stderr
     assert len(proc_err) == 1 and proc_err[0].startswith("gripkit: warning: the encoder takes")
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (("--target-rule", "median"), "target rule 'median' is not one of margin, paper"),
+        (("--target-margin-counts", "11"), "target margin must be 0 to 10 gripper counts, got 11.0"),
+        (("--target-margin-counts", "-1"), "target margin must be 0 to 10 gripper counts, got -1.0"),
+        (("--target-margin-counts", "nan"), "target margin must be 0 to 10 gripper counts, got nan"),
+    ],
+)
+def test_a_bad_target_rule_is_one_line_and_writes_nothing(
+    data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], args: tuple[str, ...], words: str
+) -> None:
+    out = tmp_path / "w.npz"
+    code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(out), *FAST, *args)
+    assert code == 2 and words in one_error_line(err)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_target_rule_and_margin_reach_the_model_card(data: dict[str, Path], tmp_path: Path) -> None:
+    """The default rule trains toward the slippage opening less two counts; the paper's toward it; both are
+    written in the card, and the train command's default margin is the labels' one."""
+    import inspect
+
+    from gripkit.collect.labels import DEFAULT_MARGIN_COUNTS
+    from gripkit.commands import train as train_command
+
+    options = inspect.signature(train_command.train).parameters
+    assert options["target_margin_counts"].default.default == DEFAULT_MARGIN_COUNTS
+    out = tmp_path / "paper.npz"
+    main(["train", str(data["wood"]), "--out", str(out), *FAST, "--target-rule", "paper"])
+    card = load_weights(out).model_card
+    assert card["targets"] == {"target_rule": "paper", "target_margin_counts": 2.0}
