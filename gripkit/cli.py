@@ -28,8 +28,9 @@ from .commands import (
     view,
     weights,
 )
-from .console import configure_logging
-from .errors import GripkitError
+from .console import configure_logging, printable_line
+from .errors import GripkitError, Interrupted
+from .interrupts import raise_early_stop, stop_cause, stop_signals_as_interrupt
 
 app = typer.Typer(
     name="gripkit",
@@ -71,21 +72,25 @@ help_format.show_flags_as_flags()
 
 def fail(message: str, exit_code: int) -> None:
     """Print one line to stderr and exit; the only way gripkit reports an error."""
-    first_line = " ".join(str(message).split()) or "unknown error"
-    sys.stderr.write(f"gripkit: error: {first_line}\n")
+    sys.stderr.write(f"gripkit: error: {printable_line(message) or 'unknown error'}\n")
     sys.stderr.flush()
     raise SystemExit(exit_code)
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point: run the app, never show a traceback."""
+    """Entry point: run the app, never show a traceback. Stop signals (Ctrl-C, SIGTERM, SIGHUP) are taken from
+    the start, so one that comes before a command has set up its own clean-up still ends in one line, exit 130."""
     configure_logging()
     try:
-        result = app(args=argv, standalone_mode=False, prog_name="gripkit")  # completion: _GRIPKIT_COMPLETE
+        with stop_signals_as_interrupt():
+            raise_early_stop()  # a signal that came while gripkit was starting (`gripkit.__main__`)
+            result = app(args=argv, standalone_mode=False, prog_name="gripkit")  # completion: _GRIPKIT_COMPLETE
     except GripkitError as exc:
         fail(str(exc), exc.exit_code)
-    except (typer.Abort, KeyboardInterrupt):
-        fail("interrupted", 130)
+    except KeyboardInterrupt as exc:
+        fail(f"interrupted: {stop_cause(exc)}", Interrupted.exit_code)
+    except typer.Abort:
+        fail(f"interrupted: {stop_cause()}", Interrupted.exit_code)
     except typer.TyperException as exc:  # usage errors: unknown option, missing argument, bad value
         message = exc.format_message()
         if not message.strip():  # a group called without a command: typer has printed its help already
@@ -98,8 +103,8 @@ def main(argv: list[str] | None = None) -> None:
         fail(f"internal error: {type(exc).__name__}: {exc} (please report this)", 70)
     # Without standalone mode, typer returns the code of an explicit `typer.Exit` (and 130 on Ctrl-C).
     if isinstance(result, int) and result:
-        if result == 130:
-            fail("interrupted", 130)
+        if result == Interrupted.exit_code:
+            fail(f"interrupted: {stop_cause()}", Interrupted.exit_code)
         raise SystemExit(result)
 
 

@@ -48,11 +48,29 @@ def stderr_console():  # noqa: ANN201 - rich.console.Console, imported here so `
     return Console(stderr=True)
 
 
+def printable_line(text: object) -> str:
+    """`text` as one line a terminal shows as it is: runs of whitespace become one space, and every other control
+    character (an ESC that would start a terminal escape sequence, a NUL, a C1 code, a bidi override) is written
+    as its escape. Paths and names in messages come from the user's files and folders; none of their bytes may
+    drive the terminal. Every `gripkit: error:` and `gripkit: warning:` line goes through here."""
+    return " ".join("".join(map(_escaped, word)) for word in str(text).split())
+
+
+_BIDI_CONTROLS = frozenset(range(0x202A, 0x202F)) | frozenset(range(0x2066, 0x206A)) | {0x200E, 0x200F}
+
+
+def _escaped(character: str) -> str:
+    code = ord(character)
+    if code >= 32 and not 127 <= code < 160 and code not in _BIDI_CONTROLS:
+        return character
+    return f"\\x{code:02x}" if code < 256 else f"\\u{code:04x}"
+
+
 class OneLine(logging.Formatter):
     """`gripkit: warning: …` on one line, like gripkit's errors (a record may carry a multi-line message)."""
 
     def format(self, record: logging.LogRecord) -> str:
-        return f"gripkit: {record.levelname.lower()}: {' '.join(record.getMessage().split())}"
+        return f"gripkit: {record.levelname.lower()}: {printable_line(record.getMessage())}"
 
 
 class _Stderr(logging.StreamHandler):

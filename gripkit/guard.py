@@ -1,10 +1,12 @@
 """One way every activity that moves the grippers ends badly: in the rig's safe state, with one kind of error.
 
-The closed loop, collection and replay each run inside `guarded(rig, ...)`: stop signals (Ctrl-C, SIGTERM,
-SIGHUP) stop the block as Ctrl-C does, and whatever ends it early (a fault, a stop request) first puts
-the grippers in the safe state and then leaves as one `ActivityStopped` whose line says what stopped where,
-why, and whether both grippers reached the safe state. It keeps the cause's exit code (130 for a stop). Any
-other exception (a bug) leaves as it is, after the safe state and `on_stop`.
+The closed loop, collection and replay each run inside `guarded(rig, ...)`, and a gripper driven by hand
+(`gripkit gripper move`) inside `guarded(SingleGripper(gripper), ...)`: stop signals (Ctrl-C, SIGTERM, SIGHUP)
+stop the block as Ctrl-C does, and whatever ends it early (a fault, a stop request) first puts the grippers in
+the safe state (a single gripper: stopped where it stands) and then leaves as one `ActivityStopped` whose line
+says what stopped where, why (naming the signal), and whether the grippers reached the safe state. It keeps the
+cause's exit code (130 for every stop signal). Any other exception (a bug) leaves as it is, after the safe
+state and `on_stop`.
 """
 
 from __future__ import annotations
@@ -13,9 +15,12 @@ import logging
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
-from .drivers.base import Rig
+from .drivers.base import Rig, SingleGripper
 from .errors import GripkitError, Interrupted, one_line
-from .interrupts import stop_signals_as_interrupt
+from .interrupts import stop_cause, stop_signals_as_interrupt
+
+Guarded = Rig | SingleGripper
+"""What an activity moves: a rig's two grippers, or one gripper driven by hand."""
 
 log = logging.getLogger(__name__)
 
@@ -40,15 +45,9 @@ class ActivityInterrupted(ActivityStopped, Interrupted):
     exit_code = Interrupted.exit_code
 
 
-def safe_state_line(rig: Rig, problems: list[str]) -> str:
-    """How the grippers were left, for the end of a stop line."""
-    line = f"grippers put in the '{rig.safe_state.value}' safe state"
-    return f"{line} except: {'; '.join(problems)}" if problems else line
-
-
 @contextmanager
 def guarded(
-    rig: Rig,
+    rig: Guarded,
     activity: str,
     *,
     where: Callable[[], str] = lambda: "",
@@ -84,7 +83,7 @@ def guarded(
 
 
 def _stopped(
-    rig: Rig,
+    rig: Guarded,
     activity: str,
     exc: BaseException,
     where: Callable[[], str],
@@ -95,7 +94,7 @@ def _stopped(
     """Put the grippers in the safe state and say so in the one error the activity ends with."""
     problems = rig.go_safe()
     interrupted = isinstance(exc, KeyboardInterrupt)
-    cause = "stopped by the user (Ctrl-C)" if interrupted else one_line(exc)
+    cause = stop_cause(exc) if interrupted else one_line(exc)
     line = _stop_line(rig, activity, cause, problems, where, note)
     if on_stop is not None:
         on_stop(line)
@@ -105,8 +104,8 @@ def _stopped(
 
 
 def _stop_line(
-    rig: Rig, activity: str, cause: str, problems: list[str], where: Callable[[], str], note: str
+    rig: Guarded, activity: str, cause: str, problems: list[str], where: Callable[[], str], note: str
 ) -> str:
     place = where()
-    line = f"{activity}{' ' + place if place else ''}: {cause}; {safe_state_line(rig, problems)}"
+    line = f"{activity}{' ' + place if place else ''}: {cause}; {rig.safe_state_line(problems)}"
     return f"{line}; {note}" if note else line

@@ -17,11 +17,32 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 
+class StopRequested(KeyboardInterrupt):
+    """A stop signal, raised where Ctrl-C's `KeyboardInterrupt` would be (everything that stops on Ctrl-C stops on
+    it), and saying which signal it was, so that a stop line names it."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def stop_cause(exc: BaseException | None = None) -> str:
+    """How a stop line says what stopped a command: "stopped by the user (Ctrl-C)" for SIGINT (or a plain
+    `KeyboardInterrupt`), "stopped by SIGTERM", "stopped by SIGHUP (the terminal closed)"."""
+    signum = getattr(exc, "signum", signal.SIGINT)
+    if signum == signal.SIGINT:
+        return "stopped by the user (Ctrl-C)"
+    if signum == signal.SIGHUP:
+        return "stopped by SIGHUP (the terminal closed)"
+    return f"stopped by {signal.Signals(signum).name}"
+
+
 class _State:
     signum: int | None = None
     deferred: int = 0
     scopes: int = 0
     parent_stops: bool = False
+    early: int | None = None
 
 
 _state = _State()
@@ -32,7 +53,7 @@ def request_stop(signum: int) -> None:
     if _state.signum is None:
         _state.signum = signum
     if not _state.deferred:
-        raise KeyboardInterrupt
+        raise StopRequested(signum)
 
 
 def stop_requested() -> int | None:
@@ -43,7 +64,7 @@ def stop_requested() -> int | None:
 def check_stop() -> None:
     """Raise `KeyboardInterrupt` if a stop was requested (a safe point of a long loop)."""
     if _state.signum is not None:
-        raise KeyboardInterrupt
+        raise StopRequested(_state.signum)
 
 
 def clear_stop() -> None:
@@ -69,8 +90,9 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 @contextmanager
 def stop_signals_as_interrupt() -> Iterator[None]:
-    """While the block runs, SIGINT, SIGTERM and SIGHUP raise KeyboardInterrupt, which every command turns into
-    the rig's safe state (or its clean-up) and exit 130; the previous handlers come back afterwards.
+    """While the block runs, SIGINT, SIGTERM and SIGHUP raise `StopRequested` (a KeyboardInterrupt), which every
+    command turns into the rig's safe state (or its clean-up) and exit 130; the previous handlers come back
+    afterwards.
 
     The signal is also recorded (`gripkit.interrupts`): a KeyboardInterrupt swallowed on its way (raised inside
     a weakref callback, printed as "Exception ignored") is raised again as the block ends, so the first Ctrl-C
@@ -102,6 +124,26 @@ def stop_signals_as_interrupt() -> Iterator[None]:
         _state.scopes -= 1
         if not _state.scopes:
             clear_stop()
+
+
+def record_stop_signals_early() -> None:
+    """For the program's entry point, before the CLI's imports: a stop signal that comes while gripkit starts is
+    only recorded (`raise_early_stop` raises it once the CLI can say so in one line), where Python's default
+    would end it with no line at all (SIGTERM, SIGHUP) or a traceback (Ctrl-C)."""
+    def handler(signum, frame):  # noqa: ARG001
+        if _state.early is None:
+            _state.early = signum
+
+    for signum in STOP_SIGNALS:
+        if signal.getsignal(signum) is not signal.SIG_IGN:
+            signal.signal(signum, handler)
+
+
+def raise_early_stop() -> None:
+    """Raise the stop signal `record_stop_signals_early` recorded, if one came (call inside a signal scope)."""
+    signum, _state.early = _state.early, None
+    if signum is not None:
+        raise StopRequested(signum)
 
 
 def leave_stop_signals_to_the_parent() -> None:

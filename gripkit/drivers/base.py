@@ -257,6 +257,31 @@ def _interrupts_held() -> Iterator[None]:
             signal.raise_signal(arrived[0])
 
 
+class SingleGripper:
+    """One gripper driven by hand (`gripkit gripper move/open/close`) as what a guarded activity moves: its safe
+    state is stopping where it stands (`Gripper.stop`: halt, or keep the grip where the fingers touch)."""
+
+    def __init__(self, gripper: Gripper) -> None:
+        self.gripper = gripper
+        self.stopped: GripperStatus | None = None
+
+    def go_safe(self) -> list[str]:
+        """Stop the fingers (a second stop signal meanwhile waits until the stop is sent); one line if it could
+        not be sent."""
+        with _interrupts_held():
+            try:
+                self.stopped = self.gripper.stop()
+            except Exception as exc:  # noqa: BLE001 - said in the stop line, whatever it was
+                return [f"could not stop the fingers ({' '.join(str(exc).split()) or type(exc).__name__})"]
+        return []
+
+    def safe_state_line(self, problems: list[str]) -> str:
+        """How `go_safe` left the fingers, for the end of a stop line."""
+        if problems or self.stopped is None:
+            return "; ".join(problems) or "the fingers were not stopped"
+        return f"fingers stopped at {self.stopped.opening_mm:.1f} mm"
+
+
 @dataclass
 class Rig:
     """Two grippers and two sensors in a fixed agent order: index 0 is agent 1, index 1 is agent 2."""
@@ -289,6 +314,11 @@ class Rig:
             except Exception as exc:  # noqa: BLE001 - every gripper gets its chance, whatever the other did
                 problems.append(f"{gripper.name}: could not reach the safe state ({exc})")
         return problems
+
+    def safe_state_line(self, problems: list[str]) -> str:
+        """How `go_safe` left the grippers, for the end of a stop line."""
+        line = f"grippers put in the '{self.safe_state.value}' safe state"
+        return f"{line} except: {'; '.join(problems)}" if problems else line
 
     def check_ready(self) -> None:
         """Refuse, before anything is written or moved, a gripper that is not activated or holds a latched fault:
