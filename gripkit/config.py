@@ -29,7 +29,6 @@ Everything is checked when the file is read; errors name the file and the key.
 
 from __future__ import annotations
 
-import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,6 +36,7 @@ from typing import Any
 
 from .drivers.agents import AGENTS, agent_index, rig_file_section
 from .drivers.base import GripperLimits, SafeState
+from .drivers.endpoints import Endpoint, serial_endpoint, tcp_endpoints
 from .drivers.robotiq_codec import PROFILES
 from .errors import ConfigError, LimitError
 from .lift import LiftConfig, parse_lift
@@ -69,6 +69,24 @@ class GripperConfig:
         if self.tcp:
             return f"tcp://{self.tcp[0]}:{self.tcp[1]}"
         return str(self.port)
+
+    def endpoints(self) -> frozenset[Endpoint]:
+        """What the address reaches, however it is spelled (`gripkit.drivers.endpoints`)."""
+        if self.tcp:
+            return tcp_endpoints(*self.tcp)
+        assert self.port is not None  # a gripper is named by a port or a tcp address
+        return serial_endpoint(self.port)
+
+    def shares_link(self, other: GripperConfig) -> bool:
+        """Whether both reach the same port or socket, however either is spelled."""
+        return bool(self.endpoints() & other.endpoints())
+
+    def is_gripper(self, other: GripperConfig) -> bool:
+        """Whether `other` may name this gripper: the same link and slave id, or the same serial. A caller
+        that finds a match checks what else the two say (another serial at this address is a contradiction)."""
+        if self.serial and other.serial and self.serial == other.serial:
+            return True
+        return self.slave_id == other.slave_id and self.shares_link(other)
 
 
 @dataclass(frozen=True)
@@ -141,18 +159,16 @@ def parse_rig(data: dict[str, Any], source: Path) -> RigConfig:
         grippers.append(_gripper(_table(section, "gripper", source, f"{name}."), f"{name}.gripper", source))
         sensors.append(_sensor(_table(section, "sensor", source, f"{name}."), f"{name}.sensor", source))
 
-    if grippers[0].where == grippers[1].where:
+    if grippers[0].shares_link(grippers[1]):
+        same = grippers[0].where if grippers[0].where == grippers[1].where else (
+            f"{grippers[0].where} and {grippers[1].where}, which reach the same "
+            f"{'device' if grippers[0].port else 'socket'}")
         raise ConfigError(
-            f"{source}: agent1.gripper and agent2.gripper both use {grippers[0].where}; "
+            f"{source}: agent1.gripper and agent2.gripper both use {same}; "
             "each gripper needs its own port (one USB adapter each)"
         )
-    if grippers[0].port and grippers[1].port and os.path.realpath(grippers[0].port) == os.path.realpath(
-        grippers[1].port
-    ):
-        raise ConfigError(
-            f"{source}: agent1.gripper port {grippers[0].port} and agent2.gripper port {grippers[1].port} are the "
-            f"same device ({os.path.realpath(grippers[0].port)}); each gripper needs its own port"
-        )
+    if grippers[0].serial and grippers[0].serial == grippers[1].serial:
+        raise ConfigError(f"{source}: agent1.gripper and agent2.gripper both name serial {grippers[0].serial}")
     if sensors[0].serial == sensors[1].serial:
         raise ConfigError(f"{source}: agent1.sensor and agent2.sensor both name serial {sensors[0].serial}")
     lift = parse_lift(_table(data, "lift", source, required=False), source)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 import os
 from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -16,7 +17,7 @@ from .clock import Clock, RealClock
 from .config import DEFAULT_RIG_FILE, GripperConfig, RigConfig, load_rig_file
 from .drivers.agents import AGENTS, gripper_name
 from .drivers.base import Gripper, GripperLimits, Rig, SafeState, TactileSensor
-from .errors import UsageError
+from .errors import LimitError, UsageError
 
 if TYPE_CHECKING:
     from .control.loop.truth import GroundTruth
@@ -159,6 +160,110 @@ def gripper_address(cfg: GripperConfig) -> GripperAddress:
         return TcpAddress(cfg.tcp[0], cfg.tcp[1])
     assert cfg.port is not None  # a gripper is named by a port or a tcp address
     return SerialAddress(cfg.port, cfg.baud)
+
+
+# ------------------------------------------------------------------- a gripper named on the command line
+@dataclass(frozen=True)
+class NamedGripper:
+    """A gripper named by its address (`gripkit gripper --port/--tcp`), matched against the rig file.
+
+    `config` opens it: at the address as given, with the model, limits and serial of the rig file's entry
+    for it, or the model's whole envelope where no entry names it (`rig_file` and `agent` None then)."""
+
+    config: GripperConfig
+    rig_file: Path | None
+    agent: int | None
+
+    @property
+    def limited(self) -> bool:
+        """Whether a rig file's limits govern it."""
+        return self.agent is not None
+
+    @property
+    def where(self) -> str:
+        return self.config.where
+
+    def check_may_move(self, *, no_limits: bool, activity: str = "motion") -> None:
+        """Refuse `activity` of a gripper no rig file names unless `no_limits` says so in so many words:
+        nothing then keeps its fingers off the sensors (`close` presses them together)."""
+        if self.limited:
+            if no_limits:
+                log.warning("--no-limits is not needed: rig file %s names the gripper at %s (agent %d), whose "
+                            "limits %s apply", self.rig_file, self.where, self.agent, _span(self.config.limits))
+            return
+        stroke = f"0..{self.config.limits.max_opening_mm:g} mm"
+        if not no_limits:
+            raise LimitError(
+                f"no rig file names the gripper at {self.where} (slave id {self.config.slave_id}), so no opening "
+                f"limit keeps its fingers off the sensors: {activity} refused; add it to ./gripkit.toml "
+                "(`gripkit devices --write-rig gripkit.toml`) or pass --rig FILE, or add --no-limits to drive it "
+                f"over its whole {stroke} stroke"
+            )
+        log.warning("--no-limits: no rig file names the gripper at %s, so nothing limits its fingers (%s of a "
+                    "%s); keep the sensors and hands clear", self.where, stroke, self.config.model)
+
+    def full_stroke(self) -> GripperConfig:
+        """The config with the model's whole envelope (calibration drives the fingers to both ends)."""
+        from .drivers.robotiq_codec import model_profile, whole_envelope
+
+        return replace(self.config, limits=whole_envelope(model_profile(self.config.model)))
+
+
+def name_gripper(
+    *,
+    port: str | None,
+    tcp: str | None,
+    slave_id: int,
+    baud: int,
+    model: str | None = None,
+    serial: str | None = None,
+    rig_file: Path | None = None,
+    cwd: Path | None = None,
+) -> NamedGripper:
+    """The gripper at `port` (a serial port) or `tcp` ("HOST:PORT"), matched against the rig file (`rig_file`,
+    else ./gripkit.toml if there is one) by what the address reaches, not how it is spelled
+    (`GripperConfig.is_gripper`). A `model` or `serial` contradicting the matching entry is refused (counts
+    would map to the wrong millimetres, limits included); an explicit `rig_file` that names no such gripper too.
+    """
+    from .config import check_device_path, parse_host_port
+    from .drivers.robotiq_codec import model_profile, whole_envelope
+
+    if (port is None) == (tcp is None):
+        raise UsageError("name the gripper with either --port PORT or --tcp HOST:PORT (see `gripkit devices`)")
+    if port is not None:
+        check_device_path(port, "--port")
+    address = parse_host_port(tcp, "--tcp") if tcp is not None else None
+    profile = model_profile(model or "2F-85")
+    named = GripperConfig(port=port, tcp=address, slave_id=slave_id, baud=baud, model=profile.model,
+                          serial=serial or None, limits=whole_envelope(profile))
+    path = rig_file if rig_file is not None else (cwd or Path.cwd()) / DEFAULT_RIG_FILE
+    if rig_file is None and not path.is_file():
+        return NamedGripper(named, None, None)
+    config = load_rig_file(path)
+    matches = [(agent, cfg) for agent, cfg in zip(AGENTS, config.grippers, strict=True) if cfg.is_gripper(named)]
+    if not matches:
+        if rig_file is not None:
+            raise UsageError(f"rig file {path} names no gripper at {named.where} with slave id {slave_id}"
+                             + (f" or serial {serial}" if serial else ""))
+        return NamedGripper(named, None, None)
+    if len(matches) > 1:
+        raise UsageError(f"the gripper at {named.where} with serial {serial} matches both grippers of rig file "
+                         f"{path} (one by its address, one by its serial); check --serial")
+    agent, cfg = matches[0]
+    if model is not None and profile.model != cfg.model:
+        raise UsageError(f"--model {model} contradicts rig file {path}, which names the gripper at {cfg.where} "
+                         f"a {cfg.model}")
+    if serial and cfg.serial and serial != cfg.serial:
+        raise UsageError(f"--serial {serial} contradicts rig file {path}, which names the gripper at {cfg.where} "
+                         f"serial {cfg.serial}")
+    if cfg.slave_id != slave_id:
+        raise UsageError(f"--slave-id {slave_id} contradicts rig file {path}, which gives the gripper with serial "
+                         f"{cfg.serial} slave id {cfg.slave_id}")
+    return NamedGripper(replace(named, model=cfg.model, serial=cfg.serial, limits=cfg.limits), path, agent)
+
+
+def _span(limits: GripperLimits) -> str:
+    return f"{limits.min_opening_mm:g}..{limits.max_opening_mm:g} mm"
 
 
 def stored_calibration(cfg: GripperConfig, store: CalibrationStore) -> Calibration | None:

@@ -29,13 +29,14 @@ def calibration_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return path
 
 
-def gripkit(*args: str) -> subprocess.CompletedProcess[str]:
+def gripkit(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "gripkit.cli", *args],
         capture_output=True,
         text=True,
         timeout=60,
         env=os.environ,
+        cwd=cwd,
     )
 
 
@@ -101,7 +102,7 @@ def test_activate_move_open_close_and_status(sim: SimGripper) -> None:
     again = gripkit("gripper", "activate", *sim.connection())
     assert again.returncode == 0 and "left alone" in again.stdout and again.stderr == ""
 
-    moved = gripkit("gripper", "move", "--width", "40", "--speed", "150", *sim.connection())
+    moved = gripkit("gripper", "move", "--width", "40", "--speed", "150", "--no-limits", *sim.connection())
     assert moved.returncode == 0, moved.stderr
     assert "at_target" in moved.stdout
     status = status_json(sim)
@@ -111,13 +112,16 @@ def test_activate_move_open_close_and_status(sim: SimGripper) -> None:
     assert status["fault"] == 0 and status["fault_text"] == "no fault"
     assert status["current_ma"] == 0.0
 
-    closed = gripkit("gripper", "close", "--speed", "150", *sim.connection())
+    refused = gripkit("gripper", "close", "--speed", "150", *sim.connection())
+    assert_one_line_failure(refused, 2, "no rig file names the gripper at", "motion refused", "--no-limits")
+    assert abs(float(status_json(sim)["width_mm"]) - 40.0) < 0.4, "nothing moved"  # type: ignore[arg-type]
+    closed = gripkit("gripper", "close", "--speed", "150", "--no-limits", *sim.connection())
     assert closed.returncode == 0 and closed.stdout.startswith("width 0.0 mm, at_target")
-    # no rig file names this gripper: one warning line, before it moves, that nothing limits it
-    assert closed.stderr.startswith("gripkit: warning: no rig file names the gripper at ") and "--rig" in closed.stderr
+    # --no-limits said so: one warning line, before it moves, that nothing limits it
+    assert closed.stderr.startswith("gripkit: warning: --no-limits: no rig file names the gripper at ")
     assert len(closed.stderr.strip().splitlines()) == 1
     assert "0..85 mm of a 2F-85" in activated.stderr  # activation says what it will sweep
-    opened = gripkit("gripper", "open", "--speed", "150", *sim.connection())
+    opened = gripkit("gripper", "open", "--speed", "150", "--no-limits", *sim.connection())
     assert opened.returncode == 0 and opened.stdout.startswith("width 85.0 mm, at_target")
 
 
@@ -127,7 +131,7 @@ def test_closing_on_an_object_over_tcp_reports_contact_and_current() -> None:
         host, port = sim.address.split(":")
         assert host == "127.0.0.1" and int(port) > 0
         assert gripkit("gripper", "activate", *sim.connection()).returncode == 0
-        closed = gripkit("gripper", "close", "--force", "60", "--speed", "150", *sim.connection())
+        closed = gripkit("gripper", "close", "--force", "60", "--speed", "150", "--no-limits", *sim.connection())
         assert closed.returncode == 0, closed.stderr
         status = status_json(sim)
         assert status["object"] == "contact_closing"
@@ -139,7 +143,9 @@ def test_closing_on_an_object_over_tcp_reports_contact_and_current() -> None:
 
 def test_calibrate_stores_the_counts_for_later_commands(sim: SimGripper, calibration_file: Path) -> None:
     assert gripkit("gripper", "activate", *sim.connection()).returncode == 0
-    result = gripkit("gripper", "calibrate", *sim.connection())
+    assert_one_line_failure(gripkit("gripper", "calibrate", *sim.connection()), 2, "calibration refused",
+                            "--no-limits")
+    result = gripkit("gripper", "calibrate", "--no-limits", *sim.connection())
     assert result.returncode == 0, result.stderr
     assert "3 counts open, 230 closed" in result.stdout
     stored = json.loads(calibration_file.read_text())
@@ -156,7 +162,7 @@ def test_quiet_keeps_the_warnings_that_keep_hands_clear(sim: SimGripper, calibra
     activated = gripkit("--quiet", "gripper", "activate", "--reset", *sim.connection())
     assert activated.returncode == 0, activated.stderr
     assert "gripkit: warning: activation sweeps the fingers fully open and fully closed" in activated.stderr
-    calibrated = gripkit("--quiet", "gripper", "calibrate", *sim.connection())
+    calibrated = gripkit("--quiet", "gripper", "calibrate", "--no-limits", *sim.connection())
     assert calibrated.returncode == 0, calibrated.stderr
     assert "gripkit: warning: calibration opens and closes the fingers fully: the jaws must be empty" in (
         calibrated.stderr)
@@ -226,18 +232,19 @@ def test_latched_fault_is_refused_and_recovered_with_reset() -> None:
         assert_one_line_failure(
             gripkit("gripper", "activate", "--port", path), 4, "0x0E", "overcurrent", "--reset"
         )
-        assert_one_line_failure(gripkit("gripper", "move", "--width", "30", "--port", path), 4, "0x0E")
+        assert_one_line_failure(gripkit("gripper", "move", "--width", "30", "--no-limits", "--port", path), 4,
+                                "0x0E")
         recovered = gripkit("gripper", "activate", "--reset", "--port", path)
         assert recovered.returncode == 0, recovered.stderr
-        moved = gripkit("gripper", "move", "--width", "30", "--no-wait", "--port", path)
+        moved = gripkit("gripper", "move", "--width", "30", "--no-wait", "--no-limits", "--port", path)
         assert moved.returncode == 0 and "moving" in moved.stdout
 
 
 @pytest.mark.parametrize("timeout", ["0", "-1", "nan"])
 def test_a_timeout_that_is_not_positive_moves_nothing(sim: SimGripper, timeout: str) -> None:
     assert gripkit("gripper", "activate", *sim.connection()).returncode == 0
-    assert gripkit("gripper", "move", "--width", "60", *sim.connection()).returncode == 0
-    result = gripkit("gripper", "move", "--width", "30", "--timeout", timeout, *sim.connection())
+    assert gripkit("gripper", "move", "--width", "60", "--no-limits", *sim.connection()).returncode == 0
+    result = gripkit("gripper", "move", "--width", "30", "--timeout", timeout, "--no-limits", *sim.connection())
     assert_one_line_failure(result, 2, f"--timeout {float(timeout)}: must be a number > 0 and <= 600 s")
     assert abs(status_json(sim)["width_mm"] - 60.0) < 0.4
 

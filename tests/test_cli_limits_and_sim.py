@@ -74,11 +74,58 @@ def test_rig_file_limits_protect_the_sensors(tmp_path: Path) -> None:
         assert sim.stop() == 0
 
 
+TCP_RIG = """
+[agent1.gripper]
+tcp = "127.0.0.1:{port}"
+min_opening_mm = 20.0
+max_speed_mm_s = 150.0
+[agent1.sensor]
+serial = "AAAA-AAAA"
+[agent2.gripper]
+port = "{link}"
+min_opening_mm = 15.0
+max_speed_mm_s = 150.0
+[agent2.sensor]
+serial = "BBBB-BBBB"
+"""
+
+
+def test_no_spelling_of_an_address_skips_the_rig_files_limits(tmp_path: Path) -> None:
+    """./gripkit.toml names agent 1 at 127.0.0.1:PORT (min 20 mm) and agent 2 by a link to its tty (min 15 mm):
+    every other spelling of either gets those limits; `close` stops there, `calibrate` asks for --full-stroke."""
+    tcp, pty = SimGripper("--tcp", "0"), SimGripper()
+    try:
+        port = tcp.address.rsplit(":", 1)[1]
+        link = tmp_path / "usb-FTDI_FT230X_DQ00TEST-if00-port0"
+        link.symlink_to(pty.address)
+        (tmp_path / "gripkit.toml").write_text(TCP_RIG.format(port=port, link=link))
+        for sim in (tcp, pty):
+            assert gripkit("gripper", "activate", *sim.connection(), cwd=tmp_path).returncode == 0
+        for host in ("localhost", "127.1", "127.0.0.1"):
+            opened = gripkit("gripper", "open", "--speed", "150", "--tcp", f"{host}:{port}", cwd=tmp_path)
+            assert opened.returncode == 0, opened.stderr
+            closed = gripkit("gripper", "close", "--speed", "150", "--tcp", f"{host}:{port}", cwd=tmp_path)
+            assert closed.returncode == 0 and closed.stderr == "", closed.stderr
+            assert 20.0 <= width_of(closed.stdout) <= 20.4, (host, closed.stdout)  # one count is 0.37 mm
+            calibrate = gripkit("gripper", "calibrate", "--tcp", f"{host}:{port}", cwd=tmp_path)
+            assert_one_line_failure(calibrate, 2, "limits the gripper at", "to 20..85 mm", "--full-stroke")
+        closed = gripkit("gripper", "close", "--speed", "150", "--port", pty.address, cwd=tmp_path)
+        assert closed.returncode == 0 and 15.0 <= width_of(closed.stdout) <= 15.4, closed.stdout
+        calibrate = gripkit("gripper", "calibrate", "--port", pty.address, "--no-limits", cwd=tmp_path)
+        assert_one_line_failure(calibrate, 2, "to 15..85 mm", "--full-stroke")
+        assert "--no-limits is not needed" in calibrate.stderr, "the rig's limits still apply"
+        elsewhere = gripkit("gripper", "close", "--tcp", f"127.0.0.2:{port}", cwd=tmp_path)
+        assert_one_line_failure(elsewhere, 2, f"no rig file names the gripper at tcp://127.0.0.2:{port}",
+                                "motion refused", "--no-limits")
+    finally:
+        assert tcp.stop() == 0 and pty.stop() == 0
+
+
 def test_sim_gripper_holds_a_catalog_object() -> None:
     sim = SimGripper("--tcp", "0", "--object", "pvc_pipe")
     try:
         assert gripkit("gripper", "activate", *sim.connection()).returncode == 0
-        closed = gripkit("gripper", "close", "--speed", "150", "--force", "30", *sim.connection())
+        closed = gripkit("gripper", "close", "--speed", "150", "--force", "30", "--no-limits", *sim.connection())
         assert closed.returncode == 0, closed.stderr
         status = json.loads(gripkit("gripper", "status", "--json", *sim.connection()).stdout)
         assert status["object"] == "contact_closing"

@@ -88,9 +88,102 @@ def test_two_names_of_one_serial_device_are_a_duplicated_port(tmp_path: Path) ->
     text = GOOD.replace('tcp = "192.168.1.10:54321"', f'port = "{tmp_path / "ttyUSB0"}"').replace(
         'port = "/dev/ttyUSB0"', f'port = "{link}"'
     )
-    with pytest.raises(ConfigError, match="are the same device") as info:
+    with pytest.raises(ConfigError, match="which reach the same device") as info:
         load_rig_file(write(tmp_path, text))
     assert "agent1.gripper" in str(info.value) and "agent2.gripper" in str(info.value)
+
+
+@pytest.mark.parametrize("spelling", ["localhost", "127.1", "127.0.0.1", "LOCALHOST"])
+def test_two_spellings_of_one_socket_are_a_duplicated_port(tmp_path: Path, spelling: str) -> None:
+    text = GOOD.replace('port = "/dev/ttyUSB0"', 'tcp = "127.0.0.1:54321"').replace(
+        'tcp = "192.168.1.10:54321"', f'tcp = "{spelling}:54321"')
+    with pytest.raises(ConfigError, match="agent1.gripper and agent2.gripper both use"):
+        load_rig_file(write(tmp_path, text))
+
+
+def test_two_grippers_with_one_serial_are_refused(tmp_path: Path) -> None:
+    text = GOOD.replace('model = "2F-85"', 'model = "2F-85"\nserial = "GR-1"').replace(
+        'model = "2F-140"', 'model = "2F-140"\nserial = "GR-1"')
+    with pytest.raises(ConfigError, match="both name serial GR-1"):
+        load_rig_file(write(tmp_path, text))
+
+
+# ------------------------------------------------------------------ a gripper named on the command line
+NAMED_RIG = """
+[agent1.gripper]
+tcp = "127.0.0.1:{port}"
+min_opening_mm = 20.0
+[agent1.sensor]
+serial = "AAAA-AAAA"
+[agent2.gripper]
+port = "{tty}"
+serial = "GR-0002"
+min_opening_mm = 12.0
+[agent2.sensor]
+serial = "BBBB-BBBB"
+"""
+
+
+@pytest.fixture
+def named_rig(tmp_path: Path) -> Path:
+    (tmp_path / "ttyUSB3").touch()
+    (tmp_path / "by-id").mkdir()
+    (tmp_path / "by-id" / "usb-FTDI_FT230X_DQ00XYZ-if00-port0").symlink_to(tmp_path / "ttyUSB3")
+    (tmp_path / "gripkit.toml").write_text(NAMED_RIG.format(port=5020, tty=tmp_path / "ttyUSB3"))
+    return tmp_path
+
+
+@pytest.mark.parametrize("host", ["127.0.0.1", "localhost", "127.1", "LocalHost", "0x7f000001", "2130706433"])
+def test_any_spelling_of_the_rig_files_socket_gets_its_limits(named_rig: Path, host: str) -> None:
+    from gripkit.rig import name_gripper
+
+    named = name_gripper(port=None, tcp=f"{host}:5020", slave_id=9, baud=115200, cwd=named_rig)
+    assert (named.agent, named.rig_file, named.config.limits.min_opening_mm) == (1, named_rig / "gripkit.toml", 20)
+    assert named.config.tcp == (host, 5020), "opened as given"
+    named.check_may_move(no_limits=False)
+
+
+def test_a_serial_link_gets_the_limits_of_the_tty_it_names(named_rig: Path) -> None:
+    from gripkit.rig import name_gripper
+
+    link = named_rig / "by-id" / "usb-FTDI_FT230X_DQ00XYZ-if00-port0"
+    named = name_gripper(port=str(link), tcp=None, slave_id=9, baud=115200, cwd=named_rig)
+    assert (named.agent, named.config.limits.min_opening_mm, named.config.serial) == (2, 12.0, "GR-0002")
+    by_serial = name_gripper(port="/dev/ttyUSB9", tcp=None, slave_id=9, baud=115200, serial="GR-0002",
+                             cwd=named_rig)
+    assert (by_serial.agent, by_serial.config.limits.min_opening_mm) == (2, 12.0), "the serial finds its entry"
+
+
+def test_a_gripper_no_rig_file_names_moves_only_with_no_limits(named_rig: Path) -> None:
+    from gripkit.errors import LimitError
+    from gripkit.rig import name_gripper
+
+    for tcp in ("127.0.0.1:5021", "127.0.0.2:5020"):  # another port, another host
+        named = name_gripper(port=None, tcp=tcp, slave_id=9, baud=115200, cwd=named_rig)
+        assert named.agent is None and named.config.limits.min_opening_mm == 0.0
+        with pytest.raises(LimitError, match=f"no rig file names the gripper at tcp://{tcp} .*add --no-limits"):
+            named.check_may_move(no_limits=False)
+        named.check_may_move(no_limits=True)
+    other_slave = name_gripper(port=None, tcp="localhost:5020", slave_id=5, baud=115200, cwd=named_rig)
+    assert other_slave.agent is None
+    nothing = name_gripper(port=None, tcp="localhost:5020", slave_id=9, baud=115200, cwd=named_rig / "by-id")
+    with pytest.raises(LimitError, match="no rig file names"):
+        nothing.check_may_move(no_limits=False)
+
+
+def test_what_contradicts_the_matching_entry_is_refused(named_rig: Path) -> None:
+    from gripkit.rig import name_gripper
+
+    rig = named_rig / "gripkit.toml"
+    with pytest.raises(UsageError, match="--model 2F-140 contradicts rig file .* a 2F-85"):
+        name_gripper(port=None, tcp="localhost:5020", slave_id=9, baud=115200, model="2F-140", cwd=named_rig)
+    with pytest.raises(UsageError, match="--serial GR-9 contradicts rig file .* serial GR-0002"):
+        name_gripper(port=str(named_rig / "ttyUSB3"), tcp=None, slave_id=9, baud=115200, serial="GR-9",
+                     cwd=named_rig)
+    with pytest.raises(UsageError, match="matches both grippers"):
+        name_gripper(port=None, tcp="127.1:5020", slave_id=9, baud=115200, serial="GR-0002", cwd=named_rig)
+    with pytest.raises(UsageError, match=f"rig file {rig} names no gripper at tcp://localhost:5021"):
+        name_gripper(port=None, tcp="localhost:5021", slave_id=9, baud=115200, rig_file=rig)
 
 
 def test_missing_rig_file(tmp_path: Path) -> None:

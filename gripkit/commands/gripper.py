@@ -2,20 +2,22 @@
 
 Every command names the gripper with `--port PORT` (RS-485 adapter) or `--tcp HOST:PORT` (RTU over TCP,
 e.g. a UR tool port or `gripkit sim gripper --tcp`). Where a rig file (`gripkit gripper --rig RIG.toml ...`,
-or ./gripkit.toml) names that gripper, its model and configured limits apply, so `close` stops at the sensors'
-safe minimum; otherwise `--model` (default 2F-85) and its whole envelope do. Requests outside the limits are
-refused before anything is sent. Calibrations are stored by the gripper's serial where the rig file gives one,
-else per "port:slave id", in the calibration file ($GRIPKIT_CALIBRATION, default
-~/.config/gripkit/calibration.json), and used by later commands and by the rig.
+or ./gripkit.toml) names that gripper, however its address is spelled (`gripkit.rig.name_gripper`), its model
+and configured limits apply, so `close` stops at the sensors' safe minimum; a gripper no rig file names moves
+only with `--no-limits` (then over its model's whole envelope). Requests outside the limits are refused before
+anything is sent; a stop signal or fault mid-motion stops the fingers where they are (docs/safety.md).
+Calibrations are stored by the gripper's serial where the rig file gives one, else per "port:slave id", in the
+calibration file ($GRIPKIT_CALIBRATION, default ~/.config/gripkit/calibration.json), and used by later
+commands and by the rig.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import typer
 
@@ -23,6 +25,9 @@ if TYPE_CHECKING:
     from ..config import GripperConfig
     from ..drivers.base import GripperLimits, GripperStatus
     from ..drivers.robotiq import RobotiqGripper
+    from ..rig import NamedGripper
+
+T = TypeVar("T")
 
 gripper_app = typer.Typer(
     help="Drive one Robotiq 2F gripper: activate, calibrate, move, open, close, status.",
@@ -60,10 +65,18 @@ BAUD = typer.Option(115200, "--baud", help="Baud rate (Robotiq default 115200)."
 MODEL = typer.Option(
     None, "--model", help="Gripper model: 2F-85 or 2F-140 (default: the rig file's for this gripper, else 2F-85)."
 )
+SERIAL = typer.Option(
+    None, "--serial", help="The gripper's serial (as the rig file's `serial`): finds its rig file entry and "
+    "calibration wherever it is plugged in."
+)
 TIMEOUT = typer.Option(10.0, "--timeout", help="Seconds to wait for activation or motion.")
 SPEED = typer.Option(None, "--speed", help="Finger speed in mm/s (default: half the model's top speed).")
 FORCE = typer.Option(None, "--force", help="Force setting in percent 0..100 (default 25).")
 NO_WAIT = typer.Option(False, "--no-wait", help="Send the command and return without waiting for the motion.")
+NO_LIMITS = typer.Option(
+    False, "--no-limits",
+    help="Drive a gripper no rig file names over its whole stroke (nothing keeps the fingers off the sensors).",
+)
 
 _SWEEP_WARNING = ("activation sweeps the fingers fully open and fully closed ({stroke}), whatever the limits: "
                   "keep hands, objects and the sensors' gels clear")
@@ -76,6 +89,7 @@ def activate(
     slave_id: int = SLAVE_ID,
     baud: int = BAUD,
     model: str | None = MODEL,
+    serial: str | None = SERIAL,
     reset: bool = typer.Option(
         False, "--reset", help="Reset first (clears a latched fault; re-activates even an active gripper)."
     ),
@@ -83,7 +97,8 @@ def activate(
 ) -> None:
     """Activate the gripper (left alone if it is already active)."""
     _check_timeout(timeout)
-    with _connect(port, tcp, slave_id, baud, model) as gripper:
+    named = _named(port, tcp, slave_id, baud, model, serial)
+    with _connect(named.config) as gripper:
         before = gripper.status()
         if before.activated and not reset and not before.fault_major:
             typer.echo(f"already active: left alone ({_summary(before)})")
@@ -101,12 +116,14 @@ def calibrate(
     slave_id: int = SLAVE_ID,
     baud: int = BAUD,
     model: str | None = MODEL,
+    serial: str | None = SERIAL,
     timeout: float = TIMEOUT,
     full_stroke: bool = typer.Option(
         False, "--full-stroke",
         help="Calibrate although a rig file limits this gripper's opening (take the sensors off first: the "
         "fingers close fully).",
     ),
+    no_limits: bool = NO_LIMITS,
 ) -> None:
     """With EMPTY jaws: open and close fully, record the position counts, store them for this gripper."""
     from ..drivers.robotiq import CalibrationStore
@@ -114,18 +131,19 @@ def calibrate(
     from ..errors import LimitError
 
     _check_timeout(timeout)
-    _check_link(slave_id, baud)
-    model, limits = _envelope(model, port, tcp, slave_id)
-    stroke_mm = model_profile(model).stroke_mm
-    if (limits.min_opening_mm > 0 or limits.max_opening_mm < stroke_mm) and not full_stroke:
+    named = _named(port, tcp, slave_id, baud, model, serial)
+    named.check_may_move(no_limits=no_limits, activity="calibration")
+    limits = named.config.limits
+    if (limits.min_opening_mm > 0 or limits.max_opening_mm < model_profile(named.config.model).stroke_mm) and (
+            not full_stroke):
         raise LimitError(
-            f"the rig file limits the gripper at {port or tcp} to {limits.min_opening_mm:g}..{limits.max_opening_mm:g}"
-            " mm (its sensors' safe range), and calibration drives the fingers fully open and closed; take the "
-            "sensors off, empty the jaws and add --full-stroke"
+            f"rig file {named.rig_file} limits the gripper at {named.where} to {limits.min_opening_mm:g}.."
+            f"{limits.max_opening_mm:g} mm (its sensors' safe range), and calibration drives the fingers fully "
+            "open and closed; take the sensors off, empty the jaws and add --full-stroke"
         )
-    with _connect(port, tcp, slave_id, baud, model, full_stroke=full_stroke) as gripper:
+    with _connect(named.full_stroke()) as gripper:
         _warn("calibration opens and closes the fingers fully: the jaws must be empty")
-        calibration = gripper.calibrate(timeout)
+        calibration = _guarded(gripper, f"calibration at {named.where}", lambda: gripper.calibrate(timeout))
         store = CalibrationStore()
         store.save(gripper.calibration_key, calibration, model=gripper.model)
         typer.echo(
@@ -144,11 +162,14 @@ def move(
     slave_id: int = SLAVE_ID,
     baud: int = BAUD,
     model: str | None = MODEL,
+    serial: str | None = SERIAL,
     no_wait: bool = NO_WAIT,
     timeout: float = TIMEOUT,
+    no_limits: bool = NO_LIMITS,
 ) -> None:
     """Move the fingers to an opening (checked against the limits before anything is sent)."""
-    _move(width, speed, force, port, tcp, slave_id, baud, model, no_wait, timeout)
+    named = _named(port, tcp, slave_id, baud, model, serial)
+    _move(named, "move", width, speed, force, no_wait, timeout, no_limits)
 
 
 @gripper_app.command("open")
@@ -160,13 +181,14 @@ def open_(
     slave_id: int = SLAVE_ID,
     baud: int = BAUD,
     model: str | None = MODEL,
+    serial: str | None = SERIAL,
     no_wait: bool = NO_WAIT,
     timeout: float = TIMEOUT,
+    no_limits: bool = NO_LIMITS,
 ) -> None:
     """Open the fingers fully."""
-    _check_link(slave_id, baud)
-    width = _envelope(model, port, tcp, slave_id)[1].max_opening_mm
-    _move(width, speed, force, port, tcp, slave_id, baud, model, no_wait, timeout)
+    named = _named(port, tcp, slave_id, baud, model, serial)
+    _move(named, "open", named.config.limits.max_opening_mm, speed, force, no_wait, timeout, no_limits)
 
 
 @gripper_app.command("close")
@@ -178,13 +200,14 @@ def close(
     slave_id: int = SLAVE_ID,
     baud: int = BAUD,
     model: str | None = MODEL,
+    serial: str | None = SERIAL,
     no_wait: bool = NO_WAIT,
     timeout: float = TIMEOUT,
+    no_limits: bool = NO_LIMITS,
 ) -> None:
     """Close the fingers (they stop on an object at the force setting)."""
-    _check_link(slave_id, baud)
-    width = _envelope(model, port, tcp, slave_id)[1].min_opening_mm
-    _move(width, speed, force, port, tcp, slave_id, baud, model, no_wait, timeout)
+    named = _named(port, tcp, slave_id, baud, model, serial)
+    _move(named, "close", named.config.limits.min_opening_mm, speed, force, no_wait, timeout, no_limits)
 
 
 @gripper_app.command("status")
@@ -194,10 +217,11 @@ def status(
     slave_id: int = SLAVE_ID,
     baud: int = BAUD,
     model: str | None = MODEL,
+    serial: str | None = SERIAL,
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Read and print the gripper status."""
-    with _connect(port, tcp, slave_id, baud, model) as gripper:
+    with _connect(_named(port, tcp, slave_id, baud, model, serial).config) as gripper:
         current = gripper.status()
         if as_json:
             data = current.to_json()
@@ -220,74 +244,50 @@ def status(
 
 # ------------------------------------------------------------------------------------ helpers
 def _move(
+    named: NamedGripper,
+    command: str,
     width: float,
     speed: float | None,
     force: float | None,
-    port: str | None,
-    tcp: str | None,
-    slave_id: int,
-    baud: int,
-    model: str | None,
     no_wait: bool,
     timeout: float,
+    no_limits: bool,
 ) -> None:
+    """Check everything before connecting (a refused request sends nothing), then move inside the guarded path:
+    a stop signal or a fault mid-motion stops the fingers where they are."""
     if not no_wait:
         _check_timeout(timeout)
+    _check_request(width, speed, force, named.config.model, named.config.limits)
+    named.check_may_move(no_limits=no_limits)
+    with _connect(named.config) as gripper:
+
+        def motion() -> GripperStatus:
+            current = gripper.move(width, speed_mm_s=speed, force_pct=force)
+            return current if no_wait else gripper.wait_motion(timeout)
+
+        typer.echo(_summary(_guarded(gripper, f"gripper {command} at {named.where}", motion)))
+
+
+def _guarded(gripper: RobotiqGripper, activity: str, action: Callable[[], T]) -> T:
+    """`action` on the one guarded path (`gripkit.guard`): Ctrl-C, SIGTERM, SIGHUP or a fault stop the fingers
+    where they are and end the command in one line (exit 130 for a signal)."""
+    from ..drivers.base import SingleGripper
+    from ..guard import guarded
+
+    with guarded(SingleGripper(gripper), activity):
+        return action()
+
+
+def _named(
+    port: str | None, tcp: str | None, slave_id: int, baud: int, model: str | None, serial: str | None
+) -> NamedGripper:
+    """The gripper the flags name, matched against the rig file (`--rig`, else ./gripkit.toml) by the library
+    (`gripkit.rig.name_gripper`); the link settings are checked first, before any port is opened."""
+    from ..rig import name_gripper
+
     _check_link(slave_id, baud)
-    _check_request(width, speed, force, *_envelope(model, port, tcp, slave_id))
-    if _rig_gripper(port, tcp, slave_id) is None:  # once per command, before anything moves
-        _warn(f"no rig file names the gripper at {port or tcp}, so no opening limit keeps its fingers off the "
-              "sensors (`close` presses them together); add it to ./gripkit.toml (`gripkit devices --write-rig "
-              "gripkit.toml`) or pass --rig FILE")
-    with _connect(port, tcp, slave_id, baud, model) as gripper:
-        current = gripper.move(width, speed_mm_s=speed, force_pct=force)
-        if not no_wait:
-            current = gripper.wait_motion(timeout)
-        typer.echo(_summary(current))
-
-
-def _envelope(model: str | None, port: str | None, tcp: str | None, slave_id: int) -> tuple[str, GripperLimits]:
-    """The model and limits of this gripper: the rig file's where it names the gripper (a `--model` that
-    contradicts it is refused: counts would map to the wrong millimetres, limits included), else `--model`
-    (default 2F-85) with the model's whole envelope."""
-    from ..drivers.robotiq_codec import model_profile, whole_envelope
-    from ..errors import UsageError
-
-    _check_named(port, tcp)  # first: what follows (and a command's warnings) name the gripper
-    configured = _rig_gripper(port, tcp, slave_id)
-    if configured is not None:
-        path, cfg = configured
-        if model is not None and model_profile(model).model != cfg.model:
-            raise UsageError(
-                f"--model {model} contradicts rig file {path}, which names the gripper at {cfg.where} a {cfg.model}"
-            )
-        return cfg.model, cfg.limits
-    profile = model_profile(model or "2F-85")
-    return profile.model, whole_envelope(profile)
-
-
-def _rig_gripper(port: str | None, tcp: str | None, slave_id: int) -> tuple[Path, GripperConfig] | None:
-    """The rig file (--rig, else ./gripkit.toml if present) and its entry for this gripper, if it names it."""
-    from ..config import DEFAULT_RIG_FILE, check_device_path, load_rig_file, parse_host_port
-    from ..errors import UsageError
-
-    if port is not None:
-        check_device_path(port, "--port")
-    explicit = bool(_rig_file)
-    path = _rig_file[0] if explicit else DEFAULT_RIG_FILE
-    if not explicit and not path.is_file():
-        return None
-    config = load_rig_file(path)
-    address = parse_host_port(tcp, "--tcp") if tcp is not None else None
-    for gripper in config.grippers:
-        same_port = (
-            port is not None and gripper.port is not None and os.path.realpath(gripper.port) == os.path.realpath(port)
-        )
-        if (same_port or (address is not None and gripper.tcp == address)) and gripper.slave_id == slave_id:
-            return path, gripper
-    if explicit:
-        raise UsageError(f"rig file {path} names no gripper at {port or tcp} with slave id {slave_id}")
-    return None
+    return name_gripper(port=port, tcp=tcp, slave_id=slave_id, baud=baud, model=model, serial=serial,
+                        rig_file=_rig_file[0] if _rig_file else None)
 
 
 def _check_request(
@@ -320,44 +320,12 @@ def _check_link(slave_id: int, baud: int) -> None:
     check("--baud", baud, BAUD)
 
 
-
-def _check_named(port: str | None, tcp: str | None) -> None:
-    """Exactly one of --port and --tcp names the gripper."""
-    from ..errors import UsageError
-
-    if (port is None) == (tcp is None):
-        raise UsageError("name the gripper with either --port PORT or --tcp HOST:PORT (see `gripkit devices`)")
-
-
-def _connect(
-    port: str | None, tcp: str | None, slave_id: int, baud: int, model: str | None, *, full_stroke: bool = False
-) -> RobotiqGripper:
-    """Open the named gripper within its limits (`full_stroke`: the model's whole envelope, for calibration),
-    the way the rig opens its grippers (`gripkit.rig.open_gripper`: the same calibration lookup by serial or
-    address, refusing one measured on another model)."""
+def _connect(config: GripperConfig) -> RobotiqGripper:
+    """Open the named gripper the way the rig opens its grippers (`gripkit.rig.open_gripper`: the same
+    calibration lookup by serial or address, refusing one measured on another model or implausible)."""
     from ..rig import open_gripper
 
-    _check_link(slave_id, baud)
-    _check_named(port, tcp)
-    return open_gripper(_named_gripper(port, tcp, slave_id, baud, model, full_stroke=full_stroke))
-
-
-def _named_gripper(
-    port: str | None, tcp: str | None, slave_id: int, baud: int, model: str | None, *, full_stroke: bool
-) -> GripperConfig:
-    """The gripper the flags name, as a rig file entry: at the flags' address, with the model, limits and serial
-    of the rig file's entry for it where there is one."""
-    from ..config import GripperConfig, parse_host_port
-    from ..drivers.robotiq_codec import model_profile, whole_envelope
-
-    configured = _rig_gripper(port, tcp, slave_id)
-    model, limits = _envelope(model, port, tcp, slave_id)
-    if full_stroke:
-        limits = whole_envelope(model_profile(model))
-    return GripperConfig(
-        port=port, tcp=parse_host_port(tcp, "--tcp") if tcp is not None else None, slave_id=slave_id, baud=baud,
-        model=model, serial=configured[1].serial if configured is not None else None, limits=limits,
-    )
+    return open_gripper(config)
 
 
 def _summary(current: GripperStatus) -> str:
