@@ -130,16 +130,18 @@ def open_gripper(
     clock: Clock | None = None,
     store: CalibrationStore | None = None,
     warn_if_uncalibrated: bool = False,
+    recalibrating: bool = False,
 ) -> RobotiqGripper:
     """Connect to one gripper with its stored calibration (`stored_calibration`), within `cfg.limits`; the rig
-    and `gripkit gripper` both open grippers here.
+    and `gripkit gripper` both open grippers here. `recalibrating`: with the nominal counts, without reading the
+    stored entry (the one being replaced may be what is wrong).
 
     The limits are millimetres, enforced through the counts <-> mm calibration: with the model's nominal counts
     instead of this gripper's own, `min_opening_mm` could land millimetres closer than the sensors allow.
     """
     from .drivers.robotiq import CalibrationStore, RobotiqGripper
 
-    calibration = stored_calibration(cfg, store or CalibrationStore())
+    calibration = None if recalibrating else stored_calibration(cfg, store or CalibrationStore())
     gripper = RobotiqGripper.connect(
         gripper_address(cfg), slave_id=cfg.slave_id, model=cfg.model, name=name, limits=cfg.limits,
         clock=clock, serial=cfg.serial, calibration=calibration,

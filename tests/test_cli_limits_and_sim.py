@@ -201,3 +201,28 @@ def test_hand_driven_grippers_follow_the_rigs_calibration_rules(tmp_path: Path, 
         assert_one_line_failure(refused, 2, f"entry '{sim.address}:9' was measured on a 2F-140", "2F-85")
     finally:
         assert sim.stop() == 0
+
+
+def test_an_implausible_calibration_is_refused_before_anything_moves(tmp_path: Path, calibration_file: Path) -> None:
+    """Counts 0 open and 255 closed on a 2F-85 made `close` report 20 mm with the fingers at 13 mm: refused in one
+    line naming the file, the gripper's key and the counts; the fingers stay where they were."""
+    from gripkit.drivers.robotiq import Calibration, CalibrationStore
+
+    sim = SimGripper()
+    try:
+        rig = tmp_path / "rig.toml"
+        rig.write_text(RIG.format(port=sim.address).replace('min_opening_mm = 10.0', 'serial = "GR-0001"\n'
+                                                            'min_opening_mm = 20.0', 1))
+        assert gripkit("gripper", "activate", "--port", sim.address).returncode == 0
+        assert gripkit("gripper", "--rig", str(rig), "open", "--port", sim.address).returncode == 0
+        CalibrationStore(calibration_file).save("GR-0001", Calibration(0, 255), model="2F-85")
+        closed = gripkit("gripper", "--rig", str(rig), "close", "--port", sim.address)
+        assert_one_line_failure(closed, 2, str(calibration_file), "'GR-0001'", "0 counts open and 255 closed",
+                                "2F-85")
+        status = json.loads(gripkit("gripper", "status", "--json", "--port", sim.address).stdout)
+        assert abs(status["width_mm"] - 70.0) < 0.4, "nothing moved"
+        again = gripkit("gripper", "--rig", str(rig), "calibrate", "--full-stroke", "--port", sim.address)
+        assert again.returncode == 0 and "calibrated GR-0001: 3 counts open, 230 closed" in again.stdout, (
+            "the bad entry does not stand in the way of the calibration that replaces it")
+    finally:
+        assert sim.stop() == 0

@@ -11,7 +11,7 @@ import os
 import pty
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import pytest
@@ -28,6 +28,7 @@ from gripkit.errors import (
     DeviceTimeout,
     GripperFault,
     LimitError,
+    UsageError,
 )
 from gripkit.sim.gripper_model import MOVING_CURRENT_MA, ElasticObject, GripperModel
 from gripkit.sim.robotiq_emulator import RobotiqEmulator
@@ -521,3 +522,87 @@ def test_calibration_store_keys_files_and_errors(tmp_path: Path, monkeypatch: py
     (tmp_path / "odd.json").write_text('{"version": 1, "grippers": {"SN1": {"counts_open": 9}}}')
     with pytest.raises(ConfigError, match="'SN1' is malformed"):
         CalibrationStore(tmp_path / "odd.json").load("SN1")
+
+
+# ------------------------------------------------------------------------- implausible calibrations
+def test_a_calibration_no_2f85_reads_is_refused_and_not_stored(transport: str, tmp_path: Path) -> None:
+    """A gripper whose ends read 0 and 255 counts (blocked, or not a 2F-85): `close` would report 20 mm while the
+    fingers stood at 13 mm. The calibration says so in one line and nothing is stored or kept."""
+    clock = SimClock()
+    model = GripperModel(clock=clock, counts_open=0, counts_closed=255)
+    with RobotiqEmulator(model) as emulator:
+        address = serve(emulator, transport)
+        gripper = (
+            RobotiqGripper.open_tcp(*address, clock=clock)  # type: ignore[misc]
+            if transport == "tcp"
+            else RobotiqGripper.open_serial(address, clock=clock)  # type: ignore[arg-type]
+        )
+        with gripper:
+            gripper.poll_s = POLL_S
+            gripper.activate()
+            with pytest.raises(DeviceError) as refused:
+                gripper.calibrate()
+            assert "0 counts open and 255 closed are outside what a 2F-85 reads (0..18 open, 215..245 closed)" in (
+                str(refused.value)) and "nothing stored" in str(refused.value)
+            assert gripper.calibration == Calibration(3, 230), "the nominal counts stay"
+
+
+@pytest.mark.parametrize(("ends", "model"), [((0, 255), "2F-85"), ((40, 230), "2F-85"), ((3, 150), "2F-140")])
+def test_an_implausible_stored_calibration_is_refused_on_load(tmp_path: Path, ends, model: str) -> None:
+    path = tmp_path / "calibration.json"
+    CalibrationStore(path).save("GR-7", Calibration(*ends), model=model)
+    with pytest.raises(ConfigError) as refused:
+        CalibrationStore(path).load("GR-7", model=model)
+    message = str(refused.value)
+    assert str(path) in message and "'GR-7'" in message and f"{ends[0]} counts open and {ends[1]} closed" in message
+    assert "\n" not in message
+    with pytest.raises(ConfigError, match="outside what a"):  # the model it was recorded with, if none is asked
+        CalibrationStore(path).load("GR-7")
+
+
+def test_the_driver_refuses_an_implausible_calibration_handed_to_it(bench: Bench) -> None:
+    with pytest.raises(UsageError, match="calibration refused: 0 counts open and 255 closed"):
+        bench.open(calibration=Calibration(0, 255))
+
+
+# ----------------------------------------------------------------------------- a status that lies
+class LyingModel(RecordingModel):
+    """A gripper whose status says "at target" at 230 counts (closed) whatever it was asked for."""
+
+    def status(self):  # noqa: ANN201
+        real = super().status()
+        return replace(real, gPO=230) if real.gOBJ == 3 and self.lying else real
+
+    lying = False
+
+
+def test_a_status_at_target_far_from_the_request_is_a_fault(transport: str) -> None:
+    clock = SimClock()
+    model = LyingModel("2F-85", clock, activation_s=0.1)
+    with RobotiqEmulator(model) as emulator:
+        bench = Bench(transport, clock, model, emulator, serve(emulator, transport))
+        gripper = bench.active(limits=GripperLimits(20.0, 85.0, 150.0, 100.0))
+        try:
+            gripper.move_and_wait(60.0, speed_mm_s=FULL_SPEED)
+            model.lying = True
+            with pytest.raises(GripperFault) as lie:
+                gripper.move_and_wait(37.8, speed_mm_s=FULL_SPEED)
+            message = str(lie.value)
+            assert "reports at its target with the fingers at 230 counts (0.0 mm), but was asked for" in message
+            assert "\n" not in message
+        finally:
+            gripper.close()
+
+
+def test_a_stop_on_contact_past_the_target_or_inside_the_minimum_is_a_fault(bench: Bench) -> None:
+    """Closing stops on contact before its target, never past it; and whatever a status claims, fingers inside
+    `min_opening_mm` after a motion are a fault, not a result."""
+    gripper = bench.active(limits=GripperLimits(20.0, 85.0, 150.0, 100.0))
+    gripper.move_and_wait(60.0, speed_mm_s=FULL_SPEED)
+    honest = RecordingModel.status
+    bench.model.status = lambda: replace(honest(bench.model), gOBJ=2, gPO=229)  # type: ignore[method-assign]
+    with pytest.raises(GripperFault, match="stopped on contact while closing with the fingers at 229 counts"):
+        gripper.move_and_wait(40.0, speed_mm_s=FULL_SPEED)
+    bench.model.status = lambda: replace(honest(bench.model), gOBJ=1, gPO=229)  # type: ignore[method-assign]
+    with pytest.raises(GripperFault, match=r"the fingers stand at 0\.4 mm \(229 counts\), inside the 20 mm limit"):
+        gripper.move_and_wait(40.0, speed_mm_s=FULL_SPEED)

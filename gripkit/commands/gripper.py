@@ -141,7 +141,7 @@ def calibrate(
             f"{limits.max_opening_mm:g} mm (its sensors' safe range), and calibration drives the fingers fully "
             "open and closed; take the sensors off, empty the jaws and add --full-stroke"
         )
-    with _connect(named.full_stroke()) as gripper:
+    with _connect(named.full_stroke(), recalibrating=True) as gripper:
         _warn("calibration opens and closes the fingers fully: the jaws must be empty")
         calibration = _guarded(gripper, f"calibration at {named.where}", lambda: gripper.calibrate(timeout))
         store = CalibrationStore()
@@ -320,12 +320,12 @@ def _check_link(slave_id: int, baud: int) -> None:
     check("--baud", baud, BAUD)
 
 
-def _connect(config: GripperConfig) -> RobotiqGripper:
+def _connect(config: GripperConfig, *, recalibrating: bool = False) -> RobotiqGripper:
     """Open the named gripper the way the rig opens its grippers (`gripkit.rig.open_gripper`: the same
     calibration lookup by serial or address, refusing one measured on another model or implausible)."""
     from ..rig import open_gripper
 
-    return open_gripper(config)
+    return open_gripper(config, recalibrating=recalibrating)
 
 
 def _summary(current: GripperStatus) -> str:

@@ -48,6 +48,7 @@ from .robotiq_codec import (
     encode_command,
     fault_text,
     force_pct_to_rfr,
+    implausible_calibration,
     is_major_fault,
     model_profile,
     position_request,
@@ -75,6 +76,8 @@ log = logging.getLogger(__name__)
 DEFAULT_FORCE_PCT = 25.0
 POLL_S = 0.005
 """Status polling period while waiting: 200 Hz, the manuals' usual rate (>= 5 ms between commands)."""
+END_TOLERANCE_COUNTS = 4
+"""How far (position counts, 1.5 mm on a 2F-85) where a motion ended may lie from what its status claims."""
 
 _OBJECT_STATES = {
     GOBJ_MOVING: ObjectState.MOVING,
@@ -109,6 +112,9 @@ class RobotiqGripper(Gripper):
         self.serial = serial
         self.calibration_key = key
         self.calibration = calibration or Calibration.default(profile)
+        problem = implausible_calibration(self.calibration, profile)
+        if problem is not None:
+            raise UsageError(f"gripper {name!r}: calibration refused: {problem}")
         self.limits = limits or whole_envelope(profile)
         self._check_limits_fit_model()
         self.clock = clock
@@ -254,7 +260,43 @@ class RobotiqGripper(Gripper):
         return self._to_status(raw)
 
     def wait_motion(self, timeout_s: float = 5.0) -> GripperStatus:
-        """Poll until the motion ends: gPR must echo our rPR before gOBJ is believed."""
+        """Poll until the motion ends: gPR must echo our rPR before gOBJ is believed, and where the fingers
+        ended must agree with it and with the limits (`_check_end`), or it is a `GripperFault`."""
+        status = self._wait_motion(timeout_s)
+        if self._command.rGTO:
+            assert self._last is not None  # the wait has just read it
+            self._check_end(self._last)
+        return status
+
+    def _check_end(self, raw: Status) -> None:
+        """A status that lies about where the fingers are is a fault, not a result: "at target" must be at the
+        target, a stop on contact must not be past it, and the fingers must not stand inside `min_opening_mm`
+        (a status of 230 counts after asking for 37.8 mm said at_target while the fingers sat 7 mm past the
+        sensors' limit)."""
+        target = min(max(self._command.rPR, self.calibration.counts_open), self.calibration.counts_closed)
+        stroke = self.profile.stroke_mm
+        at, asked = (counts_to_opening_mm(c, self.calibration, stroke) for c in (raw.gPO, target))
+        slack = END_TOLERANCE_COUNTS
+        claim = {
+            GOBJ_AT_TARGET: ("at its target", abs(raw.gPO - target) <= slack),
+            GOBJ_CONTACT_CLOSING: ("stopped on contact while closing", raw.gPO <= target + slack),
+            GOBJ_CONTACT_OPENING: ("stopped on contact while opening", raw.gPO >= target - slack),
+        }.get(raw.gOBJ)
+        if claim is not None and not claim[1]:
+            raise GripperFault(
+                f"{self._where}: reports {claim[0]} with the fingers at {raw.gPO} counts ({at:.1f} mm), but was "
+                f"asked for {target} counts ({asked:.1f} mm); its status cannot be trusted: check the gripper and "
+                "its calibration", raw.gFLT,
+            )
+        step = stroke / (self.calibration.counts_closed - self.calibration.counts_open)
+        if at < self.limits.min_opening_mm - slack * step:
+            raise GripperFault(
+                f"{self._where}: the fingers stand at {at:.1f} mm ({raw.gPO} counts), inside the "
+                f"{self.limits.min_opening_mm:g} mm limit; check the gripper and its calibration", raw.gFLT,
+            )
+
+    def _wait_motion(self, timeout_s: float) -> GripperStatus:
+        """Poll until the motion ends (gPR echoing our rPR first); no check of where it ended."""
         deadline = self.clock.now() + timeout_s
         target = self._command.rPR
 
@@ -295,7 +337,7 @@ class RobotiqGripper(Gripper):
         ends = []
         for position in (0, 255):
             self._write_read(Command(rACT=1, rGTO=1, rPR=position, rSP=speed, rFR=0), "a calibration move")
-            self.wait_motion(timeout_s)
+            self._wait_motion(timeout_s)  # the ends are what it measures: nothing to check them against yet
             raw = self._last
             assert raw is not None  # wait_motion has just read it
             if raw.gOBJ != GOBJ_AT_TARGET:
@@ -306,10 +348,14 @@ class RobotiqGripper(Gripper):
         try:
             calibration = Calibration(ends[0], ends[1])
         except UsageError:
+            problem: str | None = f"{ends[0]} counts open and {ends[1]} closed are not a usable range"
+        else:
+            problem = implausible_calibration(calibration, self.profile)
+        if problem is not None:
             raise DeviceError(
-                f"{self._where}: calibration read {ends[0]} counts open and {ends[1]} closed, which is not a "
-                f"usable range; is the gripper mechanically blocked?"
-            ) from None
+                f"{self._where}: calibration read {problem}; nothing stored (is the gripper mechanically "
+                f"blocked, or not a {self.model}?)"
+            )
         self._write_read(Command(rACT=1, rGTO=1, rPR=0, rSP=speed, rFR=0), "a calibration move")
         self.wait_motion(timeout_s)
         self.calibration = calibration

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, UsageError
-from .robotiq_codec import Calibration
+from .robotiq_codec import Calibration, implausible_calibration, model_profile
 
 
 def default_calibration_path() -> Path:
@@ -35,7 +35,8 @@ class CalibrationStore:
     def load(self, key: str, *, model: str | None = None) -> Calibration | None:
         """The stored calibration for `key`, None when there is none.
 
-        With `model`, an entry recorded for another model is refused: its counts belong to other fingers.
+        With `model`, an entry recorded for another model is refused: its counts belong to other fingers. An
+        entry whose counts no unit of its model reads (`implausible_calibration`) is refused too.
         """
         entry = self._read().get(key)
         if entry is None:
@@ -50,6 +51,14 @@ class CalibrationStore:
                 f"calibration file {self.path}: entry {key!r} was measured on a {recorded}, this gripper is a "
                 f"{model}; calibrate it again (`gripkit gripper calibrate`)"
             )
+        checked = model if model is not None else recorded
+        if checked is not None:
+            problem = implausible_calibration(calibration, model_profile(str(checked)))
+            if problem is not None:
+                raise ConfigError(
+                    f"calibration file {self.path}: entry {key!r}: {problem}; calibrate it again with empty "
+                    "jaws (`gripkit gripper calibrate`)"
+                )
         return calibration
 
     def save(self, key: str, calibration: Calibration, model: str | None = None) -> None:

@@ -244,12 +244,27 @@ class ModelProfile:
     max_force_n: float
     counts_open: int
     counts_closed: int
+    counts_tolerance: int
+    """How far one unit's calibrated ends may lie from the nominal `counts_open` and `counts_closed`: past that,
+    a calibration is not this model's fingers (a blocked gripper, a hand-edited file) and would put every
+    opening, limits included, millimetres off."""
+
+    @property
+    def open_band(self) -> tuple[int, int]:
+        """The position counts a unit of this model may read fully open (empty jaws)."""
+        return max(0, self.counts_open - self.counts_tolerance), min(255, self.counts_open + self.counts_tolerance)
+
+    @property
+    def closed_band(self) -> tuple[int, int]:
+        """The position counts a unit of this model may read fully closed (empty jaws)."""
+        return (max(0, self.counts_closed - self.counts_tolerance),
+                min(255, self.counts_closed + self.counts_tolerance))
 
 
 PROFILES: dict[str, ModelProfile] = {
-    # counts measured on 2F-85 units (Robotiq knowledge base); the 2F-140 band is uncertain: calibrate.
-    "2F-85": ModelProfile("2F-85", 85.0, 20.0, 150.0, 20.0, 235.0, 3, 230),
-    "2F-140": ModelProfile("2F-140", 140.0, 30.0, 250.0, 10.0, 125.0, 3, 230),
+    # counts measured on 2F-85 units (Robotiq knowledge base); the 2F-140 band is uncertain: a wider tolerance.
+    "2F-85": ModelProfile("2F-85", 85.0, 20.0, 150.0, 20.0, 235.0, 3, 230, 15),
+    "2F-140": ModelProfile("2F-140", 140.0, 30.0, 250.0, 10.0, 125.0, 3, 230, 25),
 }
 
 
@@ -286,6 +301,19 @@ class Calibration:
     @classmethod
     def default(cls, profile: ModelProfile) -> Calibration:
         return cls(profile.counts_open, profile.counts_closed)
+
+
+def implausible_calibration(calibration: Calibration, profile: ModelProfile) -> str | None:
+    """Why `calibration` cannot be a `profile.model`'s (an end outside the model's band), or None if it can.
+    A 2F-85 reads about 3 counts open and 230 closed; 0 and 255 would make `close` report 20 mm while the
+    fingers stand at 13 mm, 7 mm past the sensors' limit."""
+    (open_low, open_high), (closed_low, closed_high) = profile.open_band, profile.closed_band
+    if open_low <= calibration.counts_open <= open_high and closed_low <= calibration.counts_closed <= closed_high:
+        return None
+    return (
+        f"{calibration.counts_open} counts open and {calibration.counts_closed} closed are outside what a "
+        f"{profile.model} reads ({open_low}..{open_high} open, {closed_low}..{closed_high} closed)"
+    )
 
 
 def counts_to_opening_mm(counts: float, calibration: Calibration, stroke_mm: float) -> float:
