@@ -11,6 +11,7 @@ import pty
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -299,3 +300,41 @@ def test_refused_tcp_connection() -> None:
         f"127.0.0.1:{port}",
         "connection refused",
     )
+
+
+# ------------------------------------------------------------------------------- stop signals
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["INT", "TERM", "HUP"])
+@pytest.mark.parametrize("command", ["close", "move"])
+def test_a_stop_signal_stops_the_fingers_short_of_the_target(signum: int, command: str) -> None:
+    """The real command in a subprocess closing slowly on an emulated gripper (wall clock, loopback TCP): the
+    signal stops the fingers where they are, one line names the signal, exit 130, and they stay there."""
+    model = GripperModel(clock=RealClock(), activation_s=0.2)
+    with RobotiqEmulator(model) as emulator:
+        host, port = emulator.serve_tcp()
+        where = ["--tcp", f"{host}:{port}", "--no-limits"]
+        assert gripkit("gripper", "activate", *where[:2]).returncode == 0
+        args = ["close"] if command == "close" else ["move", "--width", "5"]
+        process = subprocess.Popen([sys.executable, "-m", "gripkit", "gripper", *args, "--speed", "20", *where],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            deadline = time.monotonic() + 30
+            while model.opening_mm() > 70.0:  # the close is under way (85 mm to 0 takes 4 s at 20 mm/s)
+                assert process.poll() is None and time.monotonic() < deadline, process.communicate()
+                time.sleep(0.01)
+            process.send_signal(signum)
+            stdout, stderr = process.communicate(timeout=30)
+        finally:
+            process.kill()
+        stopped_at = model.opening_mm()
+        assert process.returncode == 130, (stdout, stderr)
+        name = {signal.SIGINT: "the user (Ctrl-C)", signal.SIGTERM: "SIGTERM",
+                signal.SIGHUP: "SIGHUP (the terminal closed)"}[signum]
+        lines = [line for line in stderr.splitlines() if not line.startswith("gripkit: warning: ")]
+        head = f"gripkit: error: gripper {command} at tcp://{host}:{port}: stopped by {name}; fingers stopped at "
+        assert len(lines) == 1 and lines[0].startswith(head) and lines[0].endswith(" mm"), stderr
+        assert abs(float(lines[0].removeprefix(head).removesuffix(" mm")) - stopped_at) < 1.0, "says where"
+        assert stdout == "" and "Traceback" not in stderr
+        assert model.command().rGTO == 0, "the stop command reached the gripper"
+        assert 30.0 < stopped_at < 70.0, f"stopped short of the target, at {stopped_at:.1f} mm"
+        time.sleep(0.3)
+        assert abs(model.opening_mm() - stopped_at) < 0.5, "and stays there"

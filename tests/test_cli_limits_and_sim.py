@@ -149,6 +149,16 @@ def test_sim_snapshot_writes_both_sensors(tmp_path: Path) -> None:
     assert abs(left - right).mean() > 2, "two sensors differ"
 
 
+def test_sim_snapshot_never_overwrites_unasked(tmp_path: Path) -> None:
+    out = tmp_path / "snap.png"
+    out.write_bytes(b"a figure kept for a paper")
+    refused = gripkit("sim", "snapshot", "--object", "wood_block", "--width", "30", "--out", str(out))
+    assert_one_line_failure(refused, 2, f"--out {out} already exists; pass --force")
+    assert out.read_bytes() == b"a figure kept for a paper"
+    forced = gripkit("sim", "snapshot", "--object", "wood_block", "--width", "30", "--out", str(out), "--force")
+    assert forced.returncode == 0 and cv2.imread(str(out)).shape == (240, 640, 3), forced.stderr
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

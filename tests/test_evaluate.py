@@ -190,19 +190,41 @@ def test_ctrl_c_keeps_what_finished() -> None:
     assert not multiprocessing.active_children(), "the workers were ended"
 
 
-def test_ctrl_c_from_outside_writes_what_finished_and_exits_130(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("signum", "cause"), [(signal.SIGINT, "stopped by the user (Ctrl-C)"),
+                                               (signal.SIGTERM, "stopped by SIGTERM"),
+                                               (signal.SIGHUP, "stopped by SIGHUP (the terminal closed)")],
+                         ids=["INT", "TERM", "HUP"])
+def test_a_stop_signal_to_the_process_group_writes_what_finished_and_exits_130(tmp_path: Path, signum: int,
+                                                                                cause: str) -> None:
+    """Sent to the whole process group, as a terminal (Ctrl-C, a closed window) or a job scheduler sends it: the
+    workers leave it to the parent, which ends them, writes the partial table and says so in one line."""
     md = tmp_path / "partial.md"
     process = subprocess.Popen(
         [sys.executable, "-m", "gripkit.cli", "evaluate", "--sim", "--objects", "pvc_pipe", "--controllers", "pd",
-         "--runs", "40", "--jobs", "1", *SHORT, "--markdown", str(md)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+         "--runs", "40", "--jobs", "2", *SHORT, "--markdown", str(md)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
     )
-    time.sleep(12)  # the worker starts and runs some of the short runs
-    process.send_signal(signal.SIGINT)
+    time.sleep(12)  # the workers start and run some of the short runs
+    os.killpg(process.pid, signum)
     out, err = process.communicate(timeout=120)
     assert process.returncode == 130, err
     lines = err.strip().splitlines()
-    assert lines[-1].startswith("gripkit: error: interrupted: ") and "of 40 runs finished and were kept" in lines[-1]
-    assert f"written to {md}" in lines[-1] and "Traceback" not in err
+    assert lines == [lines[-1]], err  # one line: no worker's traceback, no BrokenPipeError
+    assert lines[-1].startswith(f"gripkit: error: interrupted: {cause}; ")
+    assert "of 40 runs finished and were kept" in lines[-1] and f"written to {md}" in lines[-1]
     assert "## Table III on the simulated rig" in md.read_text()
     assert "pvc_pipe" in out  # the table of what finished
+    assert _alive_in_group(process.pid) == [], "no worker outlived it"
+
+
+def _alive_in_group(pgid: int) -> list[str]:
+    """The processes of a process group still running (zombies, dead but not yet reaped, do not count)."""
+    alive = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # it ended as we looked
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            alive.append(stat.parent.name)
+    return alive

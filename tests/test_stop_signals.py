@@ -132,3 +132,24 @@ def test_an_ignored_signal_stays_ignored() -> None:
         assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGHUP, previous)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT], ids=["TERM", "HUP", "INT"])
+@pytest.mark.parametrize("after_s", [0.1, 0.2, 0.3])
+def test_a_stop_signal_while_a_command_starts_is_one_line_and_130(tmp_path: Path, signum, after_s) -> None:
+    """Before a command has set up its own clean-up (the CLI's imports, the command's own): one line naming the
+    signal, exit 130, never a bare -15 or a traceback."""
+    out = tmp_path / "snap.png"
+    process = subprocess.Popen(
+        [*GRIPKIT, "sim", "snapshot", "--object", "wood_block", "--width", "30", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    time.sleep(after_s)
+    process.send_signal(signum)
+    stdout, stderr = process.communicate(timeout=60)
+    if process.returncode == 0:
+        pytest.skip(f"the snapshot was written within {after_s} s: nothing left to stop")
+    cause = {signal.SIGTERM: "SIGTERM", signal.SIGHUP: "SIGHUP (the terminal closed)",
+             signal.SIGINT: "the user (Ctrl-C)"}[signum]
+    assert (process.returncode, stderr.splitlines()) == (130, [f"gripkit: error: interrupted: stopped by {cause}"])
+    assert not out.exists()

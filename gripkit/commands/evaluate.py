@@ -92,7 +92,8 @@ def evaluate(
     wall_s = time.perf_counter() - wall
     _write(settings, batch, len(specs), wall_s, markdown_file, traces_file, json_output)
     if batch.interrupted:
-        raise Interrupted(f"interrupted: {len(batch.results)} of {len(specs)} runs finished and were kept"
+        raise Interrupted(f"interrupted: {batch.stopped_by}; {len(batch.results)} of {len(specs)} runs finished "
+                          "and were kept"
                           + (f" (written to {', '.join(map(str, outputs))})" if outputs else ""))
 
 

@@ -66,7 +66,8 @@ def sim_gripper(
         object_width = None
     emulator = RobotiqEmulator(model, slave_id=slave_id)
     stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    stops = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in stops}
     try:
         with emulator:
             if tcp is None:
@@ -113,13 +114,16 @@ def sim_snapshot(
     width: float = typer.Option(..., "--width", help="Both grippers' opening in mm."),
     out: Path = typer.Option(..., "--out", help="PNG file to write (both sensors side by side)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the sensors' noise."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --out file."),
 ) -> None:
     """Write both simulated sensors' frames side by side, with both grippers at one opening around an object."""
     from ..sim.rig import sim_limits
     from ..sim.snapshot import write_snapshot
     from ._numbers import SEED, Span, check
+    from ._outputs import check_output_file
 
     check("--width", width, Span(0, sim_limits().max_opening_mm, "mm (the simulated 2F-85's stroke)"))
     check("--seed", seed, SEED)
+    check_output_file(out, "--out", force=force, suffix=".png")
     path = write_snapshot(object_name, width, out, seed=seed)
     typer.echo(str(path))

@@ -2,8 +2,10 @@
 
 A worker takes one run at a time and sends back its result; a worker that dies mid-run (killed, out of memory,
 a crash in native code) makes that run a `CRASHED` failure with one line and is replaced, the other runs go on.
-Workers ignore Ctrl-C: the parent catches it, ends them (they hold no device but their own simulation) and
-returns what had finished, marked interrupted.
+Workers ignore the stop signals (Ctrl-C, SIGTERM, SIGHUP: a closed terminal or a job scheduler signals the whole
+process group): the parent catches the one it gets, ends them with SIGKILL (they hold no device but their own
+simulation) and returns what had finished, marked interrupted and by what. A worker whose parent is gone (killed
+with -9) ends quietly at its next message.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from ..errors import one_line
-from ..interrupts import leave_stop_signals_to_the_parent
+from ..interrupts import STOP_SIGNALS, deferred_stop, leave_stop_signals_to_the_parent, stop_cause
 from .judge import Outcome
 from .runs import RunResult, RunSpec, failed, run_one
 
@@ -30,14 +32,20 @@ class Batch:
 
     results: list[RunResult]
     interrupted: bool
+    stopped_by: str = ""
+    """What cut it short, as a stop line says it ("stopped by SIGTERM"); empty when nothing did."""
 
 
 def _worker(conn: Connection) -> None:
-    """A worker's life: runs until told to stop (None). Ctrl-C is the parent's to handle."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    """A worker's life: runs until told to stop (None) or its parent is gone. Stop signals are the parent's."""
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, signal.SIG_IGN)
     leave_stop_signals_to_the_parent()
     while True:
-        task = conn.recv()
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return  # the parent is gone: no one to run for
         if task is None:
             return
         index, spec = task
@@ -45,7 +53,10 @@ def _worker(conn: Connection) -> None:
             result = run_one(spec)
         except Exception as exc:  # noqa: BLE001 - a bug in one run must not cost the others
             result = failed(spec, Outcome.FAULT, f"internal error: {type(exc).__name__}: {one_line(exc)}")
-        conn.send((index, result))
+        try:
+            conn.send((index, result))
+        except OSError:
+            return
 
 
 class _Slot:
@@ -65,12 +76,12 @@ class _Slot:
             pass
         self.process.join(STOP_TIMEOUT_S)
         if self.process.is_alive():
-            self.process.terminate()
+            self.process.kill()  # it ignores SIGTERM
             self.process.join(STOP_TIMEOUT_S)
         self.conn.close()
 
     def kill(self) -> None:
-        self.process.terminate()
+        self.process.kill()
         self.process.join(STOP_TIMEOUT_S)
         self.conn.close()
 
@@ -83,7 +94,7 @@ def run_all(
     pending = deque(enumerate(specs))
     done: dict[int, RunResult] = {}
     slots: list[_Slot] = []
-    interrupted = False
+    stopped_by = ""
 
     def finish(index: int, result: RunResult) -> None:
         done[index] = result
@@ -93,7 +104,8 @@ def run_all(
     try:
         while pending or any(slot.task for slot in slots):
             while len(slots) < min(jobs, len(pending) + sum(1 for s in slots if s.task)):
-                slots.append(_Slot(context))
+                with deferred_stop():  # a stop taken mid-spawn would leave a worker no slot knows to end
+                    slots.append(_Slot(context))
             for slot in slots:
                 if slot.task is None and pending:
                     slot.task = pending.popleft()
@@ -121,12 +133,12 @@ def run_all(
                     finish(index, failed(spec, Outcome.CRASHED, f"the run's process died (exit code {code})"))
                     slot.kill()
                     slots.remove(slot)
-    except KeyboardInterrupt:
-        interrupted = True
+    except KeyboardInterrupt as exc:
+        stopped_by = stop_cause(exc)
         for slot in slots:
             slot.kill()
         slots = []
     finally:
         for slot in slots:
             slot.stop()
-    return Batch([done[i] for i in sorted(done)], interrupted)
+    return Batch([done[i] for i in sorted(done)], bool(stopped_by), stopped_by)
