@@ -65,6 +65,19 @@ BAD = [
      "--slip-width nan: must be a number in 0..300 mm"),
     # weights
     (["weights", "init", "--kind", "single", "--out", "w.npz", "--seed", "99999999999"], "--seed 99999999999: must"),
+    # evaluate: checked before a spec is built or a worker started
+    (["evaluate", "--sim", "--hold", "inf"], "--hold inf: must be a number > 0 and <= 86400 s"),
+    (["evaluate", "--sim", "--grasp-timeout", "inf"], "--grasp-timeout inf: must be a number > 0 and <= 600 s"),
+    (["evaluate", "--sim", "--grasp-timeout", "nan"], "--grasp-timeout nan: must be a number > 0 and <= 600 s"),
+    (["evaluate", "--sim", "--runs", "100000000"], "--runs 100000000: must be a whole number in 1..1000"),
+    (["evaluate", "--sim", "--runs", "0"], "--runs 0: must be a whole number in 1..1000"),
+    (["evaluate", "--sim", "--seed", "-1"], "--seed -1: must be a whole number in 0..4294967295"),
+    (["evaluate", "--sim", "--jobs", "100000"], "--jobs 100000: must be a whole number in 1..256"),
+    # run-controller: an approach speed above the limit is refused, not clamped
+    (["run-controller", "--sim", "--controller", "pd", "--approach-speed", "1e9"],
+     "--approach-speed 1e+09 mm/s is above agent 1 gripper's limit of"),
+    (["run-controller", "--sim", "--controller", "pd", "--approach-speed", "5"],
+     "--approach-speed 5 mm/s is below the 20 mm/s agent 1 gripper moves at the slowest"),
 ]
 
 
@@ -118,6 +131,14 @@ def test_a_control_character_in_a_rig_file_is_refused(tmp_path: Path, port: str,
     with pytest.raises(ConfigError) as info:
         load_rig_file(path)
     assert message in str(info.value)
+
+
+def test_weights_that_are_not_a_regular_file_say_so(capsys, tmp_path: Path) -> None:
+    code, err = run(capsys, "weights", "info", "/dev/zero")
+    assert code == 2 and err.count("\n") == 1, err
+    assert "weights file /dev/zero is not a regular file (a device, FIFO or socket)" in err
+    code, err = run(capsys, "weights", "info", str(tmp_path / "none.npz"))
+    assert code == 2 and "does not exist" in err
 
 
 def test_a_nul_in_the_rig_file_port_is_one_line_from_the_gripper_command(tmp_path: Path, capsys) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..drivers.robotiq_codec import PROFILES
 from ..errors import UsageError
 from ..sim.latency import MAX_LATENCY_S
 
@@ -78,6 +79,14 @@ LOOP_RATE_HZ = Span(1, 60, "Hz")
 """A loop reading GelSight frames (25 fps on a Mini): LeTac-MPC ran its camera-bound loops at 25-60 Hz."""
 FRAME_LATENCY_MS = Span(0, MAX_LATENCY_S * 1000.0, "ms")
 """The simulated sensors' frame latency (`gripkit.sim.latency`)."""
+HOLD_S = Span(0, 24 * 3600, "s", low_open=True)
+"""How long a stable grasp is held: up to a day (a hold may be an endurance test)."""
+RUNS = Span(1, 1000, integer=True)
+"""Evaluation runs per object and controller (the paper: 10); every run's spec is built before the first."""
+JOBS = Span(1, 256, integer=True)
+"""Worker processes of an evaluation."""
+SPEED_MM_S = Span(0, max(profile.max_speed_mm_s for profile in PROFILES.values()), "mm/s")
+"""A finger speed any supported model can do (0 where an option means "off"); a rig's own limit follows."""
 
 
 def check(option: str, value: float | None, span: Span) -> None:

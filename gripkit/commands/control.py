@@ -133,6 +133,7 @@ def run_controller(
                        frame_latency_s=frame_latency_ms / 1000.0)
         try:
             rig.check_ready()
+            rig.check_speed(approach_speed, "--approach-speed")  # refused, not clamped (issue 19)
             if bundle is not None and controller == "two-agent":
                 _check_agent_order(bundle, rig)
             if start_width is None and sim_object is not None:

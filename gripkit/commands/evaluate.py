@@ -62,15 +62,12 @@ def evaluate(
     if not sim:
         raise UsageError("evaluate needs --sim: success is judged by the simulated world's ground truth (slip, "
                          "drops, damage), which a real rig cannot report")
-    if runs < 1:
-        raise UsageError(f"--runs must be at least 1, got {runs}")
-    if jobs < 1:
-        raise UsageError(f"--jobs must be at least 1, got {jobs}")
-    if not hold > 0 or not grasp_timeout > 0:
-        raise UsageError(f"--hold and --grasp-timeout must be > 0 s, got {hold:g} and {grasp_timeout:g}")
-    from ._numbers import FRAME_LATENCY_MS, check
+    from ._numbers import FRAME_LATENCY_MS, HOLD_S, JOBS, RUNS, SEED, WAIT_S, check
 
-    check("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)
+    for option, value, span in (("--runs", runs, RUNS), ("--jobs", jobs, JOBS), ("--seed", seed, SEED),
+                                ("--hold", hold, HOLD_S), ("--grasp-timeout", grasp_timeout, WAIT_S),
+                                ("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)):
+        check(option, value, span)
     catalog_names = [name for name, obj in load_catalog().objects.items() if not obj.is_empty]
     chosen = parse_controllers(controllers)
     given = {"two-agent": weights, "single": single_weights}

@@ -44,8 +44,10 @@ def load_weights(path: str | Path) -> WeightsBundle:
     where = f"weights file {path}"
     if path.is_dir():
         raise ConfigError(f"{where} is a folder, not a .npz file")
-    if not path.is_file():
+    if not path.exists():
         raise ConfigError(f"{where} does not exist")
+    if not path.is_file():  # /dev/zero, a FIFO: reading would never end, or block
+        raise ConfigError(f"{where} is not a regular file (a device, FIFO or socket), not a .npz file")
     check_archive(path, where)  # declared sizes first: numpy allocates whatever a header asks for
     try:
         archive = np.load(path, allow_pickle=False)

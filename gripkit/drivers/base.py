@@ -320,6 +320,18 @@ class Rig:
         line = f"grippers put in the '{self.safe_state.value}' safe state"
         return f"{line} except: {'; '.join(problems)}" if problems else line
 
+    def check_speed(self, speed_mm_s: float, what: str) -> None:
+        """Refuse (`LimitError`) a speed asked for that a gripper may not or cannot move at: above its limit, or
+        below the slowest it moves (a Robotiq's slowest is 20 mm/s). Nothing is clamped: bad input is refused.
+        0 passes, for callers that give it a meaning of their own (no approach)."""
+        for gripper in self.grippers:
+            top, slowest = gripper.limits.max_speed_mm_s, gripper.min_speed_mm_s
+            if not (math.isfinite(speed_mm_s) and speed_mm_s <= top):
+                raise LimitError(f"{what} {speed_mm_s:g} mm/s is above {gripper.name}'s limit of {top:g} mm/s")
+            if 0 < speed_mm_s < slowest:
+                raise LimitError(f"{what} {speed_mm_s:g} mm/s is below the {slowest:g} mm/s {gripper.name} moves at "
+                                 "the slowest")
+
     def check_ready(self) -> None:
         """Refuse, before anything is written or moved, a gripper that is not activated or holds a latched fault:
         nothing could move it, and activating it here would sweep the fingers through whatever they hold."""
