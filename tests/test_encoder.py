@@ -95,19 +95,18 @@ def test_embedding_size_must_match_the_mpc() -> None:
         TactileEncoder(demo_encoder_onnx(19), agents=2, embedding_size=20, source="W.npz")
 
 
-def test_a_model_that_fails_on_frames_is_a_one_line_config_error() -> None:
-    """A model made for 200×200 frames fails inside onnxruntime when fed the configured 224×224: refused
-    when the encoder is built (its probe), naming the source, never an onnxruntime exception."""
-    expected = r"^W\.npz: the encoder fails on 1 frame\(s\) of shape \(3, 224, 224\)"
-    with pytest.raises(ConfigError, match=expected) as info:
+def test_a_model_made_for_other_frames_is_refused_before_onnxruntime_builds_it() -> None:
+    """A model made for 200×200 frames would fail inside onnxruntime when fed the configured 224×224: refused
+    by the graph check before a session exists, naming the source, never an onnxruntime exception."""
+    expected = r"^W\.npz: array 'encoder_onnx' takes images of 200x200 px but 'image_size' is 224x224$"
+    with pytest.raises(ConfigError, match=expected):
         TactileEncoder(tiny_encoder(200, 200), agents=1, embedding_size=20, source="W.npz")
-    assert "\n" not in str(info.value) and "Expected: 200" in str(info.value)
     free = TactileEncoder(tiny_encoder("h", "w"), agents=1, embedding_size=20, image_size=(200, 200), source="W.npz")
     assert free.encode([gel_frame()]).shape == (1, 20)
 
 
 def test_bad_models_and_frames_are_refused(encoder: TactileEncoder) -> None:
-    with pytest.raises(ConfigError, match="cannot be loaded"):
+    with pytest.raises(ConfigError, match="not a valid ONNX model"):
         TactileEncoder(b"garbage", agents=1, embedding_size=20)
     with pytest.raises(UsageError, match="threads"):
         TactileEncoder(demo_encoder_onnx(20), agents=1, embedding_size=20, threads=4)

@@ -242,8 +242,7 @@ def tiny_encoder(height: int | str, width: int | str, size: int = 20, *, dtype: 
     weights = np.zeros((3, size), np.float32)
     graph = helper.make_graph(
         [
-            helper.make_node("Cast", ["image"], ["image_f"], to=TensorProto.FLOAT),
-            helper.make_node("GlobalAveragePool", ["image_f"], ["pooled"]),
+            helper.make_node("GlobalAveragePool", ["image"], ["pooled"]),
             helper.make_node("Flatten", ["pooled"], ["flat"], axis=1),
             helper.make_node("MatMul", ["flat", "w"], ["embedding"]),
         ],

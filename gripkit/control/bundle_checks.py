@@ -24,6 +24,7 @@ from .bundle import (
     TWO_AGENT_ONLY,
     WeightsBundle,
 )
+from .bundle_graph import check_graph
 
 
 def check_bundle(b: WeightsBundle, where: str | None = None) -> None:
@@ -148,8 +149,18 @@ def encoder_output_size(onnx_bytes: bytes, where: str, *, image_size: tuple[int,
     """The embedding size M an ONNX encoder declares: input (B, 3, H, W) float32, output (B, M) with M fixed.
 
     With `image_size`, a fixed H or W of the model must be that (height, width): the runtime resizes every
-    frame to it, so a model made for another size would fail on the first frame.
+    frame to it, so a model made for another size would fail on the first frame. The graph itself must be one
+    the runtime may build (`bundle_graph.check_graph`: operators, tensor data, computed sizes).
     """
+    model = parse_encoder(onnx_bytes, where)
+    _check_io(model, where, image_size)
+    check_graph(model, len(onnx_bytes), where, image_size=image_size or _fixed_size(model))
+    return int(model.graph.output[0].type.tensor_type.shape.dim[1].dim_value)
+
+
+def parse_encoder(onnx_bytes: bytes, where: str) -> Any:
+    """The ONNX model in `onnx_bytes`, whole (no external data) and passing onnx's own checker; `ConfigError`
+    naming `where` otherwise."""
     import onnx
 
     try:
@@ -164,8 +175,25 @@ def encoder_output_size(onnx_bytes: bytes, where: str, *, image_size: tuple[int,
             f"{where}: array 'encoder_onnx' keeps tensor '{external}' in an external data file; "
             f"the bundle must hold the whole model"
         )
+    return model
+
+
+def _fixed_size(model: Any) -> tuple[int, int]:
+    """The (H, W) an encoder's input fixes, where no bundle says the image size (224×224 where it leaves them free)."""
+    dims = next(iter(_image_inputs(model))).type.tensor_type.shape.dim[2:]
+    return tuple(d.dim_value if d.HasField("dim_value") else 224 for d in dims)  # type: ignore[return-value]
+
+
+def _image_inputs(model: Any) -> list[Any]:
     initializers = {init.name for init in model.graph.initializer}
-    inputs = [i for i in model.graph.input if i.name not in initializers]
+    return [i for i in model.graph.input if i.name not in initializers]
+
+
+def _check_io(model: Any, where: str, image_size: tuple[int, int] | None) -> None:
+    """One float32 (B, 3, H, W) input (H, W as `image_size` where the model fixes them), one (B, M) output."""
+    import onnx
+
+    inputs = _image_inputs(model)
     if len(inputs) != 1 or len(model.graph.output) != 1:
         raise ConfigError(f"{where}: array 'encoder_onnx' must have one image input and one embedding output")
     in_type = inputs[0].type.tensor_type
@@ -185,7 +213,6 @@ def encoder_output_size(onnx_bytes: bytes, where: str, *, image_size: tuple[int,
     out_dims = model.graph.output[0].type.tensor_type.shape.dim
     if len(out_dims) != 2 or not out_dims[1].HasField("dim_value"):
         raise ConfigError(f"{where}: array 'encoder_onnx' output must be (B, M) with a fixed M")
-    return int(out_dims[1].dim_value)
 
 
 def _tensors(graph: Any) -> Iterator[Any]:

@@ -18,6 +18,7 @@ import onnxruntime as ort
 
 from ..errors import ConfigError, UsageError, one_line
 from .bundle import WeightsBundle
+from .bundle_checks import encoder_output_size
 
 GPU_PROVIDERS = ("CUDAExecutionProvider", "ROCMExecutionProvider", "CoreMLExecutionProvider")
 """onnxruntime providers used before the CPU where the installed build has them (onnxruntime-gpu etc.)."""
@@ -99,6 +100,9 @@ class TactileEncoder:
         self.preprocessing = Preprocessing(image_size, tuple(norm_mean), tuple(norm_std))
         self.image_size = self.preprocessing.image_size
         self.source = source
+        # the one check before onnxruntime sees the graph: operators, tensor data and computed sizes (a graph
+        # is a program: it could allocate gigabytes or loop for ever); the output's M is checked after the probe
+        encoder_output_size(onnx_model, source, image_size=self.image_size)
         options = ort.SessionOptions()
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
