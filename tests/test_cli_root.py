@@ -36,3 +36,22 @@ def test_a_group_without_a_command_shows_its_help_and_no_empty_error() -> None:
         assert result.returncode == 2
         assert "Usage" in result.stdout and "Commands" in result.stdout
         assert result.stderr == "", result.stderr
+
+
+def test_control_characters_of_a_path_never_reach_the_terminal(tmp_path) -> None:  # noqa: ANN001
+    """An ESC in a file name (a terminal escape sequence: colours, a moved cursor, a retitled window) is shown as
+    its escape in error and warning lines, never written raw."""
+    hostile = tmp_path / "w\x1b[2J\x1b]0;owned\x07\u202e.npz"
+    result = run("weights", "info", str(hostile))
+    assert result.returncode == 2 and result.stderr.count("\n") == 1
+    assert "\x1b" not in result.stderr and "\x07" not in result.stderr and "\u202e" not in result.stderr
+    assert "w\\x1b[2J\\x1b]0;owned\\x07\\u202e.npz does not exist" in result.stderr
+    warned = run("gripper", "close", "--no-limits", "--tcp", "bad\x1bhost:1")
+    assert "\x1b" not in warned.stderr and "bad\\x1bhost" in warned.stderr, warned.stderr
+
+
+def test_printable_line_keeps_text_and_escapes_the_rest() -> None:
+    from gripkit.console import printable_line
+
+    assert printable_line("Grifftest: Öffnung 12,5 mm  \n ok") == "Grifftest: Öffnung 12,5 mm ok"
+    assert printable_line("a\x00b\x7fc\x9bd") == "a\\x00b\\x7fc\\x9bd"
