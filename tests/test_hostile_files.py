@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import os
+import shutil
 import struct
 import subprocess
 import sys
@@ -20,7 +21,7 @@ from gripkit.collect.dataset.png_check import png_problem
 from gripkit.collect.pack import pack_dataset
 from gripkit.control.weights import load_weights
 from gripkit.errors import ConfigError, DataError
-from tests.test_validate import PNG, SUB, pristine, problems, root  # noqa: F401 - fixtures
+from tests.test_validate import PNG, pristine, problems, root  # noqa: F401 - fixtures
 
 DEMO = Path(__file__).resolve().parents[1] / "gripkit" / "control" / "demo" / "single.npz"
 
@@ -153,7 +154,15 @@ def test_a_folder_linked_outside_is_named_and_not_walked(root: Path, outside: Pa
 
 
 def test_a_link_that_stays_inside_the_dataset_is_left_to_the_other_checks(root: Path) -> None:  # noqa: F811
-    os.symlink("dataset.json", root / "alias.json")
-    assert all("symbolic link" not in p for p in problems(root))
+    """A frame that is a link to another file of the dataset (here its dataset.json, not an image) is not refused
+    as a link: it is judged as the file it names, exactly as a copy of that file would be."""
+    frame = root / PNG
+    frame.unlink()
+    os.symlink(os.path.relpath(root / "dataset.json", frame.parent), frame)
+    through_the_link = problems(root)
+    assert all("symbolic link" not in p for p in through_the_link)
+    assert any(p.startswith(PNG) for p in through_the_link), through_the_link  # not an image: the PNG check says so
     assert open_dataset(root).meta["format"] == "gripkit-slippage"
-    assert SUB  # the fixture's layout
+    frame.unlink()
+    shutil.copyfile(root / "dataset.json", frame)
+    assert problems(root) == through_the_link
