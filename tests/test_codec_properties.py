@@ -1,9 +1,10 @@
-"""Property-based tests of the Robotiq codec and of the driver's choice of position count (hypothesis).
+"""Property-based tests of the driver's own codec (`gripkit.drivers.robotiq_codec`, hypothesis).
 
-The exhaustive tests in test_robotiq_codec.py check the manual's reference frames; these check the rules for
-any input: every command and status survives a round trip, the CRC catches every single-bit error, any byte
-string given to a frame parser is either a frame or refused with a `GripkitError` (never another exception),
-and no opening the driver accepts is sent as a count outside the limits.
+The exhaustive tests in test_robotiq_codec.py check the manual's reference frames; these check the codec's rules
+for any input: every command and status survives a round trip and any register values decode into fields in
+range, the CRC catches every single-bit error, speeds and forces are never rounded up, openings and counts
+convert within half a count, a calibration is accepted exactly when both its ends lie in the model's band, and no
+opening the driver accepts is sent as a count outside the limits. Nothing here goes through a test helper.
 Derandomized with bounded example counts, so the suite stays fast and the same on every run.
 """
 
@@ -16,9 +17,7 @@ from hypothesis import strategies as st
 
 from gripkit.drivers import robotiq_codec as codec
 from gripkit.drivers.base import GripperLimits
-from gripkit.drivers.robotiq_codec import Calibration, Command, Status
-from gripkit.errors import GripkitError
-from tests import rtu_frames as rtu
+from gripkit.drivers.robotiq_codec import PROFILES, Calibration, Command, FaultClass, Status
 
 FAST = settings(derandomize=True, max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -30,14 +29,7 @@ statuses = st.builds(
     Status, gACT=bits, gGTO=bits, gSTA=st.integers(0, 3), gOBJ=st.integers(0, 3), gFLT=st.integers(0, 15),
     kFLT=st.integers(0, 15), gPR=bytes_, gPO=bytes_, gCU=bytes_,
 )
-PARSERS = (
-    rtu.parse_write_request,
-    rtu.parse_write_response,
-    rtu.parse_read_request,
-    rtu.parse_read_response,
-    lambda frame: rtu.parse_read_response(frame, codec.FC_READ_WRITE),
-    rtu.parse_read_write_request,
-)
+profiles = st.sampled_from(sorted(PROFILES.values(), key=lambda p: p.model))
 
 
 @FAST
@@ -70,36 +62,71 @@ def test_the_crc_catches_every_single_bit_error(body: bytes, data: st.DataObject
 
 
 @FAST
-@given(st.integers(1, 247), commands, statuses)
-def test_frames_built_are_frames_parsed(slave_id: int, command: Command, status: Status) -> None:
-    values = codec.encode_command(command)
-    request = rtu.build_read_write_request(slave_id, codec.STATUS_ADDRESS, 3, codec.COMMAND_ADDRESS, values)
-    assert rtu.parse_read_write_request(request) == (slave_id, codec.STATUS_ADDRESS, 3, codec.COMMAND_ADDRESS,
-                                                       values)
-    reply = rtu.build_read_response(slave_id, codec.encode_status(status), codec.FC_READ_WRITE)
-    got_id, got = rtu.parse_read_response(reply, codec.FC_READ_WRITE)
-    assert got_id == slave_id and codec.decode_status(got) == status
-    write = rtu.build_write_request(slave_id, codec.COMMAND_ADDRESS, values)
-    assert rtu.parse_write_request(write) == (slave_id, codec.COMMAND_ADDRESS, values)
+@given(st.lists(registers, min_size=3, max_size=3))
+def test_any_three_command_registers_decode_to_a_command_the_gripper_would_read(raw: list[int]) -> None:
+    """The gripper ignores the reserved bits and bytes; so does the codec, and nothing else is lost."""
+    assert codec.encode_command(codec.decode_command(raw)) == [raw[0] & 0x3900, raw[1] & 0xFF, raw[2]]
 
 
-def _frame_like() -> st.SearchStrategy[bytes]:
-    """Byte strings near frames: raw bytes, and raw bytes with a valid CRC (they get past the first check)."""
-    raw = st.binary(max_size=40)
-    return st.one_of(raw, raw.map(codec.append_crc), st.builds(
-        lambda head, body: codec.append_crc(bytes(head) + body),
-        st.tuples(st.integers(0, 255), st.sampled_from([3, 4, 16, 23, 0x84, 0x97])), st.binary(max_size=30),
-    ))
+@FAST
+@given(st.binary(max_size=64))
+def test_any_bytes_are_checked_without_error_and_only_a_frame_ending_in_its_crc_passes(data: bytes) -> None:
+    assert codec.check_crc(data) is (len(data) >= 4 and codec.append_crc(data[:-2]) == data)
 
 
-@settings(derandomize=True, max_examples=1500, deadline=None)
-@given(_frame_like())
-def test_any_byte_string_is_a_frame_or_refused_with_a_gripkit_error(data: bytes) -> None:
-    for parse in PARSERS:
-        try:
-            parse(data)
-        except GripkitError as exc:
-            assert "\n" not in str(exc)
+@FAST
+@given(profiles, st.floats(0.0, 1.0))
+def test_a_speed_is_never_sent_faster_than_asked_and_at_most_one_step_slower(profile, where: float) -> None:
+    speed = profile.min_speed_mm_s + where * (profile.max_speed_mm_s - profile.min_speed_mm_s)
+    sent = codec.rsp_to_speed_mm_s(codec.speed_mm_s_to_rsp(speed, profile), profile)
+    step = (profile.max_speed_mm_s - profile.min_speed_mm_s) / 255
+    assert speed - step - 1e-9 <= sent <= speed + 1e-9
+
+
+@FAST
+@given(st.floats(0.0, 100.0))
+def test_a_force_is_never_sent_harder_than_asked_and_at_most_one_step_softer(force: float) -> None:
+    sent = codec.rfr_to_force_pct(codec.force_pct_to_rfr(force))
+    assert force - 100 / 255 - 1e-9 <= sent <= force + 1e-9
+
+
+@st.composite
+def plausible(draw: st.DrawFn, profile: codec.ModelProfile | None = None) -> tuple[codec.ModelProfile, Calibration]:
+    profile = profile or draw(profiles)
+    return profile, Calibration(draw(st.integers(*profile.open_band)), draw(st.integers(*profile.closed_band)))
+
+
+@FAST
+@given(plausible(), st.floats(0.0, 1.0), st.floats(0.0, 1.0))
+def test_openings_and_counts_convert_within_half_a_count_and_in_order(case, a: float, b: float) -> None:
+    profile, calibration = case
+    stroke = profile.stroke_mm
+    step = stroke / (calibration.counts_closed - calibration.counts_open)
+    wider, narrower = max(a, b) * stroke, min(a, b) * stroke
+    counts = codec.opening_mm_to_counts(wider, calibration, stroke)
+    assert abs(codec.counts_to_opening_mm(counts, calibration, stroke) - wider) <= step / 2 + 1e-9
+    assert counts <= codec.opening_mm_to_counts(narrower, calibration, stroke), "more open is fewer counts"
+
+
+@FAST
+@given(profiles, st.integers(0, 254), st.integers(1, 255))
+def test_a_calibration_is_accepted_exactly_when_both_ends_lie_in_the_models_band(profile, low: int, span: int) -> None:
+    calibration = Calibration(low, min(255, low + span))
+    (open_low, open_high), (closed_low, closed_high) = profile.open_band, profile.closed_band
+    inside = open_low <= calibration.counts_open <= open_high and closed_low <= calibration.counts_closed <= closed_high
+    problem = codec.implausible_calibration(calibration, profile)
+    assert (problem is None) is inside
+    if problem is not None:
+        assert f"{calibration.counts_open} counts open and {calibration.counts_closed} closed" in problem
+
+
+@FAST
+@given(st.integers(0, 15))
+def test_every_fault_code_has_a_text_and_an_unknown_one_is_major(code: int) -> None:
+    assert codec.fault_text(code)
+    known = code in (0x00, 0x05, 0x07, 0x08, 0x09, 0x0A, 0x0B, 0x0C, 0x0D, 0x0E, 0x0F)
+    assert known or codec.fault_class(code) is FaultClass.MAJOR
+    assert codec.is_major_fault(code) is (codec.fault_class(code) is FaultClass.MAJOR)
 
 
 limits_strategy = st.builds(
