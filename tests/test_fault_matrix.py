@@ -28,10 +28,13 @@ from gripkit.clock import SimClock
 from gripkit.drivers.base import GripperLimits
 from gripkit.drivers.robotiq import RobotiqGripper
 from gripkit.drivers.robotiq_codec import (
+    FC_READ_HOLDING,
+    FC_READ_INPUT,
     FC_READ_WRITE,
     PROFILES,
     Calibration,
     Command,
+    check_crc,
     counts_to_opening_mm,
     decode_command,
     rfr_to_force_pct,
@@ -40,7 +43,7 @@ from gripkit.drivers.robotiq_codec import (
 from gripkit.errors import DeviceTimeout, GripkitError, GripperFault, LimitError
 from gripkit.sim.gripper_model import GripperModel
 from gripkit.sim.robotiq_emulator import RobotiqEmulator
-from tests.rtu_frames import FrameError, parse_read_write_request
+from tests.rtu_frames import parse_read_write_request
 
 SEED = 20240610
 BENCHES = 4
@@ -60,15 +63,50 @@ MINOR = (0x05, 0x07, 0x08, 0x09)
 CALIBRATION = Calibration.default(PROFILES["2F-85"])  # the driver's and the emulated gripper's
 
 
+def take_frames(buffer: bytes) -> tuple[list[bytes], bytes]:
+    """The whole request frames at the front of `buffer` (the bytes of a stream, cut wherever the transport cut
+    them), and what is left for the next bytes to complete. The driver sends FC04 reads and FC23 exchanges; bytes
+    that start no frame with a valid CRC are skipped one at a time until one does."""
+    frames = []
+    while len(buffer) >= 2:
+        code = buffer[1]
+        if code in (FC_READ_HOLDING, FC_READ_INPUT):
+            length = 8
+        elif code == FC_READ_WRITE:
+            if len(buffer) < 11:
+                break
+            if buffer[10] != 2 * int.from_bytes(buffer[8:10], "big"):  # byte count and register count disagree
+                buffer = buffer[1:]
+                continue
+            length = 13 + buffer[10]
+        else:
+            buffer = buffer[1:]
+            continue
+        if len(buffer) < length:
+            break
+        if not check_crc(buffer[:length]):
+            buffer = buffer[1:]
+            continue
+        frames.append(buffer[:length])
+        buffer = buffer[length:]
+    return frames, buffer
+
+
+def command_of(frame: bytes) -> Command:
+    return decode_command(parse_read_write_request(frame)[4])
+
+
 class TappedEmulator(RobotiqEmulator):
-    """The emulator, keeping every FC23 request frame it receives, decoded from the bytes on the wire."""
+    """The emulator, keeping every FC23 request frame it receives, reassembled from the bytes on the wire however
+    they were split, and decoded."""
 
     def __init__(self, model: GripperModel) -> None:
         super().__init__(model)
-        self.frames: list[tuple[int, Command]] = []  # (driver generation, command)
+        self.frames: list[tuple[int, bytes]] = []  # (driver generation, FC23 frame)
         self.generation = 0
         self.in_flight = 0
         """Requests being served: a delayed one lands (and replies) only after its delay."""
+        self._stream = b""
 
     async def _action(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN202
         self.in_flight += 1
@@ -86,14 +124,24 @@ class TappedEmulator(RobotiqEmulator):
         assert not self.in_flight, "a delayed request never landed"
 
     def _trace_packet(self, sending: bool, data: bytes) -> bytes:
-        if not sending and len(data) > 10 and data[1] == FC_READ_WRITE and len(data) == 13 + data[10]:
-            try:
-                _, _, _, _, values = parse_read_write_request(data)
-            except FrameError:
-                pass  # not yet a whole frame
-            else:
-                self.frames.append((self.generation, decode_command(values)))
+        if not sending:
+            frames, self._stream = take_frames(self._stream + data)
+            self.frames += [(self.generation, f) for f in frames if f[1] == FC_READ_WRITE]
         return super()._trace_packet(sending, data)
+
+
+def tap_requests(gripper: RobotiqGripper, sent: list[bytes]) -> None:
+    """Record every FC23 request frame the driver's client sends, through pymodbus's own packet trace (the other
+    end of the wire from the emulator's tap); the driver itself is not changed."""
+    transaction = gripper._link.client.transaction
+    trace = transaction.trace_packet
+
+    def recording(sending: bool, data: bytes) -> bytes:
+        if sending and len(data) > 1 and data[1] == FC_READ_WRITE:
+            sent.append(bytes(data))
+        return trace(sending, data)
+
+    transaction.trace_packet = recording
 
 
 @dataclass
@@ -220,7 +268,7 @@ def run_case(
         raise AssertionError("a latched fault was neither refused nor reported")
     if case.op in ("move", "move+wait", "mid-move"):
         landed = model.command()
-        assert landed == emulator.frames[-1][1] and landed.rGTO == 1, "the move did not land"
+        assert landed == command_of(emulator.frames[-1][1]) and landed.rGTO == 1, "the move did not land"
         asked = gripper.limits.clamp_opening(opening)
         assert abs(counts_to_opening_mm(landed.rPR, gripper.calibration, 85.0) - asked) <= COUNT_MM, landed
     return "recovered", refused
@@ -280,6 +328,7 @@ def run_bench(index: int) -> Tally:
     tally = Tally()
     host, port = emulator.serve_tcp()
     gripper: RobotiqGripper | None = None
+    sent: list[bytes] = []
     try:
         for n in range(CASES_PER_BENCH):
             if n % CASES_PER_DRIVER == 0:
@@ -293,6 +342,7 @@ def run_bench(index: int) -> Tally:
                     retries=RETRIES,
                 )
                 gripper.poll_s = POLL_S
+                tap_requests(gripper, sent)
                 gripper.activate()
             case = draw_case(rng, limits)
             try:
@@ -306,7 +356,11 @@ def run_bench(index: int) -> Tally:
         if gripper is not None:
             gripper.close()
         emulator.stop()
-    for generation, command in emulator.frames:
+    checked = [frame for _, frame in emulator.frames]
+    assert checked == sent, (f"{len(sent)} FC23 requests sent, {len(checked)} checked on the wire: every one sent "
+                             "must be checked, and nothing else")
+    for generation, frame in emulator.frames:
+        command = command_of(frame)
         if command.rGTO:
             assert_inside(command, tally.limits[generation])
         assert command.rATR == 0, "an auto-release was commanded"
@@ -358,3 +412,21 @@ def test_the_tcp_link_sends_each_request_at_once_also_after_a_reconnect() -> Non
                 assert sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY) == 1
                 gripper._link.client.close()  # what the driver does to a faulted link; the next exchange reconnects
                 gripper.status()
+
+
+def test_the_tap_reassembles_frames_split_anywhere_and_skips_garbage() -> None:
+    """The matrix's evidence is only as good as its tap: a request cut by the transport at any byte is still
+    one frame checked, and bytes that are no frame (a garbled tail, another protocol) do not hide the next."""
+    from tests.rtu_frames import build_read_request, build_read_write_request
+
+    exchange = build_read_write_request(9, 2000, 3, 1000, [0x0900, 0x00C8, 0xFF32])
+    read = build_read_request(9, 2000, 3, FC_READ_INPUT)
+    stream = b"\x00\x17\x99" + exchange + read + exchange
+    for cut in range(len(stream) + 1):
+        for second in range(cut, len(stream) + 1):
+            got, rest = [], b""
+            for chunk in (stream[:cut], stream[cut:second], stream[second:]):
+                frames, rest = take_frames(rest + chunk)
+                got += frames
+            assert got == [exchange, read, exchange] and rest == b"", (cut, second)
+    assert command_of(exchange) == Command(rACT=1, rGTO=1, rPR=0xC8, rSP=0xFF, rFR=0x32)
