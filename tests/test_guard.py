@@ -51,12 +51,16 @@ def test_ctrl_c_is_an_interruption_with_exit_130(rig) -> None:  # noqa: ANN001
     assert sent_safe(rig)
 
 
-def test_sigterm_stops_the_block_as_ctrl_c_does(rig) -> None:  # noqa: ANN001
-    with pytest.raises(ActivityInterrupted):
+@pytest.mark.parametrize(("signum", "cause"), [(signal.SIGTERM, "stopped by SIGTERM"),
+                                               (signal.SIGHUP, "stopped by SIGHUP (the terminal closed)")])
+def test_sigterm_and_sighup_stop_the_block_as_ctrl_c_does_and_are_named(rig, signum, cause) -> None:  # noqa: ANN001
+    with pytest.raises(ActivityInterrupted) as caught:
         with guarded(rig, "rehearsal"):
-            os.kill(os.getpid(), signal.SIGTERM)
+            os.kill(os.getpid(), signum)
             for _ in range(1000):  # the handler runs between bytecodes
                 pass
+    assert str(caught.value).startswith(f"rehearsal: {cause}; grippers put in the 'open' safe state")
+    assert "Ctrl-C" not in str(caught.value) and caught.value.exit_code == 130
     assert sent_safe(rig)
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # and the handler is given back
 
