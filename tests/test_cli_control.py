@@ -307,7 +307,9 @@ def test_a_stop_signal_from_outside_is_one_line_and_the_log_stays_valid(
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 130
-    assert_one_line_error(process.returncode, stderr, "stopped by the user (Ctrl-C)", "'hold' safe state")
+    cause = {signal.SIGINT: "stopped by the user (Ctrl-C)", signal.SIGTERM: "stopped by SIGTERM",
+             signal.SIGHUP: "stopped by SIGHUP"}[signum]  # the signal it was, not always "Ctrl-C" (issue 19)
+    assert_one_line_error(process.returncode, stderr, cause, "'hold' safe state")
     records = read_log(log)
     assert records[0]["type"] == "start" and records[-1]["type"] == "error"
     assert {r["type"] for r in records[1:-1]} <= {"tick", "event"}
