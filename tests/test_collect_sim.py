@@ -391,7 +391,8 @@ def test_sigterm_or_a_closed_terminal_stops_like_ctrl_c(tmp_path: Path, signum: 
     process.send_signal(signum)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 130, stderr
-    assert "stopped by the user (Ctrl-C)" in stderr and "is kept (continue with --resume)" in stderr
+    cause = {signal.SIGTERM: "stopped by SIGTERM", signal.SIGHUP: "stopped by SIGHUP"}[signum]  # not "Ctrl-C"
+    assert cause in stderr and "is kept (continue with --resume)" in stderr
     trial = json.loads((out / "trial_001" / "trial.json").read_text())
     assert trial["status"] == "interrupted" and "Ctrl-C" in trial["interruption"]
     assert validate_dataset(out) == []
