@@ -104,7 +104,7 @@ def run_controller(
     from ..interrupts import stop_signals_as_interrupt
     from ..rig import open_rig
     from ..view.live import ControlDisplay
-    from ._numbers import FRAME_LATENCY_MS, LOOP_RATE_HZ, WAIT_S, WIDTH_MM, Span, check
+    from ._numbers import FRAME_LATENCY_MS, HOLD_S, LOOP_RATE_HZ, SEED, WAIT_S, WIDTH_MM, check
     from ._outputs import check_output_file
     from .view import display_target, work_display
 
@@ -125,9 +125,8 @@ def run_controller(
     if rate is not None and controller in LEARNED:
         raise UsageError(f"--rate is for the baselines; a {controller} controller runs at its weights' 1/dt")
     check("--rate", rate, LOOP_RATE_HZ)
-    hold_s = Span(0, 24 * 3600, "s", low_open=True)  # up to a day: a hold may be an endurance test
-    for option, value, span in (("--duration", duration, hold_s), ("--grasp-timeout", grasp_timeout, WAIT_S),
-                                ("--start-width", start_width, WIDTH_MM)):
+    for option, value, span in (("--duration", duration, HOLD_S), ("--grasp-timeout", grasp_timeout, WAIT_S),
+                                ("--start-width", start_width, WIDTH_MM), ("--seed", seed, SEED)):
         check(option, value, span)
     if not approach_speed >= 0:
         raise UsageError(f"--approach-speed must be >= 0 mm/s (0: no approach), got {approach_speed:g}")
@@ -163,6 +162,7 @@ def run_controller(
             rig = open_rig(rig_file=rig_file, sim=False)
             try:
                 rig.check_ready()
+                rig.check_speed(approach_speed, "--approach-speed")  # refused, not clamped
                 if bundle is not None and controller == "two-agent":
                     _check_agent_order(bundle, rig)
                 chosen = _controller_for(controller, bundle, rig, rate)
@@ -206,6 +206,8 @@ def _run_simulated(controller, weights, bundle, sim_object, *, seed, vary, catal
 
     def around(rig, start):  # noqa: ANN001, ANN202
         rig.check_ready()
+        if approach_speed_mm_s is not None:
+            rig.check_speed(approach_speed_mm_s, "--approach-speed")  # refused, not clamped
         if bundle is not None and controller == "two-agent":
             _check_agent_order(bundle, rig)
         with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
