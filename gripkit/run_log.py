@@ -44,6 +44,9 @@ class RunLog:
             return "log ends without an end record (run killed?)"
         if self.last["type"] == "error":
             return f"stopped: {self.last.get('message', '')}"
+        verdict = self.last.get("verdict")
+        if isinstance(verdict, dict) and verdict.get("outcome"):  # the simulated world's, as evaluate judges
+            return f"{verdict['outcome']} (the simulated world's verdict)"
         result = self.last.get("result") or {}
         return str(result.get("ending") or result.get("outcome") or "ended")
 

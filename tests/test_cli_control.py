@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 import gripkit.commands.control as control_command
-import gripkit.rig as rig_module
+import gripkit.sim.rig as sim_rig_module
 from gripkit.cli import main
 from gripkit.control.demo_weights import init_weights
 from gripkit.control.loop import DEFAULT_APPROACH_SPEED_MM_S
@@ -57,6 +57,10 @@ def assert_one_line_error(code: int, stderr: str, *fragments: str) -> None:
         assert fragment in lines[0], lines[0]
 
 
+LOOP_OVERRIDDEN = {"success", "outcome", "time_to_stable_grasp_s", "held_s"}
+"""What the world's verdict replaces in run-controller --sim --json (the loop's own values stay in the log)."""
+
+
 def read_log(path: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in path.read_text().splitlines()]
 
@@ -82,7 +86,8 @@ def test_two_agent_grasps_holds_and_reports_json(weights: dict[str, Path], tmp_p
     assert len(lines) == 1
     report = json.loads(lines[0])
     assert report["controller"] == "two-agent" and report["rate_hz"] == 10.0
-    assert report["success"] is True and report["outcome"] == "held"
+    # on the simulated rig the world judges, as evaluate does; the loop's own view is kept beside it
+    assert report["success"] is True and report["outcome"] == "success" and report["loop_outcome"] == "held"
     assert 0 < report["time_to_stable_grasp_s"] < 5 and report["held_s"] >= 1.0 - 1e-6
     assert report["slip_observable"] is True and report["ground_truth"]["object_name"] == "wood_block"
     assert report["ticks"] > 10 and report["clock"] == "simulated" and report["missed_ticks"] is None
@@ -94,7 +99,10 @@ def test_two_agent_grasps_holds_and_reports_json(weights: dict[str, Path], tmp_p
     ticks = [r for r in records if r["type"] == "tick"]
     assert sum(t["phase"] == "approach" for t in ticks) == report["approach"]["ticks"] > 0
     assert sum(t["phase"] != "approach" for t in ticks) == report["ticks"]
-    assert records[-1] == {"type": "end", "result": report}
+    end = records[-1]
+    assert end["type"] == "end" and end["verdict"]["outcome"] == "success" and end["verdict"]["success"] is True
+    assert {k: v for k, v in report.items() if k in end["result"] and k not in LOOP_OVERRIDDEN} == {
+        k: v for k, v in end["result"].items() if k not in LOOP_OVERRIDDEN}
 
 
 def test_a_baseline_needs_no_weights_and_writes_no_log_unless_asked(tmp_path: Path) -> None:
@@ -202,14 +210,17 @@ def test_misbehaving_weights_through_the_cli_stay_inside_the_limits(
         (("--controller", "pd", "--object", "wood_block"), ("--object needs --sim",)),
         (("--controller", "pd", "--realtime"), ("--realtime needs --sim",)),
         (("--controller", "pd"), ("no rig to run on", "--sim")),
-        (("--controller", "pd", "--sim", "--start-width", "120"), ("start width 120 mm is outside its limits",)),
-        (("--controller", "pd", "--sim", "--duration", "0"), ("--duration", "> 0")),
-        (("--controller", "pd", "--sim", "--rate", "0"), ("--rate", "1..60 Hz")),
-        (("--controller", "pd", "--sim", "--rate", "1e6"), ("--rate", "1..60 Hz")),
-        (("--controller", "pd", "--sim", "--grasp-timeout", "nan"), ("--grasp-timeout",)),
-        (("--controller", "pd", "--sim", "--duration", "1e300"), ("--duration",)),
-        (("--controller", "pd", "--sim", "--approach-speed", "-1"), ("--approach-speed must be >= 0 mm/s",)),
-        (("--controller", "pd", "--sim", "--approach-speed", "nan"), ("--approach-speed must be >= 0 mm/s",)),
+        (("--controller", "pd", "--sim", "--object", "wood_block", "--start-width", "120"),
+         ("start width 120 mm is outside its limits",)),
+        (("--controller", "pd", "--sim", "--object", "wood_block", "--duration", "0"), ("--duration", "> 0")),
+        (("--controller", "pd", "--sim", "--object", "wood_block", "--rate", "0"), ("--rate", "1..60 Hz")),
+        (("--controller", "pd", "--sim", "--object", "wood_block", "--rate", "1e6"), ("--rate", "1..60 Hz")),
+        (("--controller", "pd", "--sim", "--object", "wood_block", "--grasp-timeout", "nan"), ("--grasp-timeout",)),
+        (("--controller", "pd", "--sim", "--object", "wood_block", "--duration", "1e300"), ("--duration",)),
+        (("--controller", "pd", "--sim", "--object", "wood_block", "--approach-speed", "-1"),
+         ("--approach-speed must be >= 0 mm/s",)),
+        (("--controller", "pd", "--sim", "--object", "wood_block", "--approach-speed", "nan"),
+         ("--approach-speed must be >= 0 mm/s",)),
     ],
 )
 def test_bad_requests_are_one_line_errors(
@@ -255,7 +266,7 @@ def test_a_gripper_lost_mid_run_is_one_line_and_the_other_is_safe(
 ) -> None:
     log = tmp_path / "lost.jsonl"
     opened: list[Rig] = []
-    real_open_rig = rig_module.open_rig
+    real_build = sim_rig_module.build_sim_rig
 
     def cut_when_running(rig: Rig) -> None:
         deadline = time.monotonic() + 60
@@ -265,13 +276,13 @@ def test_a_gripper_lost_mid_run_is_one_line_and_the_other_is_safe(
                 return
             time.sleep(0.001)
 
-    def open_and_arm(**options: Any) -> Rig:
-        rig = real_open_rig(**options)
+    def open_and_arm(*args: Any, **options: Any) -> Rig:
+        rig = real_build(*args, **options)
         opened.append(rig)
         threading.Thread(target=cut_when_running, args=(rig,), daemon=True).start()
         return rig
 
-    monkeypatch.setattr(rig_module, "open_rig", open_and_arm)
+    monkeypatch.setattr(sim_rig_module, "build_sim_rig", open_and_arm)
     code, _, err = run_in_process(
         capsys, "run-controller", "--weights", str(weights["two-agent"]), *SIM, "--duration", "5", "--log", str(log)
     )
@@ -358,7 +369,7 @@ def test_each_outcome_has_its_own_exit_code() -> None:
         return run_exit_code(SimpleNamespace(success=success, ending=ending))
 
     assert code(True, Outcome.HELD) is RunExit.HELD and int(RunExit.HELD) == 0
-    assert code(False, Outcome.HELD) is RunExit.CONTRADICTED  # the world dropped what the loop held
+    assert code(False, Outcome.HELD) is RunExit.DROPPED_DAMAGED_OR_SLIPPED  # the world dropped what the loop held
     assert code(False, Outcome.NO_STABLE_GRASP) is RunExit.NO_STABLE_GRASP
     assert code(False, Outcome.GRASP_LOST) is RunExit.GRASP_LOST
     assert code(False, Outcome.APPROACH_SAFE_MINIMUM) is code(False, Outcome.APPROACH_TIMED_OUT) is RunExit.NO_CONTACT
@@ -368,5 +379,8 @@ def test_each_outcome_has_its_own_exit_code() -> None:
 def test_a_failed_grasp_exits_non_zero_with_the_json_still_on_stdout(tmp_path: Path) -> None:
     result = gripkit("run-controller", "--controller", "pd", *SIM, "--grasp-timeout", "0.2", "--json")
     assert result.returncode == 10, result.stderr
-    assert json.loads(result.stdout)["outcome"].startswith("no stable grasp")
-    assert result.stderr.strip().splitlines() == ["gripkit: run-controller: no stable grasp within 0.2 s (exit 10)"]
+    report = json.loads(result.stdout)
+    assert report["outcome"] == "no stable grasp" and report["loop_outcome"].startswith("no stable grasp")
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gripkit: run-controller: no stable grasp: ")
+    assert lines[0].endswith("(loop: no stable grasp within 0.2 s) (exit 10)")

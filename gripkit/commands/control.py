@@ -179,8 +179,8 @@ def run_controller(
         code = run_exit_code(result)
         _report(result, json_output, None)
     if code is not RunExit.HELD:
-        sys.stderr.write(f"gripkit: run-controller: {result.outcome if not sim else judged.reason} "
-                         f"(exit {int(code)})\n")
+        ending = f"{judged.outcome.value}: {judged.reason}" if sim else result.outcome
+        sys.stderr.write(f"gripkit: run-controller: {ending} (exit {int(code)})\n")
         raise typer.Exit(int(code))
 
 

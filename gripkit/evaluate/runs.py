@@ -231,9 +231,15 @@ def run_judged(spec: RunSpec, hooks: RunHooks | None = None) -> RunResult:
             meta = {"sim_object": spec.object_name, "seed": spec.seed, "variation": variation.to_json(),
                     **hooks.log_meta}
 
+            def verdict_json(ended: LoopResult) -> dict[str, Any]:
+                verdict = _verdict(spec, recorder, ended, None)
+                return {"outcome": verdict.outcome.value, "success": verdict.outcome is Outcome.SUCCESS,
+                        "reason": verdict.reason, "judged_by": "the simulated world (as gripkit evaluate)"}
+
             def start(on_frames: Any) -> LoopResult:
                 return run_loop(rig, _controller(spec, limits), settings, on_tick=recorder,
-                                ground_truth=rig.ground_truth, log=hooks.log, on_frames=on_frames, log_meta=meta)
+                                ground_truth=rig.ground_truth, log=hooks.log, on_frames=on_frames, log_meta=meta,
+                                on_end=verdict_json)
 
             result = start(None) if hooks.around is None else hooks.around(rig, start)
         finally:
@@ -243,13 +249,7 @@ def run_judged(spec: RunSpec, hooks: RunHooks | None = None) -> RunResult:
     except GripkitError as exc:
         exc.variation, exc.trace = variation.to_json(), recorder.finished_trace()  # type: ignore[attr-defined]
         raise
-    if result is None:
-        loop = LoopView(decided or "stopped", _since(recorder.loop_hold_at_s, recorder.handover_s), False,
-                        recorder.peak_force_n)
-    else:
-        loop = LoopView(result.outcome, result.time_to_stable_grasp_s,
-                        result.approach is not None and not result.approach.reached_contact, recorder.peak_force_n)
-    verdict: Verdict = judge(recorder.samples, recorder.handover_s, spec.hold_s, loop)
+    verdict, loop = _verdict(spec, recorder, result, decided), _loop_view(recorder, result, decided)
     return RunResult(
         spec=spec,
         outcome=verdict.outcome,
@@ -266,6 +266,19 @@ def run_judged(spec: RunSpec, hooks: RunHooks | None = None) -> RunResult:
         wall_s=time.perf_counter() - wall,
         loop=result,
     )
+
+
+def _loop_view(recorder: _Recorder, result: LoopResult | None, decided: str | None) -> LoopView:
+    if result is None:
+        return LoopView(decided or "stopped", _since(recorder.loop_hold_at_s, recorder.handover_s), False,
+                        recorder.peak_force_n)
+    return LoopView(result.outcome, result.time_to_stable_grasp_s,
+                    result.approach is not None and not result.approach.reached_contact, recorder.peak_force_n)
+
+
+def _verdict(spec: RunSpec, recorder: _Recorder, result: LoopResult | None, decided: str | None) -> Verdict:
+    """The world's verdict on what the recorder saw (the same whether the loop ran out or was stopped)."""
+    return judge(recorder.samples, recorder.handover_s, spec.hold_s, _loop_view(recorder, result, decided))
 
 
 def _since(t: float | None, origin: float | None) -> float | None:

@@ -98,6 +98,7 @@ def run_loop(
     parallel_commands: bool = True,
     on_frames: FramesCallback | None = None,
     ground_truth: GroundTruth | None = None,
+    on_end: Callable[[LoopResult], dict[str, Any] | None] | None = None,
 ) -> LoopResult:
     """Open to the start width, approach, grasp with `controller`, hold for `settings.duration_s`, and report.
 
@@ -106,8 +107,9 @@ def run_loop(
     every tick's record once it is logged; `log_meta` is added to the log's header; `parallel_commands` sends
     each tick's two commands at once (True) or agent 1's, then agent 2's; `on_frames` is called after `on_tick`
     with the record and the tick's frames (the live view). `ground_truth` reads a simulated world's state, observed
-    each tick for the log and the report (the command layer passes it in; hardware has none). Raises
-    `ControlLoopError` (or `Interrupted` on Ctrl-C) after putting the grippers in the safe state.
+    each tick for the log and the report (the command layer passes it in; hardware has none). `on_end` gives what
+    the log's end record carries beside the result (the simulated world's verdict). Raises `ControlLoopError` (or
+    `Interrupted` on Ctrl-C) after putting the grippers in the safe state.
     """
     starts = start_widths_mm(rig, settings.start_width_mm)
     check_force(rig, settings.force_pct)
@@ -115,7 +117,7 @@ def run_loop(
     try:
         with BothGrippers(parallel_commands) as both:
             loop = ClosedLoop(rig, settings, clock=rig.clock, log=tick_log, on_tick=on_tick, both=both,
-                              on_frames=on_frames, ground_truth=ground_truth)
+                              on_frames=on_frames, ground_truth=ground_truth, on_end=on_end)
             return loop.run(controller, starts, log_meta or {})
     finally:
         tick_log.close()
@@ -135,8 +137,10 @@ class ClosedLoop:
         both: BothGrippers | None = None,
         on_frames: FramesCallback | None = None,
         ground_truth: GroundTruth | None = None,
+        on_end: Callable[[LoopResult], dict[str, Any] | None] | None = None,
     ) -> None:
         self.rig = rig
+        self.on_end = on_end
         self.both = both or BothGrippers(parallel=False)
         self.settings = settings
         self.clock = clock
@@ -158,7 +162,7 @@ class ClosedLoop:
                      error=lambda line, cause: ControlLoopError(line, cause=cause, tick=runner.tick)):
             result = self._phases(controller, starts, log_meta)
         result = replace(result, log_path=self.log.path)
-        self.log.write(end_json(result.to_json()))
+        self.log.write(end_json(result.to_json(), None if self.on_end is None else self.on_end(result)))
         return result
 
     def _phases(

@@ -115,9 +115,13 @@ def error_json(tick: int, phase: Phase, message: str) -> dict[str, Any]:
     return {"type": "error", "tick": tick, "phase": phase, "message": message}
 
 
-def end_json(result: dict[str, Any]) -> dict[str, Any]:
-    """The last record of a run that ended normally: its result (`LoopResult.to_json`)."""
-    return {"type": "end", "result": result}
+def end_json(result: dict[str, Any], verdict: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The last record of a run that ended normally: its result (`LoopResult.to_json`) and, on the simulated rig,
+    the world's verdict (`gripkit.evaluate.runs`: what success means there)."""
+    record: dict[str, Any] = {"type": "end", "result": result}
+    if verdict is not None:
+        record["verdict"] = verdict
+    return record
 
 
 class TickLog:
