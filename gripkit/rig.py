@@ -50,19 +50,21 @@ def open_rig(
     seed: int = 0,
     safe_state: SafeState | None = None,
     frame_latency_s: float = 0.0,
+    catalog: Path | None = None,
 ) -> Rig:
     """Open the rig a command asked for; the caller owns it and must `close()` it. `frame_latency_s` is the
-    simulated sensors' (a real sensor has its own)."""
+    simulated sensors' (a real sensor has its own); `catalog` a lab's own objects beside the simulated world's."""
     if sim:
         from .sim.rig import build_sim_rig
 
         if rig_file is None:
             return build_sim_rig(sim_object or "foam_block", realtime=realtime, seed=seed,
-                                 safe_state=safe_state or SafeState.HOLD, frame_latency_s=frame_latency_s)
+                                 safe_state=safe_state or SafeState.HOLD, frame_latency_s=frame_latency_s,
+                                 catalog_path=catalog)
         config = load_rig_file(rig_file)  # a rehearsal in simulation under the lab's own limits and safe state
         return build_sim_rig(sim_object or "foam_block", realtime=realtime, seed=seed,
                              safe_state=safe_state or config.safe_state, limits=sim_limits_from(config),
-                             frame_latency_s=frame_latency_s)
+                             frame_latency_s=frame_latency_s, catalog_path=catalog)
     config = load_rig_file(resolve_rig_file(rig_file))
     return open_real_rig(config, safe_state=safe_state)
 

@@ -85,3 +85,19 @@ def test_a_lab_catalog_through_the_commands(tmp_path: Path) -> None:
     folder.mkdir()
     with pytest.raises(ConfigError, match="is not a regular file"):
         catalog_for(folder)
+
+
+def test_collect_holds_a_lab_object_and_refuses_a_bad_catalog(tmp_path: Path) -> None:
+    good, bad = tmp_path / "lab.toml", tmp_path / "bad.toml"
+    good.write_text(STEEL_BAR)
+    bad.write_text(STEEL_BAR.replace("com_offset_mm = 0.0", "com_offset_mm = 900.0"))
+    refused = gripkit("collect", "--sim", "--material", "wood", "--object", "steel_bar", "--catalog", str(bad),
+                      "--trials", "1", "--out", str(tmp_path / "never"), "-q")
+    assert refused.returncode == 2 and not (tmp_path / "never").exists()
+    assert_one_line_error(refused, "bad.toml [objects.steel_bar]", "com_offset_mm")
+    made = gripkit("collect", "--sim", "--material", "wood", "--object", "steel_bar", "--catalog", str(good),
+                   "--initial-width", "18.5", "--slip-width", "19.9", "--trials", "1", "--out", str(tmp_path / "ds"),
+                   "-q", timeout=300)
+    assert made.returncode == 0, made.stderr
+    trial = json.loads((tmp_path / "ds" / "trial_001" / "trial.json").read_text())
+    assert trial["sim_object"] == "steel_bar" and trial["status"] == "complete"

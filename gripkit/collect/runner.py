@@ -84,6 +84,7 @@ def plan_trial(
     first_active_agent: int,
     initial_width_mm: float | None = None,
     slip_opening_mm: float | None = None,
+    sim_object: str | None = None,
 ) -> TrialPlan:
     """Draw one trial's widths; the generator is seeded by (seed, trial number), so a trial's draw is reproducible."""
     nominal_initial = preset.initial_width_mm if initial_width_mm is None else initial_width_mm
@@ -98,7 +99,7 @@ def plan_trial(
         number=number,
         seed=seed,
         material=material,
-        sim_object=preset.sim_object,
+        sim_object=sim_object or preset.sim_object,
         nominal_initial_width_mm=nominal_initial,
         nominal_slip_opening_mm=nominal_slip,
         initial_width_mm=initial,

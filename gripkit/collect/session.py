@@ -30,6 +30,8 @@ class CollectionRequest:
     slip_opening_mm: float | None = None
     protocol_path: Path | None = None
     materials_path: Path | None = None
+    sim_object: str | None = None
+    """The simulated world's object where it is not the material's own (`collect --sim --object`)."""
 
 
 @dataclass(frozen=True)
@@ -96,4 +98,5 @@ def _plan(
         first_active_agent=first_active_agent,
         initial_width_mm=request.initial_width_mm,
         slip_opening_mm=request.slip_opening_mm,
+        sim_object=request.sim_object,
     )

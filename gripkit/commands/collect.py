@@ -21,6 +21,8 @@ def collect(
     sim_object: str | None = typer.Option(
         None, "--object", help="With --sim: the catalog object to hold (default: the material's block)."
     ),
+    catalog: Path | None = typer.Option(None, "--catalog", help="With --sim: a TOML file of your own objects "
+                                        "([objects.NAME] as in the packaged catalog), beside the packaged ones."),
     rig_file: Path | None = typer.Option(None, "--rig", help="Rig file (default: ./gripkit.toml)."),
     trials: int = typer.Option(1, "--trials", "-n", min=1, help="How many trials to record."),
     out: Path = typer.Option(Path("dataset"), "--out", "-o", help="Dataset folder."),
@@ -55,6 +57,8 @@ def collect(
     from ._numbers import SEED, TRIALS, WIDTH_MM, check
     from .view import display_target, work_display
 
+    if catalog is not None and not sim:
+        raise UsageError("--catalog needs --sim (it describes the simulated world)")
     check("--trials", trials, TRIALS)
     check("--seed", seed, SEED)
     check("--initial-width", initial_width, WIDTH_MM)
@@ -79,8 +83,13 @@ def collect(
     if not sim and initial_width is None and material != "empty":
         request = _ask_measurements(request, preset)
     object_name = sim_object or preset.sim_object
+    if sim_object is not None:
+        from dataclasses import replace
+
+        request = replace(request, sim_object=sim_object)  # trial.json names the object the world holds
     with stop_signals_as_interrupt():
-        rig = open_rig(rig_file=rig_file, sim=sim, sim_object=object_name, realtime=realtime, seed=seed or 0)
+        rig = open_rig(rig_file=rig_file, sim=sim, sim_object=object_name, realtime=realtime, seed=seed or 0,
+                       catalog=catalog)
         try:
             if lift is not None:  # after the devices are found, before anything moves
                 lift.check_usable(interactive=sys.stdin.isatty())
