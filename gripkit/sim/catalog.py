@@ -55,6 +55,11 @@ class ObjectSpec:
     """Spacing of the relief's features."""
     texture_contact_radius_mm: float = 0.0
     """A cellular surface's strut tips, which press the gel as small loaded discs (texture "cells" only)."""
+    grain_length_mm: float = 0.0
+    grain_width_mm: float = 0.0
+    """A bag's grains (beans, peas), as felt through it: their size in the patch."""
+    grain_radius_mm: float = 0.0
+    """Curvature of a grain's convex back: each grain in the patch presses the gel as a rigid sphere."""
     ranges: tuple[tuple[str, float, float], ...] = ()
     """(key, low, high) for each key of `VARIED_KEYS` a run may vary; the nominal value lies inside."""
 
@@ -133,8 +138,9 @@ class Catalog:
             raise UsageError(f"unknown object {name!r} in {self.path.name}; valid objects: {valid}") from None
 
 
+_GRAIN_KEYS = {"grain_length_mm", "grain_width_mm", "grain_radius_mm"}
 _OPTIONAL_OBJECT_KEYS = {"curvature_radius_mm", "surface_modulus_mpa", "ranges", "kinetic_friction", "texture",
-                         "texture_relief_mm", "texture_pitch_mm", "texture_contact_radius_mm"}
+                         "texture_relief_mm", "texture_pitch_mm", "texture_contact_radius_mm", *_GRAIN_KEYS}
 _OBJECT_KEYS = {f.name for f in fields(ObjectSpec)} - {"name"}
 _GEL_KEYS = {f.name for f in fields(GelSpec)}
 _GEL_ZERO_ALLOWED = {"face_tilt_deg"}
@@ -303,6 +309,11 @@ def _parse_object(name: str, table: dict[str, Any], file: str) -> ObjectSpec:
     modulus = math.inf
     if "surface_modulus_mpa" in table:
         modulus = _number(table, "surface_modulus_mpa", where, minimum=0.0, strict=True)
+    grains = {k: _number(table, k, where, minimum=0.0, strict=True) for k in sorted(_GRAIN_KEYS & set(table))}
+    if shape == "bag" and len(grains) != len(_GRAIN_KEYS):
+        raise ConfigError(f"{where}: a bag needs keys {', '.join(sorted(_GRAIN_KEYS))} (the grains felt through it)")
+    if shape != "bag" and grains:
+        raise ConfigError(f"{where}: key {sorted(grains)[0]!r} is for bags only")
     kinetic = None
     if "kinetic_friction" in table:
         kinetic = _number(table, "kinetic_friction", where, minimum=0.0, strict=True)
@@ -311,7 +322,7 @@ def _parse_object(name: str, table: dict[str, Any], file: str) -> ObjectSpec:
                               f"({values['friction']:g}): kinetic friction never exceeds static")
     spec = ObjectSpec(name=name, description=description.strip(), shape=shape, com_offset_mm=float(com),
                       curvature_radius_mm=radius, surface_modulus_mpa=modulus, kinetic_friction=kinetic,
-                      **_parse_texture(table, where), **values)
+                      **_parse_texture(table, where), **grains, **values)
     return replace(spec, ranges=_parse_ranges(table.get("ranges"), spec, where))
 
 

@@ -22,7 +22,7 @@ from ..errors import UsageError
 from .catalog import GelSpec, ObjectSpec, default_gel
 from .profiles import band, blur_profile, dome, gaussian_kernel, hertz_profile
 from .texture import texture_depth_mm, texture_pattern
-from .world import BEAN_LENGTH_MM, BEAN_WIDTH_MM, GRASP_DEPTH_MM, ContactState
+from .world import GRASP_DEPTH_MM, ContactState
 
 MARKER_COLUMNS = 9
 MARKER_ROWS = 7
@@ -216,7 +216,7 @@ class TactileRenderer:
         canvas_h = height + int(math.ceil(GRASP_DEPTH_MM / self._mm_per_px_y)) + 8
         yy, xx = np.mgrid[0:canvas_h, 0:width].astype(np.float32)
         texture = np.full((canvas_h, width), 0.35, dtype=np.float32)
-        bean_l, bean_w = BEAN_LENGTH_MM / self._mm_per_px_x, BEAN_WIDTH_MM / self._mm_per_px_y
+        bean_l, bean_w = obj.grain_length_mm / self._mm_per_px_x, obj.grain_width_mm / self._mm_per_px_y
         count = int(canvas_h * width / (bean_l * bean_w) * 1.6) + 2
         for _ in range(count):
             cx, cy = rng.uniform(-bean_l / 2, width + bean_l / 2), rng.uniform(0, canvas_h)

@@ -55,11 +55,6 @@ BAG_SURFACE_RADIUS_MM = 60.0
 """Curvature of a bag's bulging face (ASSUMED): with the bag's softness it sets the patch."""
 BAG_SHOULDER_MM = 1.0
 """A bag's rounded shoulder stays this far clear of the gel below its top edge."""
-BEAN_LENGTH_MM = 10.0
-BEAN_WIDTH_MM = 7.0
-"""An arabica bean, as felt through the bag."""
-BEAN_RADIUS_MM = 4.0
-"""Curvature of a bean's convex back (ASSUMED): each bean in the patch presses the gel as a rigid sphere."""
 STEP_S = 0.002
 MAX_STEPS_PER_ADVANCE = 4000
 """A long jump in time is integrated in at most this many steps (coarser ones) to bound the work."""
@@ -197,7 +192,8 @@ class ContactModel:
         if obj.shape == "bag":
             return bag_imprint(
                 force_n, face_radius_mm=BAG_SURFACE_RADIUS_MM, bag_mpa=obj.surface_modulus_mpa,
-                bean_radius_mm=BEAN_RADIUS_MM, bean_area_mm2=math.pi / 4 * BEAN_LENGTH_MM * BEAN_WIDTH_MM,
+                bean_radius_mm=obj.grain_radius_mm,
+                bean_area_mm2=math.pi / 4 * obj.grain_length_mm * obj.grain_width_mm,
                 gel_mpa=gel.youngs_modulus_mpa, max_patch_area_mm2=gel.pad_length_mm * gel.pad_height_mm,
             )
         top = GRASP_DEPTH_MM - slip_mm
