@@ -228,3 +228,26 @@ def _alive_in_group(pgid: int) -> list[str]:
         if int(fields[2]) == pgid and fields[0] != "Z":
             alive.append(stat.parent.name)
     return alive
+
+
+def test_logs_are_one_per_run_named_and_plottable(tmp_path: Path) -> None:
+    """`--logs DIR` writes each run's tick log (object-controller-run.jsonl), ending in the world's verdict, which
+    `gripkit plot` reads; an earlier evaluation's logs are overwritten only with --force; the files are named."""
+    from gripkit.run_log import read_run_log
+    from tests.test_collect_sim import gripkit
+
+    logs = tmp_path / "logs"
+    args = ("evaluate", "--sim", "--objects", "banana", "--controllers", "pd", "--runs", "2", "--hold", "1",
+            "--grasp-timeout", "4", "--logs", str(logs), "--json")
+    made = gripkit(*args, timeout=300)
+    assert made.returncode == 0, made.stderr
+    assert sorted(p.name for p in logs.iterdir()) == ["banana-pd-000.jsonl", "banana-pd-001.jsonl"]
+    assert f"wrote 2 tick logs into {logs}" in made.stderr
+    runs = json.loads(made.stdout)["runs"]
+    for run in runs:
+        log = read_run_log(logs / f"banana-pd-{run['index']:03d}.jsonl")
+        assert log.last is not None and log.last["verdict"]["outcome"] == run["outcome"]
+        assert log.start["seed"] == run["seed"] and log.start["sim_object"] == "banana"
+    again = gripkit(*args)
+    assert again.returncode == 2 and "already holds banana-pd-000.jsonl and 1 more; pass --force" in again.stderr
+    assert gripkit("evaluate", "--sim", "--objects", "banana", "--logs", str(logs / "x" / "y")).returncode == 2

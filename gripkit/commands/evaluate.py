@@ -52,6 +52,8 @@ def evaluate(
                                         "in the packaged catalog), evaluated beside the packaged ones."),
     no_box: bool = typer.Option(False, "--no-box", help="Learned controllers: no plan box around first touch (what "
                                 "was learned alone, bounded by the grippers' limits)."),
+    logs: Path | None = typer.Option(None, "--logs", help="Write each run's tick log into this folder (made if "
+                                     "missing), named object-controller-run.jsonl: `gripkit plot` draws one."),
     json_output: bool = typer.Option(False, "--json", help="Print the whole result as JSON on stdout (no table)."),
     force: bool = typer.Option(False, "--force", help="Overwrite existing --markdown / --traces files."),
 ) -> None:
@@ -83,16 +85,20 @@ def evaluate(
         runs=runs, seed=seed, parts=parse_vary(vary), hold_s=hold, grasp_timeout_s=grasp_timeout, jobs=jobs,
         weights=check_weights(chosen, given), frame_latency_s=frame_latency_ms / 1000.0,
         plan_box=not no_box, catalog_path=None if catalog is None else str(catalog),
+        logs_dir=None if logs is None else str(logs),
     )
     outputs = [p for p in (markdown_file, traces_file) if p is not None]
     _check_outputs(outputs, traces_file, force)
     if demo:
         announce_demo(demo)
     specs = make_specs(settings)
+    if logs is not None:
+        _check_logs(logs, specs, force)
     wall = time.perf_counter()
     batch = _run(specs, settings.jobs)
     wall_s = time.perf_counter() - wall
     _write(settings, batch, len(specs), wall_s, markdown_file, traces_file, json_output)
+    _name_written(outputs, logs, batch)
     if batch.interrupted:
         raise Interrupted(f"interrupted: {batch.stopped_by}; {len(batch.results)} of {len(specs)} runs finished "
                           "and were kept"
@@ -115,6 +121,38 @@ def _check_outputs(paths: list[Path], traces_file: Path | None, force: bool) -> 
             raise UsageError(f"{path} exists; pass --force to overwrite it")
         if not path.parent.is_dir():
             raise UsageError(f"cannot write {path}: folder {path.parent} does not exist")
+
+
+def _check_logs(folder: Path, specs, force: bool) -> None:  # noqa: ANN001 - RunSpec list
+    """The logs' folder: made if missing (its parent must exist); logs an earlier evaluation left there are
+    overwritten only with --force."""
+    from ..errors import UsageError
+
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"--logs {folder} is a file, not a folder")
+    if not folder.parent.is_dir():
+        raise UsageError(f"cannot write --logs {folder}: folder {folder.parent} does not exist")
+    taken = [spec.log_name for spec in specs if (folder / spec.log_name).exists()]
+    if taken and not force:
+        raise UsageError(f"--logs {folder} already holds {taken[0]}" + (f" and {len(taken) - 1} more" if len(taken) > 1
+                         else "") + "; pass --force to overwrite them")
+    folder.mkdir(exist_ok=True)
+    for name in taken:
+        (folder / name).unlink()
+
+
+def _name_written(outputs: list[Path], logs: Path | None, batch) -> None:  # noqa: ANN001 - Batch
+    """The files this evaluation wrote, one line each on stderr (results stay on stdout)."""
+    import logging
+
+    from ..console import note
+
+    log = logging.getLogger("gripkit.evaluate")
+    for path in outputs:
+        note(log, f"wrote {path}")
+    if logs is not None:
+        written = sum(1 for r in batch.results if r.spec.log_path and Path(r.spec.log_path).exists())
+        note(log, f"wrote {written} tick logs into {logs} (gripkit plot {logs}/NAME.jsonl draws one)")
 
 
 def _run(specs, jobs: int):  # noqa: ANN001, ANN202 - RunSpec list → Batch (imported lazily)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import difflib
 import zlib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,8 @@ class Settings:
     """Learned plans stay near first touch (`LoopSettings.plan_box_mm`); False: bounded by the limits alone."""
     catalog_path: str | None = None
     """A lab's own objects beside the packaged ones."""
+    logs_dir: str | None = None
+    """Each run's tick log goes into this folder (`RunSpec.log_name`); None: no logs."""
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -115,7 +117,7 @@ def run_seed(base: int, object_name: str, index: int) -> int:
 
 
 def make_specs(settings: Settings) -> list[RunSpec]:
-    return [
+    specs = [
         RunSpec(
             object_name=obj, controller=controller, index=index, seed=run_seed(settings.seed, obj, index),
             parts=settings.parts, hold_s=settings.hold_s, grasp_timeout_s=settings.grasp_timeout_s,
@@ -124,3 +126,6 @@ def make_specs(settings: Settings) -> list[RunSpec]:
         )
         for index in range(settings.runs) for obj in settings.objects for controller in settings.controllers
     ]
+    if settings.logs_dir is None:
+        return specs
+    return [replace(spec, log_path=str(Path(settings.logs_dir) / spec.log_name)) for spec in specs]

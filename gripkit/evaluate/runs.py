@@ -50,6 +50,13 @@ class RunSpec:
     """None: the loop's default."""
     rate_hz: float | None = None
     """The baselines' loop rate; None: `BASELINE_RATE_HZ` (a learned controller runs at its weights' rate)."""
+    log_path: str | None = None
+    """Where the run writes its tick log (`gripkit evaluate --logs`); None: no log."""
+
+    @property
+    def log_name(self) -> str:
+        """The tick log's file name: object, controller and run number (`evaluate --logs DIR`)."""
+        return f"{self.object_name}-{self.controller}-{self.index:03d}.jsonl"
 
 
 @dataclass(frozen=True)
@@ -192,7 +199,8 @@ def run_one(spec: RunSpec) -> RunResult:
     """Run `spec` on its own simulated rig and judge it; a loop fault is that run's outcome, not an exception."""
     wall = time.perf_counter()
     try:
-        return run_judged(spec)
+        # a logged run goes to the loop's own end, so its log ends in an end record with the verdict
+        return run_judged(spec, RunHooks(log=spec.log_path, stop_when_decided=spec.log_path is None))
     except GripkitError as exc:  # ControlLoopError among them: the grippers were put in the safe state
         result = failed(spec, Outcome.FAULT, one_line(exc), wall_s=time.perf_counter() - wall)
         return replace(result, variation=getattr(exc, "variation", {}), trace=getattr(exc, "trace", Trace()))

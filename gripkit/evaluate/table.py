@@ -18,6 +18,9 @@ PAPER_SUCCESSES = {
     "pvc_pipe": {"two-agent": 10, "single": 10, "pd": 6},
     "coffee_bean_bag": {"two-agent": 9, "single": 7, "pd": 6},
 }
+LEGEND = ("x/N: successes in N simulated runs (a stable grasp held for the hold time without drop, damage or slip, "
+          "judged by the simulated world); (k/10): the paper's successes in 10 real trials, its Table III (the "
+          "paper has no model-based MPC).")
 HEADINGS = {"two-agent": "two-agent MPC", "single": "single-agent MPC", "pd": "PD (contact area)",
             "model-mpc": "model-based MPC"}
 
@@ -45,6 +48,16 @@ class Summary:
         reached = "" if len(times) == len(runs) else f" ({len(times)}/{len(runs)})"
         return f"{statistics.median(times):.2f}{reached}"
 
+    def median_peak_force_n(self, obj: str, controller: str, *, held: bool = False) -> float | None:
+        """The median of the runs' largest normal force (the world's); `held`: of the successful runs only."""
+        forces = [r.peak_force_n for r in self.cells[(obj, controller)]
+                  if r.peak_force_n is not None and (r.success or not held)]
+        return statistics.median(forces) if forces else None
+
+    def peak_force_text(self, obj: str, controller: str) -> str:
+        value = self.median_peak_force_n(obj, controller, held=True)
+        return "—" if value is None else f"{value:.1f}"
+
     def failures(self) -> list[tuple[str, str, str]]:
         """(object, controller, "3× dropped, 1× lost") for each cell with failed runs, most frequent first."""
         rows = []
@@ -66,6 +79,8 @@ class Summary:
                 "paper_successes": PAPER_SUCCESSES.get(obj, {}).get(controller),
                 "paper_trials": PAPER_TRIALS,
                 "median_time_to_stable_grasp_s": statistics.median(times) if times else None,
+                "median_peak_force_n": self.median_peak_force_n(obj, controller),
+                "median_peak_force_held_n": self.median_peak_force_n(obj, controller, held=True),
                 "outcomes": dict(Counter(r.outcome.value for r in runs)),
             })
         return cells
@@ -84,6 +99,7 @@ def print_table(summary: Summary, title: str) -> None:
         table.add_row(obj, *(summary.cell_text(obj, c) for c in summary.controllers))
     console = Console()
     console.print(table)
+    console.print(LEGEND, highlight=False)
     failures = summary.failures()
     if failures:
         console.print("failed runs: " + "; ".join(f"{o} {c}: {what}" for o, c, what in failures), highlight=False)
@@ -95,6 +111,10 @@ def markdown(summary: Summary, settings_lines: Sequence[str]) -> str:
     lines = ["## Table III on the simulated rig", "", *settings_lines, ""]
     lines += ["| object | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
     lines += [f"| {o} | " + " | ".join(summary.cell_text(o, c) for c in summary.controllers) + " |"
+              for o in summary.objects]
+    lines += ["", LEGEND, "", "Median peak normal force of the successful runs (the world's, either gripper), N:", "",
+              "| object | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
+    lines += [f"| {o} | " + " | ".join(summary.peak_force_text(o, c) for c in summary.controllers) + " |"
               for o in summary.objects]
     lines += ["", "Median time to a stable grasp (the world's, from the hand-over), s; in brackets how many runs "
               "reached one:", "", "| object | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads)]
