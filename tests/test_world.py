@@ -23,7 +23,7 @@ TEST_OBJECTS = ("banana", "pepperoni_stick", "pringles_can", "pvc_pipe", "coffee
 def held_world(obj: ObjectSpec, opening_1: float, opening_2: float) -> tuple[World, SimClock]:
     """A world whose grippers sit at fixed openings (callers may re-attach)."""
     clock = SimClock()
-    world = World(obj, clock)
+    world = World(obj, clock, lift_after_s=0.0)  # lifted the moment the grip carries it: the slip tests' timing
     world.attach_opening(1, lambda _t: opening_1)
     world.attach_opening(2, lambda _t: opening_2)
     return world, clock
@@ -481,3 +481,21 @@ def test_textures_need_their_keys(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"pvc_pipe\].*key 'texture_pitch_mm' does not apply to texture 'smooth'"):
         load_catalog(write_catalog(tmp_path, ("surface_modulus_mpa = 3000.0\n",
                                               "surface_modulus_mpa = 3000.0\ntexture_pitch_mm = 1.0\n")))
+
+
+def test_the_rig_lifts_once_the_grasp_has_carried_the_weight_a_while() -> None:
+    """The object stays on its support (no tangential load, nothing slides) until both grips together have been
+    able to carry its weight for `LIFT_AFTER_S`; a grip that loosens before then restarts the wait."""
+    from gripkit.sim.world import LIFT_AFTER_S, SlipState
+
+    obj = get_object("coffee_bean_bag")
+    firm = obj.width_mm - ContactModel(obj, default_gel()).closure_mm(5.0)
+    clock = SimClock()
+    world = World(obj, clock)
+    world.attach_opening(1, lambda t: firm if t < 0.2 or t >= 0.4 else obj.width_mm + 1)
+    world.attach_opening(2, lambda _t: firm)
+    assert not world.state(0.19).held and world.state(0.19).agent(1).slip_state is SlipState.STICK
+    world.state(0.3)  # agent 1 let go: the wait starts again when it grips
+    assert not world.state(0.4 + LIFT_AFTER_S - 0.01).held
+    lifted = world.state(0.4 + LIFT_AFTER_S + 0.01)
+    assert lifted.held and lifted.agent(1).slip_state is SlipState.PARTIAL and lifted.agent(1).tangential_load_n > 0

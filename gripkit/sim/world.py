@@ -55,6 +55,10 @@ BAG_SURFACE_RADIUS_MM = 60.0
 """Curvature of a bag's bulging face (ASSUMED): with the bag's softness it sets the patch."""
 BAG_SHOULDER_MM = 1.0
 """A bag's rounded shoulder stays this far clear of the gel below its top edge."""
+LIFT_AFTER_S = 0.5
+"""The rig lifts the object off its support once the grasp could carry its weight for this long (ASSUMED 0.2-2 s:
+an arm or a hand lifts after the grasp has closed, not at the instant of first touch; with 0 the object was
+lifted mid-approach, at a grip just strong enough, and an offset centre of mass slid it out within 0.4 s)."""
 STEP_S = 0.002
 MAX_STEPS_PER_ADVANCE = 4000
 """A long jump in time is integrated in at most this many steps (coarser ones) to bound the work."""
@@ -344,8 +348,10 @@ class World:
         grasp_span_mm: float | None = None,
         seed: int = 0,
         gel: GelSpec | None = None,
+        lift_after_s: float = LIFT_AFTER_S,
     ) -> None:
         self.object = None if obj is None or obj.is_empty else obj
+        self.lift_after_s = float(lift_after_s)
         self.gel = gel or default_gel()
         self._clock = clock
         self._rng = random.Random(seed)
@@ -369,6 +375,7 @@ class World:
             self._slip_mm = [0.0, 0.0]
             self._released = (False, False)  # slid out of that gripper: replaced whole, read lock-free
             self._lifted = False
+            self._carrying_since: float | None = None
             self._dropped = False
             self._sliding = [False, False]
             self._damaged = [False, False]
@@ -429,8 +436,13 @@ class World:
         static = [2 * obj.friction * f for f in forces]
         kinetic = [2 * self._kinetic_mu * f for f in forces]
         weight = obj.weight_n
-        if not self._lifted and not self._dropped and sum(static) >= weight:
-            self._lifted = True  # the grasp carries the weight: the rig lifts it off its support
+        if not self._lifted and not self._dropped:
+            if sum(static) < weight:
+                self._carrying_since = None
+            elif self._carrying_since is None:
+                self._carrying_since = t
+            if self._carrying_since is not None and t - self._carrying_since >= self.lift_after_s - 1e-9:
+                self._lifted = True  # the grasp has carried the weight for a while: the rig lifts it off its support
         capacity = [kinetic[i] if self._sliding[i] else static[i] for i in range(2)]
         loads, excess = [0.0, 0.0], [0.0, 0.0]
         if self._lifted and not self._dropped:
