@@ -489,7 +489,7 @@ def test_the_rig_lifts_once_the_grasp_has_carried_the_weight_a_while() -> None:
     from gripkit.sim.world import LIFT_AFTER_S, SlipState
 
     obj = get_object("coffee_bean_bag")
-    firm = obj.width_mm - ContactModel(obj, default_gel()).closure_mm(5.0)
+    firm = obj.width_mm - ContactModel(obj, default_gel()).closure_mm(1.6)  # together they carry it, alone not
     clock = SimClock()
     world = World(obj, clock)
     world.attach_opening(1, lambda t: firm if t < 0.2 or t >= 0.4 else obj.width_mm + 1)
