@@ -31,6 +31,7 @@ import numpy as np
 
 from ..errors import UsageError
 from .protocol import EMPTY_MATERIAL
+from .target_rule import DEFAULT_MARGIN_COUNTS, MAX_MARGIN_COUNTS, TargetRule  # noqa: F401 - read from here too
 
 SLIP_TOLERANCE_MM = 0.05
 """Formats 1 and 2: an active gripper counts as at its slippage opening from this much below it."""
@@ -40,20 +41,8 @@ SLIPPAGE_RULE = "slippage_opening"
 EMPTY_RULE = "empty_displacement"
 TARGET_RULES = (SLIPPAGE_RULE, EMPTY_RULE)
 """The `target_rule` of formats 1 and 2 (format 3 records a `TargetRule` and its margin)."""
-DEFAULT_MARGIN_COUNTS = 2.0
-"""The default margin inside S, in gripper counts, chosen from closed-loop evaluation (docs/targets.md)."""
-MAX_MARGIN_COUNTS = 10.0
 NOMINAL_MM_PER_COUNT = 85.0 / (230 - 3)
 """A 2F-85's count over its nominal band: formats 1 and 2 did not record the grippers' own."""
-
-
-class TargetRule(StrEnum):
-    """What a frame's terminal target is."""
-
-    MARGIN = "margin"
-    """S minus a margin of gripper counts: inside the holding region (the default)."""
-    PAPER = "paper"
-    """S itself, as the paper labels (a plan that reaches it stops holding)."""
 
 
 class FramePhase(StrEnum):

@@ -48,6 +48,12 @@ def evaluate(
     markdown_file: Path | None = typer.Option(None, "--markdown", help="Also write the tables as markdown here."),
     traces_file: Path | None = typer.Option(None, "--traces", help="Write both grippers' opening traces per object "
                                             "(the paper's Fig. 4) as a PNG here."),
+    catalog: Path | None = typer.Option(None, "--catalog", help="A TOML file of your own objects ([objects.NAME] as "
+                                        "in the packaged catalog), evaluated beside the packaged ones."),
+    no_box: bool = typer.Option(False, "--no-box", help="Learned controllers: no plan box around first touch (what "
+                                "was learned alone, bounded by the grippers' limits)."),
+    logs: Path | None = typer.Option(None, "--logs", help="Write each run's tick log into this folder (made if "
+                                     "missing), named object-controller-run.jsonl: `gripkit plot` draws one."),
     json_output: bool = typer.Option(False, "--json", help="Print the whole result as JSON on stdout (no table)."),
     force: bool = typer.Option(False, "--force", help="Overwrite existing --markdown / --traces files."),
 ) -> None:
@@ -56,22 +62,19 @@ def evaluate(
     from ..control.shipped import announce_demo, demo_weights_path
     from ..errors import Interrupted, UsageError
     from ..evaluate.plan import Settings, check_weights, make_specs, parse_controllers, parse_names
-    from ..sim.catalog import load_catalog
+    from ..sim.catalog import catalog_for
     from ..sim.variation import parse_vary
 
     if not sim:
         raise UsageError("evaluate needs --sim: success is judged by the simulated world's ground truth (slip, "
                          "drops, damage), which a real rig cannot report")
-    if runs < 1:
-        raise UsageError(f"--runs must be at least 1, got {runs}")
-    if jobs < 1:
-        raise UsageError(f"--jobs must be at least 1, got {jobs}")
-    if not hold > 0 or not grasp_timeout > 0:
-        raise UsageError(f"--hold and --grasp-timeout must be > 0 s, got {hold:g} and {grasp_timeout:g}")
-    from ._numbers import FRAME_LATENCY_MS, check
+    from ._numbers import FRAME_LATENCY_MS, HOLD_S, JOBS, RUNS, SEED, WAIT_S, check
 
-    check("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)
-    catalog_names = [name for name, obj in load_catalog().objects.items() if not obj.is_empty]
+    for option, value, span in (("--runs", runs, RUNS), ("--jobs", jobs, JOBS), ("--seed", seed, SEED),
+                                ("--hold", hold, HOLD_S), ("--grasp-timeout", grasp_timeout, WAIT_S),
+                                ("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)):
+        check(option, value, span)
+    catalog_names = [name for name, obj in catalog_for(catalog).objects.items() if not obj.is_empty]
     chosen = parse_controllers(controllers)
     given = {"two-agent": weights, "single": single_weights}
     demo = [kind for kind in LEARNED if kind in chosen and given[kind] is None]
@@ -81,18 +84,24 @@ def evaluate(
         controllers=chosen,
         runs=runs, seed=seed, parts=parse_vary(vary), hold_s=hold, grasp_timeout_s=grasp_timeout, jobs=jobs,
         weights=check_weights(chosen, given), frame_latency_s=frame_latency_ms / 1000.0,
+        plan_box=not no_box, catalog_path=None if catalog is None else str(catalog),
+        logs_dir=None if logs is None else str(logs),
     )
     outputs = [p for p in (markdown_file, traces_file) if p is not None]
     _check_outputs(outputs, traces_file, force)
     if demo:
         announce_demo(demo)
     specs = make_specs(settings)
+    if logs is not None:
+        _check_logs(logs, specs, force)
     wall = time.perf_counter()
     batch = _run(specs, settings.jobs)
     wall_s = time.perf_counter() - wall
     _write(settings, batch, len(specs), wall_s, markdown_file, traces_file, json_output)
+    _name_written(outputs, logs, batch)
     if batch.interrupted:
-        raise Interrupted(f"interrupted: {len(batch.results)} of {len(specs)} runs finished and were kept"
+        raise Interrupted(f"interrupted: {batch.stopped_by}; {len(batch.results)} of {len(specs)} runs finished "
+                          "and were kept"
                           + (f" (written to {', '.join(map(str, outputs))})" if outputs else ""))
 
 
@@ -112,6 +121,38 @@ def _check_outputs(paths: list[Path], traces_file: Path | None, force: bool) -> 
             raise UsageError(f"{path} exists; pass --force to overwrite it")
         if not path.parent.is_dir():
             raise UsageError(f"cannot write {path}: folder {path.parent} does not exist")
+
+
+def _check_logs(folder: Path, specs, force: bool) -> None:  # noqa: ANN001 - RunSpec list
+    """The logs' folder: made if missing (its parent must exist); logs an earlier evaluation left there are
+    overwritten only with --force."""
+    from ..errors import UsageError
+
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"--logs {folder} is a file, not a folder")
+    if not folder.parent.is_dir():
+        raise UsageError(f"cannot write --logs {folder}: folder {folder.parent} does not exist")
+    taken = [spec.log_name for spec in specs if (folder / spec.log_name).exists()]
+    if taken and not force:
+        raise UsageError(f"--logs {folder} already holds {taken[0]}" + (f" and {len(taken) - 1} more" if len(taken) > 1
+                         else "") + "; pass --force to overwrite them")
+    folder.mkdir(exist_ok=True)
+    for name in taken:
+        (folder / name).unlink()
+
+
+def _name_written(outputs: list[Path], logs: Path | None, batch) -> None:  # noqa: ANN001 - Batch
+    """The files this evaluation wrote, one line each on stderr (results stay on stdout)."""
+    import logging
+
+    from ..console import note
+
+    log = logging.getLogger("gripkit.evaluate")
+    for path in outputs:
+        note(log, f"wrote {path}")
+    if logs is not None:
+        written = sum(1 for r in batch.results if r.spec.log_path and Path(r.spec.log_path).exists())
+        note(log, f"wrote {written} tick logs into {logs} (gripkit plot {logs}/NAME.jsonl draws one)")
 
 
 def _run(specs, jobs: int):  # noqa: ANN001, ANN202 - RunSpec list → Batch (imported lazily)

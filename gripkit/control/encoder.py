@@ -20,6 +20,7 @@ import onnxruntime as ort
 
 from ..errors import ConfigError, UsageError, one_line
 from .bundle import WeightsBundle
+from .bundle_checks import encoder_output_size
 from .encoder_input import EncoderInput
 
 GPU_PROVIDERS = ("CUDAExecutionProvider", "ROCMExecutionProvider", "CoreMLExecutionProvider")
@@ -136,6 +137,9 @@ class TactileEncoder:
         self._offsets: np.ndarray | None = None
         self.image_size = self.preprocessing.image_size
         self.source = source
+        # the one check before onnxruntime sees the graph: operators, tensor data and computed sizes (a graph
+        # is a program: it could allocate gigabytes or loop for ever); the output's M is checked after the probe
+        encoder_output_size(onnx_model, source, image_size=self.image_size)
         options = ort.SessionOptions()
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1

@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 
 from ..collect.dataset import reference_file_name
+from ..collect.dataset.rigcheck import mm_per_count
+from ..collect.labels import TargetSettings, sub_trial_targets_mm
 from ..control.feedback import command_velocity_mm_s
 from ..errors import DataError
 from .pack_reader import MAX_FRAMES, PACK_FORMAT, PackFile, check_images, pack_image_loader, pack_reference_loader
@@ -66,8 +68,12 @@ class SubTrialData:
         return int(self.target_mm.shape[0])
 
 
-def open_sources(paths: Sequence[Path]) -> tuple[list[Source], list[SubTrialData]]:
-    """Every complete sub-trial of the given datasets; refuses datasets whose rigs disagree on the agents."""
+def open_sources(
+    paths: Sequence[Path], targets: TargetSettings | None = None
+) -> tuple[list[Source], list[SubTrialData]]:
+    """Every complete sub-trial of the given datasets, its targets by `targets` (default: the default rule);
+    refuses datasets whose rigs disagree on the agents."""
+    targets = targets or TargetSettings()
     if not paths:
         raise DataError("no dataset given: name one or more dataset folders or .h5 packs")
     sources: list[Source] = []
@@ -79,9 +85,9 @@ def open_sources(paths: Sequence[Path]) -> tuple[list[Source], list[SubTrialData
             raise DataError(f"{path}: named twice (its frames would count double)")
         seen.add(path.resolve())
         if path.is_dir():
-            source, items = _read_folder(path)
+            source, items = _read_folder(path, targets)
         elif path.is_file() and path.suffix in (".h5", ".hdf5"):
-            source, items = _read_pack(path)
+            source, items = _read_pack(path, targets)
         elif not path.exists():
             raise DataError(f"{path}: no such dataset folder or pack")
         else:
@@ -142,7 +148,7 @@ def _rig_source(path: Path, meta: dict[str, Any], agents: int) -> Source:
     return Source(path, agents, tuple(serials), bool(rig.get("simulated")))
 
 
-def _read_folder(path: Path) -> tuple[Source, list[SubTrialData]]:
+def _read_folder(path: Path, settings: TargetSettings) -> tuple[Source, list[SubTrialData]]:
     from ..collect.dataset import open_dataset
 
     dataset = open_dataset(path)
@@ -152,7 +158,7 @@ def _read_folder(path: Path) -> tuple[Source, list[SubTrialData]]:
     for trial in dataset.trials():
         references = _folder_references(trial, agents)
         for sub in trial.sub_trials():
-            targets = sub.targets_mm
+            targets = sub.targets_for(settings)
             if sub.status != "complete" or targets is None or not sub.frames:
                 continue
             frames = sub.frames
@@ -190,7 +196,7 @@ def _folder_loader(sub: Any, indices: list[int]) -> ImageLoader:
     return load
 
 
-def _read_pack(path: Path) -> tuple[Source, list[SubTrialData]]:
+def _read_pack(path: Path, settings: TargetSettings) -> tuple[Source, list[SubTrialData]]:
     import h5py
 
     try:
@@ -208,11 +214,14 @@ def _read_pack(path: Path) -> tuple[Source, list[SubTrialData]]:
         if agents not in (1, 2):
             raise pack.fail("/", f"attribute 'agents' is {agents}, not 1 or 2")
         source = _rig_source(path, meta, agents)
-        items = list(_pack_sub_trials(pack, source))
+        counts = mm_per_count(meta.get("rig"), agents) if meta.get("source") is None else (None,) * agents
+        items = list(_pack_sub_trials(pack, source, settings, counts))
     return source, items
 
 
-def _pack_sub_trials(pack: PackFile, source: Source) -> Iterator[SubTrialData]:
+def _pack_sub_trials(
+    pack: PackFile, source: Source, settings: TargetSettings, rig_counts: tuple[float | None, ...]
+) -> Iterator[SubTrialData]:
     path, agents = pack.path, source.agents
     trials = pack.group(pack.h5, "trials", "")
     for trial_name in trials:
@@ -234,6 +243,9 @@ def _pack_sub_trials(pack: PackFile, source: Source) -> Iterator[SubTrialData]:
             if "target_mm" not in sub:
                 raise DataError(f"{path}: {at} has no target_mm (a pack of an older gripkit): pack the dataset again")
             index = pack.attr(sub, "index", (int,), at)
+            active = pack.attr(sub, "active_agent", (int,), at)
+            if not 1 <= active <= agents:
+                raise pack.fail(at, f"attribute 'active_agent' is {active}, not an agent of {agents}")
             first = pack.dataset(sub, "commanded_opening_mm", at, kind="fiu", shape=(None, agents))
             frames = int(first.shape[0])
             if not 0 < frames <= MAX_FRAMES:
@@ -241,15 +253,26 @@ def _pack_sub_trials(pack: PackFile, source: Source) -> Iterator[SubTrialData]:
             shape = (frames, agents)
             commanded = pack.array(sub, "commanded_opening_mm", at, kind="fiu", shape=shape).astype(np.float64)
             times = pack.array(sub, "sensor_timestamps_s", at, kind="fiu", shape=shape).astype(np.float64)
+            openings = pack.array(sub, "measured_opening_mm", at, kind="fiu", shape=shape).astype(np.float64)
+            pack.dataset(sub, "target_mm", at, kind="fiu", shape=shape)
+            label = float(pack.array(sub, "labels_mm", at, kind="fiu", shape=(agents,))[active - 1])
+            counts = rig_counts
+            if "mm_per_count" in sub:  # a version-3 pack: each gripper's own count
+                own = pack.array(sub, "mm_per_count", at, kind="fiu", shape=(agents,))
+                counts = tuple(None if not np.isfinite(c) else float(c) for c in own)
+            targets = sub_trial_targets_mm(material, True, openings, label if np.isfinite(label) else None,
+                                           settings=settings, mm_per_count=counts)
+            if targets is None:
+                continue
             check_images(pack, sub, at, frames, agents)
             yield SubTrialData(
                 source=source,
                 trial=str(trial_name),
                 material=material,
                 sub_trial=index,
-                opening_mm=pack.array(sub, "measured_opening_mm", at, kind="fiu", shape=shape).astype(np.float64),
+                opening_mm=openings,
                 velocity_mm_s=command_velocity_mm_s(commanded, times),
-                target_mm=pack.array(sub, "target_mm", at, kind="fiu", shape=shape).astype(np.float64),
+                target_mm=np.asarray(targets, dtype=np.float64).reshape(frames, agents),
                 load_images=pack_image_loader(path, at, agents),
                 load_references=references,
             )

@@ -14,6 +14,7 @@ from dataclasses import MISSING, asdict, dataclass, field, fields
 from enum import StrEnum
 from typing import Any
 
+from ..collect.target_rule import DEFAULT_MARGIN_COUNTS, MAX_MARGIN_COUNTS, TargetRule
 from ..control.encoder_input import EncoderInput
 from ..control.paper import PAPER_CONSTANTS
 from ..errors import UsageError
@@ -153,6 +154,13 @@ class TrainConfig:
                                   integer=True)
     dt: float = setting(float(PAPER_CONSTANTS["dt"]), "MPC period: the control rate it will run at (paper: 10 Hz).",
                         low=1e-4, high=10.0, unit="s")
+    target_rule: str = setting(
+        TargetRule.MARGIN.value, "margin: every frame's target is the slippage opening less --target-margin-counts "
+        "gripper counts (inside the holding region); paper: the slippage opening itself, as the paper labels.",
+        choices=tuple(r.value for r in TargetRule))
+    target_margin_counts: float = setting(
+        DEFAULT_MARGIN_COUNTS, "The margin of the margin rule, in gripper position counts.", low=0.0,
+        high=MAX_MARGIN_COUNTS, unit="counts")
     device: str = setting("auto", "auto (CUDA where torch sees a GPU), cpu or cuda.", choices=DEVICES,
                           identity=False)
     threads: int = setting(2, "CPU threads for torch.", low=1, high=256, integer=True, identity=False)
@@ -169,6 +177,13 @@ class TrainConfig:
     @property
     def velocity(self) -> FedVelocity:
         return FedVelocity(self.fed_velocity)
+
+    @property
+    def targets(self):  # noqa: ANN201 - collect.labels.TargetSettings, imported here: it needs numpy
+        """The rule the targets are computed with (`gripkit.collect.labels`)."""
+        from ..collect.labels import TargetSettings
+
+        return TargetSettings.parse(self.target_rule, self.target_margin_counts)
 
     @property
     def augmentation(self) -> Augment:

@@ -139,7 +139,7 @@ def train(
     deterministic(device)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    sources, subs = open_sources(paths)
+    sources, subs = open_sources(paths, config.targets)
     agents = sources[0].agents
     if config.kind == "two-agent" and agents != 2:
         raise UsageError(f"--kind two-agent needs two-agent data; {sources[0].path} has {agents} agent(s)")
