@@ -26,6 +26,9 @@ SHIFT_FRACTION = 0.02
 """Shifts up to this fraction of the side (at least 1 px), edges replicated: where the contact lands."""
 NOISE_GREY = 2.0
 """Sensor noise, σ in grey levels of 0..255."""
+NOISE_BANK = 64
+"""Noise fields drawn once (from a fixed seed) and picked per sample with a random sign: drawing 19 million
+normal numbers per batch at 112 px doubled the cost of an epoch."""
 
 
 @dataclass
@@ -65,6 +68,7 @@ class Batcher:
             if samples.references is not None and not frozen else None
         )
         self._noise_sigma = NOISE_GREY / (255.0 * float(np.mean(preprocessing.std)))
+        self._noise: torch.Tensor | None = None
 
     def get(
         self, rows: np.ndarray, draws: Draws | None = None
@@ -99,12 +103,17 @@ class Batcher:
         )
 
     def _gain_and_noise(self, images: torch.Tensor, draws: Draws) -> torch.Tensor:
-        """Per image a gain per channel, then Gaussian noise."""
+        """Per image a gain per channel, then Gaussian noise (a field of the bank, with a random sign)."""
         n, channels = images.shape[:2]
+        if self._noise is None or self._noise.shape[1:] != images.shape[1:]:
+            bank = torch.Generator().manual_seed(0)
+            self._noise = (self._noise_sigma * torch.randn((NOISE_BANK, *images.shape[1:]), generator=bank)).to(
+                images.device)
         gains = draws.rng.uniform(1.0 - GAIN, 1.0 + GAIN, (n, channels, 1, 1)).astype(np.float32)
+        picks = torch.from_numpy(draws.rng.integers(0, NOISE_BANK, n)).to(images.device)
+        signs = torch.from_numpy(draws.rng.choice(np.array([-1.0, 1.0], np.float32), (n, 1, 1, 1)))
         images = images * torch.from_numpy(gains).to(images.device)
-        noise = torch.randn(images.shape, generator=draws.noise, device=images.device, dtype=images.dtype)
-        return images + self._noise_sigma * noise
+        return images.addcmul_(self._noise[picks], signs.to(images.device))
 
 
 def _shifted(images: np.ndarray, rng: np.random.Generator) -> np.ndarray:
