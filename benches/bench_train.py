@@ -47,7 +47,7 @@ def epoch(model: TactileModel, batcher: Batcher, pairs: int, batch_size: int) ->
     optimiser = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=1e-4, weight_decay=1e-4)
     model.train()
     steps: list[float] = []
-    draws = Draws.of(0, 1, batcher.device)
+    draws = Draws.of(0, 1)
     start = time.perf_counter()
     for rows in batches(np.random.default_rng(1).permutation(pairs), batch_size):
         t0 = time.perf_counter()

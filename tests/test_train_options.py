@@ -139,12 +139,11 @@ def test_random_fed_velocity_is_drawn_for_training_batches_only() -> None:
     samples, rows = _samples(), np.arange(6)
     batcher = Batcher(samples, Preprocessing((32, 32)), frozen=False, device=torch.device("cpu"),
                       velocity=FedVelocity.RANDOM)
-    cpu = torch.device("cpu")
-    _, _, v, _ = batcher.get(rows, Draws.of(0, 1, cpu))
+    _, _, v, _ = batcher.get(rows, Draws.of(0, 1))
     assert v.abs().max() <= 1.0 and not np.allclose(v.numpy(), samples.velocity_mm_s)
-    _, _, again, _ = batcher.get(rows, Draws.of(0, 1, cpu))
+    _, _, again, _ = batcher.get(rows, Draws.of(0, 1))
     np.testing.assert_array_equal(again.numpy(), v.numpy())  # from (seed, epoch): a resume draws the same
-    _, _, other, _ = batcher.get(rows, Draws.of(0, 2, cpu))
+    _, _, other, _ = batcher.get(rows, Draws.of(0, 2))
     assert not np.allclose(other.numpy(), v.numpy())
     _, _, measured, _ = batcher.get(rows)  # validation: what the loop feeds
     np.testing.assert_array_equal(measured.numpy(), samples.velocity_mm_s)
@@ -158,7 +157,7 @@ def test_augmentation_changes_training_images_a_little_and_never_validation() ->
     clean = Batcher(samples, Preprocessing((32, 32)), frozen=False, device=cpu).get(rows)[0]
     for kind in (Augment.PHOTOMETRIC, Augment.ALL):
         augmented = Batcher(samples, Preprocessing((32, 32)), frozen=False, device=cpu, augment=kind)
-        changed = augmented.get(rows, Draws.of(0, 1, cpu))[0]
+        changed = augmented.get(rows, Draws.of(0, 1))[0]
         assert changed.shape == clean.shape and not torch.allclose(changed, clean)
         assert float((changed - clean).abs().mean()) < 0.15 * float(clean.abs().mean())  # a perturbation
         torch.testing.assert_close(augmented.get(rows)[0], clean)  # validation batches are never augmented

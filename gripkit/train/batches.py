@@ -33,15 +33,13 @@ normal numbers per batch at 112 px doubled the cost of an epoch."""
 
 @dataclass
 class Draws:
-    """The randomness of one epoch's training batches."""
+    """The randomness of one epoch's training batches, drawn on the CPU whatever the device."""
 
     rng: np.random.Generator
-    noise: torch.Generator
 
     @classmethod
-    def of(cls, seed: int, epoch: int, device: torch.device) -> Draws:
-        noise = torch.Generator(device=device).manual_seed(int(np.random.default_rng([seed, epoch, 2]).integers(2**62)))
-        return cls(np.random.default_rng([seed, epoch, 1]), noise)
+    def of(cls, seed: int, epoch: int) -> Draws:
+        return cls(np.random.default_rng([seed, epoch, 1]))
 
 
 class Batcher:

@@ -286,7 +286,7 @@ def _train_epoch(
     """One pass over the training rows in `order`: the mean loss and each agent's terminal MAE (mm, in train
     mode, as the batches went). A non-finite loss stops the run."""
     model.train()
-    draws = Draws.of(config.seed, epoch, batcher.device)
+    draws = Draws.of(config.seed, epoch)
     rows_of = batches(order, config.batch_size)
     total, error = 0.0, None
     for number, rows in enumerate(rows_of, start=1):
