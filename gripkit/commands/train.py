@@ -61,16 +61,17 @@ def _train(
     claim = claim_resume(resume) if resume is not None else claim_new(out, force=force)  # type: ignore[arg-type]
     work = claim.work
     text = config_text(config, [str(d.resolve()) for d in datasets])
-    if resume is None:
-        _write_atomic(work.config, text)
+    # a new run's configuration is written first; a resumed run's is rewritten with its first new epoch
     run_log = _Log(work.log, append=resume is not None,
                    first=None if resume is None else lambda: _write_atomic(work.config, text))
     progress = TrainProgress(live=live_display(json_output), early_stop=config.early_stop)
     try:
         with stop_signals_as_interrupt(), run_log, progress:
+            if resume is None:
+                _write_atomic(work.config, text)
             run = run_training(datasets, config, checkpoints=work.checkpoints, log=run_log, resume=resume is not None,
                                cache_dir=cache, progress=progress.update)
-            written, difference = export(run, work.weights)
+            _, difference = export(run, work.weights)
             plot = _plot(run, work.plot)
             judged = verdict(run.metrics)
             run_log({"type": "result", "weights": str(claim.target.weights), "exported_epoch": run.exported_epoch,
@@ -97,22 +98,21 @@ def _train(
         "plot": None if plot is None else str(folder.plot), "checkpoints": str(folder.checkpoints),
         "onnx_max_difference": difference,
     }
-    warning = judged.warning()
-    if warning is not None:
-        log.warning(warning)
     if json_output:
         typer.echo(json.dumps(summary, allow_nan=False))
-        return
-    for line in summary_lines(run.metrics):
-        typer.echo(line)
-    typer.echo(judged.line())
-    stopped = ", stopped early" if run.stopped_early else ""
-    typer.echo(
-        f"wrote {config.kind} weights to {weights} (epoch {run.exported_epoch} of {len(run.history)}{stopped}, "
-        f"{run.device.get('type', '?')}); the run folder {folder.path} holds its config.toml, train.jsonl, "
-        "loss.png and checkpoints"
-    )
-    del written
+    else:
+        for line in summary_lines(run.metrics):
+            typer.echo(line)
+        typer.echo(judged.line())
+        stopped = ", stopped early" if run.stopped_early else ""
+        typer.echo(
+            f"wrote {config.kind} weights to {weights} (epoch {run.exported_epoch} of {len(run.history)}{stopped}, "
+            f"{run.device.get('type', '?')}); the run folder {folder.path} holds its config.toml, train.jsonl, "
+            "loss.png and checkpoints"
+        )
+    warning = judged.warning()
+    if warning is not None:  # last, where a person looks: the model is no better than a naive guess somewhere
+        log.warning(warning)
 
 
 def _configuration(
