@@ -21,11 +21,10 @@ MATERIALS = ("wood", "gel", "foam", "hard_rubber", "empty")
 """The four training blocks and `empty`: the paper's training materials. Evaluation uses other objects."""
 KINDS = {"two-agent": "two_agent.npz", "single": "single.npz"}
 PACKAGE_DIR = Path(__file__).resolve().parent.parent / "gripkit" / "control" / "demo"
-TRAIN_ARGS = ("--image-px", "64", "--augment", "none", "--threads", "1")
-"""The command's defaults (docs/training.md: measured on real frames split by trial) except three: one torch
-thread, so that the same seed gives the same weights; 64 px instead of 112, because 8,000 simulated pairs
-train ~3× faster there and the simulated contact band survives the downscale; and no augmentation, which
-helped on real frames but not on simulated ones (0.16× the better baseline against 0.12× without)."""
+TRAIN_ARGS = ("--image-px", "64", "--threads", "1")
+"""The command's defaults (docs/training.md: measured on real frames split by trial) except two: one torch
+thread, so that the same seed gives the same weights; and 64 px instead of 112, because 8,000 simulated pairs
+train ~3× faster there and the simulated contact band survives the downscale."""
 
 
 def gripkit(work: Path, *args: str) -> None:

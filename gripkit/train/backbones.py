@@ -16,7 +16,7 @@ import torch
 from torch import nn
 
 from ..errors import ConfigError, UsageError, one_line
-from .settings import BACKBONES, FROZEN_BACKBONES
+from .settings import BACKBONES
 
 GROUPS = 8
 
@@ -127,11 +127,11 @@ class BackboneSpec:
 
 
 SPECS = {
-    "small": BackboneSpec("small", SmallCNN, frozen="small" in FROZEN_BACKBONES),
-    "resnet18": BackboneSpec("resnet18", lambda: ResNet(_Basic, (2, 2, 2, 2)), "resnet18" in FROZEN_BACKBONES,
-                             "resnet18-", "resnet18-f37072fd.pth"),
-    "resnet152": BackboneSpec("resnet152", lambda: ResNet(_Bottleneck, (3, 8, 36, 3)),
-                              "resnet152" in FROZEN_BACKBONES, "resnet152-", "resnet152-394f9c45.pth"),
+    "small": BackboneSpec("small", SmallCNN, frozen=False),
+    "resnet18": BackboneSpec("resnet18", lambda: ResNet(_Basic, (2, 2, 2, 2)), True, "resnet18-",
+                             "resnet18-f37072fd.pth"),
+    "resnet152": BackboneSpec("resnet152", lambda: ResNet(_Bottleneck, (3, 8, 36, 3)), True, "resnet152-",
+                              "resnet152-394f9c45.pth"),
 }
 TORCHVISION_URL = "https://download.pytorch.org/models/"
 """Where torchvision fetches those files (named in the error; gripkit itself never downloads)."""

@@ -23,8 +23,6 @@ KINDS = ("two-agent", "single")
 BACKBONES = ("small", "resnet18", "resnet152")
 DEFAULT_IMAGE_PX = {"small": 112, "resnet18": 224, "resnet152": 224}
 """The paper feeds 224×224 to its ResNet; the compact CNN defaults to less, what a CPU trains in reasonable time."""
-FROZEN_BACKBONES = ("resnet18", "resnet152")
-"""ImageNet backbones whose features are computed once and cached (`backbones.SPECS` marks them frozen)."""
 HEAD_NORMS = ("layer", "batch", "none")
 DEVICES = ("auto", "cpu", "cuda")
 
@@ -49,8 +47,6 @@ class Augment(StrEnum):
     markers' positions carry the contact): docs/training.md."""
 
 
-DEFAULT_AUGMENT = Augment.PHOTOMETRIC
-"""The one learning option that helped on real frames split by trial (docs/training.md)."""
 RANDOM_VELOCITY_MM_S = 1.0
 """LeTac-MPC's training draws the fed velocity uniformly in ±1 mm/s."""
 
@@ -128,10 +124,9 @@ class TrainConfig:
     fed_velocity: str = setting(
         FedVelocity.MEASURED.value, f"Velocity fed in training: measured, or random (U(±{RANDOM_VELOCITY_MM_S:g}) "
         "mm/s, LeTac-MPC's).", choices=tuple(e.value for e in FedVelocity))
-    augment: str | None = setting(
-        None, "Augment training images: none, photometric (per-sample gains and noise) or all (and shifts of a "
-        "pixel or two). Default: photometric for the small backbone, none for a frozen ResNet (its features "
-        "are cached).", choices=tuple(e.value for e in Augment), optional=True)
+    augment: str = setting(
+        Augment.NONE.value, "Augment training images (end-to-end backbones): none, photometric (per-sample gains "
+        "and noise) or all (and shifts of a pixel or two).", choices=tuple(e.value for e in Augment))
     epochs: int = setting(200, "Most epochs (the paper: 200).", low=1, high=100_000, integer=True, identity=False)
     early_stop: int = setting(
         40, "Stop after this many epochs without a better validation error and keep the best epoch (0: run "
@@ -187,9 +182,7 @@ class TrainConfig:
 
     @property
     def augmentation(self) -> Augment:
-        if self.augment is not None:
-            return Augment(self.augment)
-        return Augment.NONE if self.backbone in FROZEN_BACKBONES else DEFAULT_AUGMENT
+        return Augment(self.augment)
 
     def check(self) -> None:
         """Every value in its range; `UsageError` naming the option otherwise."""
@@ -201,13 +194,12 @@ class TrainConfig:
     def to_json(self) -> dict[str, Any]:
         out = asdict(self)
         out["image_size"] = list(self.image_size)
-        out["augmentation"] = self.augmentation.value
         return out
 
     def identity(self) -> dict[str, Any]:
         """The settings that make a run what it is (a resumed run must have the same), defaults resolved."""
         out = {name: getattr(self, name) for name, _, rule in declared() if rule.identity}
-        return {**out, "image_px": self.image_size[0], "augment": self.augmentation.value}
+        return {**out, "image_px": self.image_size[0]}
 
 
 def flag(name: str) -> str:
