@@ -45,9 +45,9 @@ def test_info_prints_a_table_and_json(root: Path) -> None:
 
 def test_info_says_the_format_and_that_format_1_is_relabelled(root: Path) -> None:
     lines = gripkit("dataset", "info", root).stdout.splitlines()
-    assert "format    gripkit-slippage version 2" in lines
-    assert any(line.startswith("labels    as stored: every agent's target is the sub-trial's measured slippage "
-                               "opening; empty: each frame's opening -1.5 mm") for line in lines)
+    assert "format    gripkit-slippage version 3" in lines
+    assert any(line.startswith("labels    as stored: every agent's target is the sub-trial's observed slippage "
+                               "opening S minus a margin of gripper counts (default 2;") for line in lines)
     downgrade_to_v1(root)
     result = gripkit("dataset", "info", root)
     assert result.returncode == 0, result.stderr
