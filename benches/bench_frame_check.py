@@ -1,0 +1,95 @@
+"""Time `classify_frame` (the frame check the grasp confirmation, the validator and the routine's contact watch
+call) per frame at 320x240, and show at which force each catalog object first reads CONTACT.
+
+    .venv/bin/python benches/bench_frame_check.py [--seconds 2]
+
+Frames come from a simulated sensor with all camera effects on (noise, MJPEG, as on the rig): a 10-frame
+no-contact reference, frames with nothing pressed, frames of each catalog object pressed at forces from light
+to firm, and the faults the check exists for (black, saturated, frozen, moved by 12 px). Each kind is timed
+back to back (with the previous frame given, as the routine calls it) and reported as median and p99 in ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from benches._timing import p99, timed  # noqa: E402
+from gripkit.clock import SimClock  # noqa: E402
+from gripkit.collect.frame_check import FrameChecker, FrameFinding, classify_frame  # noqa: E402
+from gripkit.sim.catalog import load_catalog  # noqa: E402
+from gripkit.sim.sensor import SimTactileSensor  # noqa: E402
+from gripkit.sim.world import ContactModel, World  # noqa: E402
+
+FORCES_N = (0.1, 0.25, 0.5, 1.0, 2.0, 5.0)
+
+
+def frames_of(name: str) -> tuple[np.ndarray, list[np.ndarray], list[tuple[float, np.ndarray]]]:
+    """(reference, two no-contact frames, [(force N, frame)]) of one catalog object on a simulated sensor."""
+    catalog = load_catalog()
+    obj = catalog.get(name)
+    model = ContactModel(obj, catalog.gel)
+    clock = SimClock()
+    world = World(obj, clock)
+    opening = [obj.width_mm + 5.0]
+    for agent in (1, 2):
+        world.attach_opening(agent, lambda _t: opening[0])
+    sensor = SimTactileSensor("SIM1-0001", world, 1, clock)
+    sensor.start()
+    reference = sensor.capture_reference(10)
+    free = []
+    for _ in range(2):
+        clock.advance(0.2)
+        free.append(sensor.read_latest().image)
+    pressed = []
+    for force in FORCES_N:
+        opening[0] = obj.width_mm - model.closure_mm(force)
+        world.reset()
+        clock.advance(0.2)
+        pressed.append((force, sensor.read_latest().image))
+    sensor.close()
+    return reference, free, pressed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=2.0, help="Timing per kind of frame.")
+    args = parser.parse_args()
+
+    names = [n for n in load_catalog().objects if n != "empty"]
+    print(f"{'object':<20} " + " ".join(f"{f:>6g}N" for f in FORCES_N) + "   (first force reading CONTACT)")
+    kinds: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    for name in names:
+        reference, (free, before), pressed = frames_of(name)
+        row = [classify_frame(reference, frame) for _, frame in pressed]
+        print(f"{name:<20} " + " ".join(f"{'C' if r is FrameFinding.CONTACT else r.name[:6]:>7}" for r in row))
+        if name == names[0]:
+            firm = pressed[-1][1]
+            moved = np.roll(free, 12, axis=1)
+            kinds = {
+                "no contact": (reference, free, before),
+                "contact": (reference, firm, free),
+                "black": (reference, np.zeros_like(free), free),
+                "saturated": (reference, np.full_like(free, 255), free),
+                "frozen": (reference, free, free.copy()),
+                "moved 12 px": (reference, moved, free),
+            }
+    print(f"\n{'frame':<14} {'finding':<11} {'median ms':>10} {'p99 ms':>8}   classify_frame (reference prepared "
+          "each call) | FrameChecker.check (prepared once)")
+    for kind, (reference, frame, previous) in kinds.items():
+        finding = classify_frame(reference, frame, previous)
+        each = timed(lambda r=reference, f=frame, p=previous: classify_frame(r, f, p), args.seconds)
+        checker = FrameChecker(reference)
+        once = timed(lambda c=checker, f=frame, p=previous: c.check(f, p), args.seconds)
+        print(f"{kind:<14} {finding.name:<11} {statistics.median(each):>10.3f} {p99(each):>8.3f}   "
+              f"{statistics.median(once):>8.3f} {p99(once):>8.3f}")
+
+
+if __name__ == "__main__":
+    main()
