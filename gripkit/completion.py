@@ -17,11 +17,16 @@ from typing import Any
 
 import typer
 
+from .errors import GripkitError
+from .safe_read import MIB, FileKind, read_toml
+
+_TOML = FileKind("a presets file", MIB, GripkitError)
+
 
 def _toml_keys(path: Path | Any, table: str | None = None) -> list[str]:
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    try:  # a file given on the command line by the bounded reader: a FIFO must not hang the shell's Tab
+        data = read_toml(path, _TOML) if isinstance(path, Path) else tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, GripkitError):
         return []
     if table is not None:
         data = data.get(table, {})

@@ -40,6 +40,7 @@ from .drivers.base import GripperLimits, SafeState
 from .drivers.robotiq_codec import PROFILES
 from .errors import ConfigError, LimitError
 from .lift import LiftConfig, parse_lift
+from .safe_read import MIB, FileKind, load_toml, read_text
 
 DEFAULT_RIG_FILE = Path("gripkit.toml")
 
@@ -101,10 +102,14 @@ def default_limits(model: str) -> GripperLimits:
     )
 
 
+RIG_FILE = FileKind("a rig file", MIB, ConfigError)
+"""A rig file is a few hundred bytes: a MiB is more than any rig."""
+
+
 def load_rig_file(path: Path) -> RigConfig:
     """Read and check a rig file; `ConfigError` names the file and key of the first problem."""
     try:
-        text = path.read_text(encoding="utf-8")  # TOML is UTF-8, whatever the locale says
+        text = read_text(path, RIG_FILE)  # bounded (a FIFO, /dev/zero, a deep nest refused); TOML is UTF-8
     except FileNotFoundError:
         raise ConfigError(f"rig file {path} does not exist (draft one with `gripkit devices --write-rig`)") from None
     except OSError as exc:
@@ -112,7 +117,7 @@ def load_rig_file(path: Path) -> RigConfig:
     except UnicodeDecodeError as exc:
         raise ConfigError(f"rig file {path} is not UTF-8 text (byte {exc.start}), so it is not TOML") from None
     try:
-        data = tomllib.loads(text)
+        data = load_toml(text, path, RIG_FILE)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"rig file {path} is not valid TOML: {exc}") from None
     return parse_rig(data, path)

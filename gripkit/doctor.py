@@ -155,15 +155,17 @@ def check_rig_and_calibrations(host: Host, rig_file: Path | None) -> list[Check]
 def _any_calibration(store: object) -> Check:
     """Without a rig file there are no grippers to look up: count the entries of the store's file (its format
     is `CalibrationStore`'s: {"version": 1, "grippers": {key: counts}})."""
-    import json
+    from .drivers.robotiq_calibration import CALIBRATION_FILE
+    from .errors import GripkitError
+    from .safe_read import read_json
 
     path = Path(store.path)  # type: ignore[attr-defined]
     fix = "gripkit gripper calibrate --port PORT with empty jaws"
     try:
-        data = json.loads(path.read_text())
+        data = read_json(path, CALIBRATION_FILE)
     except FileNotFoundError:
         return Check("calibrations", False, f"none stored ({path} does not exist)", fix)
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, GripkitError) as exc:
         return Check("calibrations", False, f"{path} cannot be read ({exc})", f"remove it, then {fix}")
     grippers = data.get("grippers") if isinstance(data, dict) else None
     if not isinstance(grippers, dict):

@@ -19,9 +19,12 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import DataError
+from ..safe_read import MIB, FileKind, read_json
 from .pickle_safe import read_npy_labels
 
 LABELS_FILE = "labels.json"
+LABELS_KIND = FileKind("a LeTac labels file", 16 * MIB, DataError)
+"""A label per trial: the whole LeTac-MPC dataset's fit in a few kB."""
 _NUMBER = r"-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?"
 FOLDER = re.compile(
     rf"^tr_(?P<trial>\d+)_dp_(?P<dp>\d+)_(?P<name>.+?)_x_(?P<x>{_NUMBER})_y_(?P<y>{_NUMBER})_gp_(?P<gp>{_NUMBER})$"
@@ -168,7 +171,7 @@ def _read_labels(root: Path, materials: list[str]) -> tuple[dict[str, dict[int, 
 
 def _labels_json(path: Path) -> dict[str, dict[int, float | None]]:
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = read_json(path, LABELS_KIND)  # bounded: a FIFO, /dev/zero or a deep nest refused
     except OSError as exc:
         raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
     except UnicodeDecodeError:

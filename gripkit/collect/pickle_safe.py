@@ -17,9 +17,11 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError
+from ..safe_read import FileKind, read_bytes
 
 MAX_LABEL_FILE_BYTES = 1 << 20
 """A dict of a few hundred labels is a few kB; a bigger file is not a label file."""
+_NPY_LABELS = FileKind("a label file", MAX_LABEL_FILE_BYTES, DataError)
 
 
 def _numpy_multiarray() -> Any:
@@ -68,16 +70,13 @@ def read_npy_labels(path: Path) -> dict[int, float | None]:
     """The {trial: opening mm or None} dict a LeTac-MPC `.npy` file holds; anything else is a `DataError`."""
     path = Path(path)
     try:
-        size = path.stat().st_size
-        if size > MAX_LABEL_FILE_BYTES:
-            raise DataError(f"{path}: {size} bytes is too big for a label file (at most {MAX_LABEL_FILE_BYTES})")
-        with open(path, "rb") as handle:
-            version = np.lib.format.read_magic(handle)
-            if version == (1, 0):
-                shape, _, dtype = np.lib.format.read_array_header_1_0(handle)
-            else:
-                shape, _, dtype = np.lib.format.read_array_header_2_0(handle)
-            body = handle.read()
+        handle = io.BytesIO(read_bytes(path, _NPY_LABELS))  # bounded: a FIFO or /dev/zero is refused unread
+        version = np.lib.format.read_magic(handle)
+        if version == (1, 0):
+            shape, _, dtype = np.lib.format.read_array_header_1_0(handle)
+        else:
+            shape, _, dtype = np.lib.format.read_array_header_2_0(handle)
+        body = handle.read()
     except OSError as exc:
         raise DataError(f"{path}: cannot read ({exc.strerror or exc})") from None
     except ValueError as exc:  # numpy's own message for a file that is not .npy

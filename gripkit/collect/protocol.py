@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, UsageError
+from ..safe_read import MIB, FileKind, load_toml, read_text
 
 EMPTY_MATERIAL = "empty"
 """The material with nothing between the fingers: it runs the protocol's [empty] routine and never slips."""
@@ -302,21 +303,27 @@ _MATERIAL_SPEC: dict[str, _Field] = {
 }
 
 
+_TOML_FILES = {what: FileKind(f"a {what} file", MIB, ConfigError) for what in ("protocol", "materials")}
+"""A protocol or presets file is a few kB; a MiB is more than any routine needs."""
+
+
 def _read_toml(path: Path | None, builtin: str, what: str) -> tuple[str, dict[str, Any]]:
-    """Parse a TOML file into (shown source name, data); parse errors are one line with file and line."""
+    """Parse a TOML file into (shown source name, data) by the bounded reader (`gripkit.safe_read`: a regular
+    file, its size and depth capped); parse errors are one line with file and line."""
+    kind = _TOML_FILES[what]
     if path is None:
         resource = resources.files("gripkit.protocols") / builtin
         source, text = str(resource), resource.read_text(encoding="utf-8")
     else:
         source = str(path)
         try:
-            text = Path(path).read_text(encoding="utf-8")
+            text = read_text(Path(path), kind)
         except FileNotFoundError:
             raise ConfigError(f"{source}: no such {what} file") from None
         except (OSError, UnicodeDecodeError) as exc:
             raise ConfigError(f"{source}: cannot read the {what} file ({exc})") from None
     try:
-        return source, tomllib.loads(text)
+        return source, load_toml(text, Path(source), kind)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: invalid TOML: {' '.join(str(exc).split())}") from None
 

@@ -27,9 +27,8 @@ from .dataset import (
     trial_folder_name,
 )
 from .dataset.links import links_leaving
-from .grasp import GRASP_MIN_PX
 from .protocol import Protocol
-from .validate_contact import contact_findings, unconfirmed_materials
+from .validate_contact import sensor_findings
 from .validate_images import check_images
 from .validate_state import Checking, Problem, Report
 from .validate_trial import TrialSummary, check_trial
@@ -71,18 +70,13 @@ def _run(ctx: Checking) -> Report:
 
 
 def _check_contact(ctx: Checking) -> None:
-    """Complete sub-trials that show no contact on a gripper (`validate_contact`)."""
+    """What the sensors saw in the complete sub-trials (`validate_contact`): dead, blinded, stalled or moved
+    views, and grippers that held nothing. An import has no reference frames to check against."""
     if ctx.imported:
         return
-    unconfirmed = unconfirmed_materials()
-    for name, meta in sorted(ctx.trial_meta.items()):
-        for folder, agent, largest in contact_findings(ctx.root / name, meta):
-            what = (f"no frame shows contact on agent {agent} (no gOBJ stop; at most {largest} px changed "
-                    f"against the reference, {GRASP_MIN_PX} needed): was anything held?")
-            if meta.get("material") in unconfirmed:
-                ctx.note(folder, what + f" ({meta.get('material')} cannot be confirmed)")
-            else:
-                ctx.problem(folder, what)
+    trials = [(ctx.root / name, meta) for name, meta in sorted(ctx.trial_meta.items())]
+    for finding in sensor_findings(trials, agents=ctx.agents):
+        (ctx.problem if finding.problem else ctx.note)(finding.path, finding.what)
 
 
 def _check_dataset_json(ctx: Checking) -> dict[str, Any] | None:

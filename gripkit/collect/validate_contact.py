@@ -1,85 +1,170 @@
-"""A complete sub-trial whose frames show no contact on a gripper was recorded with nothing held: a forgotten
-block, a wrong width, a dropped object. Its labels would teach a controller that empty fingers slip.
+"""What the sensors saw in each complete sub-trial, by the frame check (`collect.frame_check`) of every frame
+against its trial's no-contact reference: a dead sensor must not pass as a grasp, and a grasp on nothing must
+not pass as a slippage trial whose labels teach a controller that empty fingers slip.
 
-A gripper shows contact in a sub-trial when its gOBJ reported a stop on something, or when one of the first
-frames (both grippers are still at the grasp) differs from its trial's no-contact reference by the collection's
-own grasp-check threshold (`collect.grasp`).
+- A dark, saturated, frozen or moved view is a problem of its own, per sub-trial, sensor and finding (the frames
+  the check found and the first of them); so is a reference that is itself dark or saturated.
+- A gripper holds something in a sub-trial when its gOBJ reported a stop on something or its sensor shows
+  contact in some frame; one that does not is a problem, or a note for a material whose preset turns the grasp
+  check off (nothing may confirm it at the grasp), unless no sensor of the sub-trial shows contact in any frame:
+  then it is a problem whatever the preset, since nothing was held.
 """
 
 from __future__ import annotations
 
-import json
-from collections.abc import Iterator
+from collections.abc import Iterable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ..errors import DataError
-from .dataset.png import load_png
-from .grasp import GRASP_MIN_PX, tactile_change_px
+from .dataset import FRAMES_FILE, load_png, read_json_object, reference_file_name
+from .frame_check import CONTACT_MIN_PX, FrameCheck, FrameChecker, FrameFinding
 from .protocol import EMPTY_MATERIAL, load_materials
 
-FIRST_FRAMES = 3
-"""Frames of each sub-trial looked at: the grasp is at its firmest before the active gripper opens."""
 CONTACT_STATES = ("contact_closing", "contact_opening")
 
 
+@dataclass(frozen=True)
+class Finding:
+    """A problem (or a note) of the sensor check: where and what."""
+
+    path: Path
+    what: str
+    problem: bool = True
+
+
 def unconfirmed_materials() -> set[str]:
-    """Materials whose preset turns the grasp check off (nothing can confirm them): a note, not a problem."""
+    """Materials whose preset turns the grasp check off (nothing can confirm them at the grasp)."""
     try:
         return {name for name, preset in load_materials().items() if not preset.grasp_check}
     except Exception:  # noqa: BLE001 - the built-in presets always load; validate must not fail on them
         return set()
 
 
-def contact_findings(trial_dir: Path, trial: dict[str, Any]) -> Iterator[tuple[Path, int, int]]:
-    """(sub-trial folder, agent, largest change in px) for every agent of a complete sub-trial that shows no
-    contact. Files that are missing or broken are skipped: the other checks report them."""
-    if trial.get("status") != "complete" or trial.get("material") == EMPTY_MATERIAL:
-        return
-    names, entries = trial.get("reference_images"), trial.get("sub_trials")
-    if not isinstance(names, list) or not isinstance(entries, list):  # hand-edited: the other checks report it
-        return
-    references = []
-    for name in names:
-        image = _image(trial_dir / str(name))
-        if image is None:
-            return
-        references.append(image)
+def sensor_findings(trials: Iterable[tuple[Path, dict[str, Any]]], *, agents: int = 2) -> list[Finding]:
+    """The findings of every complete sub-trial of `trials` ((folder, trial.json) pairs), the frames decoded and
+    checked on two threads. Files that are missing or broken are skipped: the other checks report them."""
+    unconfirmed = unconfirmed_materials()
+    findings: list[Finding] = []
+    jobs: list[_Job] = []
+    for trial_dir, trial in trials:
+        findings.extend(_prepare(trial_dir, trial, agents, jobs))
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for job, seen in zip(jobs, pool.map(_see, jobs), strict=True):
+            findings.extend(_judge(job, seen, str(job.trial.get("material")) in unconfirmed))
+    return findings
+
+
+@dataclass(frozen=True)
+class _Job:
+    """One complete sub-trial to look at: its folder, its frame records, its trial and a checker per agent."""
+
+    folder: Path
+    frames: list[Any]
+    trial: dict[str, Any]
+    checkers: dict[int, FrameChecker]
+
+
+Seen = dict[int, list[FrameCheck | None]]
+"""Each agent's frame checks in a sub-trial, frame by frame (None where the image is missing or broken)."""
+
+
+def _prepare(trial_dir: Path, trial: dict[str, Any], agents: int, jobs: list[_Job]) -> list[Finding]:
+    """Add a job per complete sub-trial of the trial; return a problem for each reference that is itself no view
+    of the gel (its agent's frames are then not checked: they would all say so)."""
+    entries = trial.get("sub_trials")
+    if not isinstance(entries, list):
+        return []  # hand-edited: the other checks report it
+    findings, checkers = [], {}
+    for agent in range(1, agents + 1):
+        path = trial_dir / reference_file_name(agent)
+        reference = _image(path)
+        if reference is None:
+            continue
+        checker = FrameChecker(reference)
+        alone = checker.check(reference)
+        if alone.finding.sensor_fault:
+            findings.append(Finding(path, f"the no-contact reference is a {alone.describe()}"))
+        else:
+            checkers[agent] = checker
     for entry in entries:
-        if not isinstance(entry, dict) or entry.get("status") != "complete":
+        if not isinstance(entry, dict) or entry.get("status") != "complete" or not checkers:
             continue
         folder = trial_dir / str(entry.get("folder"))
         try:
-            frames = json.loads((folder / "frames.json").read_text(encoding="utf-8"))["frames"][:FIRST_FRAMES]
-        except (OSError, ValueError, KeyError, TypeError):
+            frames = read_json_object(folder / FRAMES_FILE, "a sub-trial description")["frames"]
+        except (DataError, KeyError):
             continue
-        if not isinstance(frames, list):
-            continue
-        for agent, reference in enumerate(references, start=1):
-            yield from _agent_finding(folder, frames, agent, reference)
+        if isinstance(frames, list) and frames:
+            jobs.append(_Job(folder, frames, trial, checkers))
+    return findings
 
 
-def _agent_finding(folder: Path, frames: list[Any], agent: int, reference: Any) -> Iterator[tuple[Path, int, int]]:
-    largest = 0
-    for frame in frames:
-        try:
-            if frame["object"][agent - 1] in CONTACT_STATES:
-                return
-            image = _image(folder / str(frame["files"][agent - 1]))
-        except (KeyError, IndexError, TypeError):
-            return
-        if image is None:
-            return
-        largest = max(largest, tactile_change_px(image, reference))
-        if largest >= GRASP_MIN_PX:
-            return
-    if frames:
-        yield folder, agent, largest
+def _see(job: _Job) -> Seen:
+    seen: Seen = {}
+    for agent, checker in job.checkers.items():
+        checks: list[FrameCheck | None] = []
+        previous = None
+        for frame in job.frames:
+            try:
+                image = _image(job.folder / str(frame["files"][agent - 1]))
+            except (KeyError, IndexError, TypeError):
+                image = None
+            checks.append(None if image is None else checker.check(
+                image, previous if previous is not None and previous.shape == image.shape else None))
+            previous = image
+        seen[agent] = checks
+    return seen
 
 
-def _image(path: Path) -> np.ndarray | None:
+def _judge(job: _Job, seen: Seen, unconfirmed: bool) -> list[Finding]:
+    folder, frames, trial = job.folder, job.frames, job.trial
+    findings: list[Finding] = []
+    held: dict[int, tuple[bool, int]] = {}
+    for agent, checks in seen.items():
+        faults: dict[FrameFinding, list[int]] = {}
+        for position, check in enumerate(checks):
+            if check is not None and check.finding.sensor_fault:
+                faults.setdefault(check.finding, []).append(position)
+        for finding, positions in faults.items():
+            first = checks[positions[0]]
+            assert first is not None
+            name = str(frames[positions[0]]["files"][agent - 1])
+            findings.append(Finding(folder, f"agent {agent} sensor: {len(positions)} of {len(checks)} frames "
+                                            f"{finding.value} (first {name}: {first.describe()})"))
+        if faults:
+            continue  # what it shows cannot confirm or deny a grasp
+        stopped = any(_object(frame, agent) in CONTACT_STATES for frame in frames)
+        contact = any(c is not None and c.finding is FrameFinding.CONTACT for c in checks)
+        held[agent] = (stopped or contact, max((c.changed_px for c in checks if c is not None), default=0))
+    if trial.get("material") == EMPTY_MATERIAL:
+        return findings
+    nothing = not any(c is not None and c.finding is FrameFinding.CONTACT for checks in seen.values() for c in checks)
+    if unconfirmed and nothing and held:
+        findings.append(Finding(folder, f"no sensor shows contact in any of its {len(frames)} frames: nothing was "
+                                        f"held (the {trial.get('material')} preset's grasp check is off, so "
+                                        "collect could not refuse it)"))
+        return findings
+    for agent, (holding, largest) in held.items():
+        if not holding:
+            what = (f"no frame shows contact on agent {agent} (no gOBJ stop; at most {largest} px changed "
+                    f"against the reference, {CONTACT_MIN_PX} needed): was anything held?")
+            if unconfirmed:
+                what += f" ({trial.get('material')} cannot be confirmed)"
+            findings.append(Finding(folder, what, problem=not unconfirmed))
+    return findings
+
+
+def _object(frame: Any, agent: int) -> Any:
+    try:
+        return frame["object"][agent - 1]
+    except (KeyError, IndexError, TypeError):
+        return None
+
+
+def _image(path: Path) -> Any:
     """The RGB image, read by the dataset's bounded decoder; None if it is missing or broken (reported elsewhere)."""
     try:
         return load_png(path)

@@ -6,7 +6,9 @@ from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from .dataset.png_check import png_problem
+from ..errors import DataError
+from ..safe_read import read_bytes
+from .dataset.png_check import PNG_FILE, png_problem
 from .validate_state import Checking
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -41,9 +43,11 @@ def image_shape(path: Path) -> tuple[int, ...] | str:
     import numpy as np
 
     try:
-        data = path.read_bytes()
+        data = read_bytes(path, PNG_FILE)  # bounded: a FIFO named like a frame is refused, not waited on
     except OSError as exc:
         return f"cannot read ({exc.strerror or exc})"
+    except DataError as exc:
+        return str(exc).removeprefix(f"{path}: ")
     if not data.startswith(_PNG_SIGNATURE):
         return "not a PNG file"
     if not data.endswith(_PNG_END):

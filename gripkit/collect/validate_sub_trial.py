@@ -152,6 +152,8 @@ def _check_frames(
             referenced.add(name)
             if (path / name).is_file():
                 ctx.images.append(path / name)
+            elif (path / name).exists():
+                ctx.problem(path / name, f"not a regular file (frame {record.index} of {FRAMES_FILE}; not read)")
             else:
                 ctx.problem(path / name, f"missing (frame {record.index} of {FRAMES_FILE})")
         records.append(record)

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, UsageError
+from ..safe_read import MIB, FileKind, read_json
 from .robotiq_codec import Calibration
 
 
@@ -22,6 +23,10 @@ def default_calibration_path() -> Path:
 def calibration_key(serial: str | None, port: str, slave_id: int) -> str:
     """Grippers are stored by serial number, or by "port:slave id" when the serial is not known."""
     return serial if serial else f"{port}:{slave_id}"
+
+
+CALIBRATION_FILE = FileKind("a calibration file", 4 * MIB, ConfigError)
+"""A few dozen bytes per gripper: 4 MiB is more than any lab's grippers."""
 
 
 class CalibrationStore:
@@ -65,7 +70,7 @@ class CalibrationStore:
 
     def _read(self) -> dict[str, Any]:
         try:
-            data = json.loads(self.path.read_text())
+            data = read_json(self.path, CALIBRATION_FILE)  # bounded: a FIFO, /dev/zero or a deep nest refused
         except FileNotFoundError:
             return {}
         except (OSError, ValueError) as exc:

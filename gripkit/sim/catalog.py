@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, UsageError
+from ..safe_read import MIB, FileKind, read_toml
 
 DEFAULT_CATALOG = Path(__file__).with_name("objects.toml")
 SHAPES = ("block", "cylinder", "bag", "none")
@@ -139,9 +140,12 @@ def _default_catalog() -> Catalog:
     return _read_catalog(DEFAULT_CATALOG)
 
 
+CATALOG_FILE = FileKind("an object catalog", 4 * MIB, ConfigError)
+
+
 def _read_catalog(path: Path) -> Catalog:
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = read_toml(path, CATALOG_FILE)  # the bounded reader: a FIFO or a deep nest is refused
     except FileNotFoundError:
         raise ConfigError(f"object catalog {path} does not exist") from None
     except OSError as exc:

@@ -1,6 +1,7 @@
 """Durable file writes and checked JSON reads for the dataset folder: fsync of files and folders, atomic
-replacement (a file is the old one or the whole new one, even after kill -9 or power loss), and JSON parsing
-whose failures are one-line `DataError`s naming the file."""
+replacement (a file is the old one or the whole new one, even after kill -9 or power loss), and JSON reads by
+the bounded reader (`gripkit.safe_read`: regular files only, size, depth and frame records capped) whose
+failures are one-line `DataError`s naming the file."""
 
 from __future__ import annotations
 
@@ -11,6 +12,21 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import DataError
+from ...safe_read import MIB, FileKind, load_json, read_bytes
+from .names import DATASET_FILE, FRAMES_FILE, TRIAL_FILE
+
+MAX_FRAME_RECORDS = 1000
+"""Frame records a frames.json may hold: ten times the 100 pairs a protocol may ask for per sub-trial."""
+JSON_FILES = {
+    DATASET_FILE: FileKind("a dataset description", 64 * MIB, DataError),
+    TRIAL_FILE: FileKind("a trial description", MIB, DataError),
+    FRAMES_FILE: FileKind("a sub-trial description", 8 * MIB, DataError, "frames", MAX_FRAME_RECORDS),
+}
+"""Each JSON file of the dataset and its caps: dataset.json is ~100 bytes a trial, trial.json ~1 kB, frames.json
+~650 bytes a frame."""
+JOURNAL = FileKind("a sub-trial journal", 8 * MIB, DataError)
+"""frames.jsonl: a header line, then a frame record's line per pair (at most MAX_FRAME_RECORDS)."""
+_OTHER_JSON = FileKind("a dataset JSON file", 8 * MIB, DataError)
 
 
 def io_error(path: Path, exc: OSError) -> DataError:
@@ -58,9 +74,11 @@ def write_json_atomic(path: Path, data: Any) -> None:
 
 
 def read_json(path: Path) -> Any:
-    """Parse a JSON file of the dataset; a missing or broken one is a `DataError` naming it."""
+    """Parse a JSON file of the dataset, bounded by its kind (`JSON_FILES`, by name); a missing, broken, oversized
+    or too deeply nested one, or one that is not a regular file, is a `DataError` naming it."""
+    kind = JSON_FILES.get(path.name, _OTHER_JSON)
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return load_json(read_bytes(path, kind).decode("utf-8"), path, kind)
     except FileNotFoundError:
         raise DataError(f"{path}: missing") from None
     except (OSError, UnicodeDecodeError) as exc:

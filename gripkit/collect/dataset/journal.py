@@ -9,8 +9,9 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import DataError
+from ...safe_read import load_json, read_bytes
 from ..frame_record import FrameRecord
-from .fsio import fsync_dir, io_error
+from .fsio import JOURNAL, MAX_FRAME_RECORDS, fsync_dir, io_error
 from .names import JOURNAL_FILE
 from .records import SubTrialHeader
 
@@ -41,16 +42,19 @@ def journal_line(record: FrameRecord) -> bytes:
 def read_journal(path: Path) -> tuple[dict[str, Any] | None, list[FrameRecord]]:
     """The header and the pairs of a sub-trial journal; a torn last line (killed mid-write) is ignored."""
     try:
-        lines = path.read_bytes().splitlines()
+        lines = read_bytes(path, JOURNAL).splitlines()  # bounded: a FIFO or /dev/zero is refused unread
     except FileNotFoundError:
         return None, []
     except OSError as exc:
         raise DataError(f"{path}: cannot read ({exc})") from None
+    if len(lines) > MAX_FRAME_RECORDS + 1:
+        raise DataError(f"{path}: {len(lines) - 1} frame records, more than the {MAX_FRAME_RECORDS} a sub-trial "
+                        "may hold (not read)")
     header: dict[str, Any] | None = None
     records: list[FrameRecord] = []
     for number, line in enumerate(lines):
         try:
-            entry = json.loads(line)
+            entry = load_json(line, path, JOURNAL)
             if number == 0:
                 header = dict(entry)
             else:

@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 from ...errors import DataError
-from .png_check import png_problem
+from ...safe_read import read_bytes
+from .png_check import PNG_FILE, png_problem
 
 _PNG_PARAMS: list[int] = []  # filled on first use: cv2 is imported lazily
 
@@ -34,7 +35,7 @@ def load_png(path: Path) -> np.ndarray:
     import cv2
 
     try:
-        raw = Path(path).read_bytes()
+        raw = read_bytes(Path(path), PNG_FILE)  # bounded: a FIFO or /dev/zero is refused unread
     except OSError as exc:  # read ourselves: cv2.imread would print its own warning line for a missing file
         raise DataError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     problem = png_problem(raw)  # before decoding: bounded memory, and libpng stays silent

@@ -12,9 +12,15 @@ from __future__ import annotations
 import struct
 import zlib
 
+from ...errors import DataError
+from ...safe_read import MIB, FileKind
+
 SIGNATURE = b"\x89PNG\r\n\x1a\n"
 MAX_WIDTH, MAX_HEIGHT = 1280, 960
 """Four times a GelSight Mini frame (320×240) per side: a dataset image larger than this is not a frame."""
+PNG_FILE = FileKind("a dataset image", 16 * MIB, DataError)
+"""Read only from a regular file (a FIFO named like a frame would block the reader) of at most 16 MiB: the
+largest image allowed, 16-bit RGBA, stored uncompressed, is under 10 MiB."""
 _CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
 """Samples per pixel of each PNG colour type (grey, RGB, palette, grey+alpha, RGBA)."""
 
