@@ -20,11 +20,6 @@ from ..errors import DeviceError
 from .frame_check import CONTACT_MIN_PX, FrameCheck, FrameChecker, FrameFinding
 
 
-def shows_contact(image: np.ndarray, reference: np.ndarray) -> bool:
-    """The sensor's frame shows an imprint against its no-contact reference (the routine's per-frame test)."""
-    return tactile_change_px(image, reference) >= GRASP_MIN_PX
-
-
 def confirm_grasp(
     rig: Rig, references: Sequence[np.ndarray], statuses: Sequence[GripperStatus], material: str, width_mm: float,
     *, frame_timeout_s: float,
