@@ -8,10 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gripkit.collect.grasp import GRASP_MIN_PX, tactile_change_px
+from gripkit.collect.grasp import shows_contact
 from gripkit.collect.protocol import load_materials
 from gripkit.collect.session import CollectionRequest, run_collection
-from gripkit.errors import ConfigError
+from gripkit.drivers.base import TactileFrame, TactileSensor
+from gripkit.errors import ConfigError, GripkitError
 from gripkit.sim.rig import build_sim_rig
 from gripkit.sim.snapshot import render_snapshot
 from tests.test_collect_sim import assert_one_line_error, gripkit
@@ -36,15 +37,104 @@ def test_a_grasp_on_nothing_stops_the_trial_before_it_records(tmp_path: Path, ar
     assert not (out / "trial_002").exists(), "the session stops at the first unconfirmed grasp"
 
 
-def test_the_threshold_tells_a_light_touch_from_nothing() -> None:
+def test_the_frame_check_tells_a_light_touch_from_nothing() -> None:
     """The simulated gel block at its initial width against an open-fingers frame, on both sensors."""
     open_frames = render_snapshot("gel_block", 60.0)
     touching = render_snapshot("gel_block", load_materials()["gel"].initial_width_mm)
     still_open = render_snapshot("gel_block", 50.0)  # the fingers elsewhere, nothing pressed
     half = open_frames.shape[1] // 2
     for side in (slice(None, half), slice(half, None)):
-        assert tactile_change_px(np.ascontiguousarray(touching[:, side]), open_frames[:, side]) >= 5 * GRASP_MIN_PX
-        assert tactile_change_px(np.ascontiguousarray(still_open[:, side]), open_frames[:, side]) < GRASP_MIN_PX // 4
+        reference = np.ascontiguousarray(open_frames[:, side])
+        assert shows_contact(np.ascontiguousarray(touching[:, side]), reference)
+        assert not shows_contact(np.ascontiguousarray(still_open[:, side]), reference)
+        assert not shows_contact(np.zeros_like(reference), reference)  # the old check's "contact": all changed
+
+
+class DeadAfterReference(TactileSensor):
+    """A real simulated sensor that fails once its reference is taken: every frame read after it is black,
+    white, the same picture, or the picture moved 16 px (a camera that died, went blind, stalled or moved)."""
+
+    def __init__(self, inner: TactileSensor, fault: str) -> None:
+        self.inner, self.fault = inner, fault
+        self.serial, self.frame_size = inner.serial, inner.frame_size
+        self._stuck: np.ndarray | None = None
+
+    def _failed(self, frame: TactileFrame) -> TactileFrame:
+        image = frame.image
+        if self.fault == "dark":
+            image = np.zeros_like(image)
+        elif self.fault == "saturated":
+            image = np.full_like(image, 255)
+        elif self.fault == "frozen":
+            self._stuck = image if self._stuck is None else self._stuck
+            image = self._stuck.copy()
+        else:
+            image = np.roll(image, 16, axis=1)
+        return TactileFrame(image=image, timestamp_s=frame.timestamp_s, counter=frame.counter, serial=frame.serial)
+
+    def start(self) -> None:
+        self.inner.start()
+
+    def read_latest(self, timeout_s: float = 1.0) -> TactileFrame:
+        return self._failed(self.inner.read_latest(timeout_s))
+
+    def read_next(self, after_counter: int, timeout_s: float = 1.0) -> TactileFrame:
+        return self._failed(self.inner.read_next(after_counter, timeout_s))
+
+    def capture_reference(self, frames: int = 10) -> np.ndarray:
+        return self.inner.capture_reference(frames)
+
+    @property
+    def reference(self) -> np.ndarray:
+        return self.inner.reference
+
+    @property
+    def dropped_frames(self) -> int:
+        return self.inner.dropped_frames
+
+    @property
+    def duplicate_frames(self) -> int:
+        return self.inner.duplicate_frames
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+@pytest.mark.parametrize(("fault", "words"), [("dark", "dark frame"), ("saturated", "saturated or blank frame"),
+                                              ("frozen", "frozen frame"), ("moved", "the whole view moved by (+16, ")])
+def test_a_sensor_that_fails_after_its_reference_stops_the_trial_naming_it(
+    tmp_path: Path, fault: str, words: str
+) -> None:
+    """The gripper stopped on the block (gOBJ) and the old check counted any change as contact: a dead sensor
+    recorded a complete trial. Now the trial stops at the grasp with one line naming the sensor and what it saw."""
+    rig = build_sim_rig("wood_block", seed=1)
+    rig.sensors = (rig.sensors[0], DeadAfterReference(rig.sensors[1], fault))
+    out = tmp_path / "ds"
+    try:
+        with pytest.raises(GripkitError) as raised:
+            run_collection(rig, CollectionRequest(material="wood", out=out, trials=2, seed=7),
+                           place_object=rig.place_object)
+    finally:
+        rig.close()
+    message = str(raised.value)
+    assert "\n" not in message and f"agent 2 sensor {rig.sensors[1].serial}: {words}" in message, message
+    assert "nothing of this trial is marked complete" in message
+    trial = json.loads((out / "trial_001" / "trial.json").read_text())
+    assert trial["status"] == "interrupted" and all(s["status"] != "complete" for s in trial["sub_trials"])
+    assert not (out / "trial_002").exists()
+
+
+def test_a_camera_that_delivers_one_frame_twice_is_not_a_stalled_one(tmp_path: Path) -> None:
+    """The Mini (and the simulated sensor, whose noise can repeat) may deliver a frame twice; only a run of
+    identical frames is a stalled camera."""
+    rig = build_sim_rig("wood_block", seed=1)
+    rig.sensors[1].inject_faults(duplicate_every=2)
+    try:
+        run_collection(rig, CollectionRequest(material="wood", out=tmp_path / "ds", trials=1, seed=7),
+                       place_object=rig.place_object)
+    finally:
+        rig.close()
+    assert json.loads((tmp_path / "ds" / "trial_001" / "trial.json").read_text())["status"] == "complete"
 
 
 def test_a_material_nothing_can_confirm_records_with_the_check_off(tmp_path: Path) -> None:

@@ -47,6 +47,9 @@ FROZEN_MEAN_LEVEL = 0.25
 """Identical to the frame before when its pixels differ from it by less than this on average (0-255): noise
 alone moves a live camera's frames by more than 1 level on average (real GelSight frames >= 1.02, the
 simulated sensor >= 1.16)."""
+FROZEN_RUN = 2
+"""Frames in a row, each FROZEN against the one before, that make a stalled camera: one alone can be a
+camera delivering a frame twice (or the simulated sensor drawing the same noise twice, 1 in 2,401)."""
 
 CHANGE_LEVEL = 8.0
 """A pixel has changed when some channel differs from the reference by more than this (0-255) after the

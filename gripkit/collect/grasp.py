@@ -2,7 +2,7 @@
 the object or the wrong object must not become a complete trial with slippage labels, and neither must a grasp
 seen by a dead sensor.
 
-Each sensor's two newest frames go through the frame check (`collect.frame_check`) against the no-contact
+Each sensor's newest frames go through the frame check (`collect.frame_check`) against the no-contact
 reference taken just before the grasp: a dark, saturated, frozen or moved view stops the trial whatever the
 gripper says (its frames would be recorded as the grasp's). A gripper then counts as holding when its own object
 detection says it stopped on something (gOBJ 2 or 1) or when its frame shows contact. The second is needed: at
@@ -15,9 +15,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..drivers.base import GripperStatus, ObjectState, Rig
+from ..drivers.base import GripperStatus, ObjectState, Rig, TactileSensor
 from ..errors import DeviceError
-from .frame_check import CONTACT_MIN_PX, FrameCheck, FrameChecker, FrameFinding
+from .frame_check import CONTACT_MIN_PX, FROZEN_RUN, FrameCheck, FrameChecker, FrameFinding
 
 
 def confirm_grasp(
@@ -28,9 +28,7 @@ def confirm_grasp(
     contact on its sensor, is a `DeviceError` naming it (the caller keeps the trial as interrupted)."""
     checks = []
     for agent, (sensor, status, reference) in enumerate(zip(rig.sensors, statuses, references, strict=True), 1):
-        before = sensor.read_next(-1, frame_timeout_s)  # the newest: taken after the grasp settled
-        frame = sensor.read_next(before.counter, frame_timeout_s)  # and the next, to tell a stalled camera
-        check = FrameChecker(reference).check(frame.image, before.image)
+        check = _settled_view(sensor, FrameChecker(reference), frame_timeout_s)
         checks.append(check)
         if check.finding.sensor_fault:
             raise DeviceError(
@@ -47,6 +45,19 @@ def confirm_grasp(
                 "this trial is marked complete"
             )
     return checks
+
+
+def _settled_view(sensor: TactileSensor, checker: FrameChecker, frame_timeout_s: float) -> FrameCheck:
+    """The check of the newest frame after the grasp settled, read with the FROZEN_RUN frames after it so that a
+    stalled camera is told from one that delivered a frame twice."""
+    frame = sensor.read_next(-1, frame_timeout_s)
+    checks = []
+    for _ in range(FROZEN_RUN):
+        after = sensor.read_next(frame.counter, frame_timeout_s)
+        checks.append(checker.check(after.image, frame.image))
+        frame = after
+    live = [c for c in checks if c.finding is not FrameFinding.FROZEN]
+    return live[-1] if live else checks[-1]
 
 
 def shows_contact(image: np.ndarray, reference: np.ndarray) -> bool:

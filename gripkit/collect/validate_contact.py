@@ -20,7 +20,7 @@ from typing import Any
 
 from ..errors import DataError
 from .dataset import FRAMES_FILE, load_png, read_json_object, reference_file_name
-from .frame_check import CONTACT_MIN_PX, FrameCheck, FrameChecker, FrameFinding
+from .frame_check import CONTACT_MIN_PX, FROZEN_RUN, FrameCheck, FrameChecker, FrameFinding
 from .protocol import EMPTY_MATERIAL, load_materials
 
 CONTACT_STATES = ("contact_closing", "contact_opening")
@@ -126,7 +126,7 @@ def _judge(job: _Job, seen: Seen, unconfirmed: bool) -> list[Finding]:
     for agent, checks in seen.items():
         faults: dict[FrameFinding, list[int]] = {}
         for position, check in enumerate(checks):
-            if check is not None and check.finding.sensor_fault:
+            if check is not None and check.finding.sensor_fault and not _lone_duplicate(checks, position):
                 faults.setdefault(check.finding, []).append(position)
         for finding, positions in faults.items():
             first = checks[positions[0]]
@@ -155,6 +155,22 @@ def _judge(job: _Job, seen: Seen, unconfirmed: bool) -> list[Finding]:
                 what += f" ({trial.get('material')} cannot be confirmed)"
             findings.append(Finding(folder, what, problem=not unconfirmed))
     return findings
+
+
+def _lone_duplicate(checks: list[FrameCheck | None], position: int) -> bool:
+    """A FROZEN frame outside a run of FROZEN_RUN: a frame delivered twice, not a stalled camera."""
+    def frozen(at: int) -> bool:
+        check = checks[at] if 0 <= at < len(checks) else None
+        return check is not None and check.finding is FrameFinding.FROZEN
+
+    if not frozen(position):
+        return False
+    start = end = position
+    while frozen(start - 1):
+        start -= 1
+    while frozen(end + 1):
+        end += 1
+    return end - start + 1 < FROZEN_RUN
 
 
 def _object(frame: Any, agent: int) -> Any:
