@@ -15,6 +15,7 @@ from ..guard import guarded
 from .dataset import DatasetWriter, check_destination
 from .protocol import MaterialPreset, Protocol, get_material, load_materials, load_protocol
 from .runner import Lift, ProgressCallback, SlippageRunner, SlipProbe, TrialPlan, check_plan, plan_trial
+from .validate_contact import warn_about_sensors
 
 
 @dataclass(frozen=True)
@@ -80,6 +81,8 @@ def run_collection(
         for _ in range(request.trials):
             plan = _plan(writer.next_trial_number, writer.next_first_active_agent, seed, request, preset, protocol)
             written.append(runner.run_trial(plan))
+            if not preset.grasp_check:  # nothing confirmed the grasp: say now what validate will say
+                warn_about_sensors(request.out / written[-1])
     return CollectionResult(trials=written, seed=seed, dataset=request.out)
 
 

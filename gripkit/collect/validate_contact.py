@@ -12,6 +12,7 @@ not pass as a slippage trial whose labels teach a controller that empty fingers 
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -19,11 +20,12 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import DataError
-from .dataset import FRAMES_FILE, load_png, read_json_object, reference_file_name
+from .dataset import FRAMES_FILE, TRIAL_FILE, load_png, read_json_object, reference_file_name
 from .frame_check import CONTACT_MIN_PX, FROZEN_RUN, FrameCheck, FrameChecker, FrameFinding
 from .protocol import EMPTY_MATERIAL, load_materials
 
 CONTACT_STATES = ("contact_closing", "contact_opening")
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -41,6 +43,20 @@ def unconfirmed_materials() -> set[str]:
         return {name for name, preset in load_materials().items() if not preset.grasp_check}
     except Exception:  # noqa: BLE001 - the built-in presets always load; validate must not fail on them
         return set()
+
+
+def warn_about_sensors(trial_dir: Path) -> None:
+    """Log a warning for each problem the sensor check finds in a trial just recorded (collect calls it where
+    the preset turned the grasp check off, so that a grasp on nothing is said at once, not at validation)."""
+    try:
+        trial = read_json_object(trial_dir / TRIAL_FILE, "a trial description")
+    except DataError as exc:
+        log.warning("%s", exc)
+        return
+    for finding in sensor_findings([(trial_dir, trial)]):
+        if finding.problem:
+            log.warning("%s: %s; `gripkit dataset validate` reports it as a problem",
+                        finding.path.relative_to(trial_dir.parent), finding.what)
 
 
 def sensor_findings(trials: Iterable[tuple[Path, dict[str, Any]]], *, agents: int = 2) -> list[Finding]:
