@@ -50,7 +50,7 @@ def read_bytes(path: Path, kind: FileKind) -> bytes:
         _check_regular(path, info.st_mode, kind)  # what was opened, should it have been swapped since
         if info.st_size > kind.max_bytes:
             raise kind.error(f"{path}: {info.st_size} bytes, more than the {_size(kind.max_bytes)} {kind.what} "
-                             "may hold (not read)")
+                             "may hold; not read")
         chunks, size = [], 0
         while size <= kind.max_bytes:
             chunk = os.read(fd, min(MIB, kind.max_bytes + 1 - size))
@@ -61,7 +61,7 @@ def read_bytes(path: Path, kind: FileKind) -> bytes:
     finally:
         os.close(fd)
     if size > kind.max_bytes:  # it grew while read
-        raise kind.error(f"{path}: more than the {_size(kind.max_bytes)} {kind.what} may hold (not read)")
+        raise kind.error(f"{path}: more than the {_size(kind.max_bytes)} {kind.what} may hold; not read")
     return b"".join(chunks)
 
 
@@ -105,7 +105,7 @@ def _check_regular(path: Path, mode: int, kind: FileKind) -> None:
     what = ("a folder" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode) else "a character device"
             if stat.S_ISCHR(mode) else "a block device" if stat.S_ISBLK(mode) else "a socket"
             if stat.S_ISSOCK(mode) else "not a file")
-    raise kind.error(f"{path}: {what}, not a regular file: {kind.what} is read only from a file (not read)")
+    raise kind.error(f"{path}: {what}, not a regular file; not read as {kind.what}")
 
 
 def _bounded(data: Any, path: Path, kind: FileKind) -> Any:
@@ -113,8 +113,8 @@ def _bounded(data: Any, path: Path, kind: FileKind) -> Any:
     if kind.records_key is not None and isinstance(data, dict):
         records = data.get(kind.records_key)
         if isinstance(records, list) and len(records) > kind.max_records:
-            raise kind.error(f"{path}: {len(records)} {kind.records_key} records, more than the {kind.max_records} "
-                             f"{kind.what} may hold (not read)")
+            raise kind.error(f"{path}: {len(records)} records in {kind.records_key!r}, more than the "
+                             f"{kind.max_records} {kind.what} may hold; not read")
     level, depth = [data] if isinstance(data, dict | list) else [], 0
     while level:  # iterative: the value may be as deep as the parser allowed
         depth += 1
@@ -126,8 +126,8 @@ def _bounded(data: Any, path: Path, kind: FileKind) -> Any:
 
 
 def _too_deep(path: Path, kind: FileKind) -> GripkitError:
-    return kind.error(f"{path}: nested more than {MAX_DEPTH} levels deep, deeper than {kind.what} may nest "
-                      "(not read)")
+    return kind.error(f"{path}: nested more than {MAX_DEPTH} levels deep, deeper than {kind.what} may nest; "
+                      "not read")
 
 
 def _size(count: int) -> str:

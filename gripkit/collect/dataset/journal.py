@@ -49,7 +49,7 @@ def read_journal(path: Path) -> tuple[dict[str, Any] | None, list[FrameRecord]]:
         raise DataError(f"{path}: cannot read ({exc})") from None
     if len(lines) > MAX_FRAME_RECORDS + 1:
         raise DataError(f"{path}: {len(lines) - 1} frame records, more than the {MAX_FRAME_RECORDS} a sub-trial "
-                        "may hold (not read)")
+                        "may hold; not read")
     header: dict[str, Any] | None = None
     records: list[FrameRecord] = []
     for number, line in enumerate(lines):
