@@ -48,10 +48,12 @@ def small_protocol(folder: Path, pairs: int = 5) -> Protocol:
 
 
 def image(rng: np.random.Generator, agent: int, frame: int) -> np.ndarray:
-    """A small textured frame (gradient, a moving blob, noise): different every frame, like a sensor's."""
+    """A small textured frame (gradient, a marker grid, a moving blob, noise): different every frame, and a
+    sensor's view as the frame check reads one (`collect.frame_check`: the markers hold the view in place)."""
     yy, xx = np.mgrid[0:FRAME_H, 0:FRAME_W]
     blob = 60 * np.exp(-((xx - 10 - frame) ** 2 + (yy - 20 - agent) ** 2) / 40.0)
-    base = np.stack([70 + xx, 100 + yy, 110 + blob], axis=-1)
+    markers = ((xx % 8 < 3) & (yy % 8 < 3))[..., None] * -50.0
+    base = np.stack([70 + xx, 100 + yy, 110 + blob], axis=-1) + markers
     return np.clip(base + rng.normal(0, 4, base.shape), 0, 255).astype(np.uint8)
 
 

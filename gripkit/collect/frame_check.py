@@ -58,16 +58,17 @@ CONTACT_MIN_PX = 200
 """Changed Mini pixels that make contact. The simulated gel block at the grasp shows >= 3,700, the rigid
 blocks more; a frame with nothing pressed 0 (real no-contact GelSight frames: 0 against their median)."""
 
-SHIFT_MIN_PX = 8.0
 SHIFT_PEAK = 0.3
-"""A whole-view offset from the reference this large (Mini px) with a correlation peak this clear (0..1) is a
-moved view: a moved copy of the reference peaks at 0.5-0.9; real contact shears the gel by up to ~5 px where it
-presses, and a frame of another scene peaks below 0.1."""
-SMALL_SHIFT_PX = 1.0
-SMALL_SHIFT_PEAK = 0.6
+SHIFT_LARGE_PX = 8.0
+"""A whole-view offset from the reference this large (Mini px), with a phase-correlation peak of SHIFT_PEAK or
+more (0..1), is a moved view, imprint or not: a moved copy of the reference peaks at 0.4-0.98, while real
+contact shears the gel by at most ~5 px where it presses (LeTac frames: <= 5.4 px at a peak >= 0.3; simulated:
+<= 2.5 px) and a frame of another scene peaks below 0.1."""
+SHIFT_MIN_PX = 1.0
 REALIGNED_SHARE = 0.3
-"""A smaller offset with a sharp peak is a moved view when moving the frame back removes the change (what is
-left is under CONTACT_MIN_PX or REALIGNED_SHARE of it); a contact keeps its imprint when realigned."""
+"""A smaller offset (from SHIFT_MIN_PX) with such a peak is a moved view when moving the frame back removes
+most of its change (what is left is under CONTACT_MIN_PX or REALIGNED_SHARE of it): a contact keeps its imprint
+when realigned."""
 
 
 class FrameFinding(enum.Enum):
@@ -108,9 +109,8 @@ class FrameCheck:
             return "frozen frame (identical to the one before): the camera stopped delivering new images"
         if self.finding is FrameFinding.SHIFTED:
             dx, dy = self.shift_px
-            moved = f"moved by ({dx:+.0f}, {dy:+.0f}) px" if max(abs(dx), abs(dy)) >= SHIFT_MIN_PX else "changed"
-            return (f"the whole view {moved} against the no-contact reference ({self.changed_px} px changed): "
-                    "did the camera or gel move?")
+            return (f"the whole view moved by ({dx:+.0f}, {dy:+.0f}) px against the no-contact reference "
+                    f"({self.changed_px} px changed): did the camera or gel move?")
         if self.finding is FrameFinding.CONTACT:
             return f"contact ({self.changed_px} px changed against the reference)"
         return f"no contact ({self.changed_px} px changed against the reference, {CONTACT_MIN_PX} needed)"
@@ -154,11 +154,13 @@ class FrameChecker:
         changed = _changed_px(view, base)
         dx, dy, peak = _whole_view_shift(base.small, view.small)
         moved = max(abs(dx), abs(dy))
-        if peak >= SHIFT_PEAK and moved >= SHIFT_MIN_PX:
+        if peak >= SHIFT_PEAK and moved >= SHIFT_LARGE_PX:
             return found(FrameFinding.SHIFTED, changed, (dx, dy))
-        if peak >= SMALL_SHIFT_PEAK and moved >= SMALL_SHIFT_PX and changed >= CONTACT_MIN_PX:
-            realigned = _changed_px(_View(_moved(view.image, -dx, -dy), "frame"), base, margin=int(moved / 2) + 2)
-            if realigned < max(CONTACT_MIN_PX, REALIGNED_SHARE * changed):
+        if peak >= SHIFT_PEAK and moved >= SHIFT_MIN_PX and changed >= CONTACT_MIN_PX:
+            margin = int(moved / 2) + 2  # the edges the realigned frame does not cover are not compared
+            inside = _changed_px(view, base, margin=margin)
+            realigned = _changed_px(_View(_moved(view.image, -dx, -dy), "frame"), base, margin=margin)
+            if inside >= CONTACT_MIN_PX and realigned < max(CONTACT_MIN_PX, REALIGNED_SHARE * inside):
                 return found(FrameFinding.SHIFTED, changed, (dx, dy))  # moved back, it is the reference's view
         if changed < CONTACT_MIN_PX:
             return found(FrameFinding.NO_CONTACT, changed)
@@ -230,7 +232,7 @@ def _whole_view_shift(base_small: np.ndarray, small: np.ndarray) -> tuple[float,
     ~10 % short), and its peak is the first one's (a realignment by a spurious offset can peak by itself)."""
     (dx, dy), peak = cv2.phaseCorrelate(base_small, small, _window())
     scale = MINI_WIDTH_PX / SHIFT_SIZE[0]
-    if peak >= min(SHIFT_PEAK, SMALL_SHIFT_PEAK) and max(abs(dx), abs(dy)) * scale >= 0.75 * SMALL_SHIFT_PX:
+    if peak >= SHIFT_PEAK and max(abs(dx), abs(dy)) * scale >= 0.75 * SHIFT_MIN_PX:
         back = np.float32([[1, 0, -dx], [0, 1, -dy]])
         realigned = cv2.warpAffine(small, back, SHIFT_SIZE, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         (ex, ey), _ = cv2.phaseCorrelate(base_small, realigned, _window())

@@ -42,6 +42,7 @@ import numpy as np
 from ..errors import DataError
 from ..interrupts import check_stop, deferred_stop
 from .dataset import SubTrial, Trial, open_dataset
+from .dataset.lock import OutputLock, refuse_while_written
 from .validate import check_dataset
 
 PACK_FORMAT = "gripkit-slippage-h5"
@@ -60,20 +61,30 @@ _CODES = ("sensor_counters", "fault")
 
 
 def pack_dataset(
-    root: Path, out: Path, *, include_interrupted: bool = False, progress: Callable[[int, int], None] | None = None
+    root: Path, out: Path, *, include_interrupted: bool = False, progress: Callable[[int, int], None] | None = None,
+    force: bool = False,
 ) -> Path:
-    """Write the dataset at `root` into the HDF5 file `out` (via a temporary file and a rename); return `out`.
-    `progress(done, total)` follows the trials as they are packed.
+    """Write the dataset at `root` into the HDF5 file `out` (via a temporary file and a rename, replacing a file
+    there only with `force`); return `out`. `progress(done, total)` follows the trials as they are packed.
 
-    Refuses a dataset with validation problems: a training set must not inherit a broken label.
+    Refuses a dataset with validation problems: a training set must not inherit a broken label. `out` is claimed
+    from the start (`OutputLock`): a second pack to it is refused, and neither removes the other's file in flight.
     """
-    import h5py
-
     root, out = Path(root), Path(out)
     if out.resolve().is_relative_to(root.resolve()):
         raise DataError(f"{out}: write the pack outside the dataset folder {root}")
     if not out.parent.is_dir():
         raise DataError(f"{out}: folder {out.parent} does not exist")
+    with OutputLock(out):
+        return _pack(root, out, include_interrupted, progress, force)
+
+
+def _pack(
+    root: Path, out: Path, include_interrupted: bool, progress: Callable[[int, int], None] | None, force: bool
+) -> Path:
+    import h5py
+
+    refuse_while_written(root, "pack")
     report = check_dataset(root)
     if report.problems:
         raise DataError(
@@ -104,6 +115,9 @@ def pack_dataset(
             with open(tmp, "rb") as handle:
                 os.fsync(handle.fileno())
             check_stop()
+            if (out.exists() or out.is_symlink()) and not force:
+                raise DataError(f"{out}: appeared while this pack was written; not replaced (pass --force to "
+                                "replace it)")
             os.replace(tmp, out)
         except OSError as exc:
             raise DataError(f"cannot write {out}: {exc.strerror or exc}") from None

@@ -27,6 +27,7 @@ from .dataset import (
     trial_folder_name,
 )
 from .dataset.links import links_leaving
+from .dataset.lock import refuse_while_written
 from .protocol import Protocol
 from .validate_contact import sensor_findings
 from .validate_images import check_images
@@ -42,13 +43,15 @@ def validate_dataset(root: Path) -> list[Problem]:
 
 
 def check_dataset(root: Path, *, progress: Callable[[int, int], None] | None = None) -> Report:
-    """Problems and notes of the dataset at `root`; a missing folder or one without dataset.json is a `DataError`.
+    """Problems and notes of the dataset at `root`; a missing folder, one without dataset.json or one a collection
+    is writing is a `DataError`.
     `progress(done, total)` follows the images as they are decoded (the slow part)."""
     root = Path(root)
     if not root.is_dir():
         raise DataError(f"{root}: no such dataset folder")
     if not (root / DATASET_FILE).is_file():
         raise DataError(f"{root}: not a gripkit dataset (no {DATASET_FILE})")
+    refuse_while_written(root, "validate")  # its files in flight are not problems
     ctx = Checking(root)
     ctx.progress = progress
     return _run(ctx)

@@ -154,7 +154,8 @@ def pack(
     check_output_file(target, "--out", force=force)
     with counting_bar("packing trials", quiet=as_json) as progress, \
             _stopped_cleanly(f"packing stopped by the user; nothing written at {target}"):
-        written = pack_dataset(folder, target, include_interrupted=include_interrupted, progress=progress)
+        written = pack_dataset(folder, target, include_interrupted=include_interrupted, progress=progress,
+                               force=force)
     with h5py.File(written, "r") as h5:
         pairs = int(h5["index/frame"].shape[0])
         trials = len(h5["trials"])
@@ -189,12 +190,12 @@ def export(
             from ..export.lerobot import export_lerobot
 
             check_output_folder(out, "--out", force=force)
-            written = export_lerobot(folder, out)
+            written = export_lerobot(folder, out, force=force)
         else:
             from ..export.robomimic import export_robomimic
 
             check_output_file(out, "--out", force=force)
-            written = export_robomimic(folder, out, valid_fraction=valid_fraction, seed=seed)
+            written = export_robomimic(folder, out, valid_fraction=valid_fraction, seed=seed, force=force)
     if as_json:
         typer.echo(json.dumps({"format": fmt.value, **written.to_json()}))
         return

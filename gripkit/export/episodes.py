@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..collect.dataset import Dataset, SubTrial, Trial, open_dataset
+from ..collect.dataset.lock import refuse_while_written
 from ..collect.validate import check_dataset
 from ..drivers.gelsight import CAPTURE_FPS
 from ..errors import DataError
@@ -65,6 +66,7 @@ class Episode:
 def open_checked(root: Path) -> Dataset:
     """The dataset at `root`, refused if validation finds a problem (as the pack is): an export must not carry
     a broken label or image into another stack."""
+    refuse_while_written(root, "export")
     dataset = open_dataset(root)
     report = check_dataset(root)
     if report.problems:

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..collect.dataset.lock import OutputLock
 from ..errors import DataError, UsageError, one_line
 from ..interrupts import check_stop, deferred_stop
 from .episodes import Episode, episodes, frame_sizes, nominal_fps, open_checked
@@ -80,11 +81,17 @@ def features(sizes: tuple[tuple[int, int], ...]) -> dict[str, dict[str, Any]]:
     return table
 
 
-def export_lerobot(root: Path, out: Path, *, repo_id: str | None = None) -> Written:
-    """Write the dataset at `root` as a LeRobotDataset under the folder `out` (atomically) and check that
-    LeRobot reads back its episode and frame counts."""
+def export_lerobot(root: Path, out: Path, *, repo_id: str | None = None, force: bool = False) -> Written:
+    """Write the dataset at `root` as a LeRobotDataset under the folder `out` (atomically, replacing what is
+    there only with `force`) and check that LeRobot reads back its episode and frame counts. `out` is claimed
+    from the start: a second run writing it is refused."""
     root, out = Path(root), Path(out)
     check_outside(out, root)
+    with OutputLock(out):
+        return _export(root, out, repo_id, force)
+
+
+def _export(root: Path, out: Path, repo_id: str | None, force: bool) -> Written:
     lerobot_dataset = load_lerobot()  # before the validation: a missing LeRobot is said at once
     dataset = open_checked(root)
     sizes = frame_sizes(dataset)
@@ -97,7 +104,7 @@ def export_lerobot(root: Path, out: Path, *, repo_id: str | None = None) -> Writ
         )
     repo_id = repo_id or f"gripkit/{root.resolve().name}"
     count = frames = 0
-    with deferred_stop(), staged(out) as tmp:  # a stop is taken between frames, never inside LeRobot
+    with deferred_stop(), staged(out, force=force) as tmp:  # a stop is taken between frames, never inside LeRobot
         written = lerobot_dataset.create(
             repo_id, nominal_fps(dataset), features(sizes), root=tmp, use_videos=False,
             robot_type="gripkit-bimanual-2f",

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ..collect.dataset.lock import OutputLock
 from ..errors import DataError
 from ..interrupts import check_stop, deferred_stop
 from .episodes import Episode, episodes, nominal_fps, open_checked
@@ -31,12 +32,20 @@ from .written import Written
 ENV_NAME = "gripkit-slippage"
 
 
-def export_robomimic(root: Path, out: Path, *, valid_fraction: float = 0.1, seed: int = 0) -> Written:
-    """Write the dataset at `root` as the robomimic file `out` (atomically); split train/valid by trial."""
-    import h5py
-
+def export_robomimic(
+    root: Path, out: Path, *, valid_fraction: float = 0.1, seed: int = 0, force: bool = False
+) -> Written:
+    """Write the dataset at `root` as the robomimic file `out` (atomically, replacing what is there only with
+    `force`); split train/valid by trial. `out` is claimed from the start: a second run writing it is refused."""
     root, out = Path(root), Path(out)
     check_outside(out, root)
+    with OutputLock(out):
+        return _export(root, out, valid_fraction, seed, force)
+
+
+def _export(root: Path, out: Path, valid_fraction: float, seed: int, force: bool) -> Written:
+    import h5py
+
     dataset = open_checked(root)
     exported = sorted({episode.trial.name for episode in episodes(dataset)})
     if not exported:
@@ -44,7 +53,7 @@ def export_robomimic(root: Path, out: Path, *, valid_fraction: float = 0.1, seed
     _, valid_trials = split_by_trial(exported, valid_fraction, seed)
     names: dict[str, list[str]] = {"train": [], "valid": []}
     total = 0
-    with deferred_stop(), staged(out) as tmp, h5py.File(tmp, "w") as h5:
+    with deferred_stop(), staged(out, force=force) as tmp, h5py.File(tmp, "w") as h5:
         data = h5.create_group("data")
         for number, episode in enumerate(episodes(dataset)):
             name = f"demo_{number}"

@@ -1,6 +1,7 @@
 """Where an export is written: beside its final place under a hidden name, renamed there only once complete,
 so that a failure, a full disk or Ctrl-C leaves nothing half-written and an existing export is replaced (with
-`--force`) only by a complete one."""
+`--force`) only by a complete one. The output is claimed first (`OutputLock`): a second run writing the same
+`--out` is refused before it touches anything, so neither removes the other's export in flight."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from ..collect.dataset.lock import OutputLock
 from ..errors import DataError, UsageError
 from ..interrupts import check_stop
 
@@ -35,14 +37,20 @@ def check_outside(out: Path, root: Path) -> None:
 
 
 @contextmanager
-def staged(out: Path) -> Iterator[Path]:
-    """Yield a fresh temporary path beside `out` (nothing there yet) to write the file or folder into; on a clean
-    exit move it to `out`, replacing what was there, and on any error or stop remove it."""
+def staged(out: Path, *, force: bool = False) -> Iterator[Path]:
+    """Claim `out`, then yield a fresh temporary path beside it (nothing there yet) to write the file or folder
+    into; on a clean exit move it to `out`, and on any error or stop remove it. What is at `out` is replaced only
+    with `force` (else, should it have appeared meanwhile, the export is refused and nothing is replaced)."""
+    with OutputLock(out):
+        yield from _staged(out, force)
+
+
+def _staged(out: Path, force: bool) -> Iterator[Path]:
     tmp = out.with_name(f".{out.name}.partial")
     old = out.with_name(f".{out.name}.replaced")
     if old.exists() and not (out.exists() or out.is_symlink()):
         os.replace(old, out)  # an earlier run was killed between its two renames: its old export goes back
-    for leftover in (tmp, old):  # what an earlier killed run left: ours by its name
+    for leftover in (tmp, old):  # what an earlier killed run left: ours by its name, and ours by the claim
         _remove(leftover)
     try:
         yield tmp
@@ -51,6 +59,9 @@ def staged(out: Path) -> Iterator[Path]:
             raise DataError(f"{out}: the export wrote nothing")
         _fsync(tmp)
         aside = out.exists() or out.is_symlink()
+        if aside and not force:
+            raise DataError(f"{out}: appeared while this export was written; not replaced (pass --force to "
+                            "replace it)")
         if aside:
             os.replace(out, old)  # only now, with the new export complete
         try:

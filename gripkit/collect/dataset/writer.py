@@ -9,6 +9,7 @@ written (`trial_writer`); trial.json is rewritten when it ends, and dataset.json
 from __future__ import annotations
 
 import atexit
+import logging
 import math
 import os
 from pathlib import Path
@@ -16,6 +17,7 @@ from types import TracebackType
 from typing import Any
 
 from ...clock import Clock, RealClock
+from ...console import note
 from ...errors import DataError
 from ..protocol import Protocol
 from .folders import trial_numbers_on_disk
@@ -27,6 +29,8 @@ from .records import IndexEntry, Timestamp, TrialRecord, new_dataset_json, utc_n
 from .recovery import finalise_leftovers
 from .rigcheck import check_rig, rig_difference
 from .trial_writer import TrialWriter
+
+log = logging.getLogger(__name__)
 
 
 class DatasetWriter:
@@ -56,6 +60,12 @@ class DatasetWriter:
         """Start a new dataset in `root` (created if missing); refuses a folder that already holds files."""
         root = Path(root)
         check_destination(root, resume=False, protocol=protocol)
+        return cls._start(root, rig, protocol, clock, resuming=False)
+
+    @classmethod
+    def _start(
+        cls, root: Path, rig: dict[str, Any], protocol: Protocol, clock: Clock | None, *, resuming: bool
+    ) -> DatasetWriter:
         check_rig(rig)
         try:
             root.mkdir(parents=True, exist_ok=True)
@@ -63,6 +73,11 @@ class DatasetWriter:
             raise io_error(root, exc) from None
         lock = DatasetLock(root)
         try:
+            left = creation_leftovers(root)
+            if resuming or left:
+                held = ", ".join([LOCK_FILE, *left])
+                note(log, "%s: holds only what a collection killed while creating it left (%s): %s", root, held,
+                     "nothing to resume, starting the dataset fresh" if resuming else "starting the dataset fresh")
             meta = new_dataset_json(rig, protocol, utc_now())
             write_json_atomic(root / DATASET_FILE, meta)
         except BaseException:
@@ -77,7 +92,8 @@ class DatasetWriter:
         """Continue a dataset recorded with the same protocol and rig, finalising a killed run's leftovers."""
         root = Path(root)
         meta = check_destination(root, resume=True, protocol=protocol)
-        assert meta is not None
+        if meta is None:  # a folder a collection was killed in while creating it: nothing recorded yet
+            return cls._start(root, rig, protocol, clock, resuming=True)
         check_rig(rig)
         difference = rig_difference(meta.get("rig"), rig)
         if difference:
@@ -197,6 +213,20 @@ class DatasetWriter:
         write_json_atomic(self.root / DATASET_FILE, self.meta)
 
 
+_CREATION_TMP = f".{DATASET_FILE}.tmp"
+"""What `write_atomic` leaves of dataset.json when the run creating the dataset is killed mid-write."""
+
+
+def creation_leftovers(root: Path) -> list[str]:
+    """The leftovers of a killed creation in `root` other than the lock: the half-written dataset.json."""
+    return [_CREATION_TMP] if (root / _CREATION_TMP).exists() else []
+
+
+def _only_creation_leftovers(root: Path) -> bool:
+    """`root` holds nothing but the lock and a half-written dataset.json (or nothing at all)."""
+    return all(p.name in (LOCK_FILE, _CREATION_TMP) for p in root.iterdir())
+
+
 def check_destination(root: Path, *, resume: bool, protocol: Protocol) -> dict[str, Any] | None:
     """Refuse, without writing anything, a folder that `DatasetWriter.create` (resume False) or `.resume` would
     refuse for this protocol, so a command can say so before it opens devices or asks for measurements.
@@ -207,13 +237,15 @@ def check_destination(root: Path, *, resume: bool, protocol: Protocol) -> dict[s
     if not resume:
         if root.exists() and not root.is_dir():
             raise DataError(f"{root}: exists and is not a folder")
-        if root.is_dir() and any(p.name != LOCK_FILE for p in root.iterdir()):
+        if root.is_dir() and not _only_creation_leftovers(root):
             if (root / DATASET_FILE).exists():
                 raise DataError(f"{root}: already a dataset; continue it with --resume or choose another --out")
             raise DataError(f"{root}: exists and is not empty; choose another --out")
         return None
     if not root.is_dir():
         raise DataError(f"{root}: no dataset to resume (folder missing); start one without --resume")
+    if _only_creation_leftovers(root) and not (root / DATASET_FILE).exists():
+        return None  # killed while it was created: `DatasetWriter.resume` starts it fresh, and says so
     meta = read_dataset_meta(root)
     if meta.get("source") is not None:
         raise DataError(f"{root}: an imported dataset ({meta['source']}) cannot be continued by a collection")
