@@ -29,6 +29,7 @@ def root(tmp_path: Path) -> Path:
     trial = begin(writer, "wood", seed=3)
     write_sub_trial(trial, 1, np.random.default_rng(3), pairs=2).abort("interrupted by the user (Ctrl-C)")
     trial.finish("interrupted", "interrupted by the user (Ctrl-C)")
+    writer.close()  # its lock held, the CLI would see a collection writing the dataset
     return tmp_path / "ds"
 
 

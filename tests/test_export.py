@@ -39,6 +39,7 @@ def root(tmp_path: Path) -> Path:
     commit_sub_trial(trial, write_sub_trial(trial, 1, np.random.default_rng(9)))
     write_sub_trial(trial, 2, np.random.default_rng(10), pairs=3).abort("gripper 2 fault 0x0E (overcurrent)")
     trial.finish("interrupted", "gripper 2 fault 0x0E (overcurrent)")
+    writer.close()  # its lock held, the CLI would see a collection writing the dataset
     return tmp_path / "ds"
 
 
@@ -121,12 +122,15 @@ def test_staging_keeps_the_old_export_until_the_new_one_is_complete(tmp_path: Pa
     out = tmp_path / "export"
     out.mkdir()
     (out / "old.txt").write_text("weeks of work")
-    with pytest.raises(RuntimeError, match="disk gone"), staged(out) as tmp:
+    with pytest.raises(RuntimeError, match="disk gone"), staged(out, force=True) as tmp:
         tmp.mkdir()
         (tmp / "half.txt").write_text("half")
         raise RuntimeError("disk gone")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["export"] and (out / "old.txt").exists()
-    with staged(out) as tmp:
+    with pytest.raises(DataError, match="appeared while this export was written; not replaced"), staged(out) as tmp:
+        tmp.mkdir()  # unforced: what is at --out stays
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["export"] and (out / "old.txt").exists()
+    with staged(out, force=True) as tmp:
         tmp.mkdir()
         (tmp / "new.txt").write_text("new")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["export"]
@@ -152,7 +156,7 @@ def test_staging_puts_the_old_export_back_when_the_new_one_cannot_take_its_place
         return real_replace(src, dst)
 
     monkeypatch.setattr(staging.os, "replace", second_rename_fails)
-    with pytest.raises(DataError, match="No space left"), staged(out) as tmp:
+    with pytest.raises(DataError, match="No space left"), staged(out, force=True) as tmp:
         tmp.mkdir()
         (tmp / "new.txt").write_text("new")
     assert (out / "old.txt").read_text() == "weeks of work"

@@ -133,6 +133,10 @@ class FrameChecker:
     def __init__(self, reference: np.ndarray) -> None:
         self._base = _View(reference, "reference")
 
+    @property
+    def reference_shape(self) -> tuple[int, ...]:
+        return tuple(self._base.frame.shape)
+
     def check(self, frame: np.ndarray, previous: np.ndarray | None = None) -> FrameCheck:
         view, base = _View(frame, "frame"), self._base
         mean, std = cv2.meanStdDev(view.grey)

@@ -128,6 +128,8 @@ def _see(job: _Job) -> Seen:
                 image = _image(job.folder / str(frame["files"][agent - 1]))
             except (KeyError, IndexError, TypeError):
                 image = None
+            if image is not None and image.shape != checker.reference_shape:
+                image = None  # another size than its reference: the image check reports it
             checks.append(None if image is None else checker.check(
                 image, previous if previous is not None and previous.shape == image.shape else None))
             previous = image
