@@ -1,20 +1,28 @@
 """Property-based tests of the file loaders (hypothesis): whatever a protocol file, a presets file, a rig file
-or a weights file holds, loading it ends in a result or in one line (a `GripkitError`), never another exception.
+or a weights file holds, loading it ends in a result or in one line (a `GripkitError`), never another exception;
+and what a settings loader accepts is sane: every number finite and inside the range the rig can use (a
+protocol's numbers within 0..1000, a preset's widths within a gripper's stroke, a rig's limits within its model's
+stroke, speed and force), and a value nested past the reader's depth cap is refused, wherever it is.
 
-Inputs are the shipped files mutated: keys dropped, added or given values of any TOML type (NaN and
-infinities included), tables replaced by values, bytes flipped, lines cut, text that is not UTF-8; weights are
-npz archives with bytes flipped or cut, and archives whose arrays are replaced by arrays of other types and
-shapes. Derandomized with bounded example counts, so the suite stays fast and the same on every run.
+Inputs are the shipped files mutated: keys dropped, added or given values of any TOML type (NaN, infinities and
+1e308 included), tables replaced by values, bytes flipped, lines cut, text that is not UTF-8, arrays nested
+33 to 50,000 deep; weights are npz archives with bytes flipped or cut, and archives whose arrays are replaced by
+arrays of other types and shapes. `test_the_properties_catch_a_loader_that_accepts_nan_or_1e308` shows that the
+properties fail for a loader that checks nothing. Derandomized with bounded example counts, so the suite stays
+fast and the same on every run.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import io
 import math
 import tempfile
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -27,7 +35,9 @@ from gripkit.config import load_rig_file
 from gripkit.control.bundle import KNOWN
 from gripkit.control.demo_weights import init_weights
 from gripkit.control.weights import load_weights, save_weights
+from gripkit.drivers.robotiq_codec import PROFILES
 from gripkit.errors import GripkitError
+from gripkit.safe_read import MAX_DEPTH
 
 ROOT = Path(__file__).resolve().parents[1]
 PROTOCOL = (ROOT / "protocols" / "slippage.toml").read_text()
@@ -134,16 +144,75 @@ def mutate_bytes(base: bytes, data: st.DataObject) -> bytes:
     return bytes(out)
 
 
-def ends_in_result_or_one_line(load: Callable[[Path], Any], content: bytes, suffix: str) -> None:
+def ends_in_result_or_one_line(load: Callable[[Path], Any], content: bytes, suffix: str) -> Any:
+    """What `load` returned for a file of `content`, or None where it refused the file in one line naming it."""
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / f"file{suffix}"
         path.write_bytes(content)
         try:
-            load(path)
+            return load(path)
         except GripkitError as exc:
             message = str(exc)
             assert message and "\n" not in message, repr(message)
             assert str(path) in message or path.name in message, f"the error does not name the file: {message}"
+            return None
+
+
+# ---------------------------------------------------------------------------------- what is accepted
+def numbers_in(value: Any, where: str = "") -> Iterator[tuple[str, float]]:
+    """Every number (not a bool) inside a loaded value: dataclasses, dicts, lists and tuples walked."""
+    if isinstance(value, bool) or value is None or isinstance(value, str | Path | enum.Enum):
+        return
+    if isinstance(value, int | float):
+        yield where, value
+    elif dataclasses.is_dataclass(value):
+        for item in dataclasses.fields(value):
+            yield from numbers_in(getattr(value, item.name), f"{where}.{item.name}")
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            yield from numbers_in(item, f"{where}.{key}")
+    elif isinstance(value, list | tuple):
+        for position, item in enumerate(value):
+            yield from numbers_in(item, f"{where}[{position}]")
+
+
+def assert_finite(value: Any) -> None:
+    for where, number in numbers_in(value):
+        assert math.isfinite(number), f"{where} = {number} was accepted"
+
+
+def assert_sane_protocol(protocol: Any) -> None:
+    """Finite, and every physical number (widths, speeds, times, counts) within 0..1000: no routine needs more
+    (the version is a name, not a quantity)."""
+    assert_finite(protocol)
+    for where, number in numbers_in(protocol):
+        if where != ".version":
+            assert 0 <= number <= 1000, f"{where} = {number} was accepted"
+    assert protocol.sub_trials % 2 == 0 and protocol.first_active_agent in (1, 2)
+
+
+def assert_sane_presets(presets: Any) -> None:
+    """Each preset's widths are positive and at most 300 mm (the presets' own bound, about twice the widest
+    Robotiq 2F: the rig's limits then apply)."""
+    assert_finite(presets)
+    widest = 300.0
+    for name, preset in presets.items():
+        for where in ("initial_width_mm", "slip_opening_mm"):
+            width = getattr(preset, where)
+            assert 0 < width <= widest, f"{name}.{where} = {width} was accepted"
+
+
+def assert_sane_rig(rig: Any) -> None:
+    """Each gripper's limits stay inside its model (stroke, top speed, force) and its address is one a bus or a
+    socket can have; the lift waits a finite, positive time."""
+    assert_finite(rig)
+    for gripper in rig.grippers:
+        model, limits = PROFILES[gripper.model], gripper.limits
+        assert 0 <= limits.min_opening_mm < limits.max_opening_mm <= model.stroke_mm, gripper
+        assert 0 < limits.max_speed_mm_s <= model.max_speed_mm_s and 0 < limits.max_force_pct <= 100, gripper
+        assert 1 <= gripper.slave_id <= 247 and gripper.baud > 0, gripper
+        assert gripper.tcp is None or 0 < gripper.tcp[1] < 65536, gripper
+    assert 0 < rig.lift.timeout_s < math.inf
 
 
 def _rig_loader(path: Path) -> Any:
@@ -151,47 +220,114 @@ def _rig_loader(path: Path) -> Any:
 
 
 LOADERS = {
-    "protocol": (PROTOCOL, load_protocol),
-    "materials": (MATERIALS, load_materials),
-    "rig": (RIG, _rig_loader),
+    "protocol": (PROTOCOL, load_protocol, assert_sane_protocol),
+    "materials": (MATERIALS, load_materials, assert_sane_presets),
+    "rig": (RIG, _rig_loader, assert_sane_rig),
 }
 
 
 @pytest.mark.parametrize("which", sorted(LOADERS))
-def test_the_unmutated_files_load(which: str) -> None:
-    text, load = LOADERS[which]
+def test_the_unmutated_files_load_and_are_sane(which: str) -> None:
+    text, load, sane = LOADERS[which]
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "file.toml"
         path.write_text(text)
-        assert load(path)
+        loaded = load(path)
+    assert loaded
+    sane(loaded)
 
 
-@pytest.mark.parametrize("which", ["protocol", "materials"])
+@pytest.mark.parametrize("which", sorted(LOADERS))
 @SETTINGS
 @given(data=st.data())
-def test_any_edited_protocol_or_presets_file_loads_or_is_refused_in_one_line(which: str, data: st.DataObject) -> None:
-    text, load = LOADERS[which]
-    ends_in_result_or_one_line(load, to_toml(mutate_dict(tomllib.loads(text), data, 4)).encode(), ".toml")
+def test_what_an_edited_settings_file_loads_is_sane(which: str, data: st.DataObject) -> None:
+    text, load, sane = LOADERS[which]
+    loaded = ends_in_result_or_one_line(load, to_toml(mutate_dict(tomllib.loads(text), data, 4)).encode(), ".toml")
+    if loaded is not None:
+        sane(loaded)
 
 
-@pytest.mark.parametrize("which", ["protocol", "materials"])
+def numeric_leaves(table: dict[str, Any], prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
+    """The key paths of every number (not a bool) in a parsed file."""
+    found: list[tuple[str, ...]] = []
+    for key, value in table.items():
+        if isinstance(value, dict):
+            found.extend(numeric_leaves(value, (*prefix, key)))
+        elif isinstance(value, int | float) and not isinstance(value, bool):
+            found.append((*prefix, key))
+    return found
+
+
+any_number = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True), st.integers(-(2**62), 2**62),
+    st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 1e6, -1.0, 0, 0.0, 5e-324]),
+)
+
+
+@pytest.mark.parametrize("which", sorted(LOADERS))
+@settings(derandomize=True, max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_whatever_number_a_setting_is_given_what_loads_is_sane(which: str, data: st.DataObject) -> None:
+    """One number of the shipped file set to anything (NaN, infinities, 1e308, huge or negative integers): the
+    file is refused, or what it loads is finite and in range."""
+    text, load, sane = LOADERS[which]
+    parsed = tomllib.loads(text)
+    *path, key = data.draw(st.sampled_from(numeric_leaves(parsed)))
+    table = parsed
+    for part in path:
+        table = table[part]
+    table[key] = data.draw(any_number)
+    loaded = ends_in_result_or_one_line(load, to_toml(parsed).encode(), ".toml")
+    if loaded is not None:
+        sane(loaded)
+
+
+@pytest.mark.parametrize("which", sorted(LOADERS))
 @SETTINGS
 @given(data=st.data())
-def test_any_damaged_protocol_or_presets_file_loads_or_is_refused_in_one_line(which: str, data: st.DataObject) -> None:
-    text, load = LOADERS[which]
-    ends_in_result_or_one_line(load, mutate_bytes(text.encode(), data), ".toml")
+def test_what_a_damaged_settings_file_loads_is_sane(which: str, data: st.DataObject) -> None:
+    text, load, sane = LOADERS[which]
+    loaded = ends_in_result_or_one_line(load, mutate_bytes(text.encode(), data), ".toml")
+    if loaded is not None:
+        sane(loaded)
 
 
-@SETTINGS
+@pytest.mark.parametrize("which", sorted(LOADERS))
+@settings(derandomize=True, max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
-def test_any_edited_rig_file_loads_or_is_refused_in_one_line(data: st.DataObject) -> None:
-    ends_in_result_or_one_line(_rig_loader, to_toml(mutate_dict(tomllib.loads(RIG), data, 4)).encode(), ".toml")
+def test_a_value_nested_past_the_cap_is_refused_wherever_it_is(which: str, data: st.DataObject) -> None:
+    """An array nested MAX_DEPTH + 1 to 50,000 deep, under any table of the file (50,000 was RecursionError)."""
+    text, load, _ = LOADERS[which]
+    lines = text.splitlines()
+    headers = [0] + [n + 1 for n, line in enumerate(lines) if line.startswith("[")]
+    at = data.draw(st.sampled_from(headers))
+    depth = data.draw(st.one_of(st.integers(MAX_DEPTH + 1, 2000), st.just(50_000)))
+    lines.insert(at, '"deep" = ' + "[" * depth + "]" * depth)
+    content = "\n".join(lines).encode() + b"\n"
+    assert ends_in_result_or_one_line(load, content, ".toml") is None, "a nest past the cap was loaded"
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "file.toml"
+        path.write_bytes(content)
+        with pytest.raises(GripkitError, match=f"nested more than {MAX_DEPTH} levels deep"):
+            load(path)
 
 
-@SETTINGS
-@given(data=st.data())
-def test_any_damaged_rig_file_loads_or_is_refused_in_one_line(data: st.DataObject) -> None:
-    ends_in_result_or_one_line(_rig_loader, mutate_bytes(RIG.encode(), data), ".toml")
+@pytest.mark.parametrize("bad", [math.nan, math.inf, 1e308, -1e308])
+def test_the_properties_catch_a_loader_that_accepts_nan_or_1e308(bad: float) -> None:
+    """The properties above are not constants: a loader that only parses (checks nothing) fails them."""
+    def parse_only(path: Path) -> Any:
+        return tomllib.loads(path.read_text())
+
+    data = tomllib.loads(PROTOCOL)
+    data["motion"]["grasp_speed_mm_s"] = bad
+    loaded = ends_in_result_or_one_line(parse_only, to_toml(data).encode(), ".toml")
+    with pytest.raises(AssertionError, match="grasp_speed_mm_s"):
+        assert_sane_protocol(loaded)  # fails on the number, before it would look at a Protocol's attributes
+    presets = tomllib.loads(MATERIALS)
+    presets["wood"]["initial_width_mm"] = bad
+    with pytest.raises(AssertionError, match="initial_width_mm"):
+        assert_sane_presets({name: SimpleNamespace(**p) for name, p in presets.items()})
+    assert ends_in_result_or_one_line(load_protocol, to_toml(data).encode(), ".toml") is None  # the real loader
 
 
 # -------------------------------------------------------------------------------------- weights
