@@ -223,3 +223,13 @@ def test_a_fifo_in_place_of_a_frame_hangs_no_command(dataset: Path, tmp_path: Pa
     assert trained.returncode == 5
     assert_one_line_error(trained, str(frame), "a FIFO, not a regular file")
     assert not (tmp_path / "w.npz").exists()
+
+
+def test_a_list_where_frames_json_names_its_slip_source_is_a_finding(dataset: Path) -> None:
+    """Found by fuzzing trial.json and frames.json: an unhashable value here was a TypeError (exit 70)."""
+    path = subs(dataset)[0] / "frames.json"
+    meta = json.loads(path.read_text())
+    meta["slip_opening_source"] = ["world"]
+    path.write_text(json.dumps(meta))
+    found = [p for p in check_dataset(dataset).problems if p.path == str(path.relative_to(dataset))]
+    assert any("slip_opening_source must be one of" in p.what for p in found), found

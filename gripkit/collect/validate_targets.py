@@ -156,7 +156,7 @@ def _format_3_rule(
             and all(c is None or (_finite(c) and 0 < c < 10) for c in counts)):
         found.append(f"mm_per_count must list each agent's gripper count in mm (or null), got {counts!r}")
         counts = None
-    if meta.get("slip_opening_source") not in {s.value for s in rule.SlipSource}:
+    if meta.get("slip_opening_source") not in [s.value for s in rule.SlipSource]:  # a list: any JSON value compares
         found.append(f"slip_opening_source must be one of {', '.join(s.value for s in rule.SlipSource)}, got "
                      f"{meta.get('slip_opening_source')!r}")
     return settings, None if counts is None else tuple(counts), found
