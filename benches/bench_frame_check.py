@@ -1,12 +1,14 @@
 """Time `classify_frame` (the frame check the grasp confirmation, the validator and the routine's contact watch
 call) per frame at 320x240, and show at which force each catalog object first reads CONTACT.
 
-    .venv/bin/python benches/bench_frame_check.py [--seconds 2]
+    .venv/bin/python benches/bench_frame_check.py [--seconds 2] [--cv-threads 1]
 
 Frames come from a simulated sensor with all camera effects on (noise, MJPEG, as on the rig): a 10-frame
 no-contact reference, frames with nothing pressed, frames of each catalog object pressed at forces from light
 to firm, and the faults the check exists for (black, saturated, frozen, moved by 12 px). Each kind is timed
-back to back (with the previous frame given, as the routine calls it) and reported as median and p99 in ms.
+back to back (with the previous frame given, as the routine calls it) and reported as median and p99 in ms, of
+wall time and of the calling thread's CPU time (with `--cv-threads 1` that is the whole cost; on a loaded,
+shared machine the wall p99 is the scheduler's).
 """
 
 from __future__ import annotations
@@ -14,13 +16,14 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from benches._timing import p99, timed  # noqa: E402
+from benches._timing import p99  # noqa: E402
 from gripkit.clock import SimClock  # noqa: E402
 from gripkit.collect.frame_check import FrameChecker, FrameFinding, classify_frame  # noqa: E402
 from gripkit.sim.catalog import load_catalog  # noqa: E402
@@ -60,7 +63,13 @@ def frames_of(name: str) -> tuple[np.ndarray, list[np.ndarray], list[tuple[float
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=2.0, help="Timing per kind of frame.")
+    parser.add_argument("--cv-threads", type=int, default=None,
+                        help="cv2.setNumThreads before timing (OpenCV's default: one thread per core).")
     args = parser.parse_args()
+    if args.cv_threads is not None:
+        import cv2
+
+        cv2.setNumThreads(args.cv_threads)
 
     names = [n for n in load_catalog().objects if n != "empty"]
     print(f"{'object':<20} " + " ".join(f"{f:>6g}N" for f in FORCES_N) + "   (first force reading CONTACT)")
@@ -80,15 +89,32 @@ def main() -> None:
                 "frozen": (reference, free, free.copy()),
                 "moved 12 px": (reference, moved, free),
             }
-    print(f"\n{'frame':<14} {'finding':<11} {'median ms':>10} {'p99 ms':>8}   classify_frame (reference prepared "
-          "each call) | FrameChecker.check (prepared once)")
+    print("\nms per frame, median / p99: wall time, and this thread's CPU time (what the check costs when the "
+          "machine is not shared)")
+    print(f"{'frame':<14} {'finding':<11} {'classify_frame':>20} {'cpu':>16}   {'FrameChecker.check':>20} {'cpu':>16}")
     for kind, (reference, frame, previous) in kinds.items():
         finding = classify_frame(reference, frame, previous)
-        each = timed(lambda r=reference, f=frame, p=previous: classify_frame(r, f, p), args.seconds)
         checker = FrameChecker(reference)
-        once = timed(lambda c=checker, f=frame, p=previous: c.check(f, p), args.seconds)
-        print(f"{kind:<14} {finding.name:<11} {statistics.median(each):>10.3f} {p99(each):>8.3f}   "
-              f"{statistics.median(once):>8.3f} {p99(once):>8.3f}")
+        row = []
+        for call in (lambda r=reference, f=frame, p=previous: classify_frame(r, f, p),
+                     lambda c=checker, f=frame, p=previous: c.check(f, p)):
+            wall, cpu = timed_both(call, args.seconds)
+            row.append(f"{statistics.median(wall):>9.3f} / {p99(wall):>7.3f} "
+                       f"{statistics.median(cpu):>7.3f} / {p99(cpu):>6.3f}")
+        print(f"{kind:<14} {finding.name:<11} {row[0]}   {row[1]}")
+
+
+def timed_both(call, seconds: float) -> tuple[list[float], list[float]]:  # noqa: ANN001
+    """`call` back to back for about `seconds`: each call's wall time and this thread's CPU time, in ms."""
+    wall: list[float] = []
+    cpu: list[float] = []
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        start, start_cpu = time.perf_counter(), time.thread_time()
+        call()
+        cpu.append((time.thread_time() - start_cpu) * 1000.0)
+        wall.append((time.perf_counter() - start) * 1000.0)
+    return wall, cpu
 
 
 if __name__ == "__main__":
