@@ -14,9 +14,11 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, UsageError
-from ..safe_read import MIB, FileKind, read_toml
+from ..safe_read import FileKind, read_toml
 
 DEFAULT_CATALOG = Path(__file__).with_name("objects.toml")
+MAX_CATALOG_BYTES = 1_000_000
+"""A catalog is a few kB; a larger file is not one (and is not read: `gripkit.safe_read`)."""
 SHAPES = ("block", "cylinder", "bag", "none")
 """Contact shapes the world and the renderer know; "none" is the empty catalog entry (nothing to touch)."""
 TEXTURES = ("smooth", "grain", "print", "peel", "cells")
@@ -54,6 +56,11 @@ class ObjectSpec:
     """Spacing of the relief's features."""
     texture_contact_radius_mm: float = 0.0
     """A cellular surface's strut tips, which press the gel as small loaded discs (texture "cells" only)."""
+    grain_length_mm: float = 0.0
+    grain_width_mm: float = 0.0
+    """A bag's grains (beans, peas), as felt through it: their size in the patch."""
+    grain_radius_mm: float = 0.0
+    """Curvature of a grain's convex back: each grain in the patch presses the gel as a rigid sphere."""
     ranges: tuple[tuple[str, float, float], ...] = ()
     """(key, low, high) for each key of `VARIED_KEYS` a run may vary; the nominal value lies inside."""
 
@@ -132,8 +139,9 @@ class Catalog:
             raise UsageError(f"unknown object {name!r} in {self.path.name}; valid objects: {valid}") from None
 
 
+_GRAIN_KEYS = {"grain_length_mm", "grain_width_mm", "grain_radius_mm"}
 _OPTIONAL_OBJECT_KEYS = {"curvature_radius_mm", "surface_modulus_mpa", "ranges", "kinetic_friction", "texture",
-                         "texture_relief_mm", "texture_pitch_mm", "texture_contact_radius_mm"}
+                         "texture_relief_mm", "texture_pitch_mm", "texture_contact_radius_mm", *_GRAIN_KEYS}
 _OBJECT_KEYS = {f.name for f in fields(ObjectSpec)} - {"name"}
 _GEL_KEYS = {f.name for f in fields(GelSpec)}
 _GEL_ZERO_ALLOWED = {"face_tilt_deg"}
@@ -147,9 +155,33 @@ def load_catalog(path: Path | str | None = None) -> Catalog:
     return _read_catalog(path)
 
 
-def get_object(name: str) -> ObjectSpec:
-    """The named object from the packaged catalog; `UsageError` listing the valid names if unknown."""
-    return load_catalog().get(name)
+def catalog_for(extra: Path | str | None = None) -> Catalog:
+    """The packaged catalog, with a lab's own objects beside its own (`--catalog FILE`: [objects.*] tables in the
+    packaged schema, no [gel]: the gel is the sensor's). A name the packaged catalog already has is refused."""
+    shipped = _default_catalog()
+    if extra is None:
+        return shipped
+    path = Path(extra)
+    data = _read_toml(path)
+    where = path.name
+    unknown = set(data) - {"objects"}
+    if unknown:
+        raise ConfigError(f"{where}: unknown table(s) {', '.join(sorted(unknown))}; a lab catalog holds "
+                          "[objects.NAME] tables only (the gel is the packaged catalog's)")
+    table = _table(data, "objects", where)
+    if not table:
+        raise ConfigError(f"{where}: [objects] has no entries")
+    clash = sorted(set(table) & set(shipped.objects))
+    if clash:
+        raise ConfigError(f"{where}: [objects.{clash[0]}] is a packaged object; give yours another name")
+    objects = {name: _parse_object(name, _table(table, name, where, "objects."), where) for name in table}
+    return Catalog(path=path, objects={**shipped.objects, **objects}, gel=shipped.gel)
+
+
+def get_object(name: str, catalog: Path | str | None = None) -> ObjectSpec:
+    """The named object from the packaged catalog (and a lab's, `catalog_for`); `UsageError` listing the valid
+    names if unknown."""
+    return catalog_for(catalog).get(name)
 
 
 def default_gel() -> GelSpec:
@@ -162,18 +194,22 @@ def _default_catalog() -> Catalog:
     return _read_catalog(DEFAULT_CATALOG)
 
 
-CATALOG_FILE = FileKind("an object catalog", 4 * MIB, ConfigError)
+CATALOG_FILE = FileKind("an object catalog", MAX_CATALOG_BYTES, ConfigError)
 
 
-def _read_catalog(path: Path) -> Catalog:
+def _read_toml(path: Path) -> dict[str, Any]:
     try:
-        data = read_toml(path, CATALOG_FILE)  # the bounded reader: a FIFO or a deep nest is refused
+        return read_toml(path, CATALOG_FILE)  # the bounded reader: a FIFO, /dev/zero or a deep nest is refused
     except FileNotFoundError:
         raise ConfigError(f"object catalog {path} does not exist") from None
     except OSError as exc:
         raise ConfigError(f"object catalog {path} cannot be read: {exc.strerror or exc}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"object catalog {path} is not valid TOML: {exc}") from None
+        raise ConfigError(f"object catalog {path} is not valid TOML: {' '.join(str(exc).split())}") from None
+
+
+def _read_catalog(path: Path) -> Catalog:
+    data = _read_toml(path)
     where = path.name
     unknown = set(data) - {"gel", "objects"}
     if unknown:
@@ -271,6 +307,11 @@ def _parse_object(name: str, table: dict[str, Any], file: str) -> ObjectSpec:
     modulus = math.inf
     if "surface_modulus_mpa" in table:
         modulus = _number(table, "surface_modulus_mpa", where, minimum=0.0, strict=True)
+    grains = {k: _number(table, k, where, minimum=0.0, strict=True) for k in sorted(_GRAIN_KEYS & set(table))}
+    if shape == "bag" and len(grains) != len(_GRAIN_KEYS):
+        raise ConfigError(f"{where}: a bag needs keys {', '.join(sorted(_GRAIN_KEYS))} (the grains felt through it)")
+    if shape != "bag" and grains:
+        raise ConfigError(f"{where}: key {sorted(grains)[0]!r} is for bags only")
     kinetic = None
     if "kinetic_friction" in table:
         kinetic = _number(table, "kinetic_friction", where, minimum=0.0, strict=True)
@@ -279,7 +320,7 @@ def _parse_object(name: str, table: dict[str, Any], file: str) -> ObjectSpec:
                               f"({values['friction']:g}): kinetic friction never exceeds static")
     spec = ObjectSpec(name=name, description=description.strip(), shape=shape, com_offset_mm=float(com),
                       curvature_radius_mm=radius, surface_modulus_mpa=modulus, kinetic_friction=kinetic,
-                      **_parse_texture(table, where), **values)
+                      **_parse_texture(table, where), **grains, **values)
     return replace(spec, ranges=_parse_ranges(table.get("ranges"), spec, where))
 
 
