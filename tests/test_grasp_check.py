@@ -155,8 +155,8 @@ def test_grasp_check_must_be_a_bool(tmp_path: Path) -> None:
 
 def test_validate_flags_complete_sub_trials_that_show_no_contact(tmp_path: Path) -> None:
     """A presets file that turns the grasp check off, on a rig that cannot tell slip (a real one: no slip probe),
-    records a grasp on nothing as complete; validate then says so per sub-trial and agent, and exits 1. On the
-    simulated rig the world's probe refuses such a trial at its first opening step."""
+    records a grasp on nothing as complete; validate then says so per sub-trial, and exits 1. On the simulated
+    rig the world's probe refuses such a trial at its first opening step."""
     presets = tmp_path / "m.toml"
     presets.write_text('[wood]\ndescription = "w"\ninitial_width_mm = 38.3\nslip_opening_mm = 39.9\n'
                        'sim_object = "wood_block"\ngrasp_check = false\n')
@@ -171,8 +171,8 @@ def test_validate_flags_complete_sub_trials_that_show_no_contact(tmp_path: Path)
         rig.close()
     result = gripkit("dataset", "validate", str(out))
     assert result.returncode == 1
-    flagged = [line for line in result.stdout.splitlines() if "no frame shows contact" in line]
-    assert len(flagged) == 8 and all("was anything held?" in line for line in flagged)  # 4 sub-trials × 2 agents
+    flagged = [line for line in result.stdout.splitlines() if "no sensor shows contact in any of its" in line]
+    assert len(flagged) == 4 and all("was anything held?" in line for line in flagged)  # one per sub-trial
     good = tmp_path / "good"
     assert gripkit("collect", "--sim", "--material", "wood", "--trials", "1", "--out", str(good), "-q").returncode == 0
     assert gripkit("dataset", "validate", str(good)).returncode == 0

@@ -101,28 +101,34 @@ def test_a_frame_delivered_twice_is_not_a_stalled_camera(dataset: Path) -> None:
 def test_a_slip_trial_recorded_with_nothing_held_is_a_problem_whatever_the_preset(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    """The foam preset turns the grasp check off; on a rig with no slip probe (a real one) a grasp on nothing
-    records complete 4/4. Collect warns at the end of the trial and validate reports each sub-trial (exit 1)."""
-    assert load_materials()["foam"].grasp_check is False
+    """A foam preset that turns the grasp check off (the shipped one did: `collect --sim -m foam --object empty`
+    recorded complete 4/4): on a rig with no slip probe (a real one) a grasp on nothing records complete 4/4.
+    Collect warns at the end of the trial and validate reports each sub-trial (exit 1)."""
+    presets = tmp_path / "m.toml"
+    foam = load_materials()["foam"]
+    presets.write_text(f'[foam]\ndescription = "foam"\ninitial_width_mm = {foam.initial_width_mm}\n'
+                       f'slip_opening_mm = {foam.slip_opening_mm}\nsim_object = "foam_block"\ngrasp_check = false\n')
     out = tmp_path / "ds"
     rig = build_sim_rig("empty", seed=1)
     try:
         with caplog.at_level(logging.WARNING, logger="gripkit"):
-            run_collection(rig, CollectionRequest(material="foam", out=out, trials=1, seed=1))
+            run_collection(rig, CollectionRequest(material="foam", out=out, trials=1, seed=1, materials_path=presets))
     finally:
         rig.close()
     trial = json.loads((out / "trial_001" / "trial.json").read_text())
     assert trial["status"] == "complete" and [s["status"] for s in trial["sub_trials"]] == ["complete"] * 4
-    warned = [r.getMessage() for r in caplog.records if "nothing was held" in r.getMessage()]
-    assert len(warned) == 4 and all(m.startswith("trial_001/sub_") for m in warned), warned
+    warned = [r.getMessage() for r in caplog.records if "no sensor shows contact in any of its" in r.getMessage()]
+    assert len(warned) == 4 and all(m.startswith("trial_001/sub_") and "foam preset's grasp check is off" in m
+                                    and m.endswith("`gripkit dataset validate` reports it as a problem")
+                                    for m in warned), warned
     result = gripkit("dataset", "validate", str(out))
     assert result.returncode == 1
     flagged = [line for line in result.stdout.splitlines() if "no sensor shows contact in any of its" in line]
-    assert len(flagged) == 4 and all("foam preset's grasp check is off" in line for line in flagged), result.stdout
+    assert len(flagged) == 4 and all("was anything held?" in line for line in flagged), result.stdout
 
 
 def test_a_foam_trial_that_held_the_block_warns_of_nothing(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     with caplog.at_level(logging.WARNING, logger="gripkit"):
         collect_in_process(tmp_path / "ds", "foam", trials=1)
-    assert not [r for r in caplog.records if "nothing was held" in r.getMessage()]
+    assert not [r for r in caplog.records if "shows contact" in r.getMessage()]
     assert check_dataset(tmp_path / "ds").problems == []

@@ -84,7 +84,7 @@ def run_collection(
             plan = _plan(writer.next_trial_number, writer.next_first_active_agent, seed, request, preset, protocol)
             written.append(runner.run_trial(plan))
             if not preset.grasp_check:  # nothing confirmed the grasp: say now what validate will say
-                warn_about_sensors(request.out / written[-1])
+                warn_about_sensors(request.out / written[-1], request.material)
     return CollectionResult(trials=written, seed=seed, dataset=request.out)
 
 

@@ -4,10 +4,11 @@ not pass as a slippage trial whose labels teach a controller that empty fingers 
 
 - A dark, saturated, frozen or moved view is a problem of its own, per sub-trial, sensor and finding (the frames
   the check found and the first of them); so is a reference that is itself dark or saturated.
-- A gripper holds something in a sub-trial when its gOBJ reported a stop on something or its sensor shows
-  contact in some frame; one that does not is a problem, or a note for a material whose preset turns the grasp
-  check off (nothing may confirm it at the grasp), unless no sensor of the sub-trial shows contact in any frame:
-  then it is a problem whatever the preset, since nothing was held.
+- A sub-trial in which no sensor shows contact in any frame is a problem, whatever the grippers' gOBJ said and
+  whatever the preset: nothing was pressed against the gels.
+- Else a gripper holds something when its gOBJ reported a stop on something or its sensor shows contact in some
+  frame; one that does not is a problem, or a note for a material whose preset turns the grasp check off
+  (nothing may confirm it at the grasp).
 """
 
 from __future__ import annotations
@@ -45,24 +46,28 @@ def unconfirmed_materials() -> set[str]:
         return set()
 
 
-def warn_about_sensors(trial_dir: Path) -> None:
-    """Log a warning for each problem the sensor check finds in a trial just recorded (collect calls it where
-    the preset turned the grasp check off, so that a grasp on nothing is said at once, not at validation)."""
+def warn_about_sensors(trial_dir: Path, material: str) -> None:
+    """Log a warning for each problem the sensor check finds in a trial of `material` just recorded (collect
+    calls it where the preset turned the grasp check off, so that a grasp on nothing is said at once, not at
+    validation)."""
     try:
         trial = read_json_object(trial_dir / TRIAL_FILE, "a trial description")
     except DataError as exc:
         log.warning("%s", exc)
         return
-    for finding in sensor_findings([(trial_dir, trial)]):
+    for finding in sensor_findings([(trial_dir, trial)], unconfirmed={material}):
         if finding.problem:
             log.warning("%s: %s; `gripkit dataset validate` reports it as a problem",
                         finding.path.relative_to(trial_dir.parent), finding.what)
 
 
-def sensor_findings(trials: Iterable[tuple[Path, dict[str, Any]]], *, agents: int = 2) -> list[Finding]:
+def sensor_findings(
+    trials: Iterable[tuple[Path, dict[str, Any]]], *, agents: int = 2, unconfirmed: set[str] | None = None
+) -> list[Finding]:
     """The findings of every complete sub-trial of `trials` ((folder, trial.json) pairs), the frames decoded and
-    checked on two threads. Files that are missing or broken are skipped: the other checks report them."""
-    unconfirmed = unconfirmed_materials()
+    checked on two threads; `unconfirmed`: the materials whose grasp check was off (the built-in presets' by
+    default). Files that are missing or broken are skipped: the other checks report them."""
+    unconfirmed = unconfirmed_materials() if unconfirmed is None else unconfirmed
     findings: list[Finding] = []
     jobs: list[_Job] = []
     for trial_dir, trial in trials:
@@ -160,10 +165,10 @@ def _judge(job: _Job, seen: Seen, unconfirmed: bool) -> list[Finding]:
     if trial.get("material") == EMPTY_MATERIAL:
         return findings
     nothing = not any(c is not None and c.finding is FrameFinding.CONTACT for checks in seen.values() for c in checks)
-    if unconfirmed and nothing and held:
-        findings.append(Finding(folder, f"no sensor shows contact in any of its {len(frames)} frames: nothing was "
-                                        f"held (the {trial.get('material')} preset's grasp check is off, so "
-                                        "collect could not refuse it)"))
+    if nothing and held:  # whatever the grippers said: a slip sub-trial is recorded on something pressed
+        off = f" (the {trial.get('material')} preset's grasp check is off, so collect could not refuse it)"
+        findings.append(Finding(folder, f"no sensor shows contact in any of its {len(frames)} frames: was "
+                                        f"anything held?{off if unconfirmed else ''}"))
         return findings
     for agent, (holding, largest) in held.items():
         if not holding:
