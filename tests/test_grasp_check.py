@@ -137,10 +137,16 @@ def test_a_camera_that_delivers_one_frame_twice_is_not_a_stalled_one(tmp_path: P
     assert json.loads((tmp_path / "ds" / "trial_001" / "trial.json").read_text())["status"] == "complete"
 
 
-def test_a_material_nothing_can_confirm_records_with_the_check_off(tmp_path: Path) -> None:
-    assert load_materials()["foam"].grasp_check is False
-    result = gripkit("collect", "--sim", "--material", "foam", "--trials", "1", "--out", str(tmp_path / "f"), "-q")
-    assert result.returncode == 0, result.stderr
+def test_a_foam_grasp_on_nothing_is_refused_at_the_grasp(tmp_path: Path) -> None:
+    """Issue 19 item 5: `collect --sim -m foam --object empty` recorded complete 4/4 while the foam preset turned
+    the grasp check off; with the check on (the simulated foam shows its imprint) it stops at the grasp."""
+    assert load_materials()["foam"].grasp_check is True
+    out = tmp_path / "f"
+    result = gripkit("collect", "--sim", "--material", "foam", "--object", "empty", "--trials", "1", "--out",
+                     str(out), "-q")
+    assert result.returncode == 3
+    assert_one_line_error(result, "nothing between agent 1's fingers", "px changed")
+    assert json.loads((out / "trial_001" / "trial.json").read_text())["status"] == "interrupted"
 
 
 def test_grasp_check_must_be_a_bool(tmp_path: Path) -> None:

@@ -83,7 +83,7 @@ def test_a_lab_catalog_through_the_commands(tmp_path: Path) -> None:
     assert tmp_path.joinpath("missing.toml").exists() is False
     folder = tmp_path / "folder.toml"
     folder.mkdir()
-    with pytest.raises(ConfigError, match="is not a regular file"):
+    with pytest.raises(ConfigError, match="not a regular file"):
         catalog_for(folder)
 
 
