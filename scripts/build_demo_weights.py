@@ -17,8 +17,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-MATERIALS = ("wood", "gel", "foam", "hard_rubber", "empty")
-"""The four training blocks and `empty`: the paper's training materials. Evaluation uses other objects."""
+MATERIALS = ("wood", "gel", "foam", "hard_rubber", "dowel", "soft_rod", "bag", "empty")
+"""The paper's four training blocks and `empty`, with a dowel, a soft rod and a bag of peas so that each contact
+shape of the simulated world is trained on (docs/simulator.md). The five test objects never enter training."""
 KINDS = {"two-agent": "two_agent.npz", "single": "single.npz"}
 PACKAGE_DIR = Path(__file__).resolve().parent.parent / "gripkit" / "control" / "demo"
 TRAIN_ARGS = ("--backbone", "small", "--image-px", "64", "--lr", "1e-3", "--threads", "1")
@@ -35,7 +36,7 @@ def gripkit(work: Path, *args: str) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--work", type=Path, default=Path("demo-weights-build"), help="Folder for data and runs.")
-    parser.add_argument("--trials", type=int, default=16, help="Trials per material.")
+    parser.add_argument("--trials", type=int, default=8, help="Trials per material.")
     parser.add_argument("--epochs", type=int, default=60)
     parser.add_argument("--seed", type=int, default=0, help="Seeds collection (seed + material index) and training.")
     parser.add_argument("--kinds", default="two-agent,single")
