@@ -56,7 +56,7 @@ def _root(
     ),
     verbose: int = typer.Option(0, "--verbose", "-v", count=True, show_default=False,
                                 help="More detail on stderr (-vv: debug)."),
-    quiet: bool = typer.Option(False, "--quiet", help="Only warnings and errors on stderr (no notes or bars)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="Only warnings and errors on stderr (no notes or bars)."),
     log_file: Path | None = typer.Option(None, "--log-file", help="Also append every message, timestamped, here."),
 ) -> None:
     """Drive, simulate, record and control a bi-manual tactile grasping rig."""

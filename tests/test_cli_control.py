@@ -79,7 +79,7 @@ def weights(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 def test_two_agent_grasps_holds_and_reports_json(weights: dict[str, Path], tmp_path: Path) -> None:
     log = tmp_path / "run.jsonl"
     result = gripkit(
-        "run-controller", "--weights", str(weights["two-agent"]), *SIM, "--duration", "1", "--log", str(log), "--json"
+        "run-controller", "--weights", str(weights["two-agent"]), *SIM, "--hold", "1", "--log", str(log), "--json"
     )
     assert result.returncode == 0, result.stderr
     lines = result.stdout.strip().splitlines()
@@ -107,7 +107,7 @@ def test_two_agent_grasps_holds_and_reports_json(weights: dict[str, Path], tmp_p
 
 def test_a_baseline_needs_no_weights_and_writes_no_log_unless_asked(tmp_path: Path) -> None:
     result = gripkit(
-        "run-controller", "--controller", "pd", *SIM, "--duration", "1", "--grasp-timeout", "1", cwd=tmp_path
+        "run-controller", "--controller", "pd", *SIM, "--hold", "1", "--grasp-timeout", "1", cwd=tmp_path
     )
     assert result.returncode == 0, result.stderr
     for row in ("run-controller: pd at 25 Hz", "success", "approach", "first contact at", "time to stable grasp",
@@ -116,7 +116,7 @@ def test_a_baseline_needs_no_weights_and_writes_no_log_unless_asked(tmp_path: Pa
         assert row in result.stdout, result.stdout
     assert list(tmp_path.iterdir()) == [], "nothing dropped into the current folder"
     log = tmp_path / "pd.jsonl"
-    args = ("run-controller", "--controller", "pd", *SIM, "--duration", "1", "--grasp-timeout", "1", "--log", str(log))
+    args = ("run-controller", "--controller", "pd", *SIM, "--hold", "1", "--grasp-timeout", "1", "--log", str(log))
     assert gripkit(*args).returncode == 0
     records = read_log(log)
     assert records[0]["controller"] == "pd" and records[0]["period_s"] == 0.04 and records[-1]["type"] == "end"
@@ -131,7 +131,7 @@ def test_a_sim_object_starts_5_mm_wider_than_it_and_the_approach_hands_over(
 ) -> None:
     log = tmp_path / "near.jsonl"
     code, out, err = run_in_process(
-        capsys, "run-controller", "--controller", "pd", "--sim", "--object", "wood_block", "--duration", "1",
+        capsys, "run-controller", "--controller", "pd", "--sim", "--object", "wood_block", "--hold", "1",
         "--grasp-timeout", "1", "--log", str(log), "--json",
     )
     assert code == 0, err
@@ -152,7 +152,7 @@ def test_approach_speed_0_hands_the_start_opening_to_the_controller(
 ) -> None:
     log = tmp_path / "off.jsonl"
     code, out, err = run_in_process(
-        capsys, "run-controller", "--controller", "pd", *SIM, "--approach-speed", "0", "--duration", "1",
+        capsys, "run-controller", "--controller", "pd", *SIM, "--approach-speed", "0", "--hold", "1",
         "--grasp-timeout", "0.5", "--log", str(log), "--json",
     )
     assert code in (0, 10), err  # held, or no stable grasp in the short time-out: its own exit code
@@ -180,7 +180,7 @@ def test_misbehaving_weights_through_the_cli_stay_inside_the_limits(
     path = save_weights(tmp_path / "wild.npz", wild)
     log = tmp_path / "wild.jsonl"
     code, out, err = run_in_process(
-        capsys, "run-controller", "--weights", str(path), *SIM, "--duration", "1", "--grasp-timeout", "2",
+        capsys, "run-controller", "--weights", str(path), *SIM, "--hold", "1", "--grasp-timeout", "2",
         "--log", str(log), "--json",
     )
     assert code in (0, 10, 11, 13), err  # whatever the wild weights did to the grasp, the run ended normally
@@ -212,11 +212,11 @@ def test_misbehaving_weights_through_the_cli_stay_inside_the_limits(
         (("--controller", "pd"), ("no rig to run on", "--sim")),
         (("--controller", "pd", "--sim", "--object", "wood_block", "--start-width", "120"),
          ("start width 120 mm is outside its limits",)),
-        (("--controller", "pd", "--sim", "--object", "wood_block", "--duration", "0"), ("--duration", "> 0")),
+        (("--controller", "pd", "--sim", "--object", "wood_block", "--hold", "0"), ("--hold", "> 0")),
         (("--controller", "pd", "--sim", "--object", "wood_block", "--rate", "0"), ("--rate", "1..60 Hz")),
         (("--controller", "pd", "--sim", "--object", "wood_block", "--rate", "1e6"), ("--rate", "1..60 Hz")),
         (("--controller", "pd", "--sim", "--object", "wood_block", "--grasp-timeout", "nan"), ("--grasp-timeout",)),
-        (("--controller", "pd", "--sim", "--object", "wood_block", "--duration", "1e300"), ("--duration",)),
+        (("--controller", "pd", "--sim", "--object", "wood_block", "--hold", "1e300"), ("--hold",)),
         (("--controller", "pd", "--sim", "--object", "wood_block", "--approach-speed", "-1"),
          ("--approach-speed must be >= 0 mm/s",)),
         (("--controller", "pd", "--sim", "--object", "wood_block", "--approach-speed", "nan"),
@@ -284,7 +284,7 @@ def test_a_gripper_lost_mid_run_is_one_line_and_the_other_is_safe(
 
     monkeypatch.setattr(sim_rig_module, "build_sim_rig", open_and_arm)
     code, _, err = run_in_process(
-        capsys, "run-controller", "--weights", str(weights["two-agent"]), *SIM, "--duration", "5", "--log", str(log)
+        capsys, "run-controller", "--weights", str(weights["two-agent"]), *SIM, "--hold", "5", "--log", str(log)
     )
     assert code == 3
     assert_one_line_error(code, err, "closed loop at tick", "agent 2 gripper", "failed after", "safe state")
@@ -301,7 +301,7 @@ def test_a_stop_signal_from_outside_is_one_line_and_the_log_stays_valid(
     log = tmp_path / "stopped.jsonl"
     process = subprocess.Popen(
         [sys.executable, "-m", "gripkit.cli", "run-controller", "--weights", str(weights["two-agent"]), *SIM,
-         "--duration", "600", "--log", str(log)],
+         "--hold", "600", "--log", str(log)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     deadline = time.monotonic() + 60
@@ -331,14 +331,14 @@ def _weights_trained_with(serials: list[str], source: Path, out: Path) -> Path:
 
 def test_weights_trained_with_the_sensors_swapped_are_refused(weights: dict[str, Path], tmp_path: Path) -> None:
     swapped = _weights_trained_with(["SIM2-0002", "SIM1-0001"], weights["two-agent"], tmp_path / "swapped.npz")
-    result = gripkit("run-controller", "--weights", str(swapped), *SIM, "--duration", "1", "--log",
+    result = gripkit("run-controller", "--weights", str(swapped), *SIM, "--hold", "1", "--log",
                      str(tmp_path / "log.jsonl"))
     assert_one_line_error(result.returncode, result.stderr, "agent 1 = sensor SIM2-0002", "swap agent1 and agent2")
 
 
 def test_weights_trained_on_other_sensors_warn_and_run(weights: dict[str, Path], tmp_path: Path) -> None:
     other = _weights_trained_with(["AAAA-AAAA", "BBBB-BBBB"], weights["two-agent"], tmp_path / "other.npz")
-    result = gripkit("run-controller", "--weights", str(other), *SIM, "--duration", "1", "--json", "--log",
+    result = gripkit("run-controller", "--weights", str(other), *SIM, "--hold", "1", "--json", "--log",
                      str(tmp_path / "log.jsonl"))
     assert result.returncode == 0, result.stderr
     assert "trained with sensors AAAA-AAAA, BBBB-BBBB; this rig has SIM1-0001, SIM2-0002" in result.stderr
@@ -352,7 +352,7 @@ def test_simulated_weights_on_a_real_rig_warn_then_open_the_rig(tmp_path: Path, 
     rig_file = tmp_path / "none.toml"
     for log in ((), ("--log", tmp_path / "ticks.jsonl")):
         code, _, stderr = run_in_process(capsys, "run-controller", "--weights", demo_weights_path("two-agent"),
-                                         "--rig", rig_file, "--duration", "1", *log)
+                                         "--rig", rig_file, "--hold", "1", *log)
         warning, error = stderr.strip().splitlines()
         assert warning.startswith("gripkit: warning: ") and "trained on simulated frames only" in warning
         assert error.startswith("gripkit: error: ") and str(rig_file) in error and "internal error" not in error

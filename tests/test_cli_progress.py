@@ -86,7 +86,7 @@ def test_collect_without_a_terminal_writes_one_line_per_trial(tmp_path: Path) ->
     assert quiet.returncode == 0 and quiet.stderr == "", quiet.stderr  # `gripkit --quiet`: its lines too
 
 
-DEMO_RUN = ("run-controller", "--sim", "--object", "wood_block", "--duration", "0.2", "--grasp-timeout", "2", "--json")
+DEMO_RUN = ("run-controller", "--sim", "--object", "wood_block", "--hold", "0.2", "--grasp-timeout", "2", "--json")
 
 
 def test_notes_show_by_default_and_quiet_hides_them(capsys: pytest.CaptureFixture[str]) -> None:

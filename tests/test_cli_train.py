@@ -94,7 +94,7 @@ def test_the_bundle_runs_in_weights_info_replay_and_run_controller(
     code, out, err = run(capsys, "replay", "trial_001", "--dataset", str(data["wood"]), "--weights", str(trained))
     assert code == 0, err
     code, out, err = run(
-        capsys, "run-controller", "--weights", str(trained), "--sim", "--object", "wood_block", "--duration", "1",
+        capsys, "run-controller", "--weights", str(trained), "--sim", "--object", "wood_block", "--hold", "1",
         "--grasp-timeout", "3", "--log", str(tmp_path / "run.jsonl"), "--json",
     )
     assert code in (0, 10, 11, 12, 13), err  # a 2-epoch model's verdict is not the point: it ran the bundle

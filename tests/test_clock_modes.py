@@ -26,7 +26,7 @@ def simulated_run(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def run(capsys: pytest.CaptureFixture[str], log: Path, *extra: str) -> dict[str, Any]:
     code, out, err = run_in_process(capsys, "run-controller", "--sim", "-c", "pd", "--object", "banana",
-                                    "--duration", "0.5", "--grasp-timeout", "2", "--log", log, "--json", *extra)
+                                    "--hold", "0.5", "--grasp-timeout", "2", "--log", log, "--json", *extra)
     assert code in (0, 10), err
     return json.loads(out)
 

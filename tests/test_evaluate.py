@@ -140,9 +140,18 @@ def test_output_files_are_checked_before_anything_runs(capsys: pytest.CaptureFix
     assert_one_line_error(code, err, "folder", "does not exist")
     code, _, err = run_cli(capsys, "--sim", "--traces", str(tmp_path / "fig4.jpg"))
     assert_one_line_error(code, err, "--traces must be a .png")
-    code, _, err = run_cli(capsys, "--objects", "pvc_pipe")
-    assert_one_line_error(code, err, "evaluate needs --sim")
+    code, _, err = run_cli(capsys, "--objects", "wood", "--traces", str(tmp_path / "fig4.jpg"))  # --sim is implied
+    assert_one_line_error(code, err, "--traces must be a .png")
     assert not list(tmp_path.iterdir())
+
+
+def test_a_material_names_its_object(capsys: pytest.CaptureFixture[str]) -> None:
+    """`wood` is the material whose object is `wood_block`: accepted with a note; an unknown name lists both."""
+    from gripkit.commands._names import object_name
+
+    assert object_name("wood") == "wood_block" and object_name("banana") == "banana"
+    code, _, err = run_cli(capsys, "--objects", "woood")
+    assert_one_line_error(code, err, "unknown object 'woood'", "wood_block")
 
 
 def specs(runs: int, hold: str = "1") -> list:

@@ -41,7 +41,7 @@ def test_run_controller_and_evaluate_agree_run_by_run(tmp_path: Path) -> None:
     for run in runs:
         again = gripkit("run-controller", "--sim", "--object", run["object_name"], "--controller", run["controller"],
                         "--seed", str(run["seed"]), "--vary", ",".join(run["parts"]), "--catalog", str(catalog),
-                        "--duration", "3", "--grasp-timeout", "8", "--json", timeout=300)
+                        "--hold", "3", "--grasp-timeout", "8", "--json", timeout=300)
         verdict = json.loads(again.stdout)
         assert (verdict["outcome"], verdict["success"]) == (run["outcome"], run["outcome"] == "success"), run
         assert again.returncode == (0 if verdict["success"] else again.returncode) and again.returncode in (

@@ -82,7 +82,7 @@ def test_plot_of_a_real_run_in_three_formats(tmp_path: Path, capsys: pytest.Capt
     log = tmp_path / "run.jsonl"
     result = subprocess.run(
         [sys.executable, "-m", "gripkit.cli", "run-controller", "--sim", "--object", "banana", "--controller", "pd",
-         "--duration", "1", "--log", str(log)], capture_output=True, text=True, timeout=180,
+         "--hold", "1", "--log", str(log)], capture_output=True, text=True, timeout=180,
     )
     assert log.exists() and json.loads(log.read_text().splitlines()[-1])["type"] in ("end", "error"), result.stderr
     for suffix, magic in ((".png", b"\x89PNG"), (".pdf", b"%PDF"), (".svg", b"<svg")):

@@ -32,7 +32,7 @@ def test_run_controller_sim_defaults_to_them_and_says_so(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     log = tmp_path / "run.jsonl"
-    _, _, err = run_in_process(capsys, "run-controller", "--sim", "--object", "wood_block", "--duration", "1",
+    _, _, err = run_in_process(capsys, "run-controller", "--sim", "--object", "wood_block", "--hold", "1",
                                "--log", str(log), "--json")
     assert err.splitlines()[0].startswith(NOTE.format("two-agent")), err
     start = read_log(log)[0]

@@ -147,7 +147,7 @@ def test_dataset_view_unknown_trial_is_one_line(collected, tmp_path: Path, capsy
 def test_run_controller_display_shows_each_tick(tmp_path: Path, capsys) -> None:
     out, log = tmp_path / "run.rrd", tmp_path / "run.jsonl"
     code, _, stderr = run_in_process(capsys, "run-controller", "--sim", "--object", "foam_block", "--controller", "pd",
-                                     "--duration", "1", "--grasp-timeout", "3", "--log", log, "--display-save", out)
+                                     "--hold", "1", "--grasp-timeout", "3", "--log", log, "--display-save", out)
     assert code in (0, 10, 11, 12, 13), stderr  # a completed run, whatever its outcome (`RunExit`)
     ticks = [json.loads(line) for line in log.read_text().splitlines()]
     ticks = [t for t in ticks if t["type"] == "tick"]

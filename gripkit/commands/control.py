@@ -48,7 +48,8 @@ def register(app: typer.Typer) -> None:
 
 def run_controller(
     weights: Path | None = typer.Option(
-        None, "--weights", "-w", help="Weights file (.npz); required for two-agent and single."
+        None, "--weights", "-w", help="Weights file (.npz) of two-agent and single (with --sim: the shipped demo "
+        "weights unless given; a real rig needs one)."
     ),
     controller: str = typer.Option(
         "two-agent", "--controller", "-c", help="two-agent, single (learned MPC), pd or model-mpc (baselines)."
@@ -65,7 +66,8 @@ def run_controller(
     no_box: bool = typer.Option(False, "--no-box", help="Learned controllers: no plan box around first touch "
                                 "(the plan is bounded by the gripper's limits only)."),
     rig_file: Path | None = typer.Option(None, "--rig", help="Rig file (default: ./gripkit.toml)."),
-    duration: float = typer.Option(DEFAULT_HOLD_S, "--duration", help="How long to hold the stable grasp (s)."),
+    duration: float = typer.Option(DEFAULT_HOLD_S, "--hold", help="How long to hold the stable grasp (s)."),
+    old_duration: float | None = typer.Option(None, "--duration", hidden=True, help="Old name of --hold."),
     start_width: float | None = typer.Option(
         None,
         "--start-width",
@@ -98,7 +100,7 @@ def run_controller(
     display_save: Path | None = typer.Option(None, "--display-save", help=DISPLAY_SAVE_HELP),
     display_connect: str | None = typer.Option(None, "--display-connect", help=DISPLAY_CONNECT_HELP),
 ) -> None:
-    """Grasp with a controller, hold for --duration and report success, time to grasp and tick statistics."""
+    """Grasp with a controller, hold for --hold and report success, time to grasp and tick statistics."""
     from ..control.loop import LoopSettings, run_loop
     from ..errors import UsageError
     from ..interrupts import stop_signals_as_interrupt
@@ -108,8 +110,15 @@ def run_controller(
     from ._outputs import check_output_file
     from .view import display_target, work_display
 
+    if old_duration is not None:
+        _log.warning("--duration is now --hold (the name evaluate uses); the old name goes in the next release")
+        duration = old_duration
     if controller not in CONTROLLERS:
         raise UsageError(f"--controller {controller!r} is not one of {', '.join(CONTROLLERS)}")
+    if sim_object is not None and sim:
+        from ._names import object_name
+
+        sim_object = object_name(sim_object, catalog)
     if sim_object is not None and not sim:
         raise UsageError("--object needs --sim (a real rig holds whatever you put in it)")
     if sim and sim_object is None:
@@ -125,7 +134,7 @@ def run_controller(
     if rate is not None and controller in LEARNED:
         raise UsageError(f"--rate is for the baselines; a {controller} controller runs at its weights' 1/dt")
     check("--rate", rate, LOOP_RATE_HZ)
-    for option, value, span in (("--duration", duration, HOLD_S), ("--grasp-timeout", grasp_timeout, WAIT_S),
+    for option, value, span in (("--hold", duration, HOLD_S), ("--grasp-timeout", grasp_timeout, WAIT_S),
                                 ("--start-width", start_width, WIDTH_MM), ("--seed", seed, SEED)):
         check(option, value, span)
     if not approach_speed >= 0:

@@ -26,8 +26,8 @@ def register(app: typer.Typer) -> None:
 
 
 def evaluate(
-    sim: bool = typer.Option(False, "--sim", help="Evaluate on the simulated rig (required: success is judged by "
-                             "the simulated world's ground truth)."),
+    sim: bool = typer.Option(True, "--sim", hidden=True, help="Evaluate on the simulated rig (the only rig whose "
+                             "world can judge slip, drops and damage; accepted, not needed)."),
     objects: str = typer.Option(DEFAULT_OBJECT_LIST, "--objects", help="Catalog objects, comma-separated (default: "
                                 "the paper's five test objects)."),
     controllers: str = typer.Option(DEFAULT_CONTROLLER_LIST, "--controllers", help="Controllers, comma-separated."),
@@ -60,20 +60,19 @@ def evaluate(
     """Grasp-and-hold runs of each controller on each object on the simulated rig; success by the world's truth."""
     from ..control.defaults import LEARNED
     from ..control.shipped import announce_demo, demo_weights_path
-    from ..errors import Interrupted, UsageError
+    from ..errors import Interrupted
     from ..evaluate.plan import Settings, check_weights, make_specs, parse_controllers, parse_names
     from ..sim.catalog import catalog_for
     from ..sim.variation import parse_vary
-
-    if not sim:
-        raise UsageError("evaluate needs --sim: success is judged by the simulated world's ground truth (slip, "
-                         "drops, damage), which a real rig cannot report")
     from ._numbers import FRAME_LATENCY_MS, HOLD_S, JOBS, RUNS, SEED, WAIT_S, check
 
     for option, value, span in (("--runs", runs, RUNS), ("--jobs", jobs, JOBS), ("--seed", seed, SEED),
                                 ("--hold", hold, HOLD_S), ("--grasp-timeout", grasp_timeout, WAIT_S),
                                 ("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)):
         check(option, value, span)
+    from ._names import object_names
+
+    objects = object_names(objects, catalog)
     catalog_names = [name for name, obj in catalog_for(catalog).objects.items() if not obj.is_empty]
     chosen = parse_controllers(controllers)
     given = {"two-agent": weights, "single": single_weights}

@@ -1,0 +1,33 @@
+"""The names a user types for a simulated object: a catalog object, or a material whose preset names one."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+_log = logging.getLogger(__name__)
+
+
+def object_name(name: str, catalog: Path | None = None) -> str:
+    """`name` if the catalog (and a lab's, `catalog`) has it; else the object of the material preset of that name
+    (`wood` is `wood_block`), said in one note; else the catalog's own refusal, listing the valid names."""
+    from ..sim.catalog import catalog_for
+
+    objects = catalog_for(catalog)
+    if name in objects.objects:
+        return name
+    from ..collect.protocol import load_materials
+
+    preset = load_materials().get(name)
+    if preset is not None and preset.sim_object in objects.objects:
+        from ..console import note
+
+        note(_log, f"{name!r} is a material: grasping its object {preset.sim_object}")
+        return preset.sim_object
+    objects.get(name)  # raises, naming the valid objects
+    return name
+
+
+def object_names(text: str, catalog: Path | None = None) -> str:
+    """A comma-separated list, each through `object_name`."""
+    return ",".join(object_name(n.strip(), catalog) if n.strip() else n for n in text.split(","))
