@@ -153,3 +153,31 @@ def test_read_packed_refuses_other_files(tmp_path: Path) -> None:
     (tmp_path / "text.h5").write_text("no")
     with pytest.raises(DataError, match="cannot read as HDF5"):
         read_packed(tmp_path / "text.h5")
+
+
+def test_a_pack_reads_as_the_dataset_it_was_made_of(root: Path, tmp_path: Path) -> None:
+    """`open_dataset` on a pack gives the folder's trials, sub-trials, frames, targets, images and references, so
+    `dataset info`, `replay` and `dataset view` take a pack; validate, pack and export refuse one in one line."""
+    from gripkit.cli import main
+    from gripkit.errors import UsageError
+
+    pack = pack_dataset(root, tmp_path / "ds.h5")
+    folder, packed = open_dataset(root), open_dataset(pack)
+    assert packed.version == folder.version and packed.agents == 2 and packed.trial_names() == folder.trial_names()
+    for there, here in zip(folder.trials(), packed.trials(), strict=True):
+        assert (here.name, here.material, here.status) == (there.name, there.material, there.status)
+        if there.meta["reference_images"]:
+            assert np.array_equal(here.load_reference(1), there.load_reference(1))
+        complete = [s for s in there.sub_trials() if s.status == "complete"]
+        assert [s.folder for s in here.sub_trials()] == [s.folder for s in complete]
+        for a, b in zip(complete, here.sub_trials(), strict=True):
+            assert b.frames == a.frames and np.array_equal(b.targets_mm, a.targets_mm)
+            assert all(np.array_equal(x, y) for x, y in zip(b.load_images(3), a.load_images(3), strict=True))
+    info = packed.info()
+    assert info["materials"]["wood"]["complete"] == 1 and info["bytes"] == pack.stat().st_size
+    assert packed.trial("2").name == "trial_002"
+    with pytest.raises(UsageError, match=r"ds\.h5: a pack, not a dataset folder"):
+        pack_dataset(pack, tmp_path / "again.h5")
+    with pytest.raises(SystemExit) as stopped:
+        main(["dataset", "validate", str(pack)])
+    assert stopped.value.code == 2

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ..errors import ConfigError, DataError
+from ..errors import ConfigError, DataError, UsageError
 from .dataset import (
     DATASET_FILE,
     FORMAT,
@@ -48,6 +48,9 @@ def check_dataset(root: Path, *, progress: Callable[[int, int], None] | None = N
     `progress(done, total)` follows the images as they are decoded (the slow part)."""
     root = Path(root)
     if not root.is_dir():
+        if root.is_file() and root.suffix in (".h5", ".hdf5"):
+            raise UsageError(f"{root}: a pack, not a dataset folder (a pack is made of a validated folder; "
+                            "validate, pack and export read the folder; info, replay, view and train read either)")
         raise DataError(f"{root}: no such dataset folder")
     if not (root / DATASET_FILE).is_file():
         raise DataError(f"{root}: not a gripkit dataset (no {DATASET_FILE})")

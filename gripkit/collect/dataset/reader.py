@@ -41,12 +41,14 @@ from .rigcheck import agent_count, identity, mm_per_count, table_or_empty
 class SubTrial:
     """One sub-trial folder as read back: its frames.json (or the journal of one a kill left behind)."""
 
-    def __init__(self, trial: Trial, path: Path) -> None:
+    def __init__(self, trial: Trial, path: Path, recorded: tuple[dict[str, Any], list[FrameRecord]] | None = None):
         self.trial = trial
         self.path = path
         self.folder = path.name
         self.partial = bool(PARTIAL_SUB.match(path.name))
-        if (path / FRAMES_FILE).exists():
+        if recorded is not None:  # a pack's copy of frames.json (`gripkit.collect.dataset.packed`)
+            meta, self.frames = recorded
+        elif (path / FRAMES_FILE).exists():
             meta = read_json_object(path / FRAMES_FILE, "a sub-trial description")
             try:
                 self.frames = [FrameRecord.from_json(f) for f in meta["frames"]]
@@ -133,12 +135,12 @@ class SubTrial:
 class Trial:
     """One trial folder as read back."""
 
-    def __init__(self, dataset: Dataset, path: Path) -> None:
+    def __init__(self, dataset: Dataset, path: Path, meta: dict[str, Any] | None = None) -> None:
         self.dataset = dataset
         self.path = path
         self.name = path.name
         self.number = trial_number(path.name) or 0
-        meta = read_json_object(path / TRIAL_FILE, "a trial description")
+        meta = read_json_object(path / TRIAL_FILE, "a trial description") if meta is None else meta
         self.meta: dict[str, Any] = meta
         self.material = str(meta.get("material"))
         self.status = str(meta.get("status"))
@@ -189,7 +191,10 @@ class Dataset:
 
     def trials(self) -> list[Trial]:
         """Every trial folder, by number (folders are the truth: the index may lag behind after a kill)."""
-        return [Trial(self, self.root / name) for name in self.trial_names()]
+        return [self._trial_named(name) for name in self.trial_names()]
+
+    def _trial_named(self, name: str) -> Trial:
+        return Trial(self, self.root / name)
 
     def trial(self, name: str | int) -> Trial:
         """A trial by "trial_012", "012", "12" or 12; an unknown one is a `DataError` naming near matches."""
@@ -198,7 +203,7 @@ class Dataset:
         wanted = trial_folder_name(int(digits)) if digits.isdigit() else text
         names = self.trial_names()
         if wanted in names:
-            return Trial(self, self.root / wanted)
+            return self._trial_named(wanted)
         near = get_close_matches(wanted, names, n=3, cutoff=0.6)
         hint = f"; near: {', '.join(near)}" if near else ""
         span = f"{names[0]}..{names[-1]}" if names else "none"
@@ -216,7 +221,8 @@ class Dataset:
                 kind = "complete" if sub.status == "complete" else "interrupted"
                 sub_trials[kind] += 1
                 pairs[kind] += len(sub.frames)
-        size = sum(p.stat().st_size for p in self.root.rglob("*") if p.is_file())
+        size = self.root.stat().st_size if self.root.is_file() else sum(
+            p.stat().st_size for p in self.root.rglob("*") if p.is_file())
         protocol = table_or_empty(self.meta.get("protocol"))
         rig = table_or_empty(self.meta.get("rig"))
         agents = rig.get("agents") if isinstance(rig.get("agents"), list) else []
@@ -255,10 +261,15 @@ def labels_note(version: Any) -> str:
 
 
 def open_dataset(root: Path) -> Dataset:
-    """Open a dataset folder for reading; a missing folder or one that is not a dataset is a `DataError`."""
+    """Open a dataset folder, or an `.h5` pack of one (`gripkit.collect.dataset.packed`), for reading; a missing
+    folder or one that is not a dataset is a `DataError`."""
     root = Path(root)
+    if root.is_file() and root.suffix in (".h5", ".hdf5"):
+        from .packed import open_pack
+
+        return open_pack(root)
     if not root.is_dir():
-        raise DataError(f"{root}: no such dataset folder")
+        raise DataError(f"{root}: no such dataset folder or pack")
     leaving = first_link_leaving(root)  # pack, train, replay and info read through the reader: none follows one
     if leaving is not None:
         raise DataError(f"{leaving}; not followed (run `gripkit dataset validate`)")
@@ -270,7 +281,11 @@ def read_dataset_meta(root: Path) -> dict[str, Any]:
     path = root / DATASET_FILE
     if not path.exists():
         raise DataError(f"{root}: not a gripkit dataset (no {DATASET_FILE})")
-    meta = read_json(path)
+    return read_dataset_meta_dict(read_json(path), str(path))
+
+
+def read_dataset_meta_dict(meta: Any, path: str) -> dict[str, Any]:
+    """dataset.json's content (from its file, or a pack's copy), checked as `read_dataset_meta` does."""
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         found = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
         raise DataError(f"{path}: not a gripkit dataset (format {found!r}, expected {FORMAT!r})")
