@@ -29,6 +29,7 @@ def root(tmp_path: Path) -> Path:
     trial = begin(writer, "wood", seed=3)
     write_sub_trial(trial, 1, np.random.default_rng(3), pairs=2).abort("interrupted by the user (Ctrl-C)")
     trial.finish("interrupted", "interrupted by the user (Ctrl-C)")
+    writer.close()  # its lock held, the CLI would see a collection writing the dataset
     return tmp_path / "ds"
 
 
@@ -45,9 +46,9 @@ def test_info_prints_a_table_and_json(root: Path) -> None:
 
 def test_info_says_the_format_and_that_format_1_is_relabelled(root: Path) -> None:
     lines = gripkit("dataset", "info", root).stdout.splitlines()
-    assert "format    gripkit-slippage version 2" in lines
-    assert any(line.startswith("labels    as stored: every agent's target is the sub-trial's measured slippage "
-                               "opening; empty: each frame's opening -1.5 mm") for line in lines)
+    assert "format    gripkit-slippage version 3" in lines
+    assert any(line.startswith("labels    as stored: every agent's target is the sub-trial's observed slippage "
+                               "opening S minus a margin of gripper counts (default 2;") for line in lines)
     downgrade_to_v1(root)
     result = gripkit("dataset", "info", root)
     assert result.returncode == 0, result.stderr

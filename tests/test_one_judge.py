@@ -41,7 +41,7 @@ def test_run_controller_and_evaluate_agree_run_by_run(tmp_path: Path) -> None:
     for run in runs:
         again = gripkit("run-controller", "--sim", "--object", run["object_name"], "--controller", run["controller"],
                         "--seed", str(run["seed"]), "--vary", ",".join(run["parts"]), "--catalog", str(catalog),
-                        "--duration", "3", "--grasp-timeout", "8", "--json", timeout=300)
+                        "--hold", "3", "--grasp-timeout", "8", "--json", timeout=300)
         verdict = json.loads(again.stdout)
         assert (verdict["outcome"], verdict["success"]) == (run["outcome"], run["outcome"] == "success"), run
         assert again.returncode == (0 if verdict["success"] else again.returncode) and again.returncode in (
@@ -57,7 +57,7 @@ def test_run_controller_and_evaluate_agree_run_by_run(tmp_path: Path) -> None:
         (STEEL_BAR.replace('shape = "block"', 'shape = "torus"'), "key 'shape' must be one of"),
         ("[objects]\n", "[objects] has no entries"),
         ("[objects.x\n", "is not valid TOML"),
-        ("a = " + "[" * 50_000 + "]" * 50_000, "nests too deeply"),
+        ("a = " + "[" * 50_000 + "]" * 50_000, "nested more than 32 levels deep"),
     ],
 )
 def test_a_bad_lab_catalog_is_refused_in_one_line(tmp_path: Path, text: str, words: str) -> None:
@@ -83,7 +83,7 @@ def test_a_lab_catalog_through_the_commands(tmp_path: Path) -> None:
     assert tmp_path.joinpath("missing.toml").exists() is False
     folder = tmp_path / "folder.toml"
     folder.mkdir()
-    with pytest.raises(ConfigError, match="is not a regular file"):
+    with pytest.raises(ConfigError, match="not a regular file"):
         catalog_for(folder)
 
 

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ..errors import ConfigError, DataError
+from ..errors import ConfigError, DataError, UsageError
 from .dataset import (
     DATASET_FILE,
     FORMAT,
@@ -27,9 +27,9 @@ from .dataset import (
     trial_folder_name,
 )
 from .dataset.links import links_leaving
-from .grasp import GRASP_MIN_PX
+from .dataset.lock import refuse_while_written
 from .protocol import Protocol
-from .validate_contact import contact_findings, unconfirmed_materials
+from .validate_contact import sensor_findings
 from .validate_images import check_images
 from .validate_state import Checking, Problem, Report
 from .validate_trial import TrialSummary, check_trial
@@ -43,13 +43,18 @@ def validate_dataset(root: Path) -> list[Problem]:
 
 
 def check_dataset(root: Path, *, progress: Callable[[int, int], None] | None = None) -> Report:
-    """Problems and notes of the dataset at `root`; a missing folder or one without dataset.json is a `DataError`.
+    """Problems and notes of the dataset at `root`; a missing folder, one without dataset.json or one a collection
+    is writing is a `DataError`.
     `progress(done, total)` follows the images as they are decoded (the slow part)."""
     root = Path(root)
     if not root.is_dir():
+        if root.is_file() and root.suffix in (".h5", ".hdf5"):
+            raise UsageError(f"{root}: a pack, not a dataset folder (a pack is made of a validated folder; "
+                            "validate, pack and export read the folder; info, replay, view and train read either)")
         raise DataError(f"{root}: no such dataset folder")
     if not (root / DATASET_FILE).is_file():
         raise DataError(f"{root}: not a gripkit dataset (no {DATASET_FILE})")
+    refuse_while_written(root, "validate")  # its files in flight are not problems
     ctx = Checking(root)
     ctx.progress = progress
     return _run(ctx)
@@ -71,18 +76,13 @@ def _run(ctx: Checking) -> Report:
 
 
 def _check_contact(ctx: Checking) -> None:
-    """Complete sub-trials that show no contact on a gripper (`validate_contact`)."""
+    """What the sensors saw in the complete sub-trials (`validate_contact`): dead, blinded, stalled or moved
+    views, and grippers that held nothing. An import has no reference frames to check against."""
     if ctx.imported:
         return
-    unconfirmed = unconfirmed_materials()
-    for name, meta in sorted(ctx.trial_meta.items()):
-        for folder, agent, largest in contact_findings(ctx.root / name, meta):
-            what = (f"no frame shows contact on agent {agent} (no gOBJ stop; at most {largest} px changed "
-                    f"against the reference, {GRASP_MIN_PX} needed): was anything held?")
-            if meta.get("material") in unconfirmed:
-                ctx.note(folder, what + f" ({meta.get('material')} cannot be confirmed)")
-            else:
-                ctx.problem(folder, what)
+    trials = [(ctx.root / name, meta) for name, meta in sorted(ctx.trial_meta.items())]
+    for finding in sensor_findings(trials, agents=ctx.agents):
+        (ctx.problem if finding.problem else ctx.note)(finding.path, finding.what)
 
 
 def _check_dataset_json(ctx: Checking) -> dict[str, Any] | None:
