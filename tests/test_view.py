@@ -4,7 +4,6 @@ rerun's own reader and checked against what the rig, the dataset and the tick lo
 from __future__ import annotations
 
 import json
-import math
 import os
 import subprocess
 import sys
@@ -56,15 +55,17 @@ def scalars(rows: list[dict]) -> list[float]:
 
 
 def test_view_sim_records_both_sensors_their_differences_and_the_openings(tmp_path: Path, capsys) -> None:
+    """Unpaced, the simulation outruns the encoder: the file still holds every pair the view counts (it said 76
+    pairs and held 61, "15 dropped (the viewer fell behind)" with no viewer open)."""
     out = tmp_path / "view.rrd"
-    code, stdout, stderr = run_in_process(capsys, "view", "--sim", "--save", out, "--duration", "1")
+    code, stdout, stderr = run_in_process(capsys, "view", "--sim", "--save", out, "--duration", "1", "--no-realtime")
     assert code == 0, stderr
     rows = read_rrd(out)
     assert [r["serial"] for r in rows["/agent1"]] == [["SIM1-0001"]]
     assert [r["serial"] for r in rows["/agent2"]] == [["SIM2-0002"]]
     shown = len(rows["/agent1/tactile"])
-    assert "viewed 26 pair(s)" in stdout  # 1 s at 25 Hz, and the first frame
-    assert f"{shown} frame(s) shown, {26 - shown} dropped" in stderr
+    assert "viewed 26 pair(s)" in stdout and shown == 26  # 1 s at 25 Hz, and the first frame: all in the file
+    assert stderr == f"gripkit: note: 26 frame(s) recorded to {out}\n"  # no viewer: nothing "shown" or "dropped"
     for agent in (1, 2):
         frames = images(rows[f"/agent{agent}/tactile"])
         assert len(frames) == shown and frames[0].shape == FRAME_SHAPE
@@ -77,6 +78,34 @@ def test_view_sim_records_both_sensors_their_differences_and_the_openings(tmp_pa
     times = [r["sensor_time"] for r in rows["/agent1/tactile"]]
     assert times == sorted(times) and len(set(times)) == shown
     assert scalars(rows["/rate_hz"])[-1] == pytest.approx(25, rel=0.05)
+
+
+def test_view_paces_the_simulation_by_default_even_with_a_duration(tmp_path: Path, capsys) -> None:
+    """--duration used to turn the pacing off silently. Paced, the wall clock cannot run ahead of the sensors'
+    (a lower bound: a busy machine only makes the wall time longer)."""
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    out = tmp_path / "paced.rrd"
+    code, stdout, stderr = run_in_process(capsys, "view", "--sim", "--save", out, "--duration", "0.5")
+    assert code == 0, stderr
+    import re
+
+    pairs = int(re.search(r"viewed (\d+) pair", stdout).group(1))
+    logged, sensed = [], []
+    for chunk in RrdReader(out).stream():
+        if chunk.entity_path == "/agent1/tactile":
+            batch = chunk.to_record_batch()
+            logged += list(batch.column("log_time").cast(pa.int64()).to_numpy(zero_copy_only=False) / 1e9)
+            sensed += list(batch.column("sensor_time").cast(pa.int64()).to_numpy(zero_copy_only=False) / 1e9)
+    assert len(logged) == pairs >= 12  # 0.5 s at 25 Hz: every pair in the file
+    assert max(logged) - min(logged) >= 0.9 * (max(sensed) - min(sensed)) > 0.4
+
+
+def test_no_realtime_needs_the_simulated_rig(capsys) -> None:
+    code, _, stderr = run_in_process(capsys, "view", "--no-realtime", "--duration", "1")
+    assert_one_line_error(code, stderr, "--no-realtime needs --sim")
+    assert code == 2
 
 
 @pytest.fixture(scope="module")
@@ -103,16 +132,16 @@ def recorded_frames(ds: Path) -> list[dict]:
 def test_collect_display_shows_the_pairs_it_records(collected: dict[str, Path]) -> None:
     rows = read_rrd(collected["rrd"])
     recorded = recorded_frames(collected["dataset"])
-    assert len(recorded) == 100
     shown = rows["/agent1/tactile"]
-    assert 0 < len(shown) <= 100 and len(rows["/agent2/tactile"]) == len(shown)
+    # on the simulated rig the routine waits for the file: it holds every recorded pair, in order
+    assert len(recorded) >= 100 and len(shown) == len(rows["/agent2/tactile"]) == len(recorded)
     for agent in (1, 2):
-        measured = {round(f["measured_opening_mm"][agent - 1], 6) for f in recorded}
-        assert {round(o, 6) for o in scalars(rows[f"/openings_mm/agent{agent}"])} <= measured
+        assert scalars(rows[f"/openings_mm/agent{agent}"]) == pytest.approx(
+            [f["measured_opening_mm"][agent - 1] for f in recorded])
         # the grasped foam presses into the gel: the difference from the trial's reference shows it
         assert max(d.mean() for d in images(rows[f"/agent{agent}/difference"])) > 2
-    stamps = [f["sensor_timestamps_s"][0] for f in recorded]
-    assert all(any(math.isclose(r["sensor_time"], s, abs_tol=1e-6) for s in stamps) for r in shown)
+    assert [r["sensor_time"] for r in shown] == pytest.approx([f["sensor_timestamps_s"][0] for f in recorded],
+                                                             abs=1e-6)
     assert any("sub-trial 1" in r["TextLog:text"][0] for r in rows["/status"])
 
 
@@ -120,10 +149,10 @@ def test_dataset_view_replays_a_trial_on_its_recorded_timestamps(collected, tmp_
     out = tmp_path / "trial.rrd"
     code, stdout, stderr = run_in_process(capsys, "dataset", "view", collected["dataset"], "1", "--save", out)
     assert code == 0, stderr
-    assert "trial_001: 100 pair(s)" in stdout
     rows = read_rrd(out)
     recorded = recorded_frames(collected["dataset"])
-    assert len(rows["/agent1/tactile"]) == len(rows["/agent2/tactile"]) == 100  # nothing dropped from a file
+    assert f"trial_001: {len(recorded)} pair(s)" in stdout
+    assert len(rows["/agent1/tactile"]) == len(rows["/agent2/tactile"]) == len(recorded)  # nothing dropped
     for agent in (1, 2):
         assert scalars(rows[f"/openings_mm/agent{agent}"]) == pytest.approx(
             [f["measured_opening_mm"][agent - 1] for f in recorded])
@@ -223,10 +252,11 @@ def test_save_refuses_an_existing_file_unless_forced(tmp_path: Path, capsys) -> 
     (["view", "--sim", "--connect", "rerun+http://127.0.0.1:{port}/proxy"], "no rerun viewer answers there"),
     (["collect", "--sim", "--material", "foam", "--out", "{tmp}/ds", "--display-save", "{tmp}/no/d.rrd"],
      "--display-save"),
-    (["run-controller", "--sim", "--controller", "pd", "--display-save", "{tmp}/no/r.rrd"], "--display-save"),
+    (["run-controller", "--sim", "--object", "wood_block", "--controller", "pd", "--display-save", "{tmp}/no/r.rrd"],
+     "--display-save"),
     (["collect", "--sim", "--material", "foam", "--out", "{tmp}/ds", "--display-save", "{tmp}/kept.rrd"],
      "already exists; pass --force"),
-    (["run-controller", "--sim", "--controller", "pd", "--display-save", "{tmp}/kept.rrd"],
+    (["run-controller", "--sim", "--object", "wood_block", "--controller", "pd", "--display-save", "{tmp}/kept.rrd"],
      "already exists; pass --force"),
     (["dataset", "view", "{tmp}", "--save", "{tmp}/kept.rrd"], "already exists; pass --force"),
     (["collect", "--sim", "--material", "foam", "--out", "{tmp}/ds", "--display-connect", "localhost:9876"],

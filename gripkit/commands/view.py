@@ -43,11 +43,14 @@ def view(
     rig_file: Path | None = typer.Option(None, "--rig", help="Rig file (default: ./gripkit.toml)."),
     save: Path | None = typer.Option(None, "--save", help=SAVE_HELP),
     connect: str | None = typer.Option(None, "--connect", help=CONNECT_HELP),
-    duration: float | None = typer.Option(None, "--duration", help="Stop after this many seconds (default: Ctrl-C)."),
+    duration: float | None = typer.Option(
+        None, "--duration", help="Stop after this many seconds of the rig's clock (default: Ctrl-C)."
+    ),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --save file."),
-    realtime: bool | None = typer.Option(
-        None, "--realtime/--no-realtime",
-        help="With --sim: run the simulation on the wall clock (default: yes without --duration, no with it).",
+    realtime: bool = typer.Option(
+        True, "--realtime/--no-realtime",
+        help="With --sim: pace the simulation to the wall clock, as a rig runs (--no-realtime: as fast as this "
+             "machine goes; a --save file still holds every pair).",
     ),
 ) -> None:
     """Show both sensors side by side with their difference from the no-contact reference (taken at the start:
@@ -61,15 +64,15 @@ def view(
     check("--duration", duration, Span(0, 24 * 3600, "s", low_open=True))  # up to a day, like a hold
     if sim_object is not None and not sim:
         raise UsageError("--object needs --sim (a real rig holds whatever you put in it)")
-    if realtime is not None and not sim:
-        raise UsageError("--realtime needs --sim (a real rig always runs on the wall clock)")
+    if not realtime and not sim:
+        raise UsageError("--no-realtime needs --sim (a real rig always runs on the wall clock)")
     target = check_target(save, connect, force=force)
     with stop_signals_as_interrupt():
-        rig = open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object,
-                       realtime=duration is None if realtime is None else realtime)
+        rig = open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object, realtime=realtime)
         pairs = 0
         try:
-            with live_view(rig, target, "gripkit view") as sink:
+            # nothing else runs here: the view waits for its file rather than leave a pair out of it
+            with live_view(rig, target, "gripkit view", record_may_wait=True) as sink:
                 try:
                     pairs = watch_rig(rig, sink, duration_s=duration)
                 except KeyboardInterrupt:
@@ -136,12 +139,32 @@ def work_display(
 
 
 @contextmanager
-def live_view(rig: Rig, target: ViewTarget, name: str) -> Iterator[ViewSink]:
-    """The rig's stream and its sink for the block; afterwards one line on stderr: frames shown and dropped."""
+def live_view(rig: Rig, target: ViewTarget, name: str, *, record_may_wait: bool | None = None) -> Iterator[ViewSink]:
+    """The rig's stream and its sink for the block; afterwards one line on stderr: what was recorded and shown,
+    and what was left out. The file gets every frame: the producer waits for it when `record_may_wait` (default:
+    on a simulated rig, whose clock does not run on meanwhile), a real rig's routine never does."""
+    import uuid
+
+    from ..clock import SimClock
     from ..view.rerun_log import open_writer
     from ..view.sink import ViewSink
 
-    writer = open_writer(target, [sensor.serial for sensor in rig.sensors], recording_name=name)
-    with ViewSink(writer) as sink:
+    serials = [sensor.serial for sensor in rig.sensors]
+    same = str(uuid.uuid4())  # the file and the live view are one recording
+    writers = {}
+    try:
+        for part in ("live", "recording"):  # a viewer that cannot start is found before the file is created
+            if getattr(target, part) is not None:
+                writers[part] = open_writer(getattr(target, part), serials, recording_name=name, recording_id=same)
+    except BaseException:
+        for opened in writers.values():
+            opened.close()
+        raise
+    waits = isinstance(rig.clock, SimClock) if record_may_wait is None else record_may_wait
+    with ViewSink(writers.get("live"), writers.get("recording"), record_may_wait=waits) as sink:
         yield sink
-    note(log, f"{sink.summary()}; {target.describe()}")
+    note(log, sink.summary(recorded_to=str(target.save), shown_in=_shown_in(target)))
+
+
+def _shown_in(target: ViewTarget) -> str:
+    return f"the viewer at {target.connect}" if target.connect else "the rerun viewer"

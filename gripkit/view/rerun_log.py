@@ -91,11 +91,13 @@ def blueprint(serials: Sequence[str]):  # noqa: ANN201 - rerun.blueprint.Bluepri
     return rrb.Blueprint(rrb.Vertical(rrb.Horizontal(*columns), plots, row_shares=[3, 1]), collapse_panels=True)
 
 
-def open_writer(target: ViewTarget, serials: Sequence[str], *, recording_name: str) -> RerunWriter:
+def open_writer(target: ViewTarget, serials: Sequence[str], *, recording_name: str,
+                recording_id: str | None = None) -> RerunWriter:
     """A recording streamed where `target` says, with the layout sent first; a file that cannot be created or a
-    viewer that cannot be started is one line."""
+    viewer that cannot be started is one line. Two writers given one `recording_id` (the live view and its
+    file) are one recording to a viewer that opens both."""
     rr = require_rerun()
-    stream = rr.RecordingStream(APPLICATION_ID)
+    stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
     sinks = []
     if target.connect is not None:
         sinks.append(rr.GrpcSink(target.connect))

@@ -29,6 +29,18 @@ class ViewTarget:
     def spawn(self) -> bool:
         return self.save is None and self.connect is None
 
+    @property
+    def recording(self) -> ViewTarget | None:
+        """The file part alone (every frame is kept there), None without --save."""
+        return None if self.save is None else ViewTarget(save=self.save)
+
+    @property
+    def live(self) -> ViewTarget | None:
+        """The viewer part alone (a URL, or a viewer spawned here), None when the view only goes to a file."""
+        if self.connect is not None:
+            return ViewTarget(connect=self.connect)
+        return ViewTarget() if self.spawn else None
+
     def describe(self) -> str:
         parts = ([f"recorded to {self.save}"] if self.save else []) + ([f"sent to {self.connect}"] if self.connect
                                                                          else [])
