@@ -40,10 +40,16 @@ def test_collect_json_summary_is_what_the_dataset_holds(tmp_path: Path, capsys: 
         assert entry["duration_s"] > 0 and entry["warnings"] == []
 
 
-def run_with_stderr_on_a_terminal(args: list[str], stdout_file: Path) -> tuple[int, bytes]:
-    """Run the CLI with stderr on a pseudo-terminal and stdout into a file: (exit code, what the terminal got)."""
+def run_with_stderr_on_a_terminal(args: list[str], stdout_file: Path, columns: int = 100) -> tuple[int, bytes]:
+    """Run the CLI with stderr on a pseudo-terminal `columns` wide and stdout into a file: (exit code, what the
+    terminal got)."""
+    import fcntl
+    import struct
+    import termios
+
     leader, follower = pty.openpty()
-    env = {**os.environ, "COLUMNS": "100", "TERM": "xterm"}
+    fcntl.ioctl(follower, termios.TIOCSWINSZ, struct.pack("HHHH", 24, columns, 0, 0))
+    env = {**{k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}, "TERM": "xterm"}
     with stdout_file.open("wb") as stdout:
         proc = subprocess.Popen([sys.executable, "-m", "gripkit.cli", *args], stdout=stdout, stderr=follower,
                                 stdin=subprocess.DEVNULL, env=env)
@@ -73,6 +79,24 @@ def test_collect_draws_its_bars_on_the_terminal_and_keeps_stdout_clean(tmp_path:
     assert b"trial_001" in stdout and b"complete 4/4" in stdout  # the summary table, as plain text
     assert b"trial 2 of 2" in terminal and b"sub-trial" in terminal  # the overall and the sub-trial bar
     assert b"\x1b[" in terminal  # drawn live
+
+
+def test_the_bars_keep_their_width_on_an_80_column_terminal(tmp_path: Path) -> None:
+    """The per-frame readout (openings, rate, lost frames) sat in a column beside the bars and squeezed them to
+    four characters at 80 columns; it is a line of its own under them now."""
+    import re
+
+    code, terminal = run_with_stderr_on_a_terminal([*COLLECT, "--out", str(tmp_path / "ds")], tmp_path / "out.txt",
+                                                   columns=80)
+    assert code == 0, terminal.decode(errors="replace")
+    text = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", terminal.decode(errors="replace"))
+    rows = [line for line in re.split(r"[\r\n]+", text) if "sub-trial" in line]
+    assert rows
+    for row in rows:  # each sub-trial's bar, drawn beside its description (spaces are its unfilled part)
+        bar = re.search(r"sub-trial \d+ +([━╸╺ ]+?) +\d+/\d+", row)
+        assert bar and len(bar.group(1)) >= 25, row
+    assert all(len(line.rstrip()) <= 80 for line in re.split(r"[\r\n]+", text))  # nothing wraps
+    assert "openings" in text and "pairs/s" in text  # the readout is still shown, on its own line
 
 
 def test_collect_without_a_terminal_writes_one_line_per_trial(tmp_path: Path) -> None:

@@ -18,8 +18,8 @@ from gripkit.collect.letac_import import import_letac
 from gripkit.collect.pack import pack_dataset, read_packed
 from gripkit.collect.validate import check_dataset
 from gripkit.errors import UsageError
+from gripkit.figures.trial import plot_trial
 from gripkit.replay import predict_over_trial, replay_summary
-from gripkit.trial_plot import plot_trial
 
 GEL = "tr_{t}_dp_{k}_gel_x_0.22041096300963026_y_-9.2218_gp_{gp}"
 EMPTY = "tr_1_dp_1_empty_x_0_y_0_gp_30"

@@ -21,6 +21,7 @@ from gripkit.collect.dataset import open_dataset
 from gripkit.collect.session import CollectionRequest, run_collection
 from gripkit.drivers.base import SafeState
 from gripkit.errors import ConfigError, DataError, Interrupted, SensorError, UsageError
+from gripkit.figures.trial import plot_trial
 from gripkit.guard import ActivityStopped
 from gripkit.replay import (
     bundle_agent_order,
@@ -29,7 +30,6 @@ from gripkit.replay import (
     replay_summary,
 )
 from gripkit.sim.rig import build_sim_rig, sim_limits
-from gripkit.trial_plot import plot_trial
 from tests.dataset_builder import downgrade_to_v1, small_protocol
 
 PAIRS = 8

@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gripkit.figures.run import run_figure, run_series
 from gripkit.run_log import read_run_log
-from gripkit.run_plot import run_figure, run_series
+from tests.figure_checks import check_figure, check_title, legend_texts
 from tests.test_cli_control import run_in_process as run
 
 
@@ -44,8 +45,6 @@ EVENTS = [{"type": "event", "event": "first_contact", "tick": 1, "agent": 1},
 END = {"type": "end", "result": {"ending": "held"}}
 
 
-
-
 def test_series_are_the_logged_values(tmp_path: Path) -> None:
     log = read_run_log(write_log(tmp_path / "run.jsonl", [START, TICKS[0], TICKS[1], EVENTS[0], *TICKS[2:],
                                                           EVENTS[1], END]))
@@ -70,12 +69,46 @@ def test_the_figure_draws_those_series_and_a_real_rig_has_no_truth_panels(tmp_pa
     axes = {ax.get_label(): ax for ax in figure.axes}
     assert list(axes) == ["openings", "velocity", "contact", "current", "slip", "force"]
     lines = {line.get_label(): line for line in axes["openings"].get_lines()}
-    np.testing.assert_allclose(lines["2 opening"].get_ydata(), [t["status"][1]["opening_mm"] for t in TICKS])
-    np.testing.assert_allclose(lines["1 command"].get_ydata(), [t["commands_mm"][0] for t in TICKS])
+    np.testing.assert_allclose(lines["agent 2 opening"].get_ydata(), [t["status"][1]["opening_mm"] for t in TICKS])
+    np.testing.assert_allclose(lines["agent 1 command"].get_ydata(), [t["commands_mm"][0] for t in TICKS])
+    np.testing.assert_allclose(lines["agent 2 planned (end of horizon)"].get_ydata()[2:], [38.25, 37.75])
     force = {line.get_label(): line for line in axes["force"].get_lines()}
-    np.testing.assert_allclose(force["1 force"].get_ydata(), [0, 1, 2, 3])
+    np.testing.assert_allclose(force["agent 1 force"].get_ydata(), [0, 1, 2, 3])
+    check_figure(figure)
     real = read_run_log(write_log(tmp_path / "real.jsonl", [START, *[{**t, "truth": None} for t in TICKS], END]))
     assert [ax.get_label() for ax in run_figure(real).axes] == ["openings", "velocity", "contact", "current"]
+
+
+def test_a_pd_run_has_no_predicted_line_and_a_flat_panel_is_left_out(tmp_path: Path) -> None:
+    """PD plans nothing: its figure listed "1 predicted" lines it did not have. A world that never slipped gives
+    a panel of zeros: left out, and named at the foot."""
+    pd = [{**t, "plan_mm": None, "truth": {**t["truth"], "agents": [{"slip_mm": 0.0, "normal_force_n": 1.0 * k},
+                                                                     {"slip_mm": 0.0, "normal_force_n": 2.0}]}}
+          for k, t in enumerate(TICKS)]
+    figure = run_figure(read_run_log(write_log(tmp_path / "pd.jsonl", [START, *pd, END])))
+    axes = {ax.get_label(): ax for ax in figure.axes}
+    assert list(axes) == ["openings", "velocity", "contact", "current", "force"]
+    assert not any("planned" in line.get_label() or "predicted" in line.get_label()
+                   for line in axes["openings"].get_lines())
+    assert not any("planned" in text or "predicted" in text for text in legend_texts(figure))
+    assert figure._supxlabel.get_text() == "not drawn: true slip: 0 mm throughout"
+    check_figure(figure)
+
+
+def test_events_close_together_share_one_numbered_mark_whose_key_names_them(tmp_path: Path) -> None:
+    """Rotated labels of events a tick apart printed over each other; now each group of close events is one
+    number over the openings, and the legend says what it was and when."""
+    events = [{"type": "event", "event": "first_contact", "tick": 1, "agent": 1},
+              {"type": "event", "event": "first_contact", "tick": 1, "agent": 2},
+              {"type": "event", "event": "approach_done", "tick": 1},
+              {"type": "event", "event": "stable_grasp", "tick": 3}]
+    figure = run_figure(read_run_log(write_log(tmp_path / "run.jsonl", [START, *TICKS, *events, END])))
+    top = next(ax for ax in figure.axes if ax.get_label() == "openings")
+    assert [t.get_text() for t in top.texts] == ["1", "2"]
+    assert "event 1 at 0.04 s: first contact (agents 1, 2); approach done" in legend_texts(figure)
+    assert "event 2 at 0.24 s: stable grasp" in legend_texts(figure)
+    check_figure(figure)
+    assert check_title(figure) == "pd controller · held"  # no file name
 
 
 def test_plot_of_a_real_run_in_three_formats(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -11,9 +12,11 @@ import pytest
 
 from gripkit.collect.dataset import DatasetWriter, open_dataset
 from gripkit.errors import UsageError
-from gripkit.trial_plot import plot_trial, trial_figure, trial_series
+from gripkit.figures.trial import plot_trial, trial_figure, trial_series
 from tests.dataset_builder import RIG, small_protocol, write_trial
+from tests.figure_checks import check_figure, legend_texts
 from tests.test_cli_control import run_in_process as run
+from tests.test_letac_import import tree  # noqa: F401 - the fixture: a small LeTac-MPC tree
 
 PAIRS = 4
 MAGIC = {".png": b"\x89PNG\r\n\x1a\n", ".pdf": b"%PDF", ".svg": b"<svg"}
@@ -32,11 +35,13 @@ def frames_json(dataset: Path) -> list[dict]:
     return [json.loads(p.read_text()) for p in sorted((dataset / "trial_001").glob("sub_*/frames.json"))]
 
 
-
-
 def lines_of(figure, axes_label: str) -> dict:  # noqa: ANN001 - a matplotlib Figure
     (ax,) = [ax for ax in figure.axes if ax.get_label() == axes_label]
     return {line.get_label(): line for line in ax.get_lines()}
+
+
+def lines_of_any(figure, axes_label: str) -> bool:  # noqa: ANN001
+    return any(ax.get_label() == axes_label for ax in figure.axes)
 
 
 def finite(values) -> np.ndarray:  # noqa: ANN001
@@ -56,8 +61,7 @@ def test_series_are_the_recorded_values_in_seconds_with_the_pauses_kept(dataset:
     np.testing.assert_allclose(series.velocity_mm_s, [f["velocity_mm_s"] for f in raw])
     np.testing.assert_allclose(series.current_ma, [f["current_ma"] for f in raw])
     np.testing.assert_array_equal(series.slip, [f["slip"] for f in raw])
-    np.testing.assert_allclose(series.target_mm, [f for sub in frames_json(dataset) for f in
-                                                  [[sub["labels_mm"]["1"], sub["labels_mm"]["2"]]] * PAIRS])
+    np.testing.assert_allclose(series.target_mm, [f["target_mm"] for f in raw])  # each frame's, by the rule
 
 
 def test_the_figure_draws_exactly_those_series(dataset: Path) -> None:
@@ -66,15 +70,16 @@ def test_the_figure_draws_exactly_those_series(dataset: Path) -> None:
     figure = trial_figure(trial)
     openings = lines_of(figure, "openings")
     for agent in (1, 2):
-        line = openings[f"{agent} opening"]
+        line = openings[f"agent {agent} opening"]
         np.testing.assert_allclose(finite(line.get_ydata()), series.opening_mm[:, agent - 1])
         np.testing.assert_allclose(finite(line.get_xdata()), series.time_s)
         assert np.isnan(line.get_ydata()).sum() == 3, "a break between each of the four sub-trials"
-        np.testing.assert_allclose(finite(openings[f"{agent} target"].get_ydata()), series.target_mm[:, agent - 1])
-        np.testing.assert_allclose(finite(lines_of(figure, "velocity")[f"{agent} velocity"].get_ydata()),
-                                   series.velocity_mm_s[:, agent - 1])
-        np.testing.assert_allclose(finite(lines_of(figure, "current")[f"{agent} current"].get_ydata()),
+        np.testing.assert_allclose(finite(openings[f"agent {agent} target"].get_ydata()),
+                                   series.target_mm[:, agent - 1])
+        np.testing.assert_allclose(finite(lines_of(figure, "current")[f"agent {agent} current"].get_ydata()),
                                    series.current_ma[:, agent - 1])
+    assert not series.velocity_mm_s.any() and not lines_of_any(figure, "velocity")  # 0 mm/s throughout: no panel
+    assert figure._supxlabel.get_text() == "not drawn: velocity: 0 mm/s throughout"
     strip = {ax.get_label(): ax for ax in figure.axes if ax.get_label().startswith("frame ")}
     assert set(strip) == {f"frame {a} {n}" for a in (1, 2) for n in ("reference", "slip onset", "last")}
     reference = strip["frame 1 reference"].get_images()[0].get_array()
@@ -82,8 +87,61 @@ def test_the_figure_draws_exactly_those_series(dataset: Path) -> None:
     last_sub = trial.sub_trials()[-1]
     np.testing.assert_array_equal(strip["frame 2 last"].get_images()[0].get_array(),
                                   last_sub.load_images(last_sub.frames[-1].index)[1])
-    onset = int(np.flatnonzero(series.slip[:, 0])[0])
-    assert f"at {series.time_s[onset]:.2f}s" in strip["frame 1 slip onset"].get_title()
+    assert not series.slip.any()  # these trials record opening steps only: no slip frame to show
+    assert [t.get_text() for t in strip["frame 1 slip onset"].texts] == ["no slip frame"]
+    assert strip["frame 2 last"].get_title() == f"agent 2 · last frame\nsub-trial 4, frame {PAIRS - 1}, " \
+                                                f"{series.time_s[-1]:.2f} s"
+    check_figure(figure)
+
+
+def test_a_trial_figure_passes_a_reviewers_checks(dataset: Path) -> None:
+    """Agents named in legends and titles ("agent 1 opening", not "1 opening"), one colour per agent in every
+    panel, units on every axis, no label printed over another, no file name in the title, thumbnails wide
+    enough to see a gel's markers."""
+    figure = trial_figure(open_dataset(dataset).trial("1"))
+    check_figure(figure)
+    assert "trial 1 · wood" in figure._suptitle.get_text()
+    assert all(t.startswith(("agent 1", "agent 2")) for t in legend_texts(figure))
+
+
+def test_a_panel_with_nothing_in_it_is_not_drawn_and_the_figure_says_so(tmp_path: Path, capsys) -> None:
+    """The simulated rig reports no motor current: a flat 0 mA panel is left out, and named at the foot."""
+    code, _, err = run(capsys, "collect", "--sim", "--material", "foam", "--trials", "1", "--seed", "2",
+                       "--out", tmp_path / "ds", "-q")
+    assert code == 0, err
+    trial = open_dataset(tmp_path / "ds").trial("1")
+    assert not any(c for sub in trial.sub_trials() for f in sub.frames for c in f.current_ma)
+    figure = trial_figure(trial)
+    assert [ax.get_label() for ax in figure.axes if not ax.get_label().startswith("frame ")] == ["openings",
+                                                                                                "velocity"]
+    assert figure._supxlabel.get_text() == "not drawn: current: 0 mA throughout"
+    onset = next(ax for ax in figure.axes if ax.get_label() == "frame 1 slip onset").get_title()
+    assert re.fullmatch(r"agent 1 · slip onset\nsub-trial 1, frame \d+, \d+\.\d\d s", onset), onset
+    check_figure(figure)
+
+
+def test_an_imported_one_sensor_trial_without_times_says_frame_not_at(tree: Path, tmp_path: Path) -> None:  # noqa: F811
+    """A LeTac-MPC import: one sensor, no capture times, no current. Frames are named by number ("frame 2"),
+    never "at 2.00" without a unit, and the empty current panel is left out."""
+    from gripkit.collect.letac_import import import_letac
+
+    figure = trial_figure(open_dataset(import_letac(tree, tmp_path / "ds").out).trial(1))
+    panels = [ax.get_label() for ax in figure.axes if not ax.get_label().startswith("frame ")]
+    assert panels == ["openings"]  # no velocity, no current
+    assert figure._supxlabel.get_text() == "not drawn: velocity: 0 mm/s throughout; current: not recorded"
+    titles = [ax.get_title() for ax in figure.axes if ax.get_label().startswith("frame ")]
+    assert len(titles) == 3 and not any(" at " in t or re.search(r"\d\.\d\d", t) for t in titles)
+    assert titles[2] == "agent 1 · last frame\nsub-trial 1, frame 2"
+    assert figure.axes[0].get_xlabel().startswith("frame (no capture times")
+    check_figure(figure)
+
+
+def test_sub_trial_labels_shorten_where_a_sub_trial_is_short() -> None:
+    from gripkit.figures.trial import sub_trial_label
+
+    assert sub_trial_label(2, 1, 0.25) == "sub-trial 2 · agent 1 active"
+    assert sub_trial_label(2, 1, 0.1) == "2 · agent 1"
+    assert sub_trial_label(2, 1, 0.02) == "2"
 
 
 @pytest.mark.parametrize("suffix", [".png", ".pdf", ".svg"])

@@ -12,8 +12,15 @@ Counter = Callable[[int, int], None]
 """(done, total): called as the work goes."""
 
 
-def bar_progress(*extra: Any, transient: bool = False) -> Any:  # noqa: ANN401 - rich.progress.Progress, lazily
-    """A rich `Progress` on stderr with gripkit's columns (description, bar, n of N, elapsed, ETA) and `extra`."""
+DESCRIPTION_MAX = 24
+"""Characters of a bar's description at most ("  trial_001 sub-trial 1"): with the counts and times beside it,
+the bar keeps about 30 of 80 columns."""
+
+
+def bar_progress(*, transient: bool = False) -> Any:  # noqa: ANN401 - rich.progress.Progress, lazily
+    """A rich `Progress` on stderr with gripkit's columns (description, bar, n of N, elapsed, ETA), and a status
+    line under the bars (`progress.status = "..."`). Anything that changes per frame goes on that line, never in
+    a column: a wide column squeezed the bars to four characters on an 80-column terminal."""
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -22,9 +29,21 @@ def bar_progress(*extra: Any, transient: bool = False) -> Any:  # noqa: ANN401 -
         TimeElapsedColumn,
         TimeRemainingColumn,
     )
+    from rich.table import Column
+    from rich.text import Text
 
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    TimeRemainingColumn(), *extra, console=stderr_console(), transient=transient)
+    class StatusProgress(Progress):
+        status = ""
+
+        def get_renderables(self):  # noqa: ANN202 - rich's renderables
+            yield self.make_tasks_table(self.tasks)
+            if self.status:
+                yield Text(self.status, no_wrap=True, overflow="ellipsis")
+
+    description = TextColumn("{task.description}", table_column=Column(no_wrap=True, overflow="ellipsis",
+                                                                       max_width=DESCRIPTION_MAX))
+    return StatusProgress(description, BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
+                          console=stderr_console(), transient=transient)
 
 
 @contextmanager

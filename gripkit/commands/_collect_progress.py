@@ -37,11 +37,9 @@ class CollectProgress:
     def __enter__(self) -> CollectProgress:
         logging.getLogger("gripkit").addHandler(self._catcher)
         if self.live:
-            from rich.progress import TextColumn
-
-            self._progress = bar_progress(TextColumn("{task.fields[info]}"))
+            self._progress = bar_progress()
             self._progress.start()
-            self._overall = self._progress.add_task(f"trial 1 of {self.trials}", total=self.total_pairs, info="")
+            self._overall = self._progress.add_task(f"trial 1 of {self.trials}", total=self.total_pairs)
         return self
 
     def update(self, p) -> None:  # noqa: ANN001 - gripkit.collect.runner.FrameProgress
@@ -59,12 +57,11 @@ class CollectProgress:
         self._done_pairs += 1
         if self._progress is None:
             return
-        info = (f"agent {p.active_agent} active  {p.openings_mm[0]:6.2f} / {p.openings_mm[1]:6.2f} mm  "
-                f"{p.rate_hz:5.1f} pairs/s  lost {p.dropped_frames}")
+        self._progress.status = (f"  agent {p.active_agent} active   openings {p.openings_mm[0]:.2f} / "
+                                 f"{p.openings_mm[1]:.2f} mm   {p.rate_hz:4.1f} pairs/s   lost {p.dropped_frames}")
         if self._task is None:
-            self._task = self._progress.add_task(f"  {p.trial} sub-trial {p.sub_trial}",
-                                                 total=p.frames_per_sub_trial, info=info)
-        self._progress.update(self._task, completed=p.frame + 1, info=info)
+            self._task = self._progress.add_task(f"  {p.trial} sub-trial {p.sub_trial}", total=p.frames_per_sub_trial)
+        self._progress.update(self._task, completed=p.frame + 1)
         self._progress.update(self._overall, completed=self._done_pairs,
                               description=f"trial {self._trial_index} of {self.trials}")
 

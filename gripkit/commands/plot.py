@@ -23,8 +23,8 @@ def plot(
 ) -> None:
     """Plot a run's openings, commands, predictions, phases, velocities, contact, currents and (simulated) truth."""
     from ..figures import check_dpi, check_plot_file
+    from ..figures.run import plot_run
     from ..run_log import read_run_log
-    from ..run_plot import plot_run
 
     check_dpi(dpi)
     check_plot_file(out, "--out", force=force)

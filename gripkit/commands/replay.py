@@ -44,8 +44,8 @@ def replay(
     """Summarise a recorded trial; optionally run a controller over it, plot it, or replay it on a rig."""
     from ..collect.dataset import open_dataset
     from ..errors import UsageError
+    from ..figures.trial import plot_trial
     from ..replay import check_replay_out_dir, check_replayable_on_rig, predict_over_trial, replay_summary
-    from ..trial_plot import plot_trial
 
     if not on_rig:
         given = [name for name, value in (("--sim", sim), ("--object", sim_object), ("--rig", rig_file),

@@ -1,44 +1,33 @@
-"""Opening traces of both grippers per object (the paper's Fig. 4) as one picture (matplotlib, Agg backend)."""
+"""Opening traces of both grippers per object and controller (the paper's Fig. 4), drawn by
+`gripkit.figures.traces` in gripkit's one figure style."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
 
+from ..errors import DataError, UsageError
 from .runs import RunResult
-
-COLOURS = {"two-agent": "tab:blue", "single": "tab:orange", "pd": "tab:green", "model-mpc": "tab:red"}
 
 
 def write_traces(
     results: Sequence[RunResult], objects: Sequence[str], controllers: Sequence[str], path: Path
 ) -> None:
-    """One panel per object: for each controller its first finished run, agent 1 solid and agent 2 dashed, the
-    hand-over marked with a dot; time from the run's first tick."""
-    import matplotlib
+    """For each object and controller its first run with a trace; written atomically (a file that cannot be
+    written is a DataError: the evaluation itself has finished)."""
+    from ..figures import save_figure
+    from ..figures.traces import TracePanel, traces_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(len(objects), 1, figsize=(8, 2.4 * len(objects)), squeeze=False, sharex=True)
-    for ax, obj in zip(axes[:, 0], objects, strict=True):
+    panels = []
+    for obj in objects:
         for controller in controllers:
             run = next((r for r in results if r.spec.object_name == obj and r.spec.controller == controller
                         and r.trace.time_s), None)
-            if run is None:
-                continue
-            trace, colour = run.trace, COLOURS.get(controller)
-            label = f"{controller} (run {run.spec.index}: {run.outcome.value})"
-            ax.plot(trace.time_s, trace.opening_1_mm, color=colour, label=label)
-            ax.plot(trace.time_s, trace.opening_2_mm, color=colour, linestyle="--")
-            if trace.handover_s is not None:
-                at = min(range(len(trace.time_s)), key=lambda k: abs(trace.time_s[k] - trace.handover_s))
-                ax.plot([trace.time_s[at]], [trace.opening_1_mm[at]], "o", color=colour, markersize=4)
-        ax.set_title(obj, fontsize=9)
-        ax.set_ylabel("opening (mm)")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=6, loc="upper right")
-    axes[-1, 0].set_xlabel("time (s); solid agent 1, dashed agent 2, dot: hand-over to the controller")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+            if run is not None:
+                trace = run.trace
+                panels.append(TracePanel(obj, controller, f"run {run.spec.index}: {run.outcome.value}", trace.time_s,
+                                         (trace.opening_1_mm, trace.opening_2_mm), trace.handover_s))
+    try:
+        save_figure(traces_figure(panels, objects, controllers), path, dpi=110)
+    except UsageError as exc:
+        raise DataError(str(exc)) from None

@@ -1,6 +1,6 @@
 """Look back at a recorded trial: summarise it, run a controller over its frames, replay it on a rig.
 
-Each piece is callable from Python exactly as `gripkit replay` calls it; `gripkit.trial_plot` draws them on one
+Each piece is callable from Python exactly as `gripkit replay` calls it; `gripkit.figures.trial` draws them on one
 time axis. Everything callers use is importable from here.
 """
 

@@ -7,7 +7,8 @@ contact area against the loop's thresholds, the motor currents, and on the simul
 (slip and normal force), which the controller never sees.
 
 `run_series` holds every plotted number and `run_figure` draws exactly those, so tests compare the figure with
-the log. matplotlib is imported by `gripkit.figures` only when a figure is drawn.
+the log. Only what the run has is drawn: no "predicted" line for a controller that plans nothing (PD), no panel of
+zeros (the foot of the figure names what was left out and why). The look is `gripkit.figures.style`'s.
 """
 
 from __future__ import annotations
@@ -19,15 +20,17 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .figures import DEFAULT_DPI, new_figure, save_figure
-from .run_log import RunLog
+from ..run_log import RunLog
+from . import style
+from .output import DEFAULT_DPI, new_figure, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-COLOURS = {1: "tab:blue", 2: "tab:orange"}
-PHASE_COLOURS = {"start": "0.85", "approach": "tab:olive", "grasp": "tab:green", "hold": "tab:purple"}
+PANELS = {"velocity": ("velocity (mm/s)", "mm/s"), "contact": ("contact area (px)", "px"),
+          "current": ("current (mA)", "mA"), "slip": ("true slip (mm)", "mm"), "force": ("true normal force (N)", "N")}
+"""The panels under the openings, in order: y label and unit. slip and force are the simulated world's truth."""
 
 
 @dataclass(frozen=True)
@@ -91,53 +94,65 @@ def plot_run(log: RunLog, path: Path, *, dpi: int = DEFAULT_DPI) -> Path:
 
 
 def run_figure(log: RunLog) -> Figure:
-    """The figure of `run_series`; each axes is labelled ("openings", "velocity", "contact", "current",
-    "slip", "force") and each line carries its series' name, so callers can find them."""
+    """The figure of `run_series`; each axes is labelled ("openings", "velocity", "contact", "current", "slip",
+    "force") and each line carries its legend entry ("agent 1 opening"), so callers can find them."""
     series = run_series(log)
-    panels = ["openings", "velocity", "contact", "current"] + (["slip", "force"] if series.slip_mm is not None else [])
-    ratios = [2.2] + [1.0] * (len(panels) - 1)
-    figure = new_figure(12.0, 1.2 + 1.3 * sum(ratios))
-    grid = figure.add_gridspec(len(panels), 1, height_ratios=ratios)
+    values = {"velocity": series.velocity_mm_s, "contact": series.contact_px, "current": series.current_ma,
+              "slip": series.slip_mm, "force": series.force_n}
+    wanted = [name for name in PANELS if name not in ("slip", "force") or series.slip_mm is not None]
+    panels = [name for name in wanted if style.has_values(values[name])]
+    left_out = [f"{PANELS[name][0].split(' (')[0]}: {style.why_left_out(values[name], PANELS[name][1])}"
+                for name in wanted if name not in panels]
+    ratios = [2.4] + [1.0] * len(panels)
+    figure = new_figure(12.0, 1.4 + 1.3 * sum(ratios))
+    grid = figure.add_gridspec(len(ratios), 1, height_ratios=ratios)
     axes = [figure.add_subplot(grid[0])]
-    axes += [figure.add_subplot(grid[k], sharex=axes[0]) for k in range(1, len(panels))]
-    name = log.start.get("sim_object") or ("simulated rig" if (log.start.get("rig") or {}).get("simulated") else "")
-    figure.suptitle(f"{log.path.name}  {log.start.get('controller', '?')} controller"
-                    f"{'  ' + str(name) if name else ''}  ({log.outcome})", x=0.01, ha="left", fontsize=11)
+    axes += [figure.add_subplot(grid[k], sharex=axes[0]) for k in range(1, len(ratios))]
+    figure.suptitle(_title(log), x=0.01, ha="left", fontsize=11)
     agents = range(1, series.opening_mm.shape[1] + 1)
     top = axes[0]
     top.set_label("openings")
+    planned = np.isfinite(series.predicted_mm).any()
     for agent in agents:
-        i, colour = agent - 1, COLOURS.get(agent, "k")
-        top.plot(series.time_s, series.opening_mm[:, i], color=colour, lw=1.6, label=f"{agent} opening")
-        top.plot(series.time_s, series.command_mm[:, i], color=colour, lw=1.0, ls="--", label=f"{agent} command")
-        top.plot(series.time_s, series.predicted_mm[:, i], color=colour, lw=1.0, ls=":", label=f"{agent} predicted")
-    top.set_ylabel("opening (mm)")
-    values = {"velocity": series.velocity_mm_s, "contact": series.contact_px, "current": series.current_ma,
-              "slip": series.slip_mm, "force": series.force_n}
-    units = {"velocity": "velocity (mm/s)", "contact": "contact (px)", "current": "current (mA)",
-             "slip": "true slip (mm)", "force": "true force (N)"}
-    for ax, panel in zip(axes[1:], panels[1:], strict=True):
+        i = agent - 1
+        style.plot_agent(top, series.time_s, series.opening_mm[:, i], agent, "measured",
+                         label=style.series_label(agent, "opening"))
+        style.plot_agent(top, series.time_s, series.command_mm[:, i], agent, "command")
+        if planned:  # a PD or model-MPC run plans nothing: no line, no legend entry
+            style.plot_agent(top, series.time_s, series.predicted_mm[:, i], agent, "predicted",
+                             label=style.series_label(agent, "planned (end of horizon)"))
+    style.axis_label(top, "opening (mm)")
+    for ax, panel in zip(axes[1:], panels, strict=True):
         ax.set_label(panel)
         for agent in agents:
-            ax.plot(series.time_s, values[panel][:, agent - 1], color=COLOURS.get(agent, "k"), lw=1.2,
-                    label=f"{agent} {panel}")
-        ax.set_ylabel(units[panel], fontsize=8)
-        if not np.isfinite(values[panel]).any():
-            ax.text(0.5, 0.5, "not logged", transform=ax.transAxes, ha="center", va="center", color="0.5")
-    for label, px in series.thresholds_px.items():
-        axes[2].axhline(px, color="0.4", lw=0.8, ls="--", label=f"{label} {px:g} px")
+            style.plot_agent(ax, series.time_s, values[panel][:, agent - 1], agent, "measured",
+                             label=style.series_label(agent, panel))
+        style.axis_label(ax, PANELS[panel][0])
+        if panel == "contact":
+            for label, px in series.thresholds_px.items():
+                ax.axhline(px, color=style.OTHER_COLOUR, lw=0.8, ls="--", label=f"{label} threshold {px:g} px")
+            style.legend_beside(ax)
+    span = float(series.time_s[-1] - series.time_s[0]) if len(series.time_s) > 1 else 1.0
+    groups = [(t, _named(texts)) for t, texts in style.event_groups(series.events, span)]
+    key = style.mark_events(axes, groups)
     for ax in axes:
         _phases(ax, series)
-        for t, _text in series.events:
-            ax.axvline(t, color="0.35", lw=0.8, ls=":")
-        ax.grid(True, color="0.9")
-        ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
+        style.grid(ax)
         if ax is not axes[-1]:
             ax.tick_params(labelbottom=False)
-    for t, text in _merged(series.events):
-        top.text(t, 1.01, text, transform=top.get_xaxis_transform(), fontsize=7, rotation=20, va="bottom")
-    axes[-1].set_xlabel("time since the run started (s)")
+    for line in key:  # the events' numbers, explained beside the openings
+        top.plot([], [], " ", label=line)
+    style.legend_beside(top)
+    axes[-1].set_xlabel("time since the run started (s)", fontsize=style.LABEL_FONT)
+    style.not_drawn(figure, left_out)
     return figure
+
+
+def _title(log: RunLog) -> str:
+    """Controller, object and outcome; never the log's file name (a figure outlives its file)."""
+    held = log.start.get("sim_object") or ("simulated rig" if (log.start.get("rig") or {}).get("simulated") else "")
+    parts = [f"{log.start.get('controller', '?')} controller", str(held) if held else "", str(log.outcome)]
+    return " · ".join(p for p in parts if p)
 
 
 def _phases(ax: Axes, series: RunSeries) -> None:
@@ -152,7 +167,8 @@ def _phases(ax: Axes, series: RunSeries) -> None:
         end = series.time_s[k] if k < len(series.phase) else series.time_s[-1]
         label = phase if labelled and phase not in seen else "_nolegend_"
         seen.add(phase)
-        ax.axvspan(series.time_s[start], end, color=PHASE_COLOURS.get(phase, "0.8"), alpha=0.08, lw=0, label=label)
+        ax.axvspan(series.time_s[start], end, color=style.PHASE_COLOURS.get(phase, "0.8"), alpha=0.08, lw=0,
+                   label=label if label == "_nolegend_" else f"{phase} phase")
         start = k
 
 
@@ -171,17 +187,17 @@ def _events(log: RunLog, times: np.ndarray) -> list[tuple[float, str]]:
     return found
 
 
-def _merged(events: list[tuple[float, str]]) -> list[tuple[float, str]]:
-    """Events of one tick as one label ("first contact 1, 2"), so their texts do not overprint."""
-    merged: dict[float, list[str]] = {}
-    for t, text in events:
-        merged.setdefault(t, []).append(text)
-    out = []
-    for t, texts in merged.items():
-        head = texts[0].rsplit(" ", 1)[0]
-        same = len(texts) > 1 and all(x.rsplit(" ", 1)[0] == head and x[-1].isdigit() for x in texts)
-        out.append((t, head + " " + ", ".join(x.rsplit(" ", 1)[1] for x in texts) if same else "; ".join(texts)))
-    return out
+def _named(texts: list[str]) -> list[str]:
+    """One group's events with their agents named once: "first contact (agents 1, 2)", "stable grasp"."""
+    by_what: dict[str, list[str]] = {}
+    for text in texts:
+        what, _, agent = text.rpartition(" ")
+        if what and agent.isdigit():
+            by_what.setdefault(what, []).append(agent)
+        else:
+            by_what.setdefault(text, [])
+    return [what if not agents else f"{what} (agent{'s' if len(agents) > 1 else ''} {', '.join(agents)})"
+            for what, agents in by_what.items()]
 
 
 def _plan_end(tick: dict[str, Any]) -> list[Any] | None:

@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .errors import UsageError
+from ..errors import UsageError
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -52,7 +52,7 @@ def plot_format(path: Path, option: str = "plot file") -> str:
 
 
 def check_dpi(dpi: int, option: str = "--dpi") -> None:
-    from .commands._numbers import check_range
+    from ..commands._numbers import check_range
 
     check_range(option, dpi, *DPI_RANGE, "dpi", integer=True)
 
@@ -60,7 +60,7 @@ def check_dpi(dpi: int, option: str = "--dpi") -> None:
 def check_plot_file(path: Path, option: str, *, force: bool) -> None:
     """Everything that would stop the figure being written, checked before any work: the extension, the
     folder, an existing file without `force`, a path that cannot be opened for writing, and matplotlib."""
-    from .commands._outputs import check_output_file
+    from ..commands._outputs import check_output_file
 
     plot_format(path, option)
     check_output_file(path, option, force=force)

@@ -6,7 +6,8 @@ the slip frames shaded, the controller's predicted target and its error, velocit
 replay on a rig where there was one, and beside them each sensor's reference, slip-onset and last frame.
 
 `trial_series` holds every plotted number and `trial_figure` draws exactly those, so tests compare the figure
-with the trial, not pixels. matplotlib is imported by `gripkit.figures` only when a figure is drawn.
+with the trial, not pixels; a panel with nothing in it (no current on the simulated rig or an imported dataset) is
+not drawn, and the foot of the figure says so. The look is `gripkit.figures.style`'s.
 """
 
 from __future__ import annotations
@@ -17,20 +18,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .figures import DEFAULT_DPI, new_figure, save_figure
+from . import style
+from .output import DEFAULT_DPI, new_figure, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from .collect.dataset import Trial
-    from .replay import RigReplayResult, TrialFrame, TrialPredictions
+    from ..collect.dataset import Trial
+    from ..replay import RigReplayResult, TrialFrame, TrialPredictions
 
 UNTIMED_GAP_FRAMES = 3
 """Without capture times (an imported dataset) frames are placed by index, sub-trials this many apart."""
-COLOURS = {1: "tab:blue", 2: "tab:orange"}
-PREDICTION_COLOURS = {1: "tab:cyan", 2: "tab:red"}
-RIG_COLOURS = {1: "tab:purple", 2: "tab:brown"}
 
 
 @dataclass(frozen=True)
@@ -60,7 +59,7 @@ class TrialSeries:
 def trial_series(
     trial: Trial, predictions: TrialPredictions | None = None, rig_result: RigReplayResult | None = None
 ) -> TrialSeries:
-    from .replay import frame_targets_mm, trial_frames
+    from ..replay import frame_targets_mm, trial_frames
 
     frames = trial_frames(trial)
     agents = tuple(range(1, trial.dataset.agents + 1))
@@ -122,37 +121,47 @@ def plot_trial(
 def trial_figure(
     trial: Trial, *, predictions: TrialPredictions | None = None, rig_result: RigReplayResult | None = None
 ) -> Figure:
-    """The figure of `trial_series`; each axes is labelled ("openings", "velocity", "current", "error",
-    "rig", "frame 1 reference" ...) and each line carries its series' name, so callers can find them."""
+    """The figure of `trial_series`; each axes is labelled ("openings", "velocity", "current", "error", "rig",
+    "frame 1 reference" ...) and each line carries its legend entry ("agent 1 opening"), so callers can find them."""
     series = trial_series(trial, predictions, rig_result)
-    extras = [name for name, data in (("error", series.prediction_error_mm), ("rig", series.rig_difference_mm))
-              if data is not None]
-    figure = new_figure(12.0, 4.8 + 2.0 * len(extras))
-    columns = figure.add_gridspec(1, 2, width_ratios=(2.6, 1.0))
-    ratios = (2.2, 1.0, 1.0, *([1.2] * len(extras)))
-    left = columns[0].subgridspec(len(ratios), 1, height_ratios=ratios)
-    axes = [figure.add_subplot(left[0])]
-    axes += [figure.add_subplot(left[k], sharex=axes[0]) for k in range(1, len(ratios))]
-    title = f"{trial.name}  {trial.material}"
-    if predictions is not None:
-        title += f"  ({predictions.kind} controller {Path(predictions.weights).name})"
-    figure.suptitle(title, x=0.01, ha="left", fontsize=11)
+    panels = [("velocity", series.velocity_mm_s, "velocity (mm/s)", "mm/s"),
+              ("current", series.current_ma, "current (mA)", "mA")]
+    if series.prediction_error_mm is not None:
+        panels.append(("error", series.prediction_error_mm, "predicted −\nlabel (mm)", "mm"))
+    if series.rig_difference_mm is not None:
+        panels.append(("rig", series.rig_difference_mm, "rig −\nrecording (mm)", "mm"))
+    left_out = [f"{name}: {style.why_left_out(values, unit)}" for name, values, _, unit in panels
+                if not style.has_values(values) and name in ("velocity", "current")]
+    panels = [p for p in panels if style.has_values(p[1]) or p[0] not in ("velocity", "current")]
+    ratios = (2.4, *([1.0] * len(panels)))
+    thumbs = len(series.agents) * 3
+    figure = new_figure(12.0, 1.0 + 1.25 * sum(ratios) + 2.1)
+    rows = figure.add_gridspec(2, 1, height_ratios=(1.25 * sum(ratios), 2.1))
+    plots = rows[0].subgridspec(len(ratios), 1, height_ratios=ratios)
+    axes = [figure.add_subplot(plots[0])]
+    axes += [figure.add_subplot(plots[k], sharex=axes[0]) for k in range(1, len(ratios))]
+    figure.suptitle(_title(trial, predictions), x=0.01, ha="left", fontsize=11)
     _openings(axes[0], series)
-    _per_agent(axes[1], series, series.velocity_mm_s, "velocity", "velocity (mm/s)")
-    _per_agent(axes[2], series, series.current_ma, "current", "current (mA)")
-    for ax, name in zip(axes[3:], extras, strict=True):
-        if name == "error":
-            _per_agent(ax, series, series.prediction_error_mm, "error", "predicted − label (mm)", PREDICTION_COLOURS)
-        else:
-            _per_agent(ax, series, series.rig_difference_mm, "rig", "rig − recording (mm)", RIG_COLOURS, (1, 2))
+    for ax, (name, values, y_label, _) in zip(axes[1:], panels, strict=True):
+        _per_agent(ax, series, values, name, y_label)
     for ax in axes:
         _sub_trial_marks(ax, series, labelled=ax is axes[0])
-        ax.grid(True, color="0.9")
+        style.grid(ax)
         if ax is not axes[-1]:
             ax.tick_params(labelbottom=False)
-    axes[-1].set_xlabel("time (s)" if series.timed else "frame (no capture times; sub-trials set apart)")
-    _frame_strip(figure, columns[1], trial, series)
+    axes[-1].set_xlabel("time since the first frame (s)" if series.timed
+                        else "frame (no capture times were recorded; sub-trials set apart)", fontsize=style.LABEL_FONT)
+    _frame_strip(figure, rows[1].subgridspec(1, max(thumbs, 3)), trial, series)
+    style.not_drawn(figure, left_out)
     return figure
+
+
+def _title(trial: Trial, predictions: TrialPredictions | None) -> str:
+    held = trial.meta.get("sim_object")
+    title = f"trial {trial.number} · {trial.material}" + (f" ({held})" if held and held != trial.material else "")
+    if predictions is not None:
+        title += f" · with the predictions of the {predictions.kind} controller"
+    return title
 
 
 def with_breaks(series: TrialSeries, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -164,79 +173,98 @@ def with_breaks(series: TrialSeries, values: np.ndarray) -> tuple[np.ndarray, np
 
 
 def _openings(ax: Axes, series: TrialSeries) -> None:
+    """Per agent: the measured opening, its target, the controller's prediction, the replay on a rig, and the
+    frames it slipped in shaded, all in the agent's colour."""
     ax.set_label("openings")
     for agent in series.agents:
-        i, colour = agent - 1, COLOURS[agent]
-        ax.plot(*with_breaks(series, series.opening_mm[:, i]), color=colour, lw=1.6, label=f"{agent} opening")
-        ax.plot(*with_breaks(series, series.target_mm[:, i]), color=colour, lw=1.0, ls="--", label=f"{agent} target")
+        i = agent - 1
+        style.plot_agent(ax, *with_breaks(series, series.opening_mm[:, i]), agent, "measured",
+                         label=style.series_label(agent, "opening"))
+        style.plot_agent(ax, *with_breaks(series, series.target_mm[:, i]), agent, "target")
         if series.predicted_mm is not None:
-            ax.plot(*with_breaks(series, series.predicted_mm[:, i]), color=PREDICTION_COLOURS[agent], lw=1.0,
-                    ls=":", label=f"{agent} predicted")
-        for first, last in _runs(series.slip[:, i]):
-            ax.axvspan(*_span(series, first, last), color=colour, alpha=0.18, lw=0,
-                       label=f"{agent} slip" if first == _runs(series.slip[:, i])[0][0] else "_nolegend_")
-    if series.rig_opening_mm is not None:
-        for agent in (1, 2):
-            ax.plot(*with_breaks(series, series.rig_opening_mm[:, agent - 1]), color=RIG_COLOURS[agent], lw=1.0,
-                    ls="-.", label=f"{agent} on rig")
-    ax.set_ylabel("opening (mm)")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
+            style.plot_agent(ax, *with_breaks(series, series.predicted_mm[:, i]), agent, "predicted")
+        if series.rig_opening_mm is not None and i < series.rig_opening_mm.shape[1]:
+            style.plot_agent(ax, *with_breaks(series, series.rig_opening_mm[:, i]), agent, "on rig")
+        runs = _runs(series.slip[:, i])
+        for first, last in runs:
+            ax.axvspan(*_span(series, first, last), color=style.agent_colour(agent), alpha=0.16, lw=0,
+                       label=style.series_label(agent, "slipping") if first == runs[0][0] else "_nolegend_")
+    style.axis_label(ax, "opening (mm)")
+    style.legend_beside(ax)
 
 
-def _per_agent(ax: Axes, series: TrialSeries, values: np.ndarray, name: str, y_label: str,
-               colours: dict[int, str] = COLOURS, agents: tuple[int, ...] | None = None) -> None:
+def _per_agent(ax: Axes, series: TrialSeries, values: np.ndarray, name: str, y_label: str) -> None:
     ax.set_label(name)
-    agents = agents or series.agents
-    for agent in agents:
-        ax.plot(*with_breaks(series, values[:, agent - 1]), color=colours[agent], lw=1.2, label=f"{agent} {name}")
+    for agent in series.agents:
+        if agent - 1 < values.shape[1]:
+            style.plot_agent(ax, *with_breaks(series, values[:, agent - 1]), agent, "measured",
+                             label=style.series_label(agent, name))
     if not np.isfinite(values).any():
         ax.text(0.5, 0.5, "not recorded", transform=ax.transAxes, ha="center", va="center", color="0.5")
     elif name in ("error", "rig"):
         ax.axhline(0.0, color="0.6", lw=0.8)
-    ax.set_ylabel(y_label, fontsize=8)
+    style.axis_label(ax, y_label)
+
+
+def sub_trial_label(index: int, active: int | None, share: float) -> str:
+    """What fits over a sub-trial that takes `share` of the time axis: the whole label, a short one, or its
+    number alone, so neighbouring labels never print over each other."""
+    if share >= 0.16:
+        return f"sub-trial {index} · agent {active} active" if active else f"sub-trial {index}"
+    if share >= 0.07:
+        return f"{index} · agent {active}" if active else str(index)
+    return str(index)
 
 
 def _sub_trial_marks(ax: Axes, series: TrialSeries, *, labelled: bool) -> None:
-    """A dotted line where each sub-trial starts; on the top panel, which sub-trial and who was active."""
+    """A dotted line where each sub-trial starts; on the top panel, over each sub-trial, which one and who was
+    active (the active agent opens, the other holds)."""
     starts = [0, *(np.flatnonzero(np.diff(series.sub_trial) != 0) + 1)] if len(series.sub_trial) else []
-    for k in starts:
-        x = series.time_s[k]
-        ax.axvline(x, color="0.55", lw=0.8, ls=":")
+    t = series.time_s
+    span = float(t[-1] - t[0]) if len(t) > 1 else 1.0
+    for n, k in enumerate(starts):
+        ax.axvline(t[k], color="0.55", lw=0.8, ls=":")
         if labelled:
+            end = t[starts[n + 1]] if n + 1 < len(starts) else t[-1] + 0.05 * span  # the axes' margin
             index = int(series.sub_trial[k])
-            active = series.active_agent.get(index)
-            text = f"sub {index}" + (f", {active} active" if active else "")
-            ax.text(x, 1.01, text, transform=ax.get_xaxis_transform(), fontsize=7, va="bottom")
+            text = sub_trial_label(index, series.active_agent.get(index), float(end - t[k]) / max(span, 1e-9))
+            ax.text(t[k], 1.01, text, transform=ax.get_xaxis_transform(), fontsize=7, va="bottom")
 
 
-def _frame_strip(figure: Figure, cell: object, trial: Trial, series: TrialSeries) -> None:
-    """Each sensor's no-contact reference, its first slip frame and the trial's last frame, one row a sensor."""
-    from .replay import trial_frames
+def _frame_strip(figure: Figure, grid: object, trial: Trial, series: TrialSeries) -> None:
+    """Each sensor's no-contact reference, its first slip frame and the trial's last frame, in one row along the
+    foot, framed in the agent's colour."""
+    from ..replay import trial_frames
 
     frames = trial_frames(trial)
-    grid = cell.subgridspec(max(2, len(series.agents)), 3)  # type: ignore[attr-defined]
-    for row, agent in enumerate(series.agents):
+    column = 0
+    for agent in series.agents:
         i = agent - 1
         onset = np.flatnonzero(series.slip[:, i])
         picks = [("reference", None), ("slip onset", int(onset[0]) if onset.size else -1),
-                 ("last", len(frames) - 1 if frames else -1)]
-        for col, (name, k) in enumerate(picks):
-            ax = figure.add_subplot(grid[row, col])
-            ax.set_label(f"frame {agent} {name}")
+                 ("last frame", len(frames) - 1 if frames else -1)]
+        for name, k in picks:
+            ax = figure.add_subplot(grid[0, column])  # type: ignore[index]
+            column += 1
+            ax.set_label(f"frame {agent} {name.removesuffix(' frame')}")
             ax.set_xticks([])
             ax.set_yticks([])
+            for spine in ax.spines.values():
+                spine.set_edgecolor(style.agent_colour(agent))
+                spine.set_linewidth(1.5)
             image, caption = _strip_image(trial, frames, series, agent, k)
             if image is None:
-                ax.text(0.5, 0.5, caption, ha="center", va="center", fontsize=7, color="0.4", transform=ax.transAxes)
+                ax.text(0.5, 0.5, caption, ha="center", va="center", fontsize=8, color="0.4", transform=ax.transAxes)
                 caption = ""
             else:
                 ax.imshow(image)
-            ax.set_title(f"{agent} {name}" + (f"\n{caption}" if caption else ""), fontsize=7)
+            ax.set_title(f"{style.agent_name(agent)} · {name}" + (f"\n{caption}" if caption else "\nbefore the grasp"
+                                                                  if k is None else ""), fontsize=8)
 
 
 def _strip_image(trial: Trial, frames: list[TrialFrame], series: TrialSeries, agent: int,
                  k: int | None) -> tuple[np.ndarray | None, str]:
-    from .errors import DataError
+    from ..errors import DataError
 
     try:
         if k is None:
@@ -247,8 +275,8 @@ def _strip_image(trial: Trial, frames: list[TrialFrame], series: TrialSeries, ag
         image = frame.sub.load_images(frame.record.index)[agent - 1]
     except (DataError, OSError):
         return None, "not recorded"
-    unit = "s" if series.timed else ""
-    return image, f"sub {frame.sub.index} f{frame.record.index:02d} at {series.time_s[k]:.2f}{unit}"
+    where = f"sub-trial {frame.sub.index}, frame {frame.record.index}"
+    return image, where + (f", {series.time_s[k]:.2f} s" if series.timed else "")
 
 
 def _span(series: TrialSeries, first: int, last: int) -> tuple[float, float]:
