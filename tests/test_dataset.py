@@ -91,7 +91,7 @@ def test_trials_are_written_in_the_layout_and_read_back(tmp_path: Path, protocol
     assert sub.targets_for(TargetSettings(TargetRule.MARGIN, 1)).tolist() == [[23.5 - COUNT] * 2] * 5
     assert sub.frames[3].measured_opening_mm == pytest.approx((21.8, 23.075))
     info = dataset.info()
-    assert info["materials"]["empty"] == {"in_progress": 0, "complete": 1, "interrupted": 0}
+    assert info["materials"]["empty"] == {"in_progress": 0, "complete": 1, "interrupted": 0, "discarded": 0}
     assert info["pairs"] == {"complete": 60, "interrupted": 0} and info["bytes"] > 0
     assert validate_dataset(root) == []
 

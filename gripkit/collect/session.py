@@ -1,20 +1,54 @@
 """A collection session: protocol and preset resolved, dataset opened or resumed, trials run, rig made safe.
 
+After each trial an optional reviewer (the operator, on a real rig) keeps it, discards it or has it recorded
+again, with a note, and may stop the session there. A discarded trial is never deleted: it stays on disk marked
+"discarded" with its note. `trials` counts the trials kept, so a discarded or redone one is made up for.
+
 Callable from Python (tests, notebooks) exactly as `gripkit collect` calls it.
 """
 
 from __future__ import annotations
 
 import secrets
+import typing
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from enum import Enum
 from pathlib import Path
 
 from ..drivers.base import Rig
 from ..guard import guarded
-from .dataset import DatasetWriter, check_destination
+from .dataset import DatasetWriter, check_destination, trial_folder_name
 from .protocol import MaterialPreset, Protocol, get_material, load_materials, load_protocol
 from .runner import Lift, ProgressCallback, SlippageRunner, SlipProbe, TrialPlan, check_plan, plan_trial
+
+
+class Verdict(Enum):
+    """The operator's word on a trial just recorded."""
+
+    KEEP = "keep"
+    DISCARD = "discard"
+    """Marked discarded; the next trial is drawn afresh."""
+    REDO = "redo"
+    """Marked discarded, and the same trial (its widths, its first active agent) recorded again at once."""
+
+
+@dataclass(frozen=True)
+class Review:
+    verdict: Verdict = Verdict.KEEP
+    note: str | None = None
+    """One line kept in trial.json."""
+
+
+class Reviewer(typing.Protocol):
+    """The operator (`gripkit.commands._review.TerminalReview`), or a script in a test."""
+
+    def verdict(self, trial: str) -> Review:
+        """Asked after each complete trial, with its name."""
+
+    def go_on(self, next_trial: str) -> bool:
+        """Asked before each further trial, with the name it will have; False ends the session there (the
+        grippers go to the safe state as at any end)."""
 
 
 @dataclass(frozen=True)
@@ -36,11 +70,13 @@ class CollectionRequest:
 
 @dataclass(frozen=True)
 class CollectionResult:
-    """The trials this session wrote, and the seed that reproduces their jitter."""
+    """The trials this session wrote (kept and discarded, in order), and the seed that reproduces their jitter."""
 
     trials: list[str]
     seed: int
     dataset: Path
+    stopped: bool = False
+    """The operator stopped the session before `trials` were kept."""
 
 
 def prepare(request: CollectionRequest) -> tuple[Protocol, MaterialPreset]:
@@ -61,9 +97,11 @@ def run_collection(
     lift: Lift | None = None,
     slip_probe: SlipProbe | None = None,
     prepared: tuple[Protocol, MaterialPreset] | None = None,
+    review: Reviewer | None = None,
 ) -> CollectionResult:
-    """Run `request.trials` trials on `rig`; on any failure or Ctrl-C the grippers go to the rig's safe state.
-    `prepared`: what `prepare(request)` returned, when the caller has already checked the request with it."""
+    """Record until `request.trials` trials are kept (without `review`, every trial is); on any failure or Ctrl-C
+    the grippers go to the rig's safe state. `prepared`: what `prepare(request)` returned, when the caller has
+    already checked the request with it."""
     protocol, preset = prepared or prepare(request)
     seed = request.seed if request.seed is not None else secrets.randbelow(2**31)
     # Widths and limits are checked on a dry plan before the dataset folder is touched.
@@ -76,13 +114,23 @@ def run_collection(
     runner = SlippageRunner(rig, writer, protocol, progress=progress, place_object=place_object, lift=lift,
                             slip_probe=slip_probe)
     written: list[str] = []
-    kept = f"everything written in {request.out} is kept (continue with --resume)"
+    kept, stopped, again = 0, False, None
+    on_disk = f"everything written in {request.out} is kept (continue with --resume)"
     # The grippers go safe first, then the writer gives the dataset's lock back, however the session ends.
-    with writer, guarded(rig, "collection", where=lambda: runner.position, safe_at_end=True, note=kept):
-        for _ in range(request.trials):
-            plan = _plan(writer.next_trial_number, writer.next_first_active_agent, seed, request, preset, protocol)
+    with writer, guarded(rig, "collection", where=lambda: runner.position, safe_at_end=True, note=on_disk):
+        while kept < request.trials and not stopped:
+            number = writer.next_trial_number
+            plan = _plan(number, writer.next_first_active_agent, seed, request, preset, protocol) if again is None \
+                else replace(again, number=number)
             written.append(runner.run_trial(plan))
-    return CollectionResult(trials=written, seed=seed, dataset=request.out)
+            said = review.verdict(written[-1]) if review is not None else Review()
+            if said.verdict is not Verdict.KEEP or said.note:
+                writer.judge_trial(written[-1], discarded=said.verdict is not Verdict.KEEP, note=said.note)
+            kept += said.verdict is Verdict.KEEP
+            again = plan if said.verdict is Verdict.REDO else None
+            if review is not None and kept < request.trials:
+                stopped = not review.go_on(trial_folder_name(writer.next_trial_number))
+    return CollectionResult(trials=written, seed=seed, dataset=request.out, stopped=stopped)
 
 
 def _plan(

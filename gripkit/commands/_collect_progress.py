@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import logging
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..console import live_display, quiet_asked
+from ..console import live_display, printable_line, quiet_asked
 from ._bars import bar_progress
 
 
@@ -20,7 +22,8 @@ class CollectProgress:
     """The runner's progress callback; also remembers which trial each warning was logged during."""
 
     def __init__(self, *, trials: int, sub_trials: int, pairs_per_sub_trial: int, quiet: bool) -> None:
-        self.total_pairs = trials * sub_trials * pairs_per_sub_trial
+        self.pairs_per_trial = sub_trials * pairs_per_sub_trial
+        self.total_pairs = trials * self.pairs_per_trial
         self.trials = trials
         self.live = live_display(quiet)
         self.quiet = quiet or quiet_asked()
@@ -65,6 +68,25 @@ class CollectProgress:
         self._progress.update(self._overall, completed=self._done_pairs,
                               description=f"trial {self._trial_index} of {self.trials}")
 
+    def one_more_trial(self) -> None:
+        """A trial was discarded or is recorded again: the session records one more than it planned."""
+        self.trials += 1
+        self.total_pairs += self.pairs_per_trial
+        if self._progress is not None:
+            self._progress.update(self._overall, total=self.total_pairs)
+
+    @contextmanager
+    def paused(self) -> Iterator[None]:
+        """The bars off the screen while the operator is asked something, back afterwards."""
+        if self._progress is None:
+            yield
+            return
+        self._progress.stop()
+        try:
+            yield
+        finally:
+            self._progress.start()
+
     def __exit__(self, *exc: object) -> None:
         logging.getLogger("gripkit").removeHandler(self._catcher)
         if self._progress is not None:
@@ -100,6 +122,8 @@ class TrialSummary:
     """Each sub-trial's first frame with the active gripper slipping (None: no slip flagged)."""
     duration_s: float | None
     warnings: tuple[str, ...] = field(default=())
+    note: str | None = None
+    """The operator's note (trial.json), if any."""
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -107,6 +131,7 @@ class TrialSummary:
             "slip_opening_mm": self.slip_opening_mm, "sub_trials_complete": self.sub_trials_complete,
             "sub_trials": self.sub_trials, "pairs": self.pairs, "labels_mm": list(self.labels_mm),
             "slip_frames": list(self.slip_frames), "duration_s": self.duration_s, "warnings": list(self.warnings),
+            "note": self.note,
         }
 
 
@@ -131,6 +156,7 @@ def summarise(dataset_root, names: list[str], warnings: dict[str, list[str]]) ->
             slip_frames=tuple(_first_slip(s) for s in subs),
             duration_s=_duration_s(subs),
             warnings=tuple(warnings.get(name, ())),
+            note=meta.get("note") if isinstance(meta.get("note"), str) else None,
         ))
     return summaries
 
@@ -168,5 +194,7 @@ def print_summary(summaries: list[TrialSummary], dataset_root, seed: int) -> Non
     console = Console()
     console.print(table)
     for s in summaries:
+        if s.note:
+            console.print(f"{s.name}: note: {printable_line(s.note)}", markup=False, highlight=False)
         for line in s.warnings:
             console.print(f"{s.name}: warning: {line}", markup=False, highlight=False)

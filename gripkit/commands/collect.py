@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import sys
 from pathlib import Path
 
@@ -24,7 +25,12 @@ def collect(
     catalog: Path | None = typer.Option(None, "--catalog", help="With --sim: a TOML file of your own objects "
                                         "([objects.NAME] as in the packaged catalog), beside the packaged ones."),
     rig_file: Path | None = typer.Option(None, "--rig", help="Rig file (default: ./gripkit.toml)."),
-    trials: int = typer.Option(1, "--trials", "-n", min=1, help="How many trials to record."),
+    trials: int = typer.Option(
+        1, "--trials", "-n", min=1,
+        help="Trials to record and keep in this run; with --resume, this many more. On a real rig at a terminal you "
+             "keep, discard (marked so, never deleted) or redo each one, and q stops between trials: a discarded "
+             "or redone trial does not count.",
+    ),
     out: Path = typer.Option(Path("dataset"), "--out", "-o", help="Dataset folder."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the width jitter (default: random, recorded)."),
     resume: bool = typer.Option(False, "--resume", help="Continue an existing dataset (same protocol and rig)."),
@@ -100,11 +106,19 @@ def collect(
                 # as the operator does: a dropped object would otherwise stay dropped for every later trial.
                 place = place_object_of(rig)
                 progress = status.update if view is None else _both(status.update, view.update)
+                operator = _Operator(status) if not sim and sys.stdin.isatty() else None
                 result = run_collection(rig, request, progress=progress, place_object=place, lift=lift,
-                                        slip_probe=slip_probe_of(rig), prepared=prepared)
+                                        slip_probe=slip_probe_of(rig), prepared=prepared, review=operator)
         finally:
             rig.close()
     summaries = summarise(result.dataset, result.trials, status.warnings)
+    if result.stopped:
+        from ..collect.dataset import DISCARDED
+        from ..console import note
+
+        kept = sum(s.status != DISCARDED for s in summaries)
+        note(logging.getLogger("gripkit.collect"), f"stopped by the operator with {kept} of {trials} trial(s) kept; "
+             f"record the rest with --resume --trials {trials - kept}")
     if json_output:
         import json
 
@@ -112,6 +126,28 @@ def collect(
                                "trials": [s.to_json() for s in summaries]}, allow_nan=False))
     else:
         print_summary(summaries, result.dataset, result.seed)
+
+
+class _Operator:
+    """The operator's keep / discard / redo at the terminal (`_review.TerminalReview`), with the bars out of the
+    way while asked, and the overall bar grown by a trial for each one to make up for."""
+
+    def __init__(self, status) -> None:  # noqa: ANN001 - CollectProgress
+        from ._review import TerminalReview
+
+        self.status = status
+        self.terminal = TerminalReview(pause=status.paused)
+
+    def verdict(self, trial: str):  # noqa: ANN201 - gripkit.collect.session.Review
+        from ..collect.session import Verdict
+
+        said = self.terminal.verdict(trial)
+        if said.verdict is not Verdict.KEEP:
+            self.status.one_more_trial()
+        return said
+
+    def go_on(self, next_trial: str) -> bool:
+        return self.terminal.go_on(next_trial)
 
 
 def _both(first, second):  # noqa: ANN001, ANN202

@@ -21,6 +21,7 @@ from .names import (
     AGENTS,
     COMPLETE_SUB,
     DATASET_FILE,
+    DISCARDED,
     FORMAT,
     FRAMES_FILE,
     INTERRUPTED_SUB,
@@ -49,7 +50,7 @@ from .trial_writer import SubTrialWriter, TrialWriter
 from .writer import DatasetWriter, check_destination
 
 __all__ = [
-    "AGENTS", "COMPLETE_SUB", "DATASET_FILE", "FORMAT", "FRAMES_FILE", "INTERRUPTED_SUB", "JOURNAL_FILE",
+    "AGENTS", "COMPLETE_SUB", "DATASET_FILE", "DISCARDED", "FORMAT", "FRAMES_FILE", "INTERRUPTED_SUB", "JOURNAL_FILE",
     "LOCK_FILE", "MAX_PAIRS", "MIN_OPENING_STEPS", "PARTIAL_SUB", "PARTIAL_TRIAL", "READABLE_VERSIONS",
     "SLIP_TOLERANCE_MM", "TRIAL_FILE", "TRIAL_NAME", "TRIAL_STATUSES", "VERSION", "Dataset", "DatasetWriter",
     "FrameRecord", "IndexEntry", "SubTrial", "SubTrialEntry", "SubTrialHeader", "SubTrialRecord", "SubTrialWriter",

@@ -25,7 +25,10 @@ TRIAL_FILE = "trial.json"
 FRAMES_FILE = "frames.json"
 JOURNAL_FILE = "frames.jsonl"
 LOCK_FILE = ".lock"
-TRIAL_STATUSES = ("in_progress", "complete", "interrupted")
+TRIAL_STATUSES = ("in_progress", "complete", "interrupted", "discarded")
+DISCARDED = "discarded"
+"""A complete trial the operator rejected (`collect`'s keep / discard / redo): kept on disk with its note, never
+deleted, and left out of training, packs and exports as an interrupted one is."""
 
 TRIAL_NAME = re.compile(r"^trial_(\d{3,})$")
 COMPLETE_SUB = re.compile(r"^sub_(\d+)_slip_(-?\d+\.\d\d)mm$")

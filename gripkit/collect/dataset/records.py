@@ -66,7 +66,8 @@ class SubTrialEntry:
 class TrialRecord:
     """trial.json. Widths in mm: nominal (the preset's) and jittered (the ones the trial ran with). `ended` is
     None until the trial finishes (and stays None if the run was killed); status "in_progress" | "complete" |
-    "interrupted", `interruption` a one-line reason or None."""
+    "interrupted" | "discarded" (a complete trial the operator rejected), `interruption` a one-line reason or
+    None, `note` the operator's one line about the trial or None (absent from files written before it existed)."""
 
     trial: int
     name: str
@@ -84,6 +85,7 @@ class TrialRecord:
     interruption: str | None = None
     sub_trials: tuple[SubTrialEntry, ...] = ()
     reference_images: tuple[str, ...] = ()
+    note: str | None = None
 
     @classmethod
     def begin(cls, number: int, *, started: Timestamp, **fields: Any) -> TrialRecord:
@@ -108,6 +110,7 @@ class TrialRecord:
             "interruption": self.interruption,
             "sub_trials": [s.to_json() for s in self.sub_trials],
             "reference_images": list(self.reference_images),
+            "note": self.note,
         }
 
     @classmethod
@@ -130,6 +133,7 @@ class TrialRecord:
             interruption=_optional(_text, data["interruption"]),
             sub_trials=tuple(SubTrialEntry.from_json(s) for s in _list(data["sub_trials"])),
             reference_images=tuple(_text(n) for n in _list(data["reference_images"])),
+            note=_optional(_text, data.get("note")),
         )
 
 

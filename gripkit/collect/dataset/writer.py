@@ -11,6 +11,7 @@ from __future__ import annotations
 import atexit
 import math
 import os
+from dataclasses import replace
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -21,7 +22,7 @@ from ..protocol import Protocol
 from .folders import trial_numbers_on_disk
 from .fsio import fsync_dir, io_error, write_json_atomic
 from .lock import DatasetLock
-from .names import DATASET_FILE, LOCK_FILE, TRIAL_FILE, VERSION, partial_trial_folder_name
+from .names import DATASET_FILE, DISCARDED, LOCK_FILE, TRIAL_FILE, VERSION, partial_trial_folder_name
 from .reader import read_dataset_meta
 from .records import IndexEntry, Timestamp, TrialRecord, new_dataset_json, utc_now, with_index_entry
 from .recovery import finalise_leftovers
@@ -45,6 +46,9 @@ class DatasetWriter:
         self._lock = lock
         self._next_number = 1 + max(trial_numbers_on_disk(root), default=0)
         self._last_complete_first_agent: int | None = None
+        self._judgeable: tuple[TrialRecord, int | None] | None = None
+        """The trial finished last, with the first agent the alternation had before it: the one the operator may
+        still discard or annotate (`judge_trial`)."""
         self._open_trial: TrialWriter | None = None
         self._frame_shape: tuple[int, ...] | None = None
         atexit.register(self.close)
@@ -184,8 +188,27 @@ class DatasetWriter:
         elif tuple(shape) != self._frame_shape:
             raise DataError(f"{what} is {shape}, the other images of this run are {self._frame_shape}")
 
+    def judge_trial(self, name: str, *, discarded: bool, note: str | None = None) -> TrialRecord:
+        """The operator's word on the complete trial just finished: kept, or marked discarded (it stays on disk,
+        with its note, and the next trial's first active agent is the one this trial had); the note is one line.
+        Rewrites trial.json, then the index, atomically."""
+        self.check_open()
+        if self._judgeable is None or self._judgeable[0].name != name or self._judgeable[0].status != "complete":
+            raise DataError(f"{self.root / name}: only the complete trial just finished can be kept or discarded")
+        record, before = self._judgeable
+        note = None if note is None else (" ".join(str(note).split()) or None)
+        judged = replace(record, status=DISCARDED if discarded else record.status, note=note)
+        write_json_atomic(self.root / record.name / TRIAL_FILE, judged.to_json())
+        if discarded:
+            self._last_complete_first_agent = before
+        self.meta["trials"] = with_index_entry(self.meta["trials"], IndexEntry.of(judged))
+        write_json_atomic(self.root / DATASET_FILE, self.meta)
+        self._judgeable = None
+        return judged
+
     def _trial_finished(self, trial: TrialWriter) -> None:
         self._open_trial = None
+        self._judgeable = (trial.record, self._last_complete_first_agent)
         if trial.record.status == "complete":
             self._last_complete_first_agent = trial.record.first_active_agent
         self.meta["trials"] = with_index_entry(self.meta["trials"], IndexEntry.of(trial.record))
