@@ -96,7 +96,9 @@ def test_a_one_sensor_import_exports_one_image_feature_or_is_refused(tree: Path,
     assert (back.num_episodes, back.num_frames) == (written.episodes, written.frames) == (
         len(subs), sum(len(s.frames) for s in subs))
     assert [k for k in back.features if k.startswith("observation.images.")] == ["observation.images.agent1"]
-    assert back[0]["observation.state"].shape == (1,)
+    first = subs[0].frames[0]
+    state = back[0]["observation.state"]  # LeRobot 0.4.4 hands a one-value feature back as a scalar tensor
+    assert state.numel() == 1 and float(state) == pytest.approx(first.measured_opening_mm[0])
     assert np.isnan(back[0]["observation.sensor_timestamps_s"].numpy()).all()  # an import has none: NaN
 
 

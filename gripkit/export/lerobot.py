@@ -10,9 +10,9 @@ the two sensors as lossless image features (PNG inside the parquet files; no vid
     target_mm, label_mm                  the labels: each frame's target and the sub-trial's label per agent
     source                               trial number, sub-trial, active agent: where it came from
 
-LeRobot is not a dependency of gripkit (its pins would replace torch with a CUDA build): the `export` extra
-brings what its dataset API imports, and LeRobot itself is installed with `--no-deps`. Nothing is fetched
-from the hub: the dataset is written and read under a local root only.
+LeRobot is not a dependency of gripkit: it is installed beside the `export` extra, in the torch range the `train`
+extra shares with it (docs/export.md gives the exact install). Nothing is fetched from the hub: the dataset is
+written and read under a local root only.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from .staging import check_outside, staged
 from .written import Written
 
 LEROBOT_VERSION = "0.4.4"
-INSTALL_HINT = f"pip install 'gripkit[export]' && pip install --no-deps 'lerobot=={LEROBOT_VERSION}'"
+INSTALL_HINT = f"pip install 'gripkit[export]' 'lerobot=={LEROBOT_VERSION}' (beside training: docs/export.md)"
 
 
 def load_lerobot() -> Any:
