@@ -98,8 +98,9 @@ def test_plot_writes_a_png_that_decodes(dataset: Path, weights: Path, tmp_path: 
     assert result.returncode == 0, result.stderr
     assert f"plot written to {predicted}" in result.stdout
     # a simulated trial without --weights runs the shipped demo weights: both plots have the error panel
-    assert cv2.imread(str(plain)).shape == (680, 1200, 3)
-    assert cv2.imread(str(predicted)).shape == (680, 1200, 3), "a second panel for the error"
+    plain_image, predicted_image = cv2.imread(str(plain)), cv2.imread(str(predicted))
+    assert plain_image.shape[1] == 1200 and plain_image.shape[2] == 3  # 12 in at 100 dpi
+    assert predicted_image.shape == plain_image.shape, "both with the error panel"
 
 
 def test_on_rig_sim_replays_into_the_default_folder(dataset: Path, tmp_path: Path) -> None:

@@ -21,7 +21,7 @@ from gripkit.collect.dataset import open_dataset
 from gripkit.collect.session import CollectionRequest, run_collection
 from gripkit.drivers.base import SafeState
 from gripkit.errors import ConfigError, DataError, Interrupted, SensorError, UsageError
-from gripkit.figures.trial import plot_trial
+from gripkit.figures.trial import plot_trial, trial_figure
 from gripkit.guard import ActivityStopped
 from gripkit.replay import (
     bundle_agent_order,
@@ -362,7 +362,9 @@ def test_plot_of_the_trial_with_predictions(dataset: Path, weights: dict[str, Pa
     predictions = predict_over_trial(trial, weights["two-agent"])
     path = plot_trial(trial, tmp_path / "trial.png", predictions=predictions)
     image = cv2.imread(str(path))
-    assert image is not None and image.shape == (680, 1200, 3), "openings panel and error panel"
+    assert image is not None and image.shape[1] == 1200  # 12 in at 100 dpi
+    panels = [ax.get_label() for ax in trial_figure(trial, predictions=predictions).axes]
+    assert panels[0] == "openings" and "error" in panels
 
 
 def test_an_earlier_replay_is_not_overwritten_unasked(dataset: Path, tmp_path: Path) -> None:
