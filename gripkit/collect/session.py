@@ -21,6 +21,7 @@ from ..guard import guarded
 from .dataset import DatasetWriter, check_destination, trial_folder_name
 from .protocol import MaterialPreset, Protocol, get_material, load_materials, load_protocol
 from .runner import Lift, ProgressCallback, SlippageRunner, SlipProbe, TrialPlan, check_plan, plan_trial
+from .validate_contact import warn_about_sensors
 
 
 class Verdict(Enum):
@@ -123,6 +124,8 @@ def run_collection(
             plan = _plan(number, writer.next_first_active_agent, seed, request, preset, protocol) if again is None \
                 else replace(again, number=number)
             written.append(runner.run_trial(plan))
+            if not preset.grasp_check:  # nothing confirmed the grasp: say now what validate will say
+                warn_about_sensors(request.out / written[-1], request.material)
             said = review.verdict(written[-1]) if review is not None else Review()
             if said.verdict is not Verdict.KEEP or said.note:
                 writer.judge_trial(written[-1], discarded=said.verdict is not Verdict.KEEP, note=said.note)

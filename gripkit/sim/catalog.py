@@ -14,10 +14,11 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, UsageError
+from ..safe_read import FileKind, read_toml
 
 DEFAULT_CATALOG = Path(__file__).with_name("objects.toml")
 MAX_CATALOG_BYTES = 1_000_000
-"""A catalog is a few kB; a larger file is not one (and is never read whole)."""
+"""A catalog is a few kB; a larger file is not one (and is not read: `gripkit.safe_read`)."""
 SHAPES = ("block", "cylinder", "bag", "none")
 """Contact shapes the world and the renderer know; "none" is the empty catalog entry (nothing to touch)."""
 TEXTURES = ("smooth", "grain", "print", "peel", "cells")
@@ -193,21 +194,18 @@ def _default_catalog() -> Catalog:
     return _read_catalog(DEFAULT_CATALOG)
 
 
+CATALOG_FILE = FileKind("an object catalog", MAX_CATALOG_BYTES, ConfigError)
+
+
 def _read_toml(path: Path) -> dict[str, Any]:
-    if path.exists() and not path.is_file():
-        raise ConfigError(f"object catalog {path} is not a regular file")
     try:
-        if path.stat().st_size > MAX_CATALOG_BYTES:
-            raise ConfigError(f"object catalog {path} is larger than {MAX_CATALOG_BYTES // 1_000_000} MB")
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        return read_toml(path, CATALOG_FILE)  # the bounded reader: a FIFO, /dev/zero or a deep nest is refused
     except FileNotFoundError:
         raise ConfigError(f"object catalog {path} does not exist") from None
     except OSError as exc:
         raise ConfigError(f"object catalog {path} cannot be read: {exc.strerror or exc}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"object catalog {path} is not valid TOML: {' '.join(str(exc).split())}") from None
-    except RecursionError:
-        raise ConfigError(f"object catalog {path} nests too deeply to be a catalog") from None
 
 
 def _read_catalog(path: Path) -> Catalog:
