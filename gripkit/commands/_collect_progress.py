@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import logging
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..console import live_display, quiet_asked
+from ..console import live_display, printable_line, quiet_asked
 from ._bars import bar_progress
 
 
@@ -20,7 +22,8 @@ class CollectProgress:
     """The runner's progress callback; also remembers which trial each warning was logged during."""
 
     def __init__(self, *, trials: int, sub_trials: int, pairs_per_sub_trial: int, quiet: bool) -> None:
-        self.total_pairs = trials * sub_trials * pairs_per_sub_trial
+        self.pairs_per_trial = sub_trials * pairs_per_sub_trial
+        self.total_pairs = trials * self.pairs_per_trial
         self.trials = trials
         self.live = live_display(quiet)
         self.quiet = quiet or quiet_asked()
@@ -37,11 +40,9 @@ class CollectProgress:
     def __enter__(self) -> CollectProgress:
         logging.getLogger("gripkit").addHandler(self._catcher)
         if self.live:
-            from rich.progress import TextColumn
-
-            self._progress = bar_progress(TextColumn("{task.fields[info]}"))
+            self._progress = bar_progress()
             self._progress.start()
-            self._overall = self._progress.add_task(f"trial 1 of {self.trials}", total=self.total_pairs, info="")
+            self._overall = self._progress.add_task(f"trial 1 of {self.trials}", total=self.total_pairs)
         return self
 
     def update(self, p) -> None:  # noqa: ANN001 - gripkit.collect.runner.FrameProgress
@@ -59,14 +60,32 @@ class CollectProgress:
         self._done_pairs += 1
         if self._progress is None:
             return
-        info = (f"agent {p.active_agent} active  {p.openings_mm[0]:6.2f} / {p.openings_mm[1]:6.2f} mm  "
-                f"{p.rate_hz:5.1f} pairs/s  lost {p.dropped_frames}")
+        self._progress.status = (f"  agent {p.active_agent} active   openings {p.openings_mm[0]:.2f} / "
+                                 f"{p.openings_mm[1]:.2f} mm   {p.rate_hz:4.1f} pairs/s   lost {p.dropped_frames}")
         if self._task is None:
-            self._task = self._progress.add_task(f"  {p.trial} sub-trial {p.sub_trial}",
-                                                 total=p.frames_per_sub_trial, info=info)
-        self._progress.update(self._task, completed=p.frame + 1, info=info)
+            self._task = self._progress.add_task(f"  {p.trial} sub-trial {p.sub_trial}", total=p.frames_per_sub_trial)
+        self._progress.update(self._task, completed=p.frame + 1)
         self._progress.update(self._overall, completed=self._done_pairs,
                               description=f"trial {self._trial_index} of {self.trials}")
+
+    def one_more_trial(self) -> None:
+        """A trial was discarded or is recorded again: the session records one more than it planned."""
+        self.trials += 1
+        self.total_pairs += self.pairs_per_trial
+        if self._progress is not None:
+            self._progress.update(self._overall, total=self.total_pairs)
+
+    @contextmanager
+    def paused(self) -> Iterator[None]:
+        """The bars off the screen while the operator is asked something, back afterwards."""
+        if self._progress is None:
+            yield
+            return
+        self._progress.stop()
+        try:
+            yield
+        finally:
+            self._progress.start()
 
     def __exit__(self, *exc: object) -> None:
         logging.getLogger("gripkit").removeHandler(self._catcher)
@@ -103,6 +122,8 @@ class TrialSummary:
     """Each sub-trial's first frame with the active gripper slipping (None: no slip flagged)."""
     duration_s: float | None
     warnings: tuple[str, ...] = field(default=())
+    note: str | None = None
+    """The operator's note (trial.json), if any."""
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -110,6 +131,7 @@ class TrialSummary:
             "slip_opening_mm": self.slip_opening_mm, "sub_trials_complete": self.sub_trials_complete,
             "sub_trials": self.sub_trials, "pairs": self.pairs, "labels_mm": list(self.labels_mm),
             "slip_frames": list(self.slip_frames), "duration_s": self.duration_s, "warnings": list(self.warnings),
+            "note": self.note,
         }
 
 
@@ -134,6 +156,7 @@ def summarise(dataset_root, names: list[str], warnings: dict[str, list[str]]) ->
             slip_frames=tuple(_first_slip(s) for s in subs),
             duration_s=_duration_s(subs),
             warnings=tuple(warnings.get(name, ())),
+            note=meta.get("note") if isinstance(meta.get("note"), str) else None,
         ))
     return summaries
 
@@ -171,5 +194,7 @@ def print_summary(summaries: list[TrialSummary], dataset_root, seed: int) -> Non
     console = Console()
     console.print(table)
     for s in summaries:
+        if s.note:
+            console.print(f"{s.name}: note: {printable_line(s.note)}", markup=False, highlight=False)
         for line in s.warnings:
             console.print(f"{s.name}: warning: {line}", markup=False, highlight=False)
