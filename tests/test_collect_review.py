@@ -17,11 +17,14 @@ from pathlib import Path
 import pytest
 
 from gripkit.collect.dataset import DISCARDED, DatasetWriter, open_dataset
+from gripkit.collect.pack import pack_dataset
 from gripkit.collect.session import CollectionRequest, Review, Verdict, run_collection
 from gripkit.collect.validate import check_dataset
 from gripkit.commands._review import parse_verdict
 from gripkit.errors import DataError
+from gripkit.export.episodes import episodes
 from gripkit.sim.rig import build_sim_rig
+from gripkit.train.data import open_sources
 from tests.dataset_builder import RIG, small_protocol, write_trial
 
 
@@ -81,6 +84,13 @@ def test_discard_and_redo_keep_everything_on_disk_and_trials_counts_the_kept(tmp
     assert not report.problems, report.problems
     assert open_dataset(out).info()["materials"]["wood"] == {"in_progress": 0, "complete": 2, "interrupted": 0,
                                                              DISCARDED: 2}
+    # what is learned from or handed on leaves the discarded trials out: training's reader, the pack, the export
+    _, subs = open_sources([out])
+    assert {s.trial for s in subs} == {"trial_003", "trial_004"}
+    pack = pack_dataset(out, tmp_path / "ds.h5")
+    _, packed = open_sources([pack])
+    assert {s.trial for s in packed} == {"trial_003", "trial_004"}
+    assert {e.trial.name for e in episodes(open_dataset(out))} == {"trial_003", "trial_004"}
 
 
 def test_stopping_between_trials_keeps_what_was_recorded_and_resume_records_the_rest(tmp_path: Path) -> None:

@@ -106,7 +106,7 @@ def _pack(
                 h5.attrs["dataset_version"] = dataset.version
                 h5.attrs["dataset_json"] = json.dumps(dataset.meta)
                 trials = h5.create_group("trials")
-                all_trials = dataset.trials()
+                all_trials = dataset.kept_trials()
                 for done, trial in enumerate(all_trials, start=1):
                     _pack_trial(trials, trial, pool, index, include_interrupted)
                     if progress is not None:

@@ -80,7 +80,7 @@ def open_checked(root: Path) -> Dataset:
 def episodes(dataset: Dataset) -> Iterator[Episode]:
     """The dataset's complete sub-trials with frames, by trial and sub-trial (interrupted ones carry no label)."""
     agents = dataset.agents
-    for trial in dataset.trials():
+    for trial in dataset.kept_trials():
         for sub in trial.sub_trials():
             if sub.status != "complete" or not sub.frames:
                 continue

@@ -151,7 +151,7 @@ def _read_folder(path: Path, settings: TargetSettings) -> tuple[Source, list[Sub
     agents = int(dataset.agents)
     source = _rig_source(path, dataset.meta, agents)
     items: list[SubTrialData] = []
-    for trial in dataset.trials():
+    for trial in dataset.kept_trials():
         for sub in trial.sub_trials():
             targets = sub.targets_for(settings)
             if sub.status != "complete" or targets is None or not sub.frames:

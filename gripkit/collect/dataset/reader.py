@@ -22,6 +22,7 @@ from .links import first_link_leaving
 from .names import (
     AGENTS,
     DATASET_FILE,
+    DISCARDED,
     FORMAT,
     FRAMES_FILE,
     JOURNAL_FILE,
@@ -192,6 +193,10 @@ class Dataset:
     def trials(self) -> list[Trial]:
         """Every trial folder, by number (folders are the truth: the index may lag behind after a kill)."""
         return [self._trial_named(name) for name in self.trial_names()]
+
+    def kept_trials(self) -> list[Trial]:
+        """The trials data is learned from or handed on: every one but those the operator discarded."""
+        return [trial for trial in self.trials() if trial.status != DISCARDED]
 
     def _trial_named(self, name: str) -> Trial:
         return Trial(self, self.root / name)
