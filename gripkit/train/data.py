@@ -155,7 +155,7 @@ def _read_folder(path: Path, settings: TargetSettings) -> tuple[Source, list[Sub
     agents = int(dataset.agents)
     source = _rig_source(path, dataset.meta, agents)
     items: list[SubTrialData] = []
-    for trial in dataset.trials():
+    for trial in dataset.kept_trials():
         references = _folder_references(trial, agents)
         for sub in trial.sub_trials():
             targets = sub.targets_for(settings)
