@@ -132,7 +132,7 @@ def test_closing_on_an_object_over_tcp_reports_contact_and_current() -> None:
         host, port = sim.address.split(":")
         assert host == "127.0.0.1" and int(port) > 0
         assert gripkit("gripper", "activate", *sim.connection()).returncode == 0
-        closed = gripkit("gripper", "close", "--force", "60", "--speed", "150", "--no-limits", *sim.connection())
+        closed = gripkit("gripper", "close", "--force-pct", "60", "--speed", "150", "--no-limits", *sim.connection())
         assert closed.returncode == 0, closed.stderr
         status = status_json(sim)
         assert status["object"] == "contact_closing"
@@ -220,7 +220,7 @@ def test_out_of_range_speed_and_force() -> None:
         "speed 10.0 mm/s",
     )
     assert_one_line_failure(
-        gripkit("gripper", "close", "--force", "101", "--port", "/dev/ttyUSB97"), 2, "force 101.0 %"
+        gripkit("gripper", "close", "--force-pct", "101", "--port", "/dev/ttyUSB97"), 2, "force 101.0 %"
     )
 
 

@@ -125,7 +125,7 @@ def test_sim_gripper_holds_a_catalog_object() -> None:
     sim = SimGripper("--tcp", "0", "--object", "pvc_pipe")
     try:
         assert gripkit("gripper", "activate", *sim.connection()).returncode == 0
-        closed = gripkit("gripper", "close", "--speed", "150", "--force", "30", "--no-limits", *sim.connection())
+        closed = gripkit("gripper", "close", "--speed", "150", "--force-pct", "30", "--no-limits", *sim.connection())
         assert closed.returncode == 0, closed.stderr
         status = json.loads(gripkit("gripper", "status", "--json", *sim.connection()).stdout)
         assert status["object"] == "contact_closing"

@@ -423,6 +423,7 @@ def test_resume_refuses_another_protocol(two_wood_trials: Path, tmp_path: Path) 
 def test_new_collection_refuses_an_existing_dataset(two_wood_trials: Path) -> None:
     result = gripkit("collect", "--sim", "--material", "wood", "--out", str(two_wood_trials), "-q")
     assert_one_line_error(result, "already a dataset", "--resume")
+    assert result.returncode == 2  # an existing output is bad input, in every command
 
 
 def test_bad_out_or_rig_file_is_reported_before_the_widths_are_asked_for(two_wood_trials: Path, tmp_path: Path) -> None:

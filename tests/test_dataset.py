@@ -18,7 +18,7 @@ import pytest
 from gripkit.collect.dataset import DatasetWriter, open_dataset
 from gripkit.collect.labels import PAPER_TARGETS, FramePhase, TargetRule, TargetSettings
 from gripkit.collect.validate import check_dataset, validate_dataset
-from gripkit.errors import DataError
+from gripkit.errors import DataError, UsageError
 from tests.dataset_builder import (
     RIG,
     begin,
@@ -218,11 +218,11 @@ def test_open_dataset_refuses_missing_or_foreign_folders(tmp_path: Path) -> None
 
 def test_create_refuses_an_existing_dataset_or_a_busy_folder(tmp_path: Path, protocol) -> None:
     write_trial(new_writer(tmp_path, protocol))
-    with pytest.raises(DataError, match="already a dataset; continue it with --resume"):
+    with pytest.raises(UsageError, match="already a dataset; continue it with --resume"):
         DatasetWriter.create(tmp_path / "ds", rig=RIG, protocol=protocol)
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("x")
-    with pytest.raises(DataError, match="exists and is not empty"):
+    with pytest.raises(UsageError, match="exists and is not empty"):
         DatasetWriter.create(tmp_path / "other", rig=RIG, protocol=protocol)
     with pytest.raises(DataError, match="must list two agents"):
         DatasetWriter.create(tmp_path / "third", rig={"agents": []}, protocol=protocol)
@@ -247,7 +247,7 @@ def test_resume_refuses_another_protocol_or_rig(tmp_path: Path, protocol) -> Non
         DatasetWriter.resume(root, rig=swapped, protocol=protocol)
     with pytest.raises(DataError, match="recorded on a simulated rig, this one is real"):
         DatasetWriter.resume(root, rig={**RIG, "simulated": False}, protocol=protocol)
-    with pytest.raises(DataError, match="no dataset to resume"):
+    with pytest.raises(UsageError, match="no dataset to resume"):
         DatasetWriter.resume(tmp_path / "none", rig=RIG, protocol=protocol)
     # Same protocol and rig (other names and limits do not matter): numbering and alternation continue.
     renamed = copy.deepcopy(RIG)

@@ -200,6 +200,7 @@ def test_cli_export_writes_refuses_and_forces(root: Path, tmp_path: Path) -> Non
     forced = gripkit("dataset", "export", root, "-f", "robomimic", "-o", out, "--force", "--valid-fraction", "0",
                      "--json")
     assert forced.returncode == 0, forced.stderr
+    assert "--valid-fraction is now --val-fraction" in forced.stderr  # the old name still works, and says so
     assert json.loads(forced.stdout) == {"format": "robomimic", "out": str(out), "episodes": 17, "frames": 85,
                                          "train": 17, "valid": 0, "valid_trials": []}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "rm.hdf5", "small.toml"]
@@ -208,10 +209,10 @@ def test_cli_export_writes_refuses_and_forces(root: Path, tmp_path: Path) -> Non
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (("--format", "robomimic", "--out", "{tmp}/x.hdf5", "--valid-fraction", "0.95"),
-         "--valid-fraction 0.95: must be a number in 0..0.9"),
-        (("--format", "robomimic", "--out", "{tmp}/x.hdf5", "--valid-fraction", "nan"),
-         "--valid-fraction nan: must be a number in 0..0.9"),
+        (("--format", "robomimic", "--out", "{tmp}/x.hdf5", "--val-fraction", "0.95"),
+         "--val-fraction 0.95: must be a number in 0..0.9"),
+        (("--format", "robomimic", "--out", "{tmp}/x.hdf5", "--val-fraction", "nan"),
+         "--val-fraction nan: must be a number in 0..0.9"),
         (("--format", "robomimic", "--out", "{tmp}/x.hdf5", "--seed", "-1"),
          "--seed -1: must be a whole number in 0..4294967295"),
         (("--format", "robomimic", "--out", "{tmp}/no/x.hdf5"),

@@ -58,7 +58,8 @@ def test_view_sim_records_both_sensors_their_differences_and_the_openings(tmp_pa
     """Unpaced, the simulation outruns the encoder: the file still holds every pair the view counts (it said 76
     pairs and held 61, "15 dropped (the viewer fell behind)" with no viewer open)."""
     out = tmp_path / "view.rrd"
-    code, stdout, stderr = run_in_process(capsys, "view", "--sim", "--save", out, "--duration", "1", "--no-realtime")
+    code, stdout, stderr = run_in_process(capsys, "view", "--sim", "--display-save", out, "--duration", "1",
+                                           "--no-realtime")
     assert code == 0, stderr
     rows = read_rrd(out)
     assert [r["serial"] for r in rows["/agent1"]] == [["SIM1-0001"]]
@@ -87,7 +88,7 @@ def test_view_paces_the_simulation_by_default_even_with_a_duration(tmp_path: Pat
     from rerun.chunk import RrdReader
 
     out = tmp_path / "paced.rrd"
-    code, stdout, stderr = run_in_process(capsys, "view", "--sim", "--save", out, "--duration", "0.5")
+    code, stdout, stderr = run_in_process(capsys, "view", "--sim", "--display-save", out, "--duration", "0.5")
     assert code == 0, stderr
     import re
 
@@ -147,7 +148,8 @@ def test_collect_display_shows_the_pairs_it_records(collected: dict[str, Path]) 
 
 def test_dataset_view_replays_a_trial_on_its_recorded_timestamps(collected, tmp_path: Path, capsys) -> None:
     out = tmp_path / "trial.rrd"
-    code, stdout, stderr = run_in_process(capsys, "dataset", "view", collected["dataset"], "1", "--save", out)
+    code, stdout, stderr = run_in_process(capsys, "dataset", "view", "1", "--dataset", collected["dataset"],
+                                           "--display-save", out)
     assert code == 0, stderr
     rows = read_rrd(out)
     recorded = recorded_frames(collected["dataset"])
@@ -168,7 +170,8 @@ def test_dataset_view_replays_a_trial_on_its_recorded_timestamps(collected, tmp_
 
 def test_dataset_view_unknown_trial_is_one_line(collected, tmp_path: Path, capsys) -> None:
     out = tmp_path / "x.rrd"
-    code, _, stderr = run_in_process(capsys, "dataset", "view", collected["dataset"], "trial_099", "--save", out)
+    code, _, stderr = run_in_process(capsys, "dataset", "view", "trial_099", "--dataset", collected["dataset"],
+                                     "--display-save", out)
     assert_one_line_error(code, stderr, "no trial 'trial_099'")
     assert code == 5
 
@@ -206,7 +209,7 @@ def test_connect_streams_to_a_viewer_elsewhere(tmp_path: Path, capsys) -> None:
 
     port, received = free_port(), tmp_path / "received.rrd"
     quiet = {**os.environ, "RUST_LOG": "off"}
-    viewer = subprocess.Popen([viewer_program(), "--port", str(port), "--save", str(received)],
+    viewer = subprocess.Popen([viewer_program(), "--port", str(port), "--display-save", str(received)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=quiet)
     try:
         for _ in range(300):  # the viewer takes a few seconds to listen on a loaded machine
@@ -216,7 +219,7 @@ def test_connect_streams_to_a_viewer_elsewhere(tmp_path: Path, capsys) -> None:
             except OSError:
                 time.sleep(0.1)
         url = f"rerun+http://127.0.0.1:{port}/proxy"
-        code, stdout, stderr = run_in_process(capsys, "view", "--sim", "--connect", url, "--duration", "0.5")
+        code, stdout, stderr = run_in_process(capsys, "view", "--sim", "--display-connect", url, "--duration", "0.5")
         assert code == 0, stderr
         assert f"sent to {url}" in stdout
     finally:
@@ -234,22 +237,22 @@ def test_connect_streams_to_a_viewer_elsewhere(tmp_path: Path, capsys) -> None:
 def test_save_refuses_an_existing_file_unless_forced(tmp_path: Path, capsys) -> None:
     out = tmp_path / "kept.rrd"
     out.write_bytes(b"weeks of work")
-    code, _, stderr = run_in_process(capsys, "view", "--sim", "--save", out, "--duration", "0.2")
+    code, _, stderr = run_in_process(capsys, "view", "--sim", "--display-save", out, "--duration", "0.2")
     assert_one_line_error(code, stderr, str(out), "already exists", "--force")
     assert out.read_bytes() == b"weeks of work"
-    code, _, stderr = run_in_process(capsys, "view", "--sim", "--save", out, "--duration", "0.2", "--force")
+    code, _, stderr = run_in_process(capsys, "view", "--sim", "--display-save", out, "--duration", "0.2", "--force")
     assert code == 0, stderr
     assert read_rrd(out)["/agent1/tactile"]
 
 
 @pytest.mark.parametrize("args, fragment", [
-    (["view", "--sim", "--save", "{tmp}/missing/v.rrd", "--duration", "1"], "does not exist"),
-    (["view", "--sim", "--save", "{tmp}/v.png", "--duration", "1"], "must end in .rrd"),
-    (["view", "--sim", "--save", "{tmp}/v.rrd", "--duration", "0"], "--duration 0.0"),
-    (["view", "--sim", "--save", "{tmp}/v.rrd", "--duration", "-1"], "--duration -1.0"),
-    (["view", "--sim", "--save", "{tmp}/v.rrd", "--duration", "nan"], "--duration nan"),
-    (["view", "--sim", "--connect", "http://example.org", "--duration", "1"], "not a rerun viewer's address"),
-    (["view", "--sim", "--connect", "rerun+http://127.0.0.1:{port}/proxy"], "no rerun viewer answers there"),
+    (["view", "--sim", "--display-save", "{tmp}/missing/v.rrd", "--duration", "1"], "does not exist"),
+    (["view", "--sim", "--display-save", "{tmp}/v.png", "--duration", "1"], "must end in .rrd"),
+    (["view", "--sim", "--display-save", "{tmp}/v.rrd", "--duration", "0"], "--duration 0.0"),
+    (["view", "--sim", "--display-save", "{tmp}/v.rrd", "--duration", "-1"], "--duration -1.0"),
+    (["view", "--sim", "--display-save", "{tmp}/v.rrd", "--duration", "nan"], "--duration nan"),
+    (["view", "--sim", "--display-connect", "http://example.org", "--duration", "1"], "not a rerun viewer's address"),
+    (["view", "--sim", "--display-connect", "rerun+http://127.0.0.1:{port}/proxy"], "no rerun viewer answers there"),
     (["collect", "--sim", "--material", "foam", "--out", "{tmp}/ds", "--display-save", "{tmp}/no/d.rrd"],
      "--display-save"),
     (["run-controller", "--sim", "--object", "wood_block", "--controller", "pd", "--display-save", "{tmp}/no/r.rrd"],
@@ -258,7 +261,7 @@ def test_save_refuses_an_existing_file_unless_forced(tmp_path: Path, capsys) -> 
      "already exists; pass --force"),
     (["run-controller", "--sim", "--object", "wood_block", "--controller", "pd", "--display-save", "{tmp}/kept.rrd"],
      "already exists; pass --force"),
-    (["dataset", "view", "{tmp}", "--save", "{tmp}/kept.rrd"], "already exists; pass --force"),
+    (["dataset", "view", "--dataset", "{tmp}", "--display-save", "{tmp}/kept.rrd"], "already exists; pass --force"),
     (["collect", "--sim", "--material", "foam", "--out", "{tmp}/ds", "--display-connect", "localhost:9876"],
      "--display-connect 'localhost:9876': not a rerun viewer's address"),
 ])
@@ -273,7 +276,8 @@ def test_bad_view_input_is_one_line_before_anything_runs(args, fragment, tmp_pat
 
 
 def test_a_save_file_that_cannot_be_created_is_one_line(capsys) -> None:
-    code, _, stderr = run_in_process(capsys, "view", "--sim", "--save", "/proc/gripkit-view.rrd", "--duration", "0.2")
+    code, _, stderr = run_in_process(capsys, "view", "--sim", "--display-save", "/proc/gripkit-view.rrd",
+                                     "--duration", "0.2")
     assert_one_line_error(code, stderr, "/proc/gripkit-view.rrd: cannot be created")
     assert code == 5
 
@@ -283,7 +287,8 @@ def test_ctrl_c_ends_the_view_and_keeps_what_was_recorded(tmp_path: Path) -> Non
     import time
 
     out = tmp_path / "stopped.rrd"
-    process = subprocess.Popen([sys.executable, "-m", "gripkit", "view", "--sim", "--realtime", "--save", str(out)],
+    process = subprocess.Popen([sys.executable, "-m", "gripkit", "view", "--sim", "--realtime", "--display-save",
+                                str(out)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not (out.exists() and out.stat().st_size > 200_000):  # frames are being written
@@ -306,7 +311,7 @@ def _cli(*args: str, env: dict[str, str] | None = None, prelude: str = "") -> su
 
 
 def test_without_rerun_the_view_names_the_extra(tmp_path: Path) -> None:
-    proc = _cli("view", "--sim", "--save", str(tmp_path / "v.rrd"), "--duration", "1",
+    proc = _cli("view", "--sim", "--display-save", str(tmp_path / "v.rrd"), "--duration", "1",
                 prelude="sys.modules['rerun'] = None\n")
     assert proc.returncode == 2
     assert_one_line_error(proc.returncode, proc.stderr, "pip install 'gripkit[view]'")
@@ -386,7 +391,7 @@ def test_dataset_view_of_an_imported_one_sensor_dataset_without_timestamps(tmp_p
     save_npy_dict(src / "gel.npy", {1: np.float32(9.451)})
     dataset = import_letac(src, tmp_path / "ds").out
     out = tmp_path / "letac.rrd"
-    code, stdout, stderr = run_in_process(capsys, "dataset", "view", dataset, "--save", out)
+    code, stdout, stderr = run_in_process(capsys, "dataset", "view", "--dataset", dataset, "--display-save", out)
     assert code == 0, stderr
     rows = read_rrd(out)
     assert "/agent2/tactile" not in rows and [r["serial"] for r in rows["/agent1"]] == [["?"]]
@@ -394,3 +399,12 @@ def test_dataset_view_of_an_imported_one_sensor_dataset_without_timestamps(tmp_p
     assert len(shown) == 3 and all(r.get("sensor_time") is None for r in shown)
     assert [r["frame"] for r in shown] == [0, 1, 2]
     assert scalars(rows["/openings_mm/agent1"]) == pytest.approx([8.7, 8.9, 9.15])
+
+
+def test_the_old_names_of_the_view_still_work_and_say_their_new_ones(collected, tmp_path: Path, capsys) -> None:
+    """`dataset view DS TRIAL --save F`, the order and names before replay's and run-controller's were taken."""
+    out = tmp_path / "old.rrd"
+    code, stdout, stderr = run_in_process(capsys, "dataset", "view", collected["dataset"], "1", "--save", out)
+    assert code == 0, stderr
+    assert "trial_001:" in stdout and out.stat().st_size > 0
+    assert "dataset view TRIAL --dataset DS" in stderr and "--save is now --display-save" in stderr

@@ -31,3 +31,11 @@ def object_name(name: str, catalog: Path | None = None) -> str:
 def object_names(text: str, catalog: Path | None = None) -> str:
     """A comma-separated list, each through `object_name`."""
     return ",".join(object_name(n.strip(), catalog) if n.strip() else n for n in text.split(","))
+
+
+def renamed(old: str, new: str, old_value, value, why: str):  # noqa: ANN001, ANN201 - any option's type
+    """An option's old spelling, kept one release as a hidden alias: its value if given, with a warning."""
+    if old_value is None:
+        return value
+    _log.warning(f"{old} is now {new} ({why}); the old name goes in the next release")
+    return old_value

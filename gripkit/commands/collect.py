@@ -17,7 +17,8 @@ def register(app: typer.Typer) -> None:
 
 
 def collect(
-    material: str = typer.Option(..., "--material", "-m", help="Material preset: wood, gel, foam, hard_rubber, empty."),
+    material: str = typer.Option(..., "--material", "-m",
+                                 help="Material preset, e.g. wood or foam (an unknown name lists them all)."),
     sim: bool = typer.Option(False, "--sim", help="Run on the simulated rig instead of hardware."),
     sim_object: str | None = typer.Option(
         None, "--object", help="With --sim: the catalog object to hold (default: the material's block)."
@@ -44,7 +45,10 @@ def collect(
         None, "--protocol", help="Protocol file (default: the built-in slippage routine)."
     ),
     materials: Path | None = typer.Option(None, "--materials", help="Material presets file (default: built-in)."),
-    realtime: bool = typer.Option(False, "--realtime", help="With --sim: pace the simulation to the wall clock."),
+    realtime: bool | None = typer.Option(
+        None, "--realtime/--no-realtime", help="With --sim: pace the simulation to the wall clock. Default: on when "
+        "the collection is viewed (--display...), as in gripkit view.", show_default=False,
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars or per-trial lines on stderr."),
     json_output: bool = typer.Option(False, "--json", help="Print the summary as one JSON object (no table)."),
     display: bool = typer.Option(False, "--display", help=DISPLAY_HELP),
@@ -79,6 +83,7 @@ def collect(
     prepared = prepare(request)
     protocol_used, preset = prepared
     view_target = display_target(display, display_save, display_connect, force=force)
+    realtime = view_target is not None if realtime is None else realtime
     lift = None
     if not sim:
         from ..lift import LiftStep

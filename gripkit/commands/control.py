@@ -59,8 +59,8 @@ def run_controller(
                                           "to grasp."),
     seed: int = typer.Option(0, "--seed", help="With --sim: the run's seed (evaluate's run of this seed draws the "
                              "same object, grasp, start and sensors)."),
-    vary: str = typer.Option("none", "--vary", help="With --sim: what the seed varies: none (the catalog's values), "
-                             "all, or some of object, grasp, start, sensors."),
+    vary: str = typer.Option("all", "--vary", help="With --sim: what the seed varies, as in evaluate: all, none "
+                             "(the catalog's values), or some of object, grasp, start, sensors."),
     catalog: Path | None = typer.Option(None, "--catalog", help="With --sim: a TOML file of your own objects "
                                         "([objects.NAME] as in the packaged catalog), beside the packaged ones."),
     no_box: bool = typer.Option(False, "--no-box", help="Learned controllers: no plan box around first touch "
@@ -83,8 +83,9 @@ def run_controller(
     log: Path | None = typer.Option(None, "--log", help="Write the tick log here, JSON lines (default: none)."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --log or --display-save file."),
     json_output: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
-    realtime: bool = typer.Option(
-        False, "--realtime", help="With --sim: pace the simulation to the wall clock (the same run, watchable)."
+    realtime: bool | None = typer.Option(
+        None, "--realtime/--no-realtime", help="With --sim: pace the simulation to the wall clock (the same run, "
+        "watchable). Default: on when the run is viewed (--display...), as in gripkit view.", show_default=False,
     ),
     frame_latency_ms: float = typer.Option(
         0.0, "--frame-latency-ms",
@@ -123,11 +124,12 @@ def run_controller(
         raise UsageError("--object needs --sim (a real rig holds whatever you put in it)")
     if sim and sim_object is None:
         raise UsageError("--sim needs --object NAME: the catalog object to grasp (gripkit evaluate lists them)")
-    for option, given in (("--catalog", catalog is not None), ("--vary", vary != "none"), ("--seed", seed != 0)):
+    for option, given in (("--catalog", catalog is not None), ("--vary", vary != "all"), ("--seed", seed != 0)):
         if given and not sim:
             raise UsageError(f"{option} needs --sim (it describes the simulated world)")
-    if realtime and not sim:
+    if realtime is not None and not sim:
         raise UsageError("--realtime needs --sim (a real rig always runs on the wall clock)")
+    realtime = bool(display or display_save or display_connect) if realtime is None else realtime
     if frame_latency_ms and not sim:
         raise UsageError("--frame-latency-ms needs --sim (a real sensor has its own latency)")
     check("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)

@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import json
+import logging
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -172,8 +173,10 @@ def export(
                                      "the export extra); robomimic: one HDF5 file.", show_default=False),
     out: Path = typer.Option(..., "--out", "-o", help="The folder (lerobot) or file (robomimic) to create.",
                              show_default=False),
-    valid_fraction: float = typer.Option(0.1, "--valid-fraction", help="robomimic: the share of trials in "
-                                         "mask/valid (whole trials, at least one of two or more)."),
+    val_fraction: float = typer.Option(0.2, "--val-fraction", help="robomimic: the share of trials in "
+                                       "mask/valid (whole trials, at least one of two or more), as in train."),
+    old_valid_fraction: float | None = typer.Option(None, "--valid-fraction", hidden=True,
+                                                    help="Old name of --val-fraction."),
     seed: int = typer.Option(0, "--seed", help="robomimic: the seed that draws the validation trials."),
     force: bool = typer.Option(False, "--force", help="Replace an existing --out (only once the export is complete)."),
     as_json: bool = _JSON,
@@ -183,7 +186,11 @@ def export(
     from ._numbers import SEED, Span, check
     from ._outputs import check_output_file
 
-    check("--valid-fraction", valid_fraction, Span(0, 0.9))
+    if old_valid_fraction is not None:
+        logging.getLogger("gripkit.export").warning(
+            "--valid-fraction is now --val-fraction (the name train uses); the old name goes in the next release")
+        val_fraction = old_valid_fraction
+    check("--val-fraction", val_fraction, Span(0, 0.9))
     check("--seed", seed, SEED)
     with _stopped_cleanly(f"export stopped by the user; nothing written at {out}"):
         if fmt is ExportFormat.LEROBOT:
@@ -195,7 +202,7 @@ def export(
             from ..export.robomimic import export_robomimic
 
             check_output_file(out, "--out", force=force)
-            written = export_robomimic(folder, out, valid_fraction=valid_fraction, seed=seed, force=force)
+            written = export_robomimic(folder, out, valid_fraction=val_fraction, seed=seed, force=force)
     if as_json:
         typer.echo(json.dumps({"format": fmt.value, **written.to_json()}))
         return

@@ -1,4 +1,4 @@
-"""`gripkit dataset view DS [TRIAL]`: a recorded trial in the rerun viewer (or an .rrd), laid out as the live
+"""`gripkit dataset view [TRIAL] --dataset DS`: a recorded trial in the rerun viewer (or an .rrd), laid out as the live
 view, on the recorded sensor timestamps. Added to the `dataset` group by `register(dataset_group)`."""
 
 from __future__ import annotations
@@ -16,20 +16,25 @@ def register(dataset_group: typer.Typer) -> None:
 
 
 def view(
-    folder: Path = typer.Argument(..., help="Dataset folder."),
     trial: str | None = typer.Argument(None, help="Trial: trial_012, 012 or 12 (default: the last one)."),
-    save: Path | None = typer.Option(None, "--save", help=SAVE_HELP),
-    connect: str | None = typer.Option(None, "--connect", help=CONNECT_HELP),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing --save file."),
+    old_trial: str | None = typer.Argument(None, hidden=True),
+    folder: Path = typer.Option(Path("dataset"), "--dataset", "-d", help="Dataset folder or .h5 pack (as replay)."),
+    save: Path | None = typer.Option(None, "--display-save", help=SAVE_HELP),
+    connect: str | None = typer.Option(None, "--display-connect", help=CONNECT_HELP),
+    old_save: Path | None = typer.Option(None, "--save", hidden=True, help="Old name of --display-save."),
+    old_connect: str | None = typer.Option(None, "--connect", hidden=True, help="Old name of --display-connect."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --display-save file."),
 ) -> None:
     """Show a recorded trial's pairs, their differences from the trial's references, and both openings."""
+    trial, folder = _old_order(trial, old_trial, folder)
     from ..collect.dataset import open_dataset
     from ..errors import DataError, Interrupted
     from ..interrupts import stop_signals_as_interrupt
     from ..view.recorded import sensor_serials, show_trial
     from ..view.rerun_log import open_writer
-    from .view import check_target
+    from .view import check_target, old_view_names
 
+    save, connect = old_view_names(old_save, save, old_connect, connect)
     target = check_target(save, connect, force=force)
     dataset = open_dataset(folder)
     names = dataset.trial_names()
@@ -45,3 +50,16 @@ def view(
     finally:
         writer.close()
     typer.echo(f"{chosen.name}: {pairs} pair(s) {target.describe()}")
+
+
+def _old_order(first: str | None, second: str | None, folder: Path) -> tuple[str | None, Path]:
+    """The old order `dataset view DS [TRIAL]`, kept one release with a warning: the trial first, as in replay."""
+    import logging
+
+    given = Path(first) if first is not None else None
+    if second is None and (given is None or not ((given / "dataset.json").is_file() or given.suffix == ".h5")):
+        return first, folder
+    logging.getLogger("gripkit.dataset").warning(
+        "dataset view DS TRIAL is now dataset view TRIAL --dataset DS (the order replay uses); the old order goes "
+        "in the next release")
+    return second, Path(str(first))

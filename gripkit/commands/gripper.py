@@ -71,7 +71,9 @@ SERIAL = typer.Option(
 )
 TIMEOUT = typer.Option(10.0, "--timeout", help="Seconds to wait for activation or motion.")
 SPEED = typer.Option(None, "--speed", help="Finger speed in mm/s (default: half the model's top speed).")
-FORCE = typer.Option(None, "--force", help="Force setting in percent 0..100 (default 25).")
+FORCE = typer.Option(None, "--force-pct", help="Force setting in percent 0..100 (default 25), as max_force_pct.")
+OLD_FORCE = typer.Option(None, "--force", hidden=True, help="Old name of --force-pct.")
+"""Elsewhere --force means overwrite; a gripper's force has the rig file's name."""
 NO_WAIT = typer.Option(False, "--no-wait", help="Send the command and return without waiting for the motion.")
 NO_LIMITS = typer.Option(
     False, "--no-limits",
@@ -157,6 +159,7 @@ def move(
     width: float = typer.Option(..., "--width", help="Finger opening to go to, in mm."),
     speed: float | None = SPEED,
     force: float | None = FORCE,
+    old_force: float | None = OLD_FORCE,
     port: str | None = PORT,
     tcp: str | None = TCP,
     slave_id: int = SLAVE_ID,
@@ -169,13 +172,14 @@ def move(
 ) -> None:
     """Move the fingers to an opening (checked against the limits before anything is sent)."""
     named = _named(port, tcp, slave_id, baud, model, serial)
-    _move(named, "move", width, speed, force, no_wait, timeout, no_limits)
+    _move(named, "move", width, speed, _force(old_force, force), no_wait, timeout, no_limits)
 
 
 @gripper_app.command("open")
 def open_(
     speed: float | None = SPEED,
     force: float | None = FORCE,
+    old_force: float | None = OLD_FORCE,
     port: str | None = PORT,
     tcp: str | None = TCP,
     slave_id: int = SLAVE_ID,
@@ -188,13 +192,15 @@ def open_(
 ) -> None:
     """Open the fingers fully."""
     named = _named(port, tcp, slave_id, baud, model, serial)
-    _move(named, "open", named.config.limits.max_opening_mm, speed, force, no_wait, timeout, no_limits)
+    limit = named.config.limits.max_opening_mm
+    _move(named, "open", limit, speed, _force(old_force, force), no_wait, timeout, no_limits)
 
 
 @gripper_app.command("close")
 def close(
     speed: float | None = SPEED,
     force: float | None = FORCE,
+    old_force: float | None = OLD_FORCE,
     port: str | None = PORT,
     tcp: str | None = TCP,
     slave_id: int = SLAVE_ID,
@@ -207,7 +213,8 @@ def close(
 ) -> None:
     """Close the fingers (they stop on an object at the force setting)."""
     named = _named(port, tcp, slave_id, baud, model, serial)
-    _move(named, "close", named.config.limits.min_opening_mm, speed, force, no_wait, timeout, no_limits)
+    limit = named.config.limits.min_opening_mm
+    _move(named, "close", limit, speed, _force(old_force, force), no_wait, timeout, no_limits)
 
 
 @gripper_app.command("status")
@@ -302,6 +309,12 @@ def _check_request(
         speed_mm_s_to_rsp(speed, profile)
     if force is not None:
         force_pct_to_rfr(force)
+
+
+def _force(old: float | None, force: float | None) -> float | None:
+    from ._names import renamed
+
+    return renamed("--force", "--force-pct", old, force, "--force means overwrite in every other command")
 
 
 def _check_timeout(timeout: float) -> None:

@@ -41,16 +41,18 @@ def view(
     sim: bool = typer.Option(False, "--sim", help="Watch the simulated rig instead of hardware."),
     sim_object: str | None = typer.Option(None, "--object", help="With --sim: the catalog object between the fingers."),
     rig_file: Path | None = typer.Option(None, "--rig", help="Rig file (default: ./gripkit.toml)."),
-    save: Path | None = typer.Option(None, "--save", help=SAVE_HELP),
-    connect: str | None = typer.Option(None, "--connect", help=CONNECT_HELP),
+    save: Path | None = typer.Option(None, "--display-save", help=SAVE_HELP),
+    connect: str | None = typer.Option(None, "--display-connect", help=CONNECT_HELP),
+    old_save: Path | None = typer.Option(None, "--save", hidden=True, help="Old name of --display-save."),
+    old_connect: str | None = typer.Option(None, "--connect", hidden=True, help="Old name of --display-connect."),
     duration: float | None = typer.Option(
         None, "--duration", help="Stop after this many seconds of the rig's clock (default: Ctrl-C)."
     ),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing --save file."),
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing --display-save file."),
     realtime: bool = typer.Option(
         True, "--realtime/--no-realtime",
         help="With --sim: pace the simulation to the wall clock, as a rig runs (--no-realtime: as fast as this "
-             "machine goes; a --save file still holds every pair).",
+             "machine goes; a --display-save file still holds every pair).",
     ),
 ) -> None:
     """Show both sensors side by side with their difference from the no-contact reference (taken at the start:
@@ -66,6 +68,7 @@ def view(
         raise UsageError("--object needs --sim (a real rig holds whatever you put in it)")
     if not realtime and not sim:
         raise UsageError("--no-realtime needs --sim (a real rig always runs on the wall clock)")
+    save, connect = old_view_names(old_save, save, old_connect, connect)
     target = check_target(save, connect, force=force)
     with stop_signals_as_interrupt():
         rig = open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object, realtime=realtime)
@@ -90,9 +93,19 @@ def require_view_extra() -> None:
     require_rerun()
 
 
-def check_target(save: Path | None, connect: str | None, *, force: bool, save_option: str = "--save",
-                 connect_option: str = "--connect") -> ViewTarget:
-    """The view's destinations, refused in one line before anything opens: an existing or misplaced --save file,
+def old_view_names(old_save: Path | None, save: Path | None, old_connect: str | None,
+                   connect: str | None) -> tuple[Path | None, str | None]:
+    """`--save` and `--connect`, the old names of `--display-save` and `--display-connect`."""
+    from ._names import renamed
+
+    why = "the name run-controller and collect use"
+    return (renamed("--save", "--display-save", old_save, save, why),
+            renamed("--connect", "--display-connect", old_connect, connect, why))
+
+
+def check_target(save: Path | None, connect: str | None, *, force: bool, save_option: str = "--display-save",
+                 connect_option: str = "--display-connect") -> ViewTarget:
+    """The view's destinations, refused in one line before anything opens: an existing or misplaced file,
     a URL that is not a rerun viewer's, no viewer to spawn here."""
     from ..errors import UsageError
     from ..view.target import (
@@ -122,7 +135,7 @@ def display_target(display: bool, save: Path | None, connect: str | None, *, for
     run-controller), checked before anything opens; None without them."""
     if not (display or save or connect):
         return None
-    return check_target(save, connect, force=force, save_option="--display-save", connect_option="--display-connect")
+    return check_target(save, connect, force=force)
 
 
 @contextmanager

@@ -19,7 +19,7 @@ from typing import Any
 
 from ...clock import Clock, RealClock
 from ...console import note
-from ...errors import DataError
+from ...errors import DataError, UsageError
 from ..protocol import Protocol
 from .folders import trial_numbers_on_disk
 from .fsio import fsync_dir, io_error, write_json_atomic
@@ -254,19 +254,20 @@ def check_destination(root: Path, *, resume: bool, protocol: Protocol) -> dict[s
     """Refuse, without writing anything, a folder that `DatasetWriter.create` (resume False) or `.resume` would
     refuse for this protocol, so a command can say so before it opens devices or asks for measurements.
 
-    Returns the dataset.json of a dataset to resume (None for a new one).
+    Returns the dataset.json of a dataset to resume (None for a new one). An --out that is taken, or a resume of
+    nothing, is bad input (exit 2, as for every command's existing output); a dataset that differs is data.
     """
     root = Path(root)
     if not resume:
         if root.exists() and not root.is_dir():
-            raise DataError(f"{root}: exists and is not a folder")
+            raise UsageError(f"{root}: exists and is not a folder")
         if root.is_dir() and not _only_creation_leftovers(root):
             if (root / DATASET_FILE).exists():
-                raise DataError(f"{root}: already a dataset; continue it with --resume or choose another --out")
-            raise DataError(f"{root}: exists and is not empty; choose another --out")
+                raise UsageError(f"{root}: already a dataset; continue it with --resume or choose another --out")
+            raise UsageError(f"{root}: exists and is not empty; choose another --out")
         return None
     if not root.is_dir():
-        raise DataError(f"{root}: no dataset to resume (folder missing); start one without --resume")
+        raise UsageError(f"{root}: no dataset to resume (folder missing); start one without --resume")
     if _only_creation_leftovers(root) and not (root / DATASET_FILE).exists():
         return None  # killed while it was created: `DatasetWriter.resume` starts it fresh, and says so
     meta = read_dataset_meta(root)
