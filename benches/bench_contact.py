@@ -22,8 +22,9 @@ from gripkit.clock import SimClock  # noqa: E402
 from gripkit.control.contact_area import ContactArea  # noqa: E402
 from gripkit.control.loop import GraspCriteria  # noqa: E402
 from gripkit.sim.catalog import load_catalog  # noqa: E402
+from gripkit.sim.grip import ContactModel  # noqa: E402
 from gripkit.sim.sensor import SimTactileSensor  # noqa: E402
-from gripkit.sim.world import ContactModel, World  # noqa: E402
+from gripkit.sim.world import World  # noqa: E402
 
 FORCES_N = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 7.5, 10.0)
 

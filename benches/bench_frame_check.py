@@ -27,8 +27,9 @@ from benches._timing import p99  # noqa: E402
 from gripkit.clock import SimClock  # noqa: E402
 from gripkit.collect.frame_check import FrameChecker, FrameFinding, classify_frame  # noqa: E402
 from gripkit.sim.catalog import load_catalog  # noqa: E402
+from gripkit.sim.grip import ContactModel  # noqa: E402
 from gripkit.sim.sensor import SimTactileSensor  # noqa: E402
-from gripkit.sim.world import ContactModel, World  # noqa: E402
+from gripkit.sim.world import World  # noqa: E402
 
 FORCES_N = (0.1, 0.25, 0.5, 1.0, 2.0, 5.0)
 

@@ -22,10 +22,10 @@ MATERIALS = ("wood", "gel", "foam", "hard_rubber", "dowel", "soft_rod", "bag", "
 shape of the simulated world is trained on (docs/simulator.md). The five test objects never enter training."""
 KINDS = {"two-agent": "two_agent.npz", "single": "single.npz"}
 PACKAGE_DIR = Path(__file__).resolve().parent.parent / "gripkit" / "control" / "demo"
-TRAIN_ARGS = ("--image-px", "64", "--threads", "1")
-"""The command's defaults (docs/training.md: measured on real frames split by trial) except two: one torch
-thread, so that the same seed gives the same weights; and 64 px instead of 112, because 8,000 simulated pairs
-train ~3× faster there and the simulated contact band survives the downscale."""
+TRAIN_ARGS = ("--threads", "1")
+"""The command's defaults (docs/training.md: measured on real frames split by trial) except one torch thread, so
+that the same seed gives the same weights. 112 px, not 64: in closed loop on the simulated rig the same eight
+materials trained at 64 px held 30 of 50 test runs against 40 at 112 px (docs/table3.md)."""
 
 
 def gripkit(work: Path, *args: str) -> None:
@@ -38,8 +38,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--work", type=Path, default=Path("demo-weights-build"), help="Folder for data and runs.")
     parser.add_argument("--trials", type=int, default=8, help="Trials per material.")
-    parser.add_argument("--epochs", type=int, default=None, help="Most epochs (default: the command's, with its "
-                        "early stopping).")
+    parser.add_argument("--epochs", type=int, default=40, help="Epochs (40: about 13 min a kind at 112 px on a "
+                        "laptop CPU; the command's own default is 200 with early stopping).")
     parser.add_argument("--seed", type=int, default=0, help="Seeds collection (seed + material index) and training.")
     parser.add_argument("--kinds", default="two-agent,single")
     parser.add_argument("--no-install", action="store_true", help="Leave the bundles in --work.")
@@ -60,7 +60,7 @@ def main() -> int:
         run = Path(KINDS[kind]).stem  # the run folder; its bundle is RUN/weights.npz
         bundle = args.work / run / "weights.npz"
         if not bundle.exists():
-            epochs = () if args.epochs is None else ("--epochs", str(args.epochs))
+            epochs = ("--epochs", str(args.epochs))
             gripkit(args.work, "train", *datasets, "--kind", kind, *TRAIN_ARGS, *epochs, "--seed", str(args.seed),
                     "--out", run)
         if not args.no_install:

@@ -27,8 +27,8 @@ from gripkit.drivers.base import SafeState
 from gripkit.errors import GripperFault, Interrupted, SensorError
 from gripkit.guard import ActivityStopped
 from gripkit.sim.catalog import get_object
+from gripkit.sim.grip import slip_opening_mm
 from gripkit.sim.rig import build_sim_rig
-from gripkit.sim.world import slip_opening_mm
 
 SUB_FOLDER = re.compile(r"^sub_(\d)_slip_(\d+\.\d\d)mm$")
 FRAME_FILE = re.compile(r"^([12])_w(\d+\.\d\d)mm_f(\d\d)\.png$")
@@ -276,7 +276,7 @@ def test_a_gripper_that_cannot_reach_the_slippage_opening_is_not_labelled_comple
     more than the slip tolerance short of it. The folder must not claim a slippage opening never reached."""
     from dataclasses import replace
 
-    from gripkit.collect.runner import plan_trial
+    from gripkit.collect.plan import plan_trial
     from gripkit.errors import DeviceError
     from gripkit.sim.rig import sim_limits
 

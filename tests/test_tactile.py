@@ -304,7 +304,7 @@ def test_every_training_material_shows_an_imprint_where_it_is_held(material: str
     too), where a frame of nothing pressed changes next to none: its frames do not look like `empty`'s."""
     from gripkit.collect.labels import NOMINAL_MM_PER_COUNT
     from gripkit.collect.protocol import load_materials
-    from gripkit.sim.world import slip_opening_mm
+    from gripkit.sim.grip import slip_opening_mm
 
     preset = load_materials()[material]
     obj = get_object(preset.sim_object)

@@ -13,8 +13,9 @@ from gripkit.clock import SimClock
 from gripkit.drivers.robotiq_codec import Command, encode_command
 from gripkit.errors import ConfigError, UsageError
 from gripkit.sim.catalog import DEFAULT_CATALOG, ObjectSpec, default_gel, get_object, load_catalog
+from gripkit.sim.grip import ContactModel, lever_shares_n, slip_opening_mm
 from gripkit.sim.gripper_model import GripperModel
-from gripkit.sim.world import ContactModel, World, lever_shares_n, slip_opening_mm
+from gripkit.sim.world import World
 
 BLOCKS = ("wood_block", "gel_block", "foam_block", "hard_rubber_block")
 TEST_OBJECTS = ("banana", "pepperoni_stick", "pringles_can", "pvc_pipe", "coffee_bean_bag")

@@ -1,11 +1,11 @@
-"""The bi-manual slippage routine: four sub-trials per trial, 25 labelled image pairs per sub-trial.
+"""The bi-manual slippage routine: four sub-trials per trial, labelled image pairs on both sides of slip.
 
-Per trial: draw the jittered widths from a seeded generator, open both grippers, take each sensor's
-no-contact reference, grasp with both at the initial width, then four sub-trials in which the active
-gripper opens step by step to the slippage opening while the stationary one holds. Between sub-trials
-the active gripper returns to the initial width, the stationary one opens slightly, and the roles swap.
-The first active gripper alternates between complete trials, as the protocol says. The `empty` material
-instead closes both grippers gradually toward contact.
+Per trial (its plan drawn and checked by `gripkit.collect.plan`): open both grippers, take each sensor's
+no-contact reference, grasp with both towards the initial width (the light-contact frames recorded on the way),
+then four sub-trials in which the active gripper opens step by step to the slippage opening while the stationary
+one holds, and on by a few counts past where the object slides. Between sub-trials the active gripper returns to
+the initial width, the stationary one opens slightly, and the roles swap. The first active gripper alternates
+between kept trials, as the protocol says. The `empty` material instead closes both grippers gradually.
 
 The runner only sees a `Rig` and the dataset writer; it never knows whether the rig is simulated.
 """
@@ -20,11 +20,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..drivers.base import GripperStatus, ObjectState, Rig, TactileFrame
-from ..errors import DeviceError, GripkitError, LimitError
+from ..errors import DeviceError, GripkitError
 from .dataset import DatasetWriter, FrameRecord, SubTrialWriter, TrialWriter
 from .grasp import confirm_grasp, shows_contact
 from .labels import FramePhase, SlipSource, expected_slip, frame_slips
-from .protocol import EMPTY_MATERIAL, MaterialPreset, Protocol, draw_trial_widths, sub_trial_active_agent
+from .plan import TrialPlan, check_plan, light_contact_start_mm, pregrasp_opening_mm
+from .protocol import EMPTY_MATERIAL, Protocol
 
 NUDGE_MM = 0.1
 MAX_NUDGES = 10
@@ -32,27 +33,6 @@ MAX_NUDGES = 10
 SlipProbe = Callable[[int], bool]
 """Whether an agent's grip still holds the object without sliding: the simulated world's truth
 (`gripkit.rig.slip_probe_of`); a real rig has none, and its slippage opening is the routine's measured width."""
-
-
-@dataclass(frozen=True)
-class TrialPlan:
-    """Everything decided before a trial moves anything."""
-
-    number: int
-    seed: int
-    material: str
-    sim_object: str | None
-    nominal_initial_width_mm: float
-    nominal_slip_opening_mm: float
-    initial_width_mm: float
-    slip_opening_mm: float
-    first_active_agent: int
-    grasp_check: bool = True
-    """Confirm contact on both grippers after the grasp (the material preset's `grasp_check`)."""
-
-    def active_agent(self, sub_trial: int) -> int:
-        """Roles swap every sub-trial, starting from the trial's first active agent."""
-        return sub_trial_active_agent(self.first_active_agent, sub_trial)
 
 
 @dataclass(frozen=True)
@@ -72,41 +52,6 @@ class FrameProgress:
 
 
 ProgressCallback = Callable[[FrameProgress], None]
-
-
-def plan_trial(
-    number: int,
-    *,
-    seed: int,
-    material: str,
-    preset: MaterialPreset,
-    protocol: Protocol,
-    first_active_agent: int,
-    initial_width_mm: float | None = None,
-    slip_opening_mm: float | None = None,
-    sim_object: str | None = None,
-) -> TrialPlan:
-    """Draw one trial's widths; the generator is seeded by (seed, trial number), so a trial's draw is reproducible."""
-    nominal_initial = preset.initial_width_mm if initial_width_mm is None else initial_width_mm
-    nominal_slip = preset.slip_opening_mm if slip_opening_mm is None else slip_opening_mm
-    rng = np.random.default_rng([seed, number])
-    initial, slip = draw_trial_widths(
-        MaterialPreset(**{**preset.__dict__, "initial_width_mm": nominal_initial, "slip_opening_mm": nominal_slip}),
-        protocol,
-        rng,
-    )
-    return TrialPlan(
-        number=number,
-        seed=seed,
-        material=material,
-        sim_object=sim_object or preset.sim_object,
-        nominal_initial_width_mm=nominal_initial,
-        nominal_slip_opening_mm=nominal_slip,
-        initial_width_mm=initial,
-        slip_opening_mm=slip,
-        first_active_agent=first_active_agent,
-        grasp_check=preset.grasp_check,
-    )
 
 
 class Lift(typing.Protocol):
@@ -467,68 +412,6 @@ class _Pending:
 
     def add_pair(self, images: tuple[np.ndarray, ...], record: FrameRecord) -> None:
         self.pairs.append((images, record))
-
-
-def check_plan(rig: Rig, protocol: Protocol, plan: TrialPlan) -> None:
-    """Refuse, before anything moves, a plan or protocol that would leave either gripper's limits."""
-    m = protocol.motion
-    openings = {
-        "initial width": plan.initial_width_mm,
-        "slippage opening": plan.slip_opening_mm,
-        "pre-grasp opening": pregrasp_opening_mm(rig, protocol, plan),
-        "light-contact start": light_contact_start_mm(rig, protocol, plan),
-    }
-    if plan.material == EMPTY_MATERIAL:
-        e = protocol.empty
-        openings = {"empty start width": e.start_width_mm, "empty floor width": e.floor_width_mm}
-    elif plan.slip_opening_mm <= plan.initial_width_mm:
-        raise LimitError(
-            f"slippage opening {plan.slip_opening_mm:.2f} mm must be larger than the initial width "
-            f"{plan.initial_width_mm:.2f} mm (the active gripper opens from one to the other)"
-        )
-    elif m.stationary_relax_mm >= plan.slip_opening_mm - plan.initial_width_mm:
-        raise LimitError(
-            f"protocol stationary_relax_mm {m.stationary_relax_mm:g} mm would open a gripper past the slippage "
-            f"opening before its sub-trial starts (initial {plan.initial_width_mm:.2f} mm, slippage "
-            f"{plan.slip_opening_mm:.2f} mm)"
-        )
-    speeds = {"grasp": m.grasp_speed_mm_s, "step": m.step_speed_mm_s, "return": m.return_speed_mm_s}
-    for gripper in rig.grippers:
-        lim = gripper.limits
-        for what, opening in openings.items():
-            if not lim.min_opening_mm <= opening <= lim.max_opening_mm:
-                raise LimitError(
-                    f"{gripper.name}: {what} {opening:.2f} mm is outside its limits "
-                    f"{lim.min_opening_mm:g}..{lim.max_opening_mm:g} mm"
-                )
-        for what, speed in speeds.items():
-            if speed > lim.max_speed_mm_s:
-                raise LimitError(
-                    f"{gripper.name}: protocol {what} speed {speed:g} mm/s exceeds its limit "
-                    f"{lim.max_speed_mm_s:g} mm/s"
-                )
-            if speed < gripper.min_speed_mm_s:
-                raise LimitError(
-                    f"{gripper.name}: protocol {what} speed {speed:g} mm/s is below the {gripper.model}'s "
-                    f"minimum of {gripper.min_speed_mm_s:g} mm/s"
-                )
-        if m.force_pct > lim.max_force_pct:
-            raise LimitError(
-                f"{gripper.name}: protocol force {m.force_pct:g} % exceeds its limit {lim.max_force_pct:g} %"
-            )
-
-
-def pregrasp_opening_mm(rig: Rig, protocol: Protocol, plan: TrialPlan) -> float:
-    """Both grippers open this far before the grasp, so the no-contact references see no contact."""
-    limit = min(g.limits.max_opening_mm for g in rig.grippers)
-    return min(limit, plan.slip_opening_mm + protocol.motion.pregrasp_margin_mm)
-
-
-def light_contact_start_mm(rig: Rig, protocol: Protocol, plan: TrialPlan) -> float:
-    """Where the grasp's count steps begin: the nominal slippage opening plus `light_contact_from_mm`, between
-    the initial width and the pre-grasp opening."""
-    start = plan.nominal_slip_opening_mm + protocol.supervision.light_contact_from_mm
-    return max(plan.initial_width_mm, min(start, pregrasp_opening_mm(rig, protocol, plan)))
 
 
 def _velocity(before: GripperStatus | None, now: GripperStatus) -> float:

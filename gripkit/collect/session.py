@@ -19,8 +19,9 @@ from pathlib import Path
 from ..drivers.base import Rig
 from ..guard import guarded
 from .dataset import DatasetWriter, check_destination, trial_folder_name
+from .plan import TrialPlan, check_plan, plan_trial
 from .protocol import MaterialPreset, Protocol, get_material, load_materials, load_protocol
-from .runner import Lift, ProgressCallback, SlippageRunner, SlipProbe, TrialPlan, check_plan, plan_trial
+from .runner import Lift, ProgressCallback, SlippageRunner, SlipProbe
 from .validate_contact import warn_about_sensors
 
 

@@ -240,7 +240,9 @@ def _report(result, json_output: bool, judged) -> None:  # noqa: ANN001 - LoopRe
                     "loop_outcome": result.outcome, "judged_by": "the simulated world (as gripkit evaluate)",
                     "time_to_stable_grasp_s": judged.time_to_stable_grasp_s, "held_s": judged.held_s,
                     "peak_force_n": judged.peak_force_n, "variation": judged.variation}
-        typer.echo(json.dumps(data, allow_nan=False))
+        from ..jsonsafe import finite_or_null
+
+        typer.echo(json.dumps(finite_or_null(data), allow_nan=False))
     else:
         _print_table(result, judged)
 

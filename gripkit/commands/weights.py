@@ -126,6 +126,7 @@ def _info_json(path: Path, bundle) -> dict:  # noqa: ANN001 - WeightsBundle
     import numpy as np
 
     from ..control.weights import BOUNDS
+    from ..jsonsafe import finite_or_null
 
     arrays = {"A_f": bundle.A_f, "L_q": bundle.L_q, "C_f": bundle.C_f, "L_qc": bundle.L_qc}
     judged = None
@@ -134,29 +135,16 @@ def _info_json(path: Path, bundle) -> dict:  # noqa: ANN001 - WeightsBundle
         from ..train.metrics import verdict
 
         try:
-            judged = _finite_or_null(verdict(validation).to_json())
+            judged = finite_or_null(verdict(validation).to_json())
         except (KeyError, TypeError, ValueError, ZeroDivisionError):
             judged = None
     return {
         "verdict": judged,
         "path": str(path), "kind": bundle.kind, "embedding_size": bundle.embedding_size, "horizon": bundle.horizon,
-        "dt_s": bundle.dt, "model_card": _finite_or_null(bundle.model_card),
+        "dt_s": bundle.dt, "model_card": finite_or_null(bundle.model_card),
         "cost": {"P": bundle.P, "Q_v": bundle.Q_v, "Q_a": bundle.Q_a, "eps": bundle.eps, "alpha": bundle.alpha},
         "bounds": {name: getattr(bundle, name) for name in BOUNDS if getattr(bundle, name) is not None},
         "arrays": {name: list(np.shape(arr)) for name, arr in arrays.items() if arr is not None},
         "encoder": {"onnx_bytes": len(bundle.encoder_onnx), "input_hw": list(bundle.image_size),
                     "norm_mean": list(bundle.norm_mean), "norm_std": list(bundle.norm_std)},
     }
-
-
-def _finite_or_null(value):  # noqa: ANN001, ANN202 - JSON data
-    """The card with NaN and inf as null: a card may hold them (a metric over no rows), strict JSON may not."""
-    import math
-
-    if isinstance(value, dict):
-        return {key: _finite_or_null(item) for key, item in value.items()}
-    if isinstance(value, list):
-        return [_finite_or_null(item) for item in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value

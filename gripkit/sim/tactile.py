@@ -20,9 +20,10 @@ import numpy as np
 
 from ..errors import UsageError
 from .catalog import GelSpec, ObjectSpec, default_gel
+from .grip import GRASP_DEPTH_MM
 from .profiles import band, blur_profile, dome, gaussian_kernel, hertz_profile
 from .texture import texture_depth_mm, texture_pattern
-from .world import GRASP_DEPTH_MM, ContactState
+from .world import ContactState
 
 MARKER_COLUMNS = 9
 MARKER_ROWS = 7

@@ -7,7 +7,6 @@ written here and nowhere else.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -16,6 +15,7 @@ import numpy as np
 
 from ...drivers.base import GripperStatus, TactileFrame
 from ...errors import DataError, UsageError
+from ...jsonsafe import finite_or_null
 from .phases import Phase
 from .settings import LoopSettings
 
@@ -151,7 +151,7 @@ class TickLog:
         try:
             line = json.dumps(record, allow_nan=False, separators=(",", ":"))
         except ValueError:  # a non-finite number (a misbehaving plan): log it as null
-            line = json.dumps(_finite(record), allow_nan=False, separators=(",", ":"))
+            line = json.dumps(finite_or_null(record), allow_nan=False, separators=(",", ":"))
         try:
             self._handle.write(line + "\n")
             self._handle.flush()
@@ -178,13 +178,3 @@ class TickLog:
 
     def _error(self, exc: OSError) -> DataError:
         return DataError(f"cannot write the control log {self.path or self._handle}: {exc.strerror or exc}")
-
-
-def _finite(value: Any) -> Any:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    return value
