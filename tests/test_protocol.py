@@ -138,7 +138,8 @@ def test_from_dict_refuses_a_non_table() -> None:
 
 def test_builtin_materials_cover_the_papers_blocks() -> None:
     materials = load_materials()
-    assert set(materials) == {"wood", "gel", "foam", "hard_rubber", "empty"}
+    # the paper's four blocks and empty, and a dowel, a soft rod and a bag so each contact shape has training data
+    assert set(materials) == {"wood", "gel", "foam", "hard_rubber", "empty", "dowel", "soft_rod", "bag"}
     jitter = load_protocol().jitter
     for name in ("wood", "gel", "foam", "hard_rubber"):
         preset = materials[name]
@@ -199,10 +200,11 @@ def test_unknown_material_lists_valid_names() -> None:
     assert get_material("foam", materials).name == "foam"
     with pytest.raises(UsageError) as caught:
         get_material("fom", materials)
-    valid = "(valid: empty, foam, gel, hard_rubber, wood)"
+    valid = "(valid: bag, dowel, empty, foam, gel, hard_rubber, soft_rod, wood)"
     assert str(caught.value) == f"unknown material 'fom' {valid}; did you mean foam?"
-    with pytest.raises(UsageError, match=r"^unknown material 'steel' \(valid: empty, foam, gel, hard_rubber, wood\)$"):
+    with pytest.raises(UsageError) as caught:
         get_material("steel", materials)
+    assert str(caught.value) == f"unknown material 'steel' {valid}"
 
 
 def test_jitter_is_uniform_within_its_half_ranges_and_seeded() -> None:

@@ -14,18 +14,19 @@ from gripkit.errors import DataError, UsageError
 from gripkit.sim.catalog import get_object
 from gripkit.sim.snapshot import render_snapshot, write_snapshot
 from gripkit.sim.tactile import RenderEffects, TactileRenderer
-from gripkit.sim.world import ContactState, World
+from gripkit.sim.world import LIFT_AFTER_S, ContactState, World
 
 CLEAN = RenderEffects.none()
 
 
 def held_contact(name: str, closure_mm: float, agent: int = 1) -> ContactState:
-    """One agent's settled contact with both grippers `closure_mm` inside the object's width."""
+    """One agent's settled contact with both grippers `closure_mm` inside the object's width: lifted off its
+    support (the world lifts once the grip has carried the weight for LIFT_AFTER_S) and held."""
     obj = get_object(name)
     world = World(obj, SimClock())
     for a in (1, 2):
         world.attach_opening(a, lambda _t: obj.width_mm - closure_mm)
-    return world.state(0.5).agent(agent)
+    return world.state(LIFT_AFTER_S + 1.0).agent(agent)
 
 
 def change(image: np.ndarray, reference: np.ndarray) -> float:
@@ -318,6 +319,6 @@ def test_every_training_material_shows_an_imprint_where_it_is_held(material: str
     def changed_px(image: np.ndarray) -> int:
         return int((np.abs(image.astype(np.int16) - reference).max(axis=2) > 8).sum())
 
-    assert changed_px(renderer.render(world.state(0.5).agent(1), obj, 30).image) > 5000, material
+    assert changed_px(renderer.render(world.state(LIFT_AFTER_S + 1.0).agent(1), obj, 30).image) > 5000, material
     empty = World(None, SimClock())
     assert changed_px(renderer.render(empty.state(0.5).agent(1), None, 31).image) < 500

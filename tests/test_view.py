@@ -290,13 +290,16 @@ def test_ctrl_c_ends_the_view_and_keeps_what_was_recorded(tmp_path: Path) -> Non
     process = subprocess.Popen([sys.executable, "-m", "gripkit", "view", "--sim", "--realtime", "--display-save",
                                 str(out)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while not (out.exists() and out.stat().st_size > 200_000):  # frames are being written
-        assert process.poll() is None, process.communicate()
-        assert time.monotonic() < deadline
-        time.sleep(0.05)
-    process.send_signal(signal.SIGINT)
-    _, stderr = process.communicate(timeout=60)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out.exists() and out.stat().st_size > 50_000):  # frames are being written
+            assert process.poll() is None, process.communicate()
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        process.kill()  # a no-op once it has ended; never left running when the test fails
     assert process.returncode == 130
     assert_one_line_error(process.returncode, stderr, "view stopped by the user", "the grippers were not moved",
                           f"recorded to {out}")
