@@ -197,10 +197,15 @@ def test_each_controller_runs_logs_every_tick_and_stays_inside_limits(
         assert t["truth"] is not None and len(t["truth"]["agents"]) == 2
     counters = np.array([[f["counter"] for f in t["frames"]] for t in ticks])
     assert (np.diff(counters, axis=0) >= 0).all()
-    # the controller is fed back last tick's command and the commands' velocity
+    # the controller is fed back the opening it asked for last tick (inside the limits and one period's travel),
+    # which was sent as a whole count within half a count and the hysteresis, and that opening's velocity
+    from gripkit.control.loop.grasp import HYSTERESIS_COUNTS
+
+    counts_mm = np.array([g.opening_step_mm for g in rig.grippers])
     for earlier, later in zip(ticks, ticks[1:], strict=False):
-        assert later["openings_mm"] == pytest.approx(earlier["commands_mm"])
-        step = (np.array(earlier["commands_mm"]) - np.array(earlier["openings_mm"])) * rate
+        fed, sent = np.array(later["openings_mm"]), np.array(earlier["commands_mm"])
+        assert np.all(np.abs(fed - sent) <= (0.5 + HYSTERESIS_COUNTS) * counts_mm + 1e-9), (fed, sent)
+        step = (fed - np.array(earlier["openings_mm"])) * rate
         assert later["velocities_mm_s"] == pytest.approx(step.tolist())
     assert_commands_inside_limits(rig, records)
 
@@ -289,8 +294,10 @@ def test_a_controller_jumping_between_extremes_moves_one_period_at_a_time(
     assert_commands_inside_limits(rig, records)
     ticks = ticks_of(records)
     reach = rig.grippers[0].limits.max_speed_mm_s * 0.1
-    assert ticks[0]["commands_mm"][0] == pytest.approx(records[0]["start_openings_mm"][0] + reach)
-    assert max(max(t["speeds_mm_s"]) for t in ticks) == pytest.approx(rig.grippers[0].limits.max_speed_mm_s)
+    count = rig.grippers[0].opening_step_mm  # one period's travel, sent as the nearest whole count
+    assert abs(ticks[0]["commands_mm"][0] - (records[0]["start_openings_mm"][0] + reach)) <= count / 2 + 1e-9
+    fastest, limit = max(max(t["speeds_mm_s"]) for t in ticks), rig.grippers[0].limits.max_speed_mm_s
+    assert limit - count / 0.1 <= fastest <= limit  # at the limit, but for the count the travel is rounded to
 
 
 def test_a_non_finite_target_stops_the_loop_in_the_safe_state(make_rig: Callable[..., Rig], tmp_path: Path) -> None:
