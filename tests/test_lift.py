@@ -105,8 +105,10 @@ def test_the_routine_lifts_after_the_grasp_and_lowers_after_the_sub_trials(tmp_p
                        place_object=rig.place_object, lift=lift)
     finally:
         rig.close()
-    pairs = 4 * 25
-    assert lift.calls == [("lift", 0), ("lower", pairs), ("lift", pairs), ("lower", 2 * pairs)]
+    # each trial's pairs (its light-contact frames included) are all written after its lift and before its lowering
+    first, second = (sum(1 for _ in (out / name).glob("sub_*/1_*.png")) for name in ("trial_001", "trial_002"))
+    assert first > 4 * 25 and second > 4 * 25
+    assert lift.calls == [("lift", 0), ("lower", first), ("lift", first), ("lower", first + second)]
 
 
 def test_a_failed_lift_keeps_the_trial_interrupted(tmp_path: Path) -> None:
