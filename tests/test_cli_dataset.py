@@ -105,7 +105,7 @@ def test_pack_writes_beside_the_folder_by_default(root: Path, tmp_path: Path) ->
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (("info", "{tmp}/none"), "{tmp}/none: no such dataset folder"),
+        (("info", "{tmp}/none"), "{tmp}/none: no such dataset folder or pack"),  # info reads a pack too
         (("validate", "{tmp}/none"), "{tmp}/none: no such dataset folder"),
         (("validate", "{tmp}"), "{tmp}: not a gripkit dataset (no dataset.json)"),
         (("pack", "{tmp}"), "{tmp}: not a gripkit dataset (no dataset.json)"),
