@@ -42,7 +42,7 @@ BAD = [
     (["gripper", "move", "--width", "30", *NOWHERE, "--baud", "0"], "--baud 0: must"),
     (["gripper", "move", "--width", "nan", *NOWHERE], "opening nan mm is outside the limits 0..85 mm"),
     (["gripper", "move", "--width", "30", "--speed", "inf", *NOWHERE], "speed inf mm/s is outside the limit"),
-    (["gripper", "move", "--width", "30", "--force", "-1", *NOWHERE], "force -1.0 % is outside the limit"),
+    (["gripper", "move", "--width", "30", "--force-pct", "-1", *NOWHERE], "force -1.0 % is outside the limit"),
     (["gripper", "open", *NOWHERE, "--slave-id", "0"], "--slave-id 0: must be a whole number in 1..247"),
     (["gripper", "close", *NOWHERE, "--baud", "0"], "--baud 0: must"),
     (["gripper", "status", "--port", "/dev/tty\x00USB0"], "--port '/dev/tty\\x00USB0' contains the control character"),
@@ -74,9 +74,9 @@ BAD = [
     (["evaluate", "--sim", "--seed", "-1"], "--seed -1: must be a whole number in 0..4294967295"),
     (["evaluate", "--sim", "--jobs", "100000"], "--jobs 100000: must be a whole number in 1..256"),
     # run-controller: an approach speed above the limit is refused, not clamped
-    (["run-controller", "--sim", "--controller", "pd", "--approach-speed", "1e9"],
+    (["run-controller", "--sim", "--object", "banana", "--controller", "pd", "--approach-speed", "1e9"],
      "--approach-speed 1e+09 mm/s is above agent 1 gripper's limit of"),
-    (["run-controller", "--sim", "--controller", "pd", "--approach-speed", "5"],
+    (["run-controller", "--sim", "--object", "banana", "--controller", "pd", "--approach-speed", "5"],
      "--approach-speed 5 mm/s is below the 20 mm/s agent 1 gripper moves at the slowest"),
 ]
 

@@ -55,9 +55,9 @@ def test_a_frame_latency_changes_what_the_controller_sees(tmp_path: Path, capsys
 
 @pytest.mark.parametrize(("args", "fragment"), [
     (("--frame-latency-ms", "40"), "--frame-latency-ms needs --sim"),
-    (("--sim", "--frame-latency-ms", "-1"), "--frame-latency-ms -1"),
-    (("--sim", "--frame-latency-ms", "nan"), "--frame-latency-ms nan"),
-    (("--sim", "--frame-latency-ms", "500"), "--frame-latency-ms 500"),
+    (("--sim", "--object", "banana", "--frame-latency-ms", "-1"), "--frame-latency-ms -1"),
+    (("--sim", "--object", "banana", "--frame-latency-ms", "nan"), "--frame-latency-ms nan"),
+    (("--sim", "--object", "banana", "--frame-latency-ms", "500"), "--frame-latency-ms 500"),
 ])
 def test_bad_frame_latency_is_one_line(
     capsys: pytest.CaptureFixture[str], args: tuple[str, ...], fragment: str
