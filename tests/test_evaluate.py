@@ -111,7 +111,7 @@ def test_the_table_in_the_terminal_and_the_demo_weights_note(capsys: pytest.Capt
     ("args", "fragments"),
     [
         (("--objects", "bananna"), ("unknown object 'bananna'", "did you mean banana", "valid objects")),
-        (("--objects", "anvil"), ("unknown object 'anvil'", "valid objects: wood_block")),
+        (("--objects", "anvil"), ("unknown object 'anvil' in objects.toml (valid objects: banana,",)),
         (("--controllers", "pid"), ("unknown controller 'pid'", "did you mean pd")),
         (("--controllers", "two-agents,pd"), ("unknown controller 'two-agents'", "two-agent")),
         (("--runs", "0"), ("--runs 0: must be a whole number in 1..1000",)),
@@ -146,7 +146,7 @@ def test_output_files_are_checked_before_anything_runs(capsys: pytest.CaptureFix
 
 
 def test_a_material_names_its_object(capsys: pytest.CaptureFixture[str]) -> None:
-    """`wood` is the material whose object is `wood_block`: accepted with a note; an unknown name lists both."""
+    """`wood` is the material whose object is `wood_block`: accepted (said with -v); an unknown name lists both."""
     from gripkit.commands._names import object_name
 
     assert object_name("wood") == "wood_block" and object_name("banana") == "banana"

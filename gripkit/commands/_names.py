@@ -10,7 +10,7 @@ _log = logging.getLogger(__name__)
 
 def object_name(name: str, catalog: Path | None = None) -> str:
     """`name` if the catalog (and a lab's, `catalog`) has it; else the object of the material preset of that name
-    (`wood` is `wood_block`), said in one note; else the catalog's own refusal, listing the valid names."""
+    (`wood` is `wood_block`); else the catalog's own refusal, naming near matches and the valid names."""
     from ..sim.catalog import catalog_for
 
     objects = catalog_for(catalog)
@@ -20,9 +20,8 @@ def object_name(name: str, catalog: Path | None = None) -> str:
 
     preset = load_materials().get(name)
     if preset is not None and preset.sim_object in objects.objects:
-        from ..console import note
-
-        note(_log, f"{name!r} is a material: grasping its object {preset.sim_object}")
+        # said with -v only: a note here would stand before a later check's one-line refusal
+        _log.info(f"{name!r} is a material: grasping its object {preset.sim_object}")
         return preset.sim_object
     objects.get(name)  # raises, naming the valid objects
     return name

@@ -135,8 +135,14 @@ class Catalog:
         try:
             return self.objects[name]
         except KeyError:
-            valid = ", ".join(sorted(self.objects))
-            raise UsageError(f"unknown object {name!r} in {self.path.name}; valid objects: {valid}") from None
+            import difflib
+
+            valid = sorted(self.objects)
+            near = difflib.get_close_matches(name, valid, n=3, cutoff=0.5)
+            hint = f"; did you mean {' or '.join(near)}?" if near else ""
+            raise UsageError(
+                f"unknown object {name!r} in {self.path.name}{hint} (valid objects: {', '.join(valid)})"
+            ) from None
 
 
 _GRAIN_KEYS = {"grain_length_mm", "grain_width_mm", "grain_radius_mm"}
