@@ -18,7 +18,9 @@ import numpy as np
 import pytest
 
 from gripkit.collect.dataset import open_dataset
+from gripkit.collect.labels import TargetSettings
 from gripkit.collect.session import CollectionRequest, run_collection
+from gripkit.control.feedback import command_velocity_mm_s
 from gripkit.drivers.base import SafeState
 from gripkit.errors import ConfigError, DataError, Interrupted, SensorError, UsageError
 from gripkit.figures.trial import plot_trial, trial_figure
@@ -33,6 +35,8 @@ from gripkit.sim.rig import build_sim_rig, sim_limits
 from tests.dataset_builder import downgrade_to_v1, small_protocol
 
 PAIRS = 8
+"""The protocol's planned opening steps per sub-trial (pairs_per_sub_trial); a sub-trial records more frames than
+that (light contact in sub-trial 1, steps on until the object slides, frames past slip): counts come from the data."""
 FPS = 25.0  # the simulated GelSight Mini's frame rate
 COUNT_MM = 85.0 / 227  # one Robotiq 2F-85 position count
 
@@ -69,6 +73,11 @@ def frames_json(dataset: Path) -> list[dict]:
     return [json.loads(p.read_text()) for p in sorted((dataset / "trial_001").glob("sub_*/frames.json"))]
 
 
+def recorded_count(dataset: Path) -> int:
+    """How many pairs trial_001 recorded, over all its sub-trials, as frames.json lists them."""
+    return sum(len(raw["frames"]) for raw in frames_json(dataset))
+
+
 # ---- summary ------------------------------------------------------------------------------------------------
 
 
@@ -80,9 +89,10 @@ def test_summary_matches_frames_json(dataset: Path) -> None:
     assert [s.index for s in summary] == [1, 2, 3, 4]
     for s, raw in zip(summary, written, strict=True):
         frames = raw["frames"]
-        assert s.status == "complete" and s.pairs == PAIRS
+        assert s.status == "complete" and s.pairs == len(frames)
         assert s.active_agent == (first_active if s.index % 2 else 3 - first_active)
-        slip = round(frames[-1]["measured_opening_mm"][s.active_agent - 1], 2)
+        # S: the widest opening step of the active gripper (the frames past slip lie beyond it)
+        slip = round(max(f["measured_opening_mm"][s.active_agent - 1] for f in frames if f["phase"] == "open"), 2)
         assert s.label_mm == (raw["labels_mm"]["1"], raw["labels_mm"]["2"]) == (slip, slip)
         for i in (0, 1):
             measured = [f["measured_opening_mm"][i] for f in frames]
@@ -125,11 +135,15 @@ def test_a_format_1_copy_shows_relabelled_labels_and_targets(
     assert raw[0]["labels_mm"]["1"] != raw[0]["labels_mm"]["2"]  # format 1: the stationary gripper's own opening
     trial = open_dataset(copy).trial(1)
     predictions = predict_over_trial(trial, weights["two-agent"])
-    for s, frames in zip(replay_summary(trial), raw, strict=True):
+    for s, sub, frames in zip(replay_summary(trial), trial.sub_trials(), raw, strict=True):
         slip = frames["labels_mm"][str(s.active_agent)]
         assert s.label_mm == (slip, slip)
         rows = predictions.sub_trial == s.index
-        assert predictions.label_mm[rows].tolist() == [[slip, slip]] * PAIRS
+        # every frame's target, for both agents, by the default rule from the relabelled S: S less the margin
+        targets = sub.targets_for(TargetSettings())
+        assert targets.shape == (len(frames["frames"]), 2)
+        np.testing.assert_allclose(targets, slip - TargetSettings().margin_counts * COUNT_MM, atol=1e-9)
+        np.testing.assert_array_equal(predictions.label_mm[rows], targets)
 
 
 # ---- predictions --------------------------------------------------------------------------------------------
@@ -142,7 +156,8 @@ def test_two_agent_predictions_match_the_controller_frame_by_frame(dataset: Path
     trial = open_dataset(dataset).trial("trial_001")
     predictions = predict_over_trial(trial, weights["two-agent"])
     mpc = load_mpc(weights["two-agent"])
-    count = 4 * PAIRS
+    count = sum(len(sub.frames) for sub in trial.sub_trials())
+    assert count == recorded_count(dataset)
     assert predictions.plan_mm.shape == (count, 2, mpc.horizon)
     assert predictions.target_mm.shape == predictions.error_mm.shape == (count, 2)
     assert np.isfinite(predictions.plan_mm).all() and np.isfinite(predictions.error_mm).all()
@@ -153,17 +168,21 @@ def test_two_agent_predictions_match_the_controller_frame_by_frame(dataset: Path
     encoder = TactileEncoder.from_bundle(mpc.bundle)
     row = 0
     for sub in trial.sub_trials():
-        for record in sub.frames:
+        # v is the commanded opening's velocity over the capture times, as training feeds it
+        fed = command_velocity_mm_s(np.array([r.commanded_opening_mm for r in sub.frames]),
+                                    np.array([r.sensor_timestamps_s for r in sub.frames]))
+        for k, record in enumerate(sub.frames):
             f = encoder.encode(list(sub.load_images(record.index)))
-            plan = mpc.plan(f, np.array(record.measured_opening_mm), np.array(record.velocity_mm_s))
+            np.testing.assert_array_equal(predictions.velocity_mm_s[row], fed[k])
+            plan = mpc.plan(f, np.array(record.measured_opening_mm), fed[k])
             np.testing.assert_allclose(predictions.plan_mm[row], plan, atol=1e-9)
-            np.testing.assert_array_equal(predictions.label_mm[row], sub.labels_mm)
+            np.testing.assert_array_equal(predictions.label_mm[row], sub.targets_mm[k])
             assert (predictions.sub_trial[row], predictions.frame[row]) == (sub.index, record.index)
             row += 1
     assert row == count
     rows = predictions.per_sub_trial()
     assert [r["sub_trial"] for r in rows] == [1, 2, 3, 4]
-    first = np.abs(predictions.error_mm[:PAIRS]).mean(axis=0)
+    first = np.abs(predictions.error_mm[predictions.sub_trial == 1]).mean(axis=0)
     assert rows[0]["mean_abs_error_mm"] == pytest.approx(list(first))
 
 
@@ -175,15 +194,17 @@ def test_single_agent_bundle_runs_on_each_gripper_alone(dataset: Path, weights: 
     predictions = predict_over_trial(trial, weights["single"])
     mpc = load_mpc(weights["single"])
     encoder = TactileEncoder.from_bundle(mpc.bundle)
-    assert predictions.plan_mm.shape == (4 * PAIRS, 2, mpc.horizon) and predictions.kind == "single"
-    sub = trial.sub_trials()[1]
+    assert predictions.plan_mm.shape == (recorded_count(dataset), 2, mpc.horizon) and predictions.kind == "single"
+    first, sub = trial.sub_trials()[:2]
     record = sub.frames[5]
+    row = len(first.frames) + 5
+    assert (predictions.sub_trial[row], predictions.frame[row]) == (2, 5)
     images = sub.load_images(record.index)
     for agent in (1, 2):
         f = encoder.encode([images[agent - 1]])
-        p, v = record.measured_opening_mm[agent - 1], record.velocity_mm_s[agent - 1]
+        p, v = record.measured_opening_mm[agent - 1], predictions.velocity_mm_s[row, agent - 1]
         plan = mpc.plan(f, np.array([p]), np.array([v]))
-        np.testing.assert_allclose(predictions.plan_mm[PAIRS + 5, agent - 1], plan[0], atol=1e-9)
+        np.testing.assert_allclose(predictions.plan_mm[row, agent - 1], plan[0], atol=1e-9)
 
 
 def test_swapped_agent_order_in_the_bundle_gives_the_same_per_gripper_targets(
@@ -231,12 +252,19 @@ def test_null_velocities_are_zero_and_a_missing_opening_is_refused(
     shutil.copytree(dataset, copy)
     path = next((copy / "trial_001").glob("sub_2_*")) / "frames.json"
     meta = json.loads(path.read_text())
+    before = predict_over_trial(open_dataset(copy).trial("1"), weights["two-agent"])
     meta["frames"][3]["velocity_mm_s"] = [None, 1.5]
     path.write_text(json.dumps(meta))
     trial = open_dataset(copy).trial("1")
     predictions = predict_over_trial(trial, weights["two-agent"])
-    assert predictions.velocity_mm_s[PAIRS + 3].tolist() == [0.0, 1.5]
-    assert predictions.notes == ("1 recorded velocities are null: taken as 0 mm/s",)
+    row = len(trial.sub_trials()[0].frames) + 3
+    assert (predictions.sub_trial[row], predictions.frame[row]) == (2, 3)
+    # the controller is fed the commanded opening's velocity (as training is), never the recorded one: a null
+    # recorded velocity reaches it as nothing at all, not as NaN
+    assert np.isfinite(predictions.velocity_mm_s).all()
+    np.testing.assert_array_equal(predictions.velocity_mm_s, before.velocity_mm_s)
+    np.testing.assert_array_equal(predictions.plan_mm, before.plan_mm)
+    assert predictions.notes == ()
     meta["frames"][4]["measured_opening_mm"] = [None, 38.0]
     path.write_text(json.dumps(meta))
     with pytest.raises(DataError, match=r"sub_2_.*frames.json: frame 4 has no measured opening"):
@@ -263,7 +291,7 @@ def test_replay_on_the_simulated_rig_follows_the_recording(dataset: Path, tmp_pa
     finally:
         rig.close()
     recorded = [f for raw in frames_json(dataset) for f in raw["frames"]]
-    assert len(result.frames) == len(recorded) == 4 * PAIRS
+    assert len(result.frames) == len(recorded) == sum(len(sub.frames) for sub in trial.sub_trials())
     for replayed, raw in zip(result.frames, recorded, strict=True):
         assert replayed.commanded_mm == pytest.approx(tuple(raw["commanded_opening_mm"]))
         assert replayed.clamped == (False, False)
@@ -279,12 +307,14 @@ def test_replay_on_the_simulated_rig_follows_the_recording(dataset: Path, tmp_pa
             )
         sheet = cv2.imread(str(tmp_path / "out" / replayed.files[2]))
         assert sheet.shape[0] > 2 * old.shape[0] and sheet.shape[1] > 2 * old.shape[1], "recorded | fresh, both sensors"
-    active_moves = [abs(f.opening_mm[0] - result.frames[0].opening_mm[0]) for f in result.frames[:PAIRS]]
+    first = [f for f in result.frames if f.sub_trial == 1]
+    active = frames_json(dataset)[0]["active_agent"] - 1
+    active_moves = [abs(f.opening_mm[active] - first[0].opening_mm[active]) for f in first]
     assert max(active_moves) > 0.5, "the active gripper really moved"
     stats = result.stats()
-    assert stats["frames"] == 4 * PAIRS and stats["clamped_commands"] == 0
+    assert stats["frames"] == len(recorded) and stats["clamped_commands"] == 0
     written = json.loads((tmp_path / "out" / "replay.json").read_text())
-    assert written["frames"] == 4 * PAIRS and len(written["per_frame"]) == 4 * PAIRS
+    assert written["frames"] == len(recorded) and len(written["per_frame"]) == len(recorded)
 
 
 def test_commands_outside_the_rig_limits_are_clamped(dataset: Path, tmp_path: Path) -> None:
@@ -317,7 +347,8 @@ def test_a_sensor_fault_mid_replay_puts_the_grippers_in_the_safe_state(dataset: 
             replay_on_rig(trial, rig, tmp_path / "out", progress=unplug)
         message = str(caught.value)
         assert "\n" not in message and isinstance(caught.value.cause, SensorError)
-        assert message.startswith("replay of trial_001 at sub-trial 1 frame 5 (5 of 32 replayed): ")
+        total = recorded_count(dataset)
+        assert message.startswith(f"replay of trial_001 at sub-trial 1 frame 5 (5 of {total} replayed): ")
         assert "SIM2-0002" in message
         assert "grippers put in the 'open' safe state" in message
         for gripper in rig.grippers:
@@ -335,7 +366,7 @@ def test_ctrl_c_mid_replay_is_one_line_and_safe(dataset: Path, tmp_path: Path) -
             raise KeyboardInterrupt
 
     try:
-        stopped = r"at sub-trial 1 frame 3 \(3 of 32 replayed\): stopped by the user"
+        stopped = rf"at sub-trial 1 frame 3 \(3 of {recorded_count(dataset)} replayed\): stopped by the user"
         with pytest.raises(Interrupted, match=stopped) as caught:
             replay_on_rig(trial, rig, tmp_path / "out", progress=interrupt)
         assert caught.value.exit_code == 130 and "'open' safe state" in str(caught.value)
