@@ -158,6 +158,8 @@ class FrameChecker:
         changed = _changed_px(view, base)
         dx, dy, peak = _whole_view_shift(base.small, view.small)
         moved = max(abs(dx), abs(dy))
+        if peak >= SHIFT_PEAK and moved >= SHIFT_MIN_PX and _markers_alone_moved(base, view):
+            moved = 0.0  # the gel's shear under a contact that covers the pad: the camera and its light stayed
         if peak >= SHIFT_PEAK and moved >= SHIFT_LARGE_PX:
             return found(FrameFinding.SHIFTED, changed, (dx, dy))
         if peak >= SHIFT_PEAK and moved >= SHIFT_MIN_PX and changed >= CONTACT_MIN_PX:
@@ -191,6 +193,8 @@ class _View:
         self.cells = cv2.resize(self.small, DARK_CELLS, interpolation=cv2.INTER_AREA)
 
 
+_MARKER_KERNEL = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+"""A closing this size fills the Mini's marker dots (about 4 px across at the work size) from their surroundings."""
 _KERNEL = np.ones((3, 3), np.uint8)
 """The opening that drops isolated changed pixels (3x3 here is about the 7x7 of the Mini's full resolution)."""
 
@@ -222,6 +226,20 @@ def _changed_px(view: _View, base: _View, *, margin: int = 0) -> int:
     if margin:
         mask = mask[margin:-margin, margin:-margin]
     return int(cv2.countNonZero(mask)) * _MINI_PX_PER_WORK_PX
+
+
+def _unmarked(view: _View) -> np.ndarray:
+    """The small grey view with the marker dots filled from their surroundings: the illumination and the frame."""
+    closed = cv2.morphologyEx(view.grey, cv2.MORPH_CLOSE, _MARKER_KERNEL)
+    return cv2.resize(closed, SHIFT_SIZE, interpolation=cv2.INTER_AREA).astype(np.float32)
+
+
+def _markers_alone_moved(base: _View, view: _View) -> bool:
+    """Whether, with the markers filled in, the view is confidently where the reference's is: then what moved is
+    the gel's marker pattern (shear under a heavy load), not the camera. Real frames whose light is too smooth to
+    correlate give no confident peak, and the shift of the whole view stands."""
+    dx, dy, peak = _whole_view_shift(_unmarked(base), _unmarked(view))
+    return peak >= SHIFT_PEAK and max(abs(dx), abs(dy)) < SHIFT_MIN_PX
 
 
 def _moved(image: np.ndarray, dx_px: float, dy_px: float) -> np.ndarray:
