@@ -28,7 +28,7 @@ RETIRED_IN = {"--duration": {"run-controller"}, "--force": {"gripper move", "gri
 DEFAULTS_MAY_DIFFER = {
     "--out": "each command writes its own kind of output",
     "--model": "sim gripper emulates one model; the driver commands read the model from the rig file",
-    "--realtime": "one rule, on when the run is viewed: view always is",
+    "--realtime": "one rule, on when a live viewer shows the run: view always does, unless it only records",
     "--no-realtime": "the same option as --realtime",
     "--resume": "collect continues the dataset in its --out; train names the run folder it continues",
     "--seed": "collect and train draw a seed and record it; what is judged or exported is reproducible at 0",

@@ -47,7 +47,7 @@ def collect(
     materials: Path | None = typer.Option(None, "--materials", help="Material presets file (default: built-in)."),
     realtime: bool | None = typer.Option(
         None, "--realtime/--no-realtime", help="With --sim: pace the simulation to the wall clock. Default: on when "
-        "the collection is viewed (--display...), as in gripkit view.", show_default=False,
+        "a live viewer shows the collection (--display, --display-connect).", show_default=False,
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars or per-trial lines on stderr."),
     json_output: bool = typer.Option(False, "--json", help="Print the summary as one JSON object (no table)."),
@@ -83,7 +83,7 @@ def collect(
     prepared = prepare(request)
     protocol_used, preset = prepared
     view_target = display_target(display, display_save, display_connect, force=force)
-    realtime = view_target is not None if realtime is None else realtime
+    realtime = bool(display or display_connect) if realtime is None else realtime
     lift = None
     if not sim:
         from ..lift import LiftStep

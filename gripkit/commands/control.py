@@ -85,7 +85,7 @@ def run_controller(
     json_output: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
     realtime: bool | None = typer.Option(
         None, "--realtime/--no-realtime", help="With --sim: pace the simulation to the wall clock (the same run, "
-        "watchable). Default: on when the run is viewed (--display...), as in gripkit view.", show_default=False,
+        "watchable). Default: on when a live viewer shows the run (--display, --display-connect).", show_default=False,
     ),
     frame_latency_ms: float = typer.Option(
         0.0, "--frame-latency-ms",
@@ -129,7 +129,7 @@ def run_controller(
             raise UsageError(f"{option} needs --sim (it describes the simulated world)")
     if realtime is not None and not sim:
         raise UsageError("--realtime needs --sim (a real rig always runs on the wall clock)")
-    realtime = bool(display or display_save or display_connect) if realtime is None else realtime
+    realtime = bool(display or display_connect) if realtime is None else realtime
     if frame_latency_ms and not sim:
         raise UsageError("--frame-latency-ms needs --sim (a real sensor has its own latency)")
     check("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)
