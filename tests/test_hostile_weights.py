@@ -78,7 +78,8 @@ def test_every_command_that_loads_weights_refuses_in_one_line_and_bounded_memory
     path = hostile_bundle(tmp_path, kind)
     commands = {
         "weights info": ["weights", "info", str(path)],
-        "run-controller": ["run-controller", "--sim", "--object", "banana", "--controller", "single", "--weights", str(path)],
+        "run-controller": ["run-controller", "--sim", "--object", "banana", "--controller", "single",
+                           "--weights", str(path)],
         "evaluate": ["evaluate", "--sim", "--controllers", "single", "--single-weights", str(path), "--runs", "1"],
     }
     for name, argv in commands.items():
