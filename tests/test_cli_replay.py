@@ -21,6 +21,7 @@ from gripkit.sim.rig import build_sim_rig
 from tests.dataset_builder import small_protocol
 
 PAIRS = 5
+"""The protocol's planned opening steps; a sub-trial records more (light contact, steps until slip, past slip)."""
 
 
 def gripkit(*args: str | Path, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -64,6 +65,11 @@ def frames_json(dataset: Path) -> list[dict]:
     return [json.loads(p.read_text()) for p in sorted((dataset / "trial_001").glob("sub_*/frames.json"))]
 
 
+def recorded_count(dataset: Path) -> int:
+    """How many pairs trial_001 recorded, over all its sub-trials, as frames.json lists them."""
+    return sum(len(raw["frames"]) for raw in frames_json(dataset))
+
+
 def test_summary_table(dataset: Path) -> None:
     result = gripkit("replay", "trial_001", "--dataset", dataset)
     assert result.returncode == 0, result.stderr
@@ -72,7 +78,8 @@ def test_summary_table(dataset: Path) -> None:
     for row, raw in zip(rows, frames_json(dataset), strict=True):
         cells = [c.strip() for c in row]
         labels = f"{raw['labels_mm']['1']:.2f} / {raw['labels_mm']['2']:.2f}"
-        assert cells[:5] == [str(raw["sub_trial"]), str(raw["active_agent"]), "complete", str(PAIRS), labels]
+        assert cells[:5] == [str(raw["sub_trial"]), str(raw["active_agent"]), "complete", str(len(raw["frames"])),
+                             labels]
     assert "trial_001  wood  (complete)" in result.stdout
 
 
@@ -81,12 +88,15 @@ def test_json_with_weights(dataset: Path, weights: Path) -> None:
     assert result.returncode == 0, result.stderr
     document = json.loads(result.stdout)
     assert document["trial"] == "trial_001" and document["on_rig"] is None
-    assert [s["pairs"] for s in document["sub_trials"]] == [PAIRS] * 4
-    for summary, raw in zip(document["sub_trials"], frames_json(dataset), strict=True):
+    written = frames_json(dataset)
+    assert [s["pairs"] for s in document["sub_trials"]] == [len(raw["frames"]) for raw in written]
+    for summary, raw in zip(document["sub_trials"], written, strict=True):
         assert summary["label_mm"] == [raw["labels_mm"]["1"], raw["labels_mm"]["2"]]
     predictions = document["predictions"]
-    assert predictions["kind"] == "two-agent" and len(predictions["frames"]) == 4 * PAIRS
-    for frame in predictions["frames"]:
+    recorded = [f for raw in written for f in raw["frames"]]
+    assert predictions["kind"] == "two-agent" and len(predictions["frames"]) == len(recorded)
+    for frame, raw_frame in zip(predictions["frames"], recorded, strict=True):
+        assert frame["label_mm"] == pytest.approx(raw_frame["target_mm"]), "each frame's stored target"
         assert frame["error_mm"] == pytest.approx([t - lab for t, lab in zip(frame["target_mm"], frame["label_mm"],
                                                                             strict=True)])
 
@@ -107,7 +117,8 @@ def test_on_rig_sim_replays_into_the_default_folder(dataset: Path, tmp_path: Pat
     result = gripkit("replay", "1", "--dataset", dataset, "--on-rig", "--sim", "--json", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     on_rig = json.loads(result.stdout)["on_rig"]
-    assert on_rig["frames"] == 4 * PAIRS and on_rig["simulated"] is True and on_rig["clamped_commands"] == 0
+    assert on_rig["frames"] == recorded_count(dataset) == len(on_rig["per_frame"])
+    assert on_rig["simulated"] is True and on_rig["clamped_commands"] == 0
     out = tmp_path / "replay" / "trial_001"
     for frame in on_rig["per_frame"]:
         assert all((out / name).is_file() for name in frame["files"])
@@ -123,7 +134,7 @@ def test_a_second_replay_into_the_same_folder_needs_force(dataset: Path, tmp_pat
     assert_one_line_error(again, "already holds a replay")
     forced = gripkit(*on_rig, "--force")
     assert forced.returncode == 0, forced.stderr
-    assert json.loads(forced.stdout)["on_rig"]["frames"] == 4 * PAIRS
+    assert json.loads(forced.stdout)["on_rig"]["frames"] == recorded_count(dataset)
 
 
 def write_weights(source: Path, target: Path, change: Callable[[dict[str, np.ndarray]], None]) -> Path:
