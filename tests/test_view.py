@@ -134,8 +134,12 @@ def test_collect_display_shows_the_pairs_it_records(collected: dict[str, Path]) 
     rows = read_rrd(collected["rrd"])
     recorded = recorded_frames(collected["dataset"])
     shown = rows["/agent1/tactile"]
+    # a whole trial was recorded: its four sub-trials, each complete (how many pairs each holds is the routine's:
+    # light contact, the opening steps until the object slides, the frames past slip)
+    subs = [json.loads(p.read_text()) for p in sorted((collected["dataset"] / "trial_001").glob("sub_*/frames.json"))]
+    assert [s["status"] for s in subs] == ["complete"] * 4 and all(s["frames"] for s in subs)
     # on the simulated rig the routine waits for the file: it holds every recorded pair, in order
-    assert len(recorded) >= 100 and len(shown) == len(rows["/agent2/tactile"]) == len(recorded)
+    assert len(shown) == len(rows["/agent2/tactile"]) == len(recorded)
     for agent in (1, 2):
         assert scalars(rows[f"/openings_mm/agent{agent}"]) == pytest.approx(
             [f["measured_opening_mm"][agent - 1] for f in recorded])
