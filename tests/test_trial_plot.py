@@ -89,8 +89,8 @@ def test_the_figure_draws_exactly_those_series(dataset: Path) -> None:
                                   last_sub.load_images(last_sub.frames[-1].index)[1])
     assert not series.slip.any()  # these trials record opening steps only: no slip frame to show
     assert [t.get_text() for t in strip["frame 1 slip onset"].texts] == ["no slip frame"]
-    assert strip["frame 2 last"].get_title() == f"agent 2 · last frame\nsub-trial 4, frame {PAIRS - 1}, " \
-                                                f"{series.time_s[-1]:.2f} s"
+    assert strip["frame 2 last"].get_title() == f"agent 2 · last frame\nsub-trial 4, frame " \
+                                                f"{last_sub.frames[-1].index}, {series.time_s[-1]:.2f} s"
     check_figure(figure)
 
 
