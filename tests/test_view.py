@@ -213,7 +213,7 @@ def test_connect_streams_to_a_viewer_elsewhere(tmp_path: Path, capsys) -> None:
 
     port, received = free_port(), tmp_path / "received.rrd"
     quiet = {**os.environ, "RUST_LOG": "off"}
-    viewer = subprocess.Popen([viewer_program(), "--port", str(port), "--display-save", str(received)],
+    viewer = subprocess.Popen([viewer_program(), "--port", str(port), "--save", str(received)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=quiet)
     try:
         for _ in range(300):  # the viewer takes a few seconds to listen on a loaded machine

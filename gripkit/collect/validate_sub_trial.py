@@ -117,6 +117,7 @@ def _check_frames(
     records: list[FrameRecord] = []
     referenced: set[str] = {FRAMES_FILE, JOURNAL_FILE}
     material = str(trial.get("material"))
+    known = isinstance(trial.get("material"), str)  # trial.json broken (reported on its own): empty or slip unknown
     slip_opening = trial.get("slip_opening_mm")
     for position, raw in enumerate(raw_frames):
         try:
@@ -139,10 +140,10 @@ def _check_frames(
         if not all(math.isfinite(v) for v in record.measured_opening_mm):
             ctx.problem(frames_path, f"frame {record.index}: measured_opening_mm must be finite")
         elif ctx.version >= 3 and not ctx.imported:
-            wanted_phase = material == EMPTY_MATERIAL
-            if wanted_phase != (record.opening_phase is FramePhase.CLOSE) or record.phase is None:
-                ctx.problem(frames_path, f"frame {record.index}: phase {raw.get('phase')!r} in a "
-                            f"{'n empty' if wanted_phase else ' slip'} sub-trial".replace("a n", "an"))
+            closing = material == EMPTY_MATERIAL
+            if record.phase is None or (known and closing != (record.opening_phase is FramePhase.CLOSE)):
+                ctx.problem(frames_path, f"frame {record.index}: phase {raw.get('phase')!r} in "
+                            f"{'an empty' if closing else 'a slip'} sub-trial")
             for agent in ctx.agent_numbers():
                 wanted = frame_slips(agent, active, record.opening_phase)
                 if record.slip[agent - 1] != wanted:
@@ -177,7 +178,7 @@ def _check_frames(
     elif ctx.version < 3 or material == EMPTY_MATERIAL or ctx.imported:
         if len(raw_frames) != wanted_pairs:
             ctx.problem(frames_path, f"a complete sub-trial has {wanted_pairs} frames, found {len(raw_frames)}")
-    elif steps < MIN_OPENING_STEPS or len(raw_frames) > MAX_PAIRS:
+    elif known and (steps < MIN_OPENING_STEPS or len(raw_frames) > MAX_PAIRS):
         ctx.problem(frames_path, f"a complete sub-trial has at least {MIN_OPENING_STEPS} opening steps and at most "
                     f"{MAX_PAIRS} frames, found {steps} in {len(raw_frames)}")
     for entry in sorted(path.iterdir()):

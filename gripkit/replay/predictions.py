@@ -1,7 +1,8 @@
 """Every frame of a recorded trial through a weights bundle's controller, as training sees it.
 
-The images go in the bundle's agent order, p = measured openings, v = recorded velocities; the controller's
-predicted target per agent is its last planned opening p_N, set against each frame's target by the rule of
+The images go in the bundle's agent order, p = measured openings, v = the velocities of the commanded openings
+(`gripkit.control.feedback`, as in training); the controller's predicted target per agent is its last planned
+opening p_N, set against each frame's target by the rule of
 `gripkit.collect.labels` (whatever the format version). The step is the closed loop's own
 (`LearnedMPCController` through `ControllerStep`), run unbounded and unclamped: the plan is the unconstrained
 layer, the one training fits. An encoder fed the frame minus the no-contact reference gets the trial's
@@ -44,7 +45,7 @@ class TrialPredictions:
     opening_mm: np.ndarray
     """(F, A) measured openings, the p fed to the MPC (A agents: 2, or 1 for a one-sensor import)."""
     velocity_mm_s: np.ndarray
-    """(F, A) recorded velocities, the v fed to the MPC."""
+    """(F, A) the commanded openings' velocities, the v fed to the MPC (as in training)."""
     label_mm: np.ndarray
     """(F, A) each frame's target by the rule of `gripkit.collect.labels` (NaN where a sub-trial has none)."""
     plan_mm: np.ndarray
