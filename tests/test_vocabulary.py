@@ -32,6 +32,7 @@ DEFAULTS_MAY_DIFFER = {
     "--no-realtime": "the same option as --realtime",
     "--resume": "collect continues the dataset in its --out; train names the run folder it continues",
     "--seed": "collect and train draw a seed and record it; what is judged or exported is reproducible at 0",
+    "--vary": "run-controller shows the catalog's object as written; evaluate draws the paper's variation per run",
     "--val-fraction": "train resolves its settings' defaults from TrainConfig (checked below)",
 }
 

@@ -59,8 +59,8 @@ def run_controller(
                                           "to grasp."),
     seed: int = typer.Option(0, "--seed", help="With --sim: the run's seed (evaluate's run of this seed draws the "
                              "same object, grasp, start and sensors)."),
-    vary: str = typer.Option("all", "--vary", help="With --sim: what the seed varies, as in evaluate: all, none "
-                             "(the catalog's values), or some of object, grasp, start, sensors."),
+    vary: str = typer.Option("none", "--vary", help="With --sim: what the seed varies: none (the catalog's values), "
+                             "all (as evaluate's runs), or some of object, grasp, start, sensors."),
     catalog: Path | None = typer.Option(None, "--catalog", help="With --sim: a TOML file of your own objects "
                                         "([objects.NAME] as in the packaged catalog), beside the packaged ones."),
     no_box: bool = typer.Option(False, "--no-box", help="Learned controllers: no plan box around first touch "
@@ -124,7 +124,7 @@ def run_controller(
         raise UsageError("--object needs --sim (a real rig holds whatever you put in it)")
     if sim and sim_object is None:
         raise UsageError("--sim needs --object NAME: the catalog object to grasp (gripkit evaluate lists them)")
-    for option, given in (("--catalog", catalog is not None), ("--vary", vary != "all"), ("--seed", seed != 0)):
+    for option, given in (("--catalog", catalog is not None), ("--vary", vary != "none"), ("--seed", seed != 0)):
         if given and not sim:
             raise UsageError(f"{option} needs --sim (it describes the simulated world)")
     if realtime is not None and not sim:
