@@ -219,10 +219,10 @@ def test_a_fifo_in_place_of_a_frame_hangs_no_command(dataset: Path, tmp_path: Pa
     assert "Traceback" not in replayed.stderr
     assert f"{frame}: a FIFO, not a regular file; not read as a dataset image" in replayed.stderr
     pytest.importorskip("torch")
-    trained = gripkit("train", str(dataset), "--out", str(tmp_path / "w.npz"), "--epochs", "1", timeout=300)
+    trained = gripkit("train", str(dataset), "--out", str(tmp_path / "w"), "--epochs", "1", timeout=300)
     assert trained.returncode == 5
     assert_one_line_error(trained, str(frame), "a FIFO, not a regular file")
-    assert not (tmp_path / "w.npz").exists()
+    assert not (tmp_path / "w").exists()
 
 
 def test_a_list_where_frames_json_names_its_slip_source_is_a_finding(dataset: Path) -> None:
