@@ -97,11 +97,11 @@ def evaluate(
     batch = _run(specs, settings.jobs)
     wall_s = time.perf_counter() - wall
     _write(settings, batch, len(specs), wall_s, markdown_file, traces_file, json_output)
-    _name_written(outputs, logs, batch)
-    if batch.interrupted:
+    if batch.interrupted:  # one line, which names what was written
+        kept = [*map(str, outputs), *([f"tick logs in {logs}"] if logs is not None else [])]
         raise Interrupted(f"interrupted: {batch.stopped_by}; {len(batch.results)} of {len(specs)} runs finished "
-                          "and were kept"
-                          + (f" (written to {', '.join(map(str, outputs))})" if outputs else ""))
+                          "and were kept" + (f" (written to {', '.join(kept)})" if kept else ""))
+    _name_written(outputs, logs, batch)
 
 
 def _check_outputs(paths: list[Path], traces_file: Path | None, force: bool) -> None:
