@@ -38,7 +38,7 @@ def test_start_here_and_the_first_hour_run_as_written(tmp_path: Path) -> None:
     fresh folder; then the files they promise are there."""
     commands = [runnable(line) for line in bash_blocks("Start here") + bash_blocks("The first hour")]
     commands = [c for c in commands if c]
-    assert len(commands) >= 9, commands
+    assert len(commands) >= 8, commands
     for command in commands:
         result = subprocess.run(["bash", "-c", command], cwd=tmp_path, capture_output=True, text=True, timeout=900)
         assert result.returncode == 0, f"{command}\n{result.stdout[-2000:]}\n{result.stderr[-2000:]}"

@@ -328,7 +328,8 @@ def test_without_rerun_the_view_names_the_extra(tmp_path: Path) -> None:
 def test_without_a_display_the_viewer_is_not_spawned(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     proc = _cli("view", "--sim", "--duration", "1", env=env)
-    assert_one_line_error(proc.returncode, proc.stderr, "no display", "--save FILE.rrd", "--connect URL")
+    assert_one_line_error(proc.returncode, proc.stderr, "no display", "--display-save FILE.rrd",
+                          "--display-connect URL")
     assert proc.returncode == 2
 
 

@@ -189,6 +189,8 @@ def _write(settings, batch, planned: int, wall_s: float, markdown_file: Path | N
         raise DataError(f"cannot write {exc.filename or 'an output file'}: {exc.strerror or exc}") from None
     if json_output:
         report = evaluation_json(settings, batch.results, interrupted=batch.interrupted, planned=planned, wall_s=wall_s)
-        typer.echo(json.dumps(report, allow_nan=False))
+        from ..jsonsafe import finite_or_null
+
+        typer.echo(json.dumps(finite_or_null(report), allow_nan=False))
     else:
         print_table(summary, f"gripkit evaluate: {len(batch.results)} of {planned} runs, {wall_s:.0f} s wall")
