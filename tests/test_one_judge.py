@@ -27,6 +27,10 @@ com_offset_mm = 0.0
 """
 
 
+ALU_BAR = (STEEL_BAR.replace("steel_bar", "alu_bar").replace("Steel bar", "Aluminium bar")
+           .replace("mass_kg = 0.94", "mass_kg = 0.32").replace("stiffness_n_per_mm = 5000.0", "stiffness_n_per_mm = 3000.0"))
+
+
 def test_run_controller_and_evaluate_agree_run_by_run(tmp_path: Path) -> None:
     """A small grid (two objects of the packaged catalog and one of a lab's, two controllers, varied runs):
     every evaluate run, repeated by run-controller with its seed, gets the same outcome."""
@@ -95,9 +99,12 @@ def test_collect_holds_a_lab_object_and_refuses_a_bad_catalog(tmp_path: Path) ->
                       "--trials", "1", "--out", str(tmp_path / "never"), "-q")
     assert refused.returncode == 2 and not (tmp_path / "never").exists()
     assert_one_line_error(refused, "bad.toml [objects.steel_bar]", "com_offset_mm")
-    made = gripkit("collect", "--sim", "--material", "wood", "--object", "steel_bar", "--catalog", str(good),
-                   "--initial-width", "18.5", "--slip-width", "19.9", "--trials", "1", "--out", str(tmp_path / "ds"),
-                   "-q", timeout=300)
+    # a lighter bar than the steel one to collect on: at its widths the 0.94 kg steel bar shears the gel so far
+    # that the frame check may read a moved camera, and sliding it past slip can drop it (docs/simulator.md)
+    good.write_text(STEEL_BAR + ALU_BAR)
+    made = gripkit("collect", "--sim", "--material", "wood", "--object", "alu_bar", "--catalog", str(good),
+                   "--initial-width", "18.6", "--slip-width", "19.8", "--trials", "1", "--seed", "1",
+                   "--out", str(tmp_path / "ds"), "-q", timeout=300)
     assert made.returncode == 0, made.stderr
     trial = json.loads((tmp_path / "ds" / "trial_001" / "trial.json").read_text())
-    assert trial["sim_object"] == "steel_bar" and trial["status"] == "complete"
+    assert trial["sim_object"] == "alu_bar" and trial["status"] == "complete"
