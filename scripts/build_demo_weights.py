@@ -24,8 +24,8 @@ KINDS = {"two-agent": "two_agent.npz", "single": "single.npz"}
 PACKAGE_DIR = Path(__file__).resolve().parent.parent / "gripkit" / "control" / "demo"
 TRAIN_ARGS = ("--threads", "1")
 """The command's defaults (docs/training.md: measured on real frames split by trial) except one torch thread, so
-that the same seed gives the same weights. 112 px, not 64: in closed loop on the simulated rig the same eight
-materials trained at 64 px held 30 of 50 test runs against 40 at 112 px (docs/table3.md)."""
+that the same seed gives the same weights. Builds under today's simulated world held 22-30 of 50 test runs in
+closed loop, whatever the image size (64 or 112 px), the trials (8 or 16) or the collection seed (docs/table3.md)."""
 
 
 def gripkit(work: Path, *args: str) -> None:
@@ -38,7 +38,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--work", type=Path, default=Path("demo-weights-build"), help="Folder for data and runs.")
     parser.add_argument("--trials", type=int, default=8, help="Trials per material.")
-    parser.add_argument("--epochs", type=int, default=40, help="Epochs (40: about 13 min a kind at 112 px on a "
+    parser.add_argument("--epochs", type=int, default=40, help="Epochs (40: about 10 min a kind at 112 px on a "
                         "laptop CPU; the command's own default is 200 with early stopping).")
     parser.add_argument("--seed", type=int, default=0, help="Seeds collection (seed + material index) and training.")
     parser.add_argument("--kinds", default="two-agent,single")

@@ -24,7 +24,10 @@ def test_both_kinds_ship_trained_on_simulated_frames(kind: str) -> None:
     card = bundle.model_card
     assert bundle.kind == kind and card["trained_by"] == "gripkit train" and card["backbone"] == "small"
     assert card["simulated_data"] is True and "will not transfer to a real Mini" in card["notes"]
-    assert {Path(d).name for d in card["datasets"]} == {"wood", "gel", "foam", "hard_rubber", "empty"}
+    # the build script's training materials; none of the five test objects of Table III
+    assert {Path(d).name for d in card["datasets"]} == {"wood", "gel", "foam", "hard_rubber", "dowel", "soft_rod",
+                                                        "bag", "empty"}
+    assert card["targets"] == {"target_rule": "margin", "target_margin_counts": 2.0}
     TactileMPC(bundle)  # and the runtime builds its controller from it
 
 
