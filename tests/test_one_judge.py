@@ -28,7 +28,8 @@ com_offset_mm = 0.0
 
 
 ALU_BAR = (STEEL_BAR.replace("steel_bar", "alu_bar").replace("Steel bar", "Aluminium bar")
-           .replace("mass_kg = 0.94", "mass_kg = 0.32").replace("stiffness_n_per_mm = 5000.0", "stiffness_n_per_mm = 3000.0"))
+           .replace("mass_kg = 0.94", "mass_kg = 0.32")
+           .replace("stiffness_n_per_mm = 5000.0", "stiffness_n_per_mm = 3000.0"))
 
 
 def test_run_controller_and_evaluate_agree_run_by_run(tmp_path: Path) -> None:
