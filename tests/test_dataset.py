@@ -554,3 +554,34 @@ def test_add_pair_returns_before_the_pair_is_on_disk(tmp_path: Path, protocol) -
     assert (sub.path / "2_w18.00mm_f00.png").exists()
     journal = (sub.path / "frames.jsonl").read_text().splitlines()
     assert json.loads(journal[0])["active_agent"] == 1
+
+
+def test_a_kill_between_frames_json_and_the_rename_is_a_note_and_resumes_without_labels(
+    tmp_path: Path, protocol
+) -> None:
+    """The commit writes the complete frames.json into `.sub_k.partial/`, drops the journal, then renames the
+    folder: a kill -9 between the two leaves labels in a folder that is not complete. validate notes it; resume
+    keeps the pairs as an interrupted sub-trial without labels."""
+    writer = new_writer(tmp_path, protocol)
+    write_trial(writer)
+    writer.close()
+    root = tmp_path / "ds"
+    trial = root / "trial_001"
+    (done,) = trial.glob("sub_4_slip_*")
+    done.rename(trial / ".sub_4.partial")  # the state the kill leaves: frames.json with labels, no journal
+    meta = json.loads((trial / "trial.json").read_text())
+    listed = [sub for sub in meta["sub_trials"] if sub["index"] != 4]  # listed once renamed
+    (trial / "trial.json").write_text(json.dumps({**meta, "status": "in_progress", "ended": None,
+                                                  "sub_trials": listed}))
+    index = json.loads((root / "dataset.json").read_text())
+    index["trials"][0].update(status="in_progress", sub_trials=3)
+    (root / "dataset.json").write_text(json.dumps(index))
+    report = check_dataset(root)
+    assert report.problems == [], report.problems
+    assert any("killed while it was committed" in n.what for n in report.notes), report.notes
+    DatasetWriter.resume(root, rig=RIG, protocol=protocol).close()
+    subs = open_dataset(root).trial(1).sub_trials()
+    assert [(s.folder, s.status) for s in subs][-1] == ("sub_4_interrupted", "interrupted")
+    assert json.loads((trial / "sub_4_interrupted" / "frames.json").read_text())["labels_mm"] is None
+    assert len(subs[-1].frames) == protocol.pairs_per_sub_trial  # every pair kept
+    assert validate_dataset(root) == []

@@ -62,7 +62,10 @@ def check_sub_trial(ctx: Checking, path: Path, trial: dict[str, Any]) -> Folder 
         ctx.problem(frames_path, f"status is {status!r} in a folder named as complete")
     elif kind == "interrupted" and status != "interrupted":
         ctx.problem(frames_path, f"status is {status!r} in a folder named as interrupted")
-    if kind == "partial":
+    if kind == "partial" and has_frames_json:
+        ctx.note(path, "sub-trial killed while it was committed, frames.json written but not renamed into place "
+                 "(--resume keeps it as interrupted, without labels)")
+    elif kind == "partial":
         ctx.note(path, "sub-trial in flight when the collection was killed (--resume keeps it as interrupted)")
     elif kind == "interrupted":
         ctx.note(path, f"interrupted sub-trial: {meta.get('interruption') or 'no reason recorded'}")
@@ -80,7 +83,7 @@ def check_sub_trial(ctx: Checking, path: Path, trial: dict[str, Any]) -> Folder 
     records = _check_frames(ctx, path, raw_frames, trial, active, kind)
     if kind == "complete":
         _check_labels(ctx, path, meta, raw_frames, records, trial, active, index)
-    else:
+    elif kind == "interrupted":  # a partial folder's frames.json may be the commit's, labels and all
         for what in interrupted_label_problems(meta, ctx.version):
             ctx.problem(frames_path, what)
     return index, kind, active
