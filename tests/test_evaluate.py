@@ -223,6 +223,9 @@ def test_a_stop_signal_to_the_process_group_writes_what_finished_and_exits_130(t
     assert "of 40 runs finished and were kept" in lines[-1] and f"written to {md}" in lines[-1]
     assert "## Table III on the simulated rig" in md.read_text()
     assert "pvc_pipe" in out  # the table of what finished
+    deadline = time.monotonic() + 10  # multiprocessing's helper processes see the parent gone within moments
+    while _alive_in_group(process.pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
     assert _alive_in_group(process.pid) == [], "no worker outlived it"
 
 
