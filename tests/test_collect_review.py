@@ -46,10 +46,13 @@ class Script:
 
 
 def collect(out: Path, trials: int, review: Script | None, *, resume: bool = False):  # noqa: ANN201
+    """Trials of the routine with 5 planned pairs a sub-trial (what is judged is the trial, not its length)."""
+    protocol = small_protocol(out.parent).source
     rig = build_sim_rig("wood_block", seed=1)
     try:
-        return run_collection(rig, CollectionRequest(material="wood", out=out, trials=trials, seed=7, resume=resume),
-                              place_object=rig.place_object, review=review)
+        request = CollectionRequest(material="wood", out=out, trials=trials, seed=7, resume=resume,
+                                    protocol_path=Path(protocol))
+        return run_collection(rig, request, place_object=rig.place_object, review=review)
     finally:
         rig.close()
 
