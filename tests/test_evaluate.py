@@ -213,7 +213,7 @@ def test_a_stop_signal_to_the_process_group_writes_what_finished_and_exits_130(t
          "--runs", "40", "--jobs", "2", *SHORT, "--markdown", str(md)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
     )
-    time.sleep(12)  # the workers start and run some of the short runs
+    time.sleep(8)  # the workers start (about 3 s) and run some of the short runs
     os.killpg(process.pid, signum)
     out, err = process.communicate(timeout=120)
     assert process.returncode == 130, err

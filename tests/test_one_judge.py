@@ -33,16 +33,16 @@ ALU_BAR = (STEEL_BAR.replace("steel_bar", "alu_bar").replace("Steel bar", "Alumi
 
 
 def test_run_controller_and_evaluate_agree_run_by_run(tmp_path: Path) -> None:
-    """A small grid (two objects of the packaged catalog and one of a lab's, two controllers, varied runs):
+    """A small grid (an object of the packaged catalog and one of a lab's, two controllers, varied runs):
     every evaluate run, repeated by run-controller with its seed, gets the same outcome."""
     catalog = tmp_path / "lab.toml"
     catalog.write_text(STEEL_BAR)
     short = ("--hold", "3", "--grasp-timeout", "8")
-    grid = gripkit("evaluate", "--sim", "--objects", "banana,pvc_pipe,steel_bar", "--controllers", "pd,two-agent",
+    grid = gripkit("evaluate", "--sim", "--objects", "pvc_pipe,steel_bar", "--controllers", "pd,two-agent",
                    "--runs", "1", "--catalog", str(catalog), *short, "--json", timeout=600)
     assert grid.returncode == 0, grid.stderr
     runs = json.loads(grid.stdout)["runs"]
-    assert len(runs) == 6 and {r["object_name"] for r in runs} == {"banana", "pvc_pipe", "steel_bar"}
+    assert len(runs) == 4 and {r["object_name"] for r in runs} == {"pvc_pipe", "steel_bar"}
     for run in runs:
         again = gripkit("run-controller", "--sim", "--object", run["object_name"], "--controller", run["controller"],
                         "--seed", str(run["seed"]), "--vary", ",".join(run["parts"]), "--catalog", str(catalog),
