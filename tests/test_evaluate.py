@@ -199,10 +199,10 @@ def test_ctrl_c_keeps_what_finished() -> None:
     assert not multiprocessing.active_children(), "the workers were ended"
 
 
+# SIGTERM takes the same path (its name in the line: tests/test_guard.py); two signals keep CI in its 15 minutes
 @pytest.mark.parametrize(("signum", "cause"), [(signal.SIGINT, "stopped by the user (Ctrl-C)"),
-                                               (signal.SIGTERM, "stopped by SIGTERM"),
                                                (signal.SIGHUP, "stopped by SIGHUP (the terminal closed)")],
-                         ids=["INT", "TERM", "HUP"])
+                         ids=["INT", "HUP"])
 def test_a_stop_signal_to_the_process_group_writes_what_finished_and_exits_130(tmp_path: Path, signum: int,
                                                                                 cause: str) -> None:
     """Sent to the whole process group, as a terminal (Ctrl-C, a closed window) or a job scheduler sends it: the

@@ -12,11 +12,15 @@ from tests.test_cli_control import assert_one_line_error, run_in_process
 
 @pytest.fixture(scope="module")
 def one_trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("ds") / "wood"
+    folder = tmp_path_factory.mktemp("ds")
+    out = folder / "wood"
     from gripkit.cli import main
+    from tests.dataset_builder import small_protocol
 
+    protocol = small_protocol(folder).source  # five pairs a sub-trial: what is refused here is the output file
     try:
-        main(["collect", "--sim", "--material", "wood", "--trials", "1", "--out", str(out), "-q", "--seed", "2"])
+        main(["collect", "--sim", "--material", "wood", "--trials", "1", "--out", str(out), "-q", "--seed", "2",
+              "--protocol", str(protocol)])
     except SystemExit as exited:
         assert not exited.code
     return out
