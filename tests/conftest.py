@@ -1,5 +1,6 @@
 """Shared fixtures: paths to the team's shared reference data, a real full disk, and simulated rigs."""
 
+import shutil
 import subprocess
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -51,3 +52,23 @@ def make_rig() -> Iterator[Callable[..., Rig]]:
     yield build
     for rig in rigs:
         rig.close()
+
+
+@pytest.fixture(scope="session")
+def wood_trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One simulated wood trial of the built-in routine, recorded once and valid: never edit it (`wood_trial_copy`)."""
+    from gripkit.collect.validate import check_dataset
+    from tests.test_collect_sim import collect_in_process
+
+    out = tmp_path_factory.mktemp("wood") / "ds"
+    collect_in_process(out, "wood", trials=1)
+    assert check_dataset(out).problems == []
+    return out
+
+
+@pytest.fixture
+def wood_trial_copy(wood_trial: Path, tmp_path: Path) -> Path:
+    """A copy of `wood_trial` for one test to damage."""
+    copy = tmp_path / "ds"
+    shutil.copytree(wood_trial, copy)
+    return copy

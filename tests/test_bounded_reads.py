@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -29,7 +28,7 @@ from gripkit.drivers.robotiq_calibration import CalibrationStore
 from gripkit.errors import ConfigError, DataError, GripkitError
 from gripkit.safe_read import MAX_DEPTH, MIB, FileKind, load_json, load_toml, read_bytes
 from gripkit.sim.catalog import load_catalog
-from tests.test_collect_sim import assert_one_line_error, collect_in_process, gripkit
+from tests.test_collect_sim import assert_one_line_error, gripkit
 from tests.test_letac_import import tree  # noqa: F401 - fixture
 
 DEEP_JSON = "[" * 50_000 + "]" * 50_000
@@ -147,18 +146,9 @@ def test_the_collect_command_refuses_a_fifo_or_dev_zero_as_its_protocol(tmp_path
 
 
 # ---- the dataset's files --------------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("wood") / "ds"
-    collect_in_process(out, "wood", trials=1)
-    return out
-
-
 @pytest.fixture
-def dataset(recorded: Path, tmp_path: Path) -> Path:
-    copy = tmp_path / "ds"
-    shutil.copytree(recorded, copy)
-    return copy
+def dataset(wood_trial_copy: Path) -> Path:
+    return wood_trial_copy
 
 
 def subs(root: Path) -> list[Path]:

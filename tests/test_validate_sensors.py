@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import logging
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -24,19 +23,9 @@ from gripkit.sim.rig import build_sim_rig
 from tests.test_collect_sim import assert_one_line_error, collect_in_process, gripkit
 
 
-@pytest.fixture(scope="module")
-def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("wood") / "ds"
-    collect_in_process(out, "wood", trials=1)
-    assert check_dataset(out).problems == []
-    return out
-
-
 @pytest.fixture
-def dataset(recorded: Path, tmp_path: Path) -> Path:
-    copy = tmp_path / "ds"
-    shutil.copytree(recorded, copy)
-    return copy
+def dataset(wood_trial_copy: Path) -> Path:
+    return wood_trial_copy
 
 
 def sub_trial(root: Path, index: int = 2) -> Path:
