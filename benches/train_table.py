@@ -29,7 +29,7 @@ from gripkit.train.trainer import train  # noqa: E402
 
 def parse(spec: str) -> tuple[str, dict]:
     name, _, rest = spec.partition(":")
-    kinds = {n: k for n, k, _ in declared()}
+    kinds = {spec.name: spec.kind for spec in declared()}
     values = {}
     for item in filter(None, rest.split(",")):
         key, _, text = item.partition("=")

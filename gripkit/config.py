@@ -37,9 +37,10 @@ from typing import Any
 from .drivers.agents import AGENTS, agent_index, rig_file_section
 from .drivers.base import GripperLimits, SafeState
 from .drivers.endpoints import Endpoint, serial_endpoint, tcp_endpoints
-from .drivers.robotiq_codec import PROFILES
+from .drivers.robotiq_codec import DEFAULT_SLAVE_ID, PROFILES, SLAVE_ID_HIGH, SLAVE_ID_LOW
 from .errors import ConfigError, LimitError
 from .lift import LiftConfig, parse_lift
+from .params import Param, unknown_key
 from .safe_read import MIB, FileKind, load_toml, read_text
 
 DEFAULT_RIG_FILE = Path("gripkit.toml")
@@ -50,6 +51,12 @@ _GRIPPER_KEYS = {
     "min_opening_mm", "max_opening_mm", "max_speed_mm_s", "max_force_pct",
 }
 _SENSOR_KEYS = {"serial", "path"}
+
+SLAVE_ID = Param(int, "slave_id", DEFAULT_SLAVE_ID, "Modbus slave id of the gripper.", low=SLAVE_ID_LOW,
+                 high=SLAVE_ID_HIGH)
+BAUD = Param(int, "baud", 115200, "RS-485 baud rate.", "baud", low=1200, high=1_000_000)
+"""Below 1200 no RS-485 adapter runs, above 1 Mbaud no Robotiq does."""
+_LIMIT = Param(float)
 
 
 @dataclass(frozen=True)
@@ -146,8 +153,7 @@ def parse_rig(data: dict[str, Any], source: Path) -> RigConfig:
     agent_sections = [rig_file_section(agent) for agent in AGENTS]
     unknown = set(data) - {"rig", *agent_sections, "lift"}
     if unknown:
-        allowed = ", ".join(["rig", *agent_sections, "lift"])
-        raise ConfigError(f"{source}: unknown section {sorted(unknown)[0]!r} (allowed: {allowed})")
+        raise ConfigError(unknown_key(str(source), "", sorted(unknown)[0], ["rig", *agent_sections, "lift"]))
     rig = _table(data, "rig", source, required=False)
     _no_unknown(rig, {"safe_state"}, "rig", source)
     safe_text = rig.get("safe_state", "hold")
@@ -194,23 +200,11 @@ def _table(data: dict[str, Any], key: str, source: Path, prefix: str = "", *, re
 def _no_unknown(table: dict[str, Any], allowed: set[str], where: str, source: Path) -> None:
     unknown = set(table) - allowed
     if unknown:
-        raise ConfigError(
-            f"{source}: unknown key {where}.{sorted(unknown)[0]} (allowed: {', '.join(sorted(allowed))})"
-        )
+        raise ConfigError(unknown_key(str(source), f"{where}.", sorted(unknown)[0], sorted(allowed)))
 
 
 def _number(table: dict[str, Any], key: str, where: str, source: Path, default: float) -> float:
-    value = table.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"{source}: {where}.{key} must be a number, got {value!r}")
-    return float(value)
-
-
-def _integer(table: dict[str, Any], key: str, where: str, source: Path, default: int, lo: int, hi: int) -> int:
-    value = table.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-        raise ConfigError(f"{source}: {where}.{key} must be a whole number {lo}..{hi}, got {value!r}")
-    return value
+    return _LIMIT.check(table.get(key, default), f"{source}: {where}.{key}", ConfigError)
 
 
 def _gripper(table: dict[str, Any], where: str, source: Path) -> GripperConfig:
@@ -255,8 +249,8 @@ def _gripper(table: dict[str, Any], where: str, source: Path) -> GripperConfig:
     return GripperConfig(
         port=port,
         tcp=tcp,
-        slave_id=_integer(table, "slave_id", where, source, 9, 1, 247),
-        baud=_integer(table, "baud", where, source, 115200, 1200, 1_000_000),
+        slave_id=SLAVE_ID.check(table.get("slave_id", SLAVE_ID.default), f"{source}: {where}.slave_id", ConfigError),
+        baud=BAUD.check(table.get("baud", BAUD.default), f"{source}: {where}.baud", ConfigError),
         model=model,
         serial=serial or None,
         limits=limits,

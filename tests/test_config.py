@@ -65,9 +65,10 @@ def test_good_rig_file(tmp_path: Path) -> None:
         (lambda t: t.replace("max_speed_mm_s = 40", "max_speed_mm_s = 400"), "exceeds the 2F-85 top speed"),
         (lambda t: t.replace("max_speed_mm_s = 40", "max_speed = 40"), "unknown key agent1.gripper.max_speed"),
         (lambda t: t.replace("min_opening_mm = 6.0", "min_opening_mm = 90.0"), "agent1.gripper"),
-        (lambda t: t.replace("slave_id = 9", "slave_id = 300"), "agent2.gripper.slave_id must be"),
+        (lambda t: t.replace("slave_id = 9", "slave_id = 300"),
+         "agent2.gripper.slave_id must be a whole number in 1..247, got 300"),
         (lambda t: t.replace('tcp = "192.168.1.10:54321"', 'tcp = "nohost"'), "agent2.gripper.tcp must be"),
-        (lambda t: t.replace("[agent2.gripper]", "[agent3.gripper]"), "unknown section 'agent3'"),
+        (lambda t: t.replace("[agent2.gripper]", "[agent3.gripper]"), "unknown key agent3 (did you mean agent2?)"),
         (lambda t: t.replace('safe_state = "open"', "safe_state = "), "not valid TOML"),
     ],
 )

@@ -23,13 +23,15 @@ def test_every_setting_is_an_option_with_its_declared_default(capsys: pytest.Cap
     from gripkit.commands import train
 
     parameters = inspect.signature(train.train).parameters
-    for name, kind, _ in declared():
-        option = parameters[name].default
-        assert flag(name) in option.param_decls[0], name
+    for spec in declared():
+        option = parameters[spec.name].default
+        assert flag(spec.name) in option.param_decls[0], spec.name
         assert option.default is None  # "not given": the declaration's default applies
-        default = default_of(name)
-        if default is not None and kind is not bool:
-            assert f"Default: {default}." in option.help, name
+        default = default_of(spec.name)
+        if default is not None and spec.kind is not bool:
+            assert f"Default: {spec.show_default()}." in option.help, spec.name
+        if spec.low is not None or spec.choices:
+            assert f"({spec.describe()})" in option.help, spec.name
     code, out, _ = run(capsys, "train", "--help")
     assert code == 0 and "--early-stop" in out and "--fed-velocity" in out and "--device" in out
 
@@ -49,7 +51,7 @@ def test_a_config_file_round_trips(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("text", "words"),
     [
-        ("lrr = 0.001\n", "unknown key 'lrr' (did you mean lr?)"),
+        ("lrr = 0.001\n", "unknown key lrr (did you mean lr?)"),
         ('lr = "fast"\n', "lr must be a number in 1e-12..10, got 'fast'"),
         ("epochs = 2.5\n", "epochs must be a whole number in 1..100000"),
         ('augment = true\n', "augment must be one of none, photometric, all"),
@@ -57,7 +59,7 @@ def test_a_config_file_round_trips(tmp_path: Path) -> None:
         ("lr = nan\n", "lr must be a number"),
         ("lr = 0\n", "lr must be a number in 1e-12..10, got 0"),
         ('datasets = "wood"\n', "datasets must be a list of dataset paths"),
-        ("[train]\nlr = 1\n", "unknown key 'train'"),
+        ("[train]\nlr = 1\n", "unknown key train;"),
         ("lr = \n", "invalid TOML"),
         ("x = " + "[" * 50_000 + "]" * 50_000 + "\n", "larger than 64 KB"),
         ("x = " + "[" * 20_000 + "]" * 20_000 + "\n", "invalid TOML"),
@@ -87,7 +89,7 @@ def test_a_bad_config_given_to_train_changes_nothing(tmp_path: Path, capsys: pyt
     config = tmp_path / "config.toml"
     config.write_text('datasets = ["/nowhere"]\nlearning_rate = 0.1\n')
     code, _, err = run(capsys, "train", "--config", str(config), "--out", str(tmp_path / "run"))
-    assert code == 2 and "unknown key 'learning_rate'" in one_error_line(err)
+    assert code == 2 and "unknown key learning_rate" in one_error_line(err)
     assert not (tmp_path / "run").exists()
 
 

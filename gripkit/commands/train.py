@@ -17,6 +17,7 @@ from typing import Any
 
 import typer
 
+from .. import params
 from ..console import live_display
 from ..train import settings
 
@@ -232,23 +233,15 @@ _FIXED = [
 ]
 
 
-def _option(name: str, kind: type, rule: settings.Rule) -> tuple[Any, Any]:
-    default = settings.default_of(name)
-    shown = "" if default is None else f" Default: {('on' if default else 'off') if kind is bool else default}."
-    flag = settings.flag(name)
-    declaration = f"{flag}/--no-{flag[2:]}" if kind is bool else flag
-    return kind | None, typer.Option(None, declaration, help=rule.help + shown, show_default=False)
-
-
 def _signature() -> tuple[inspect.Signature, dict[str, Any]]:
     parameters, annotations = [], {}
     for name, annotation, default in _FIXED:
         parameters.append(inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default))
         annotations[name] = annotation
-    for name, kind, rule in settings.declared():
-        annotation, default = _option(name, kind, rule)
-        parameters.append(inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default))
-        annotations[name] = annotation
+    for spec in settings.declared():  # None: not given (--config FILE, then the spec's default, fill it in)
+        default = params.option(spec, given_default=None)
+        parameters.append(inspect.Parameter(spec.name, inspect.Parameter.KEYWORD_ONLY, default=default))
+        annotations[spec.name] = spec.kind | None
     return inspect.Signature(parameters), annotations
 
 

@@ -16,6 +16,10 @@ from enum import StrEnum
 from ..errors import LimitError, UsageError
 from .base import GripperLimits
 
+SLAVE_ID_LOW, SLAVE_ID_HIGH = 1, 247
+"""Modbus RTU slave addresses (0 is broadcast, 248..255 reserved): every check of a slave id reads these."""
+DEFAULT_SLAVE_ID = 9
+"""A Robotiq gripper's address out of the box."""
 COMMAND_ADDRESS = 1000
 STATUS_ADDRESS = 2000
 COMMAND_REGISTERS = 3

@@ -19,6 +19,7 @@ from pymodbus.exceptions import ConnectionException
 from pymodbus.framer import FramerType
 
 from ..errors import DeviceError, DeviceNotFound, UsageError
+from .robotiq_codec import DEFAULT_SLAVE_ID, SLAVE_ID_HIGH, SLAVE_ID_LOW
 from .serial_ports import ensure_low_latency
 
 log = logging.getLogger(__name__)
@@ -32,8 +33,9 @@ def quiet_pymodbus_logging() -> None:
 
 
 def check_slave_id(slave_id: int) -> None:
-    if not 1 <= slave_id <= 247:
-        raise UsageError(f"Modbus slave id {slave_id} is outside 1..247 (the Robotiq default is 9)")
+    if not SLAVE_ID_LOW <= slave_id <= SLAVE_ID_HIGH:
+        raise UsageError(f"Modbus slave id {slave_id} is outside {SLAVE_ID_LOW}..{SLAVE_ID_HIGH} (the Robotiq default "
+                         f"is {DEFAULT_SLAVE_ID})")
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,10 @@ from typing import Any
 
 from ..drivers.robotiq_codec import (
     COMMAND_ADDRESS,
+    DEFAULT_SLAVE_ID,
     FC_READ_WRITE,
+    SLAVE_ID_HIGH,
+    SLAVE_ID_LOW,
     STATUS_ADDRESS,
     STATUS_REGISTERS,
     append_crc,
@@ -42,9 +45,9 @@ _CALL_TIMEOUT_S = 5.0
 class RobotiqEmulator:
     """A Robotiq 2F Modbus-RTU slave answering for one `GripperModel` on one slave id."""
 
-    def __init__(self, model: GripperModel, *, slave_id: int = 9) -> None:
-        if not 1 <= slave_id <= 247:
-            raise ValueError(f"Modbus slave ids are 1..247, got {slave_id}")
+    def __init__(self, model: GripperModel, *, slave_id: int = DEFAULT_SLAVE_ID) -> None:
+        if not SLAVE_ID_LOW <= slave_id <= SLAVE_ID_HIGH:
+            raise ValueError(f"Modbus slave ids are {SLAVE_ID_LOW}..{SLAVE_ID_HIGH}, got {slave_id}")
         self.model = model
         self.slave_id = slave_id
         self._lock = threading.Lock()
@@ -306,7 +309,7 @@ class RobotiqEmulator:
                 return data[:-1] + bytes([data[-1] ^ 0xFF])
             if self._misaddress:
                 self._misaddress -= 1
-                return append_crc(bytes([self.slave_id % 247 + 1]) + data[1:-2])
+                return append_crc(bytes([self.slave_id % SLAVE_ID_HIGH + SLAVE_ID_LOW]) + data[1:-2])
         return data
 
     @staticmethod

@@ -11,11 +11,11 @@ import json
 import os
 import stat
 import tomllib
-from difflib import get_close_matches
 from pathlib import Path
 from typing import Any
 
 from ..errors import UsageError
+from ..params import unknown_key
 from .settings import TrainConfig, declared
 
 DATASETS_KEY = "datasets"
@@ -30,10 +30,10 @@ HEADER = (
 def config_text(config: TrainConfig, datasets: list[str]) -> str:
     """The TOML text of `config` and its datasets (absolute paths, so the file works from any folder)."""
     lines = [HEADER, f"{DATASETS_KEY} = [{', '.join(_toml(d) for d in datasets)}]"]
-    for name, _, _ in declared():
-        value = getattr(config, name)
+    for spec in declared():
+        value = getattr(config, spec.name)
         if value is not None:
-            lines.append(f"{name} = {_toml(value)}")
+            lines.append(f"{spec.name} = {_toml(value)}")
     return "\n".join(lines) + "\n"
 
 
@@ -55,7 +55,7 @@ def read_config(path: Path) -> tuple[dict[str, Any], list[Path]]:
         raise UsageError(f"{where}: invalid TOML: {' '.join(str(exc).split())}") from None
     except RecursionError:
         raise UsageError(f"{where}: invalid TOML: nested too deep") from None
-    kinds = {name: (kind, rule) for name, kind, rule in declared()}
+    kinds = {spec.name: spec for spec in declared()}
     values: dict[str, Any] = {}
     datasets: list[Path] = []
     for key, value in data.items():
@@ -65,13 +65,8 @@ def read_config(path: Path) -> tuple[dict[str, Any], list[Path]]:
             datasets = [Path(d) for d in value]
             continue
         if key not in kinds:
-            near = get_close_matches(key, [*kinds, DATASETS_KEY], n=1)
-            hint = f" (did you mean {near[0]}?)" if near else ""
-            raise UsageError(f"{where}: unknown key {key!r}{hint}")
-        kind, rule = kinds[key]
-        if not rule.accepts(kind, value):
-            raise UsageError(f"{where}: {key} must be {rule.describe(kind)}, got {_short(value)}")
-        values[key] = float(value) if kind is float else value
+            raise UsageError(unknown_key(where, "", key, [*kinds, DATASETS_KEY]))
+        values[key] = kinds[key].check(value, f"{where}: {key}")
     return values, datasets
 
 

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..control.bundle import PAPER_CONSTANTS
+from ..control.paper import PAPER_CONSTANTS
 
 INIT_A_F = 0.01
 INIT_L_Q = 10.0

@@ -8,16 +8,15 @@ torch or numpy.
 
 from __future__ import annotations
 
-import math
-import typing
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from enum import StrEnum
 from typing import Any
 
 from ..collect.target_rule import DEFAULT_MARGIN_COUNTS, MAX_MARGIN_COUNTS, TargetRule
 from ..control.encoder_input import EncoderInput
 from ..control.paper import PAPER_CONSTANTS
-from ..errors import UsageError
+from ..params import Param, check_group, param, spec_of, specs
+from ..params import flag as flag
 
 KINDS = ("two-agent", "single")
 BACKBONES = ("small", "resnet18", "resnet152")
@@ -51,55 +50,10 @@ RANDOM_VELOCITY_MM_S = 1.0
 """LeTac-MPC's training draws the fed velocity uniformly in ±1 mm/s."""
 
 
-@dataclass(frozen=True)
-class Rule:
-    """What a setting accepts, and what it means."""
-
-    help: str
-    low: float | None = None
-    high: float | None = None
-    integer: bool = False
-    choices: tuple[str, ...] = ()
-    optional: bool = False
-    """None is a value (absent from the TOML file; its meaning is in the help)."""
-    identity: bool = True
-    """Part of what a run is: `--resume` refuses a change (epochs, device and threads may change)."""
-    unit: str = ""
-
-    def describe(self, kind: type) -> str:
-        if self.choices:
-            return "one of " + ", ".join(self.choices)
-        if kind is bool:
-            return "true or false"
-        if kind is str:
-            return "a text"
-        noun = "a whole number" if kind is int else "a number"
-        unit = f" {self.unit}" if self.unit else ""
-        return f"{noun} in {_show(self.low)}..{_show(self.high)}{unit}" if self.low is not None else noun
-
-    def accepts(self, kind: type, value: Any) -> bool:
-        if value is None:
-            return self.optional
-        if kind is bool:
-            return isinstance(value, bool)
-        if kind is str:
-            return isinstance(value, str) and bool(value) and (not self.choices or value in self.choices)
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            return False
-        if kind is int and not isinstance(value, int):
-            return False
-        if not math.isfinite(value):
-            return False
-        return (self.low is None or value >= self.low) and (self.high is None or value <= self.high)
-
-
-def _show(bound: float | None) -> str:
-    return "" if bound is None else str(int(bound)) if float(bound).is_integer() and abs(bound) < 1e15 else f"{bound:g}"
-
-
-def setting(default: Any, help: str, **rule: Any) -> Any:  # noqa: A002 - the declaration's own word
-    """A `TrainConfig` field with its rule."""
-    return field(default=default, metadata={"rule": Rule(help, **rule)})
+def setting(default: Any, help: str, *, identity: bool = True, **rule: Any) -> Any:  # noqa: A002
+    """A `TrainConfig` field: its spec (`gripkit.params`), and whether it is part of what a run is (`--resume`
+    refuses a change of an identity setting; epochs, early stopping, device and threads may change)."""
+    return param(default, help, meta={"identity": identity}, **rule)
 
 
 @dataclass(frozen=True)
@@ -117,7 +71,7 @@ class TrainConfig:
                              choices=HEAD_NORMS)
     image_px: int | None = setting(
         None, f"Network input side in px (default {DEFAULT_IMAGE_PX['small']} small, 224 ResNet).",
-        low=32, high=1024, integer=True, optional=True, unit="px")
+        low=32, high=1024, optional=True, unit="px")
     input: str = setting(
         EncoderInput.FRAME.value, "Encoder input: frame, or difference (the frame minus the sensor's no-contact "
         "reference).", choices=tuple(e.value for e in EncoderInput))
@@ -127,26 +81,26 @@ class TrainConfig:
     augment: str = setting(
         Augment.NONE.value, "Augment training images (end-to-end backbones): none, photometric (per-sample gains "
         "and noise) or all (and shifts of a pixel or two).", choices=tuple(e.value for e in Augment))
-    epochs: int = setting(200, "Most epochs (the paper: 200).", low=1, high=100_000, integer=True, identity=False)
+    epochs: int = setting(200, "Most epochs (the paper: 200).", low=1, high=100_000, identity=False)
     early_stop: int = setting(
         40, "Stop after this many epochs without a better validation error and keep the best epoch (0: run "
-        "every epoch, keep the last).", low=0, high=100_000, integer=True, identity=False, unit="epochs")
-    batch_size: int = setting(256, "Samples per batch.", low=2, high=65_536, integer=True)
+        "every epoch, keep the last).", low=0, high=100_000, identity=False, unit="epochs")
+    batch_size: int = setting(256, "Samples per batch.", low=2, high=65_536)
     lr: float = setting(1e-3, "Adam learning rate (the paper: 1e-4).", low=1e-12, high=10.0)
     weight_decay: float = setting(1e-4, "Adam weight decay.", low=0.0, high=10.0)
     plateau_factor: float = setting(0.5, "Learning-rate factor when validation stalls.", low=1e-6, high=0.999999)
-    plateau_patience: int = setting(10, "Epochs without progress before that.", low=0, high=100_000, integer=True,
+    plateau_patience: int = setting(10, "Epochs without progress before that.", low=0, high=100_000,
                                     unit="epochs")
     seed: int = setting(0, "Fixes the split, the initial weights, the batch order, dropout and augmentation.",
-                        low=0, high=2**32 - 1, integer=True)
+                        low=0, high=2**32 - 1)
     val_fraction: float = setting(
         0.2, "Share of each material's trials (not frames) that validate (at least one where there are two).",
         low=0.01, high=0.99)
     val_material: str | None = setting(None, "Hold this whole material out instead.", optional=True)
     horizon: int = setting(int(PAPER_CONSTANTS["N"]), "MPC horizon N (the paper: 15).", low=1, high=100,
-                           integer=True)
+                          )
     embedding_size: int = setting(int(PAPER_CONSTANTS["M"]), "Embedding size M (the paper: 20).", low=1, high=128,
-                                  integer=True)
+                                 )
     dt: float = setting(float(PAPER_CONSTANTS["dt"]), "MPC period: the control rate it will run at (paper: 10 Hz).",
                         low=1e-4, high=10.0, unit="s")
     target_rule: str = setting(
@@ -158,7 +112,7 @@ class TrainConfig:
         high=MAX_MARGIN_COUNTS, unit="counts")
     device: str = setting("auto", "auto (CUDA where torch sees a GPU), cpu or cuda.", choices=DEVICES,
                           identity=False)
-    threads: int = setting(2, "CPU threads for torch.", low=1, high=256, integer=True, identity=False)
+    threads: int = setting(2, "CPU threads for torch.", low=1, high=256, identity=False)
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -186,10 +140,7 @@ class TrainConfig:
 
     def check(self) -> None:
         """Every value in its range; `UsageError` naming the option otherwise."""
-        for name, kind, rule in declared():
-            value = getattr(self, name)
-            if not rule.accepts(kind, value):
-                raise UsageError(f"{flag(name)} {value!r}: must be {rule.describe(kind)}")
+        check_group(self)
 
     def to_json(self) -> dict[str, Any]:
         out = asdict(self)
@@ -198,25 +149,19 @@ class TrainConfig:
 
     def identity(self) -> dict[str, Any]:
         """The settings that make a run what it is (a resumed run must have the same), defaults resolved."""
-        out = {name: getattr(self, name) for name, _, rule in declared() if rule.identity}
+        out = {spec.name: getattr(self, spec.name) for spec in specs(TrainConfig) if _identity(spec.name)}
         return {**out, "image_px": self.image_size[0]}
 
 
-def flag(name: str) -> str:
-    """The command-line option of setting `name`."""
-    return "--" + name.replace("_", "-")
+def _identity(name: str) -> bool:
+    return next(f for f in fields(TrainConfig) if f.name == name).metadata["identity"]
 
 
-def declared() -> list[tuple[str, type, Rule]]:
-    """(name, value type, rule) of every setting, in declaration order."""
-    hints = typing.get_type_hints(TrainConfig)
-    out = []
-    for item in fields(TrainConfig):
-        kinds = [k for k in typing.get_args(hints[item.name]) if k is not type(None)] or [hints[item.name]]
-        out.append((item.name, kinds[0], item.metadata["rule"]))
-    return out
+def declared() -> tuple[Param, ...]:
+    """The spec of every setting, in declaration order."""
+    return specs(TrainConfig)
 
 
 def default_of(name: str) -> Any:
-    item = next(f for f in fields(TrainConfig) if f.name == name)
-    return None if item.default is MISSING else item.default
+    default = spec_of(TrainConfig, name).default
+    return None if default is None else default
