@@ -12,17 +12,17 @@ The simulated rig needs none: its world lifts the object once the grasp carries 
 
 from __future__ import annotations
 
-import math
 import shlex
 import subprocess
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, replace
 from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError, DeviceError
+from .params import param, read_table
 
 MAX_TIMEOUT_S = 600.0
 
@@ -35,32 +35,21 @@ class LiftMode(StrEnum):
 
 @dataclass(frozen=True)
 class LiftConfig:
-    mode: LiftMode = LiftMode.PROMPT
-    lift_command: str | None = None
-    lower_command: str | None = None
-    timeout_s: float = 30.0
+    mode: LiftMode = param(LiftMode.PROMPT, "prompt: the operator lifts and presses Enter; command: run the "
+                           "commands; none: nothing to do.", choices=tuple(m.value for m in LiftMode))
+    lift_command: str | None = param(None, "Lifts the held object (exit 0: done).", optional=True)
+    lower_command: str | None = param(None, "Lowers it back onto its support.", optional=True)
+    timeout_s: float = param(30.0, "A command not done by then has failed.", unit="s", low=0, high=MAX_TIMEOUT_S,
+                             low_open=True)
 
 
 def parse_lift(table: dict[str, Any], source: Path) -> LiftConfig:
     """The rig file's `[lift]` table, every key checked; errors name the file and the key."""
-    unknown = set(table) - {"mode", "lift_command", "lower_command", "timeout_s"}
-    if unknown:
-        raise ConfigError(f"{source}: unknown key lift.{sorted(unknown)[0]} "
-                          "(allowed: lift_command, lower_command, mode, timeout_s)")
-    text = table.get("mode", LiftMode.PROMPT.value)
-    if text not in {m.value for m in LiftMode}:
-        raise ConfigError(f"{source}: lift.mode must be 'prompt', 'command' or 'none', got {text!r}")
-    mode = LiftMode(text)
-    timeout = table.get("timeout_s", 30.0)
-    if isinstance(timeout, bool) or not isinstance(timeout, int | float) or not (
-        math.isfinite(timeout) and 0 < timeout <= MAX_TIMEOUT_S
-    ):
-        raise ConfigError(f"{source}: lift.timeout_s must be a number > 0 and <= {MAX_TIMEOUT_S:g} s, got {timeout!r}")
+    values = asdict(replace(LiftConfig(), **read_table(LiftConfig, table, str(source), "lift.")))
+    mode = LiftMode(values["mode"])
     commands = {}
     for key in ("lift_command", "lower_command"):
-        value = table.get(key)
-        if value is not None and (not isinstance(value, str) or not value.strip()):
-            raise ConfigError(f"{source}: lift.{key} must be a command line (a non-empty string), got {value!r}")
+        value = values[key]
         if mode is LiftMode.COMMAND and value is None:
             raise ConfigError(f"{source}: lift.mode = 'command' needs lift.{key}")
         if value is not None:
@@ -69,7 +58,7 @@ def parse_lift(table: dict[str, Any], source: Path) -> LiftConfig:
             except ValueError as exc:
                 raise ConfigError(f"{source}: lift.{key} {value!r} cannot be split into words ({exc})") from None
         commands[key] = value
-    return LiftConfig(mode, commands["lift_command"], commands["lower_command"], float(timeout))
+    return LiftConfig(mode, commands["lift_command"], commands["lower_command"], values["timeout_s"])
 
 
 class LiftStep:

@@ -246,7 +246,7 @@ def test_a_timeout_that_is_not_positive_moves_nothing(sim: SimGripper, timeout: 
     assert gripkit("gripper", "activate", *sim.connection()).returncode == 0
     assert gripkit("gripper", "move", "--width", "60", "--no-limits", *sim.connection()).returncode == 0
     result = gripkit("gripper", "move", "--width", "30", "--timeout", timeout, "--no-limits", *sim.connection())
-    assert_one_line_failure(result, 2, f"--timeout {float(timeout)}: must be a number > 0 and <= 600 s")
+    assert_one_line_failure(result, 2, f"--timeout must be a number > 0 and <= 600 s, got {float(timeout)}")
     assert abs(status_json(sim)["width_mm"] - 60.0) < 0.4
 
 

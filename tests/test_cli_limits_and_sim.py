@@ -163,7 +163,8 @@ def test_sim_snapshot_never_overwrites_unasked(tmp_path: Path) -> None:
     ("args", "message"),
     [
         (["--object", "brick", "--width", "30"], "unknown object 'brick'"),
-        (["--object", "wood_block", "--width", "90"], "--width 90.0: must be a number in 0..85 mm"),
+        (["--object", "wood_block", "--width", "90"],
+         "--width must be a number in 0..85 mm (the simulated 2F-85's stroke), got 90.0"),
         (["--object", "wood_block", "--width", "30", "--out", "/no/such/dir/x.png"], "does not exist"),
         (["--object", "wood_block", "--width", "30", "--out", "snap.jpg"], "must end in .png"),
     ],

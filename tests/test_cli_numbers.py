@@ -30,49 +30,58 @@ def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
 
 BAD = [
     # gripper: every command's link settings, time-out and request
-    (["gripper", "status", *NOWHERE, "--baud", "0"], "--baud 0: must be a whole number in 1200..1000000 baud"),
-    (["gripper", "status", *NOWHERE, "--baud", "-5"], "--baud -5: must be a whole number in 1200..1000000 baud"),
-    (["gripper", "status", *NOWHERE, "--baud", "99999999999999999999"], "--baud 99999999999999999999: must"),
-    (["gripper", "activate", *NOWHERE, "--baud", "300"], "--baud 300: must be a whole number in 1200..1000000"),
-    (["gripper", "activate", *NOWHERE, "--timeout", "1e300"], "--timeout 1e+300: must be a number > 0 and <= 600 s"),
-    (["gripper", "activate", *NOWHERE, "--timeout", "nan"], "--timeout nan: must be a number > 0 and <= 600 s"),
-    (["gripper", "calibrate", *NOWHERE, "--timeout", "0"], "--timeout 0.0: must be a number > 0 and <= 600 s"),
-    (["gripper", "calibrate", *NOWHERE, "--baud", "0"], "--baud 0: must"),
-    (["gripper", "move", "--width", "30", *NOWHERE, "--timeout", "inf"], "--timeout inf: must"),
-    (["gripper", "move", "--width", "30", *NOWHERE, "--baud", "0"], "--baud 0: must"),
+    (["gripper", "status", *NOWHERE, "--baud", "0"], "--baud must be a whole number in 1200..1000000 baud, got 0"),
+    (["gripper", "status", *NOWHERE, "--baud", "-5"], "--baud must be a whole number in 1200..1000000 baud, got -5"),
+    (["gripper", "status", *NOWHERE, "--baud", "99999999999999999999"],
+     "--baud must be a whole number in 1200..1000000 baud, got 99999999999999999999"),
+    (["gripper", "activate", *NOWHERE, "--baud", "300"],
+     "--baud must be a whole number in 1200..1000000 baud, got 300"),
+    (["gripper", "activate", *NOWHERE, "--timeout", "1e300"],
+     "--timeout must be a number > 0 and <= 600 s, got 1e+300"),
+    (["gripper", "activate", *NOWHERE, "--timeout", "nan"], "--timeout must be a number > 0 and <= 600 s, got nan"),
+    (["gripper", "calibrate", *NOWHERE, "--timeout", "0"], "--timeout must be a number > 0 and <= 600 s, got 0.0"),
+    (["gripper", "calibrate", *NOWHERE, "--baud", "0"], "--baud must be a whole number in 1200..1000000 baud, got 0"),
+    (["gripper", "move", "--width", "30", *NOWHERE, "--timeout", "inf"],
+     "--timeout must be a number > 0 and <= 600 s, got inf"),
+    (["gripper", "move", "--width", "30", *NOWHERE, "--baud", "0"],
+     "--baud must be a whole number in 1200..1000000 baud, got 0"),
     (["gripper", "move", "--width", "nan", *NOWHERE], "opening nan mm is outside the limits 0..85 mm"),
     (["gripper", "move", "--width", "30", "--speed", "inf", *NOWHERE], "speed inf mm/s is outside the limit"),
     (["gripper", "move", "--width", "30", "--force-pct", "-1", *NOWHERE], "force -1.0 % is outside the limit"),
-    (["gripper", "open", *NOWHERE, "--slave-id", "0"], "--slave-id 0: must be a whole number in 1..247"),
-    (["gripper", "close", *NOWHERE, "--baud", "0"], "--baud 0: must"),
+    (["gripper", "open", *NOWHERE, "--slave-id", "0"], "--slave-id must be a whole number in 1..247, got 0"),
+    (["gripper", "close", *NOWHERE, "--baud", "0"], "--baud must be a whole number in 1200..1000000 baud, got 0"),
     (["gripper", "status", "--port", "/dev/tty\x00USB0"], "--port '/dev/tty\\x00USB0' contains the control character"),
     # sim
-    (["sim", "gripper", "--stiffness", "nan"], "--stiffness nan: must be a number > 0 and <= 10000 N/mm"),
-    (["sim", "gripper", "--stiffness", "0"], "--stiffness 0.0: must be a number > 0 and <= 10000 N/mm"),
-    (["sim", "gripper", "--object-width", "inf"], "--object-width inf: must be a number > 0 and <= 85 mm"),
-    (["sim", "gripper", "--slave-id", "248"], "--slave-id 248: must be a whole number in 1..247"),
-    (["sim", "gripper", "--tcp", "70000"], "--tcp 70000: must be a whole number in 0..65535"),
+    (["sim", "gripper", "--stiffness", "nan"], "--stiffness must be a number > 0 and <= 10000 N/mm, got nan"),
+    (["sim", "gripper", "--stiffness", "0"], "--stiffness must be a number > 0 and <= 10000 N/mm, got 0.0"),
+    (["sim", "gripper", "--object-width", "inf"],
+     "--object-width must be a number > 0 and <= 85 mm (the stroke), got inf"),
+    (["sim", "gripper", "--slave-id", "248"], "--slave-id must be a whole number in 1..247, got 248"),
+    (["sim", "gripper", "--tcp", "70000"], "--tcp must be a whole number in 0..65535, got 70000"),
     (["sim", "snapshot", "--object", "wood_block", "--width", "38", "--out", "s.png", "--seed", "-1"],
-     "--seed -1: must be a whole number in 0..4294967295"),
+     "--seed must be a whole number in 0..4294967295, got -1"),
     (["sim", "snapshot", "--object", "wood_block", "--width", "nan", "--out", "s.png"],
-     "--width nan: must be a number in 0..85 mm"),
+     "--width must be a number in 0..85 mm (the simulated 2F-85's stroke), got nan"),
     # collect
-    (["collect", "--sim", "--material", "wood", "--seed", "-1"], "--seed -1: must be a whole number in 0..4294967295"),
-    (["collect", "--sim", "--material", "wood", "--trials", "100000000"], "--trials 100000000: must be a whole number"),
+    (["collect", "--sim", "--material", "wood", "--seed", "-1"],
+     "--seed must be a whole number in 0..4294967295, got -1"),
+    (["collect", "--sim", "--material", "wood", "--trials", "100000000"],
+     "--trials must be a whole number in 1..10000, got 100000000"),
     (["collect", "--sim", "--material", "wood", "--initial-width", "1e300", "--slip-width", "40"],
-     "--initial-width 1e+300: must be a number in 0..300 mm"),
+     "--initial-width must be a number in 0..300 mm, got 1e+300"),
     (["collect", "--sim", "--material", "wood", "--initial-width", "38", "--slip-width", "nan"],
-     "--slip-width nan: must be a number in 0..300 mm"),
+     "--slip-width must be a number in 0..300 mm, got nan"),
     # weights
-    (["weights", "init", "--kind", "single", "--out", "w.npz", "--seed", "99999999999"], "--seed 99999999999: must"),
+    (["weights", "init", "--kind", "single", "--out", "w.npz", "--seed", "99999999999"],
+     "--seed must be a whole number in 0..4294967295, got 99999999999"),
     # evaluate: checked before a spec is built or a worker started
-    (["evaluate", "--sim", "--hold", "inf"], "--hold inf: must be a number > 0 and <= 86400 s"),
-    (["evaluate", "--sim", "--grasp-timeout", "inf"], "--grasp-timeout inf: must be a number > 0 and <= 600 s"),
-    (["evaluate", "--sim", "--grasp-timeout", "nan"], "--grasp-timeout nan: must be a number > 0 and <= 600 s"),
-    (["evaluate", "--sim", "--runs", "100000000"], "--runs 100000000: must be a whole number in 1..1000"),
-    (["evaluate", "--sim", "--runs", "0"], "--runs 0: must be a whole number in 1..1000"),
-    (["evaluate", "--sim", "--seed", "-1"], "--seed -1: must be a whole number in 0..4294967295"),
-    (["evaluate", "--sim", "--jobs", "100000"], "--jobs 100000: must be a whole number in 1..256"),
+    (["evaluate", "--sim", "--hold", "inf"], "--hold must be a number > 0 and <= 86400 s, got inf"),
+    (["evaluate", "--sim", "--grasp-timeout", "inf"], "--grasp-timeout must be a number > 0 and <= 600 s, got inf"),
+    (["evaluate", "--sim", "--grasp-timeout", "nan"], "--grasp-timeout must be a number > 0 and <= 600 s, got nan"),
+    (["evaluate", "--sim", "--runs", "100000000"], "--runs must be a whole number in 1..1000, got 100000000"),
+    (["evaluate", "--sim", "--runs", "0"], "--runs must be a whole number in 1..1000, got 0"),
+    (["evaluate", "--sim", "--seed", "-1"], "--seed must be a whole number in 0..4294967295, got -1"),
+    (["evaluate", "--sim", "--jobs", "100000"], "--jobs must be a whole number in 1..256, got 100000"),
     # run-controller: an approach speed above the limit is refused, not clamped
     (["run-controller", "--sim", "--object", "banana", "--controller", "pd", "--approach-speed", "1e9"],
      "--approach-speed 1e+09 mm/s is above agent 1 gripper's limit of"),
@@ -97,11 +106,11 @@ def test_the_range_check_refuses_what_click_lets_through() -> None:
     check_range("--rate", 25.0, 1, 60, "Hz")
     check_range("--rate", None, 1, 60, "Hz")
     for bad in (0.0, -1.0, 1e6, float("nan"), float("inf"), True):
-        with pytest.raises(UsageError, match=r"^--rate .*: must be a number in 1\.\.60 Hz$"):
+        with pytest.raises(UsageError, match=r"^--rate must be a number in 1\.\.60 Hz, got .*$"):
             check("--rate", bad, LOOP_RATE_HZ)
     with pytest.raises(UsageError, match="must be a whole number in 1..3"):
         check("--n", 1.5, Span(1, 3, integer=True))
-    with pytest.raises(UsageError, match=r"must be a number > 0 and <= 0\.5 s$"):
+    with pytest.raises(UsageError, match=r"must be a number > 0 and <= 0\.5 s, got 0$"):
         check_range("--t", 0, 0, 0.5, "s", low_open=True)
 
 

@@ -577,10 +577,10 @@ def test_run_controller_warns_when_the_encoder_cannot_keep_up(trained: Path) -> 
 @pytest.mark.parametrize(
     ("args", "words"),
     [
-        (("--target-rule", "median"), "--target-rule 'median': must be one of margin, paper"),
-        (("--target-margin-counts", "11"), "--target-margin-counts 11.0: must be a number in 0..10 counts"),
-        (("--target-margin-counts", "-1"), "--target-margin-counts -1.0: must be a number in 0..10 counts"),
-        (("--target-margin-counts", "nan"), "--target-margin-counts nan: must be a number in 0..10 counts"),
+        (("--target-rule", "median"), "--target-rule must be one of margin, paper, got 'median'"),
+        (("--target-margin-counts", "11"), "--target-margin-counts must be a number in 0..10 counts, got 11.0"),
+        (("--target-margin-counts", "-1"), "--target-margin-counts must be a number in 0..10 counts, got -1.0"),
+        (("--target-margin-counts", "nan"), "--target-margin-counts must be a number in 0..10 counts, got nan"),
     ],
 )
 def test_a_bad_target_rule_is_one_line_and_writes_nothing(

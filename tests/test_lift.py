@@ -33,14 +33,14 @@ def test_the_rig_file_lift_table() -> None:
 @pytest.mark.parametrize(
     ("table", "needle"),
     [
-        ({"mode": "crane"}, "lift.mode must be"),
+        ({"mode": "crane"}, "lift.mode must be one of prompt, command, none, got 'crane'"),
         ({"mode": "command", "lift_command": "up"}, "needs lift.lower_command"),
-        ({"mode": "command", "lift_command": "", "lower_command": "x"}, "lift.lift_command must be a command"),
-        ({"timeout_s": 0}, "lift.timeout_s"),
+        ({"mode": "command", "lift_command": "", "lower_command": "x"}, "lift.lift_command must be a text, got ''"),
+        ({"timeout_s": 0}, "lift.timeout_s must be a number > 0 and <= 600 s, got 0"),
         ({"timeout_s": float("nan")}, "lift.timeout_s"),
         ({"timeout_s": 1e300}, "lift.timeout_s"),
         ({"mode": "command", "lift_command": "up 'unclosed", "lower_command": "x"}, "cannot be split"),
-        ({"speed": 3}, "unknown key lift.speed"),
+        ({"speed": 3}, "unknown key lift.speed; allowed: mode, lift_command, lower_command, timeout_s"),
     ],
 )
 def test_a_bad_lift_table_is_one_line_naming_the_key(table: dict, needle: str) -> None:

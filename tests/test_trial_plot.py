@@ -167,7 +167,7 @@ def test_bad_plot_files_are_one_line_before_anything_runs(dataset: Path, tmp_pat
         ((*base, tmp_path / "t.jpg"), "must end in .png, .pdf or .svg"),
         ((*base, tmp_path / "no" / "t.png"), "does not exist"),
         ((*base, tmp_path / "old.png"), "already exists; pass --force"),
-        ((*base, tmp_path / "t.png", "--dpi", "5"), "--dpi 5: must be a whole number in 20..1200 dpi"),
+        ((*base, tmp_path / "t.png", "--dpi", "5"), "--dpi must be a whole number in 20..1200 dpi, got 5"),
     ]
     for args, needle in cases:
         code, _, err = run(capsys, *args)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import re
 import tomllib
 from dataclasses import asdict, dataclass, field
@@ -21,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, UsageError
+from ..params import param, read_table
 from ..safe_read import MIB, FileKind, load_toml, read_text
 
 EMPTY_MATERIAL = "empty"
@@ -28,40 +28,61 @@ EMPTY_MATERIAL = "empty"
 
 _MATERIAL_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 
+MAX_SPEED_MM_S = 250.0
+"""No Robotiq 2F is faster (a 2F-140: 250 mm/s); the rig's limits then apply."""
+MAX_WIDTH_MM = 300.0
+"""No 2F opens wider (a 2F-140: 140 mm); the rig's limits then apply."""
+
+
+def _speed(help: str) -> Any:  # noqa: A002
+    return param(help=help, unit="mm/s", low=0, high=MAX_SPEED_MM_S, low_open=True)
+
+
+def _settle(help: str) -> Any:  # noqa: A002
+    return param(help=help, unit="s", low=0, high=60)
+
+
+def _width(help: str, **rule: Any) -> Any:  # noqa: A002
+    return param(help=help, unit="mm", low=0, high=MAX_WIDTH_MM, low_open=True, **rule)
+
 
 @dataclass(frozen=True)
 class Jitter:
     """Half-ranges (mm) of the uniform jitter drawn anew for every trial."""
 
-    initial_width_mm: float
-    slip_opening_mm: float
+    initial_width_mm: float = param(help="Half-range of the initial width's jitter.", unit="mm", low=0, high=5)
+    slip_opening_mm: float = param(help="Half-range of the slippage opening's jitter (inward).", unit="mm", low=0,
+                                   high=5)
 
 
 @dataclass(frozen=True)
 class Motion:
     """Speeds, force, settle times and time-outs of the slippage routine."""
 
-    grasp_speed_mm_s: float
-    step_speed_mm_s: float
-    return_speed_mm_s: float
-    force_pct: float
-    stationary_relax_mm: float
-    pregrasp_margin_mm: float
-    settle_after_grasp_s: float
-    settle_after_step_s: float
-    settle_between_sub_trials_s: float
-    move_timeout_s: float
-    frame_timeout_s: float
+    grasp_speed_mm_s: float = _speed("Closing speed onto the object.")
+    step_speed_mm_s: float = _speed("Speed of the active gripper's opening steps.")
+    return_speed_mm_s: float = _speed("Speed back to the initial width between sub-trials.")
+    force_pct: float = param(help="Grasp force.", unit="%", low=0, high=100, low_open=True)
+    stationary_relax_mm: float = param(help="How far the stationary gripper relaxes.", unit="mm", low=0, high=10)
+    pregrasp_margin_mm: float = param(help="Opening beyond the object before the grasp.", unit="mm", low=0,
+                                      high=100)
+    settle_after_grasp_s: float = _settle("Wait after the grasp.")
+    settle_after_step_s: float = _settle("Wait after each opening step.")
+    settle_between_sub_trials_s: float = _settle("Wait between sub-trials.")
+    move_timeout_s: float = param(help="A motion not done by then is stuck (a larger time-out never fires).",
+                                  unit="s", low=0, high=600, low_open=True)
+    frame_timeout_s: float = param(help="A frame not read by then is a sensor failure.", unit="s", low=0, high=60,
+                                   low_open=True)
 
 
 @dataclass(frozen=True)
 class EmptyRoutine:
     """The `empty` material: both grippers close gradually from a start width toward contact or a floor."""
 
-    start_width_mm: float
-    closing_step_mm: float
-    floor_width_mm: float
-    stop_on_contact: bool
+    start_width_mm: float = _width("Both grippers start this wide.")
+    closing_step_mm: float = param(help="Each closing step.", unit="mm", low=0, high=50, low_open=True)
+    floor_width_mm: float = param(help="They close no further than this.", unit="mm", low=0, high=MAX_WIDTH_MM)
+    stop_on_contact: bool = param(help="Stop closing at the first contact.")
 
 
 @dataclass(frozen=True)
@@ -70,12 +91,12 @@ class Supervision:
     training sees "too open: close" as well as "hold": light contact while the grasp closes in, and frames past
     the slippage opening."""
 
-    light_contact_frames: int
+    light_contact_frames: int = param(help="Light-contact pairs of sub-trial 1.", low=0, high=50)
     """Pairs recorded while both grippers close in count steps onto the object, from the first visible contact
     toward the initial width (sub-trial 1 of every trial); 0: none."""
-    light_contact_from_mm: float
+    light_contact_from_mm: float = param(help="Where the count steps start.", unit="mm", low=0, high=20)
     """The count steps start this far wider than the nominal slippage opening (the object's width lies there)."""
-    past_slip_counts: int
+    past_slip_counts: int = param(help="Frames past the slippage opening.", unit="counts", low=0, high=10)
     """Frames at one, two, ... this many counts past the slippage opening, ending at the first frame whose sensor
     shows no contact; 0: none."""
 
@@ -89,14 +110,15 @@ class Supervision:
 class Protocol:
     """One collection routine as loaded from its TOML file; `source` is where it came from (not hashed)."""
 
-    name: str
-    version: int
-    description: str
-    sub_trials: int
-    pairs_per_sub_trial: int
-    reference_frames: int
-    first_active_agent: int
-    alternate_first_active: bool
+    name: str = param(help="The protocol's name.")
+    version: int = param(help="Its version.", low=1)
+    description: str = param(help="What it is for.")
+    sub_trials: int = param(help="Sub-trials per trial (roles swap every one).", low=2, high=20, even=True)
+    pairs_per_sub_trial: int = param(help="Frame pairs per sub-trial (two-digit indices sort in order).", low=2,
+                                     high=100)
+    reference_frames: int = param(help="No-contact reference frames per sensor.", low=1, high=1000)
+    first_active_agent: int = param(help="The agent that opens first.", low=1, high=2)
+    alternate_first_active: bool = param(help="Alternate the first active agent between trials.")
     jitter: Jitter
     motion: Motion
     empty: EmptyRoutine
@@ -137,12 +159,12 @@ class MaterialPreset:
     """Nominal widths of one material (a lab overrides them with its own hand measurements)."""
 
     name: str
-    description: str
-    initial_width_mm: float
-    slip_opening_mm: float
-    sim_object: str | None = None
-    provisional: bool = False
-    grasp_check: bool = True
+    description: str = param(help="What the material is.")
+    initial_width_mm: float = _width("Nominal initial width.")
+    slip_opening_mm: float = _width("Nominal slippage opening.")
+    sim_object: str | None = param(None, "The catalog object the simulated rig grasps.", optional=True)
+    provisional: bool = param(False, "Widths not yet measured on this rig.")
+    grasp_check: bool = param(True, "Confirm contact before a trial records.")
     """Confirm contact on both grippers before a trial records (`collect.grasp`); false only for a material
     nothing can confirm (no gOBJ stop, no visible imprint)."""
     source: str = field(default="", compare=False)
@@ -170,7 +192,7 @@ def load_materials(path: Path | None = None) -> dict[str, MaterialPreset]:
             )
         if not isinstance(table, dict):
             raise ConfigError(f"{source}: {name} must be a table [{name}], got {table!r}")
-        values = _check_table(table, _MATERIAL_SPEC, source, f"{name}.")
+        values = read_table(MaterialPreset, table, source, f"{name}.")
         preset = MaterialPreset(name=name, source=source, **values)
         if name != EMPTY_MATERIAL and preset.slip_opening_mm <= preset.initial_width_mm:
             raise ConfigError(
@@ -218,123 +240,8 @@ def draw_trial_widths(
 # ---- checking --------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class _Field:
-    """What one key may hold: a kind ("number", "integer", "bool", "string") and an inclusive/open range."""
-
-    kind: str
-    low: float | None = None
-    high: float | None = None
-    low_open: bool = False
-    even: bool = False
-    required: bool = True
-
-    def describe(self) -> str:
-        if self.kind == "bool":
-            return "true or false"
-        if self.kind == "string":
-            return "a string"
-        noun = ("an even integer" if self.even else "an integer") if self.kind == "integer" else "a number"
-        if self.low is not None and self.high is not None:
-            if self.low_open:
-                return f"{noun} > {self.low:g} and <= {self.high:g}"
-            if self.kind == "integer" and self.high - self.low == 1:
-                return f"{self.low:g} or {self.high:g}"
-            return f"{noun} in {self.low:g}..{self.high:g}"
-        if self.low is not None:
-            return f"{noun} {'>' if self.low_open else '>='} {self.low:g}"
-        return noun
-
-    def accepts(self, value: Any) -> bool:
-        if self.kind == "bool":
-            return isinstance(value, bool)
-        if self.kind == "string":
-            return isinstance(value, str) and value.strip() != ""
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            return False
-        if self.kind == "integer" and not isinstance(value, int):
-            return False
-        if not math.isfinite(value):
-            return False
-        if self.low is not None and (value <= self.low if self.low_open else value < self.low):
-            return False
-        if self.high is not None and value > self.high:
-            return False
-        return not (self.even and value % 2)
-
-
-def _number(low: float | None = None, high: float | None = None, *, low_open: bool = False) -> _Field:
-    return _Field("number", low, high, low_open)
-
-
-_SETTLE = _number(0, 60)
-_SPEED = _number(0, 250, low_open=True)
-"""No Robotiq 2F is faster (a 2F-140: 250 mm/s); the rig's limits then apply."""
-_WIDTH = _number(0, 300, low_open=True)
-"""No 2F opens wider (a 2F-140: 140 mm); the rig's limits then apply."""
-_STEP = _number(0, 50, low_open=True)
-_MOVE_TIMEOUT = _number(0, 600, low_open=True)
-"""A motion may take up to ten minutes to be declared stuck: a larger time-out never fires."""
-_FRAME_TIMEOUT = _number(0, 60, low_open=True)
-
-_TOP_SPEC: dict[str, _Field] = {
-    "name": _Field("string"),
-    "version": _Field("integer", 1),
-    "description": _Field("string"),
-    "sub_trials": _Field("integer", 2, 20, even=True),
-    "pairs_per_sub_trial": _Field("integer", 2, 100),  # frame indices stay two digits: names sort in order
-    "reference_frames": _Field("integer", 1, 1000),
-    "first_active_agent": _Field("integer", 1, 2),
-    "alternate_first_active": _Field("bool"),
-}
-
-_SECTION_SPECS: dict[str, tuple[type, dict[str, _Field]]] = {
-    "jitter": (Jitter, {"initial_width_mm": _number(0, 5), "slip_opening_mm": _number(0, 5)}),
-    "motion": (
-        Motion,
-        {
-            "grasp_speed_mm_s": _SPEED,
-            "step_speed_mm_s": _SPEED,
-            "return_speed_mm_s": _SPEED,
-            "force_pct": _number(0, 100, low_open=True),
-            "stationary_relax_mm": _number(0, 10),
-            "pregrasp_margin_mm": _number(0, 100),
-            "settle_after_grasp_s": _SETTLE,
-            "settle_after_step_s": _SETTLE,
-            "settle_between_sub_trials_s": _SETTLE,
-            "move_timeout_s": _MOVE_TIMEOUT,
-            "frame_timeout_s": _FRAME_TIMEOUT,
-        },
-    ),
-    "supervision": (
-        Supervision,
-        {
-            "light_contact_frames": _Field("integer", 0, 50),
-            "light_contact_from_mm": _number(0, 20),
-            "past_slip_counts": _Field("integer", 0, 10),
-        },
-    ),
-    "empty": (
-        EmptyRoutine,
-        {
-            "start_width_mm": _WIDTH,
-            "closing_step_mm": _STEP,
-            "floor_width_mm": _number(0, 300),
-            "stop_on_contact": _Field("bool"),
-        },
-    ),
-}
-
+_SECTIONS: dict[str, type] = {"jitter": Jitter, "motion": Motion, "supervision": Supervision, "empty": EmptyRoutine}
 _OPTIONAL_SECTIONS = frozenset({"supervision"})
-
-_MATERIAL_SPEC: dict[str, _Field] = {
-    "description": _Field("string"),
-    "initial_width_mm": _WIDTH,
-    "slip_opening_mm": _WIDTH,
-    "sim_object": _Field("string", required=False),
-    "provisional": _Field("bool", required=False),
-    "grasp_check": _Field("bool", required=False),
-}
 
 
 _TOML_FILES = {what: FileKind(f"a {what} file", MIB, ConfigError) for what in ("protocol", "materials")}
@@ -362,36 +269,13 @@ def _read_toml(path: Path | None, builtin: str, what: str) -> tuple[str, dict[st
         raise ConfigError(f"{source}: invalid TOML: {' '.join(str(exc).split())}") from None
 
 
-def _check_table(table: dict[str, Any], spec: dict[str, _Field], source: str, prefix: str) -> dict[str, Any]:
-    """Check every key of one table against its spec; numbers come back as floats."""
-    unknown = sorted(set(table) - set(spec))
-    if unknown:
-        raise ConfigError(
-            f"{source}: unknown key {prefix}{unknown[0]} (allowed in this table: {', '.join(spec)})"
-        )
-    values: dict[str, Any] = {}
-    for key, rule in spec.items():
-        if key not in table:
-            if rule.required:
-                raise ConfigError(f"{source}: missing key {prefix}{key} ({rule.describe()})")
-            continue
-        value = table[key]
-        if not rule.accepts(value):
-            raise ConfigError(f"{source}: {prefix}{key} must be {rule.describe()}, got {value!r}")
-        values[key] = float(value) if rule.kind == "number" else value
-    return values
-
-
 def _protocol_from_dict(data: Any, source: str) -> Protocol:
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: a protocol must be a table of keys, got {type(data).__name__}")
-    spec: dict[str, _Field | None] = {**_TOP_SPEC, **dict.fromkeys(_SECTION_SPECS)}
-    unknown = sorted(set(data) - set(spec))
-    if unknown:
-        raise ConfigError(f"{source}: unknown key {unknown[0]} (allowed: {', '.join(spec)})")
-    top = _check_table({k: v for k, v in data.items() if k in _TOP_SPEC}, _TOP_SPEC, source, "")
+    top = read_table(Protocol, {k: v for k, v in data.items() if k not in _SECTIONS}, source, "",
+                     extra=tuple(_SECTIONS))
     sections: dict[str, Any] = {}
-    for name, (kind, section_spec) in _SECTION_SPECS.items():
+    for name, kind in _SECTIONS.items():
         table = data.get(name)
         if table is None and name in _OPTIONAL_SECTIONS:
             continue  # a protocol written before the section existed runs without it (`Supervision.off`)
@@ -399,7 +283,7 @@ def _protocol_from_dict(data: Any, source: str) -> Protocol:
             raise ConfigError(f"{source}: missing table [{name}]")
         if not isinstance(table, dict):
             raise ConfigError(f"{source}: {name} must be a table [{name}], got {table!r}")
-        sections[name] = kind(**_check_table(table, section_spec, source, f"{name}."))
+        sections[name] = kind(**read_table(kind, table, source, f"{name}."))
     empty: EmptyRoutine = sections["empty"]
     if empty.floor_width_mm >= empty.start_width_mm:
         raise ConfigError(

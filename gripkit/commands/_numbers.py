@@ -8,63 +8,28 @@ and a bad value is one line naming the option, the value and the range.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
+from ..config import BAUD as BAUD
+from ..config import SLAVE_ID as SLAVE_ID
 from ..drivers.robotiq_codec import PROFILES
-from ..errors import UsageError
+from ..params import Param, check_flag
 from ..sim.latency import MAX_LATENCY_S
 
 
-@dataclass(frozen=True)
-class Span:
-    """An allowed range: `low`..`high`, with `low` itself excluded when `low_open`; `integer` refuses fractions."""
-
-    low: float
-    high: float
-    unit: str = ""
-    low_open: bool = False
-    integer: bool = False
-
-    def describe(self) -> str:
-        noun = "a whole number" if self.integer else "a number"
-        unit = f" {self.unit}" if self.unit else ""
-        if self.low_open:
-            return f"{noun} > {_show(self.low)} and <= {_show(self.high)}{unit}"
-        return f"{noun} in {_show(self.low)}..{_show(self.high)}{unit}"
-
-    def accepts(self, value: float) -> bool:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            return False
-        if isinstance(value, float) and not math.isfinite(value):
-            return False
-        if self.integer and value != int(value):
-            return False
-        above = value > self.low if self.low_open else value >= self.low
-        return above and value <= self.high
-
-
-def _show(bound: float) -> str:
-    """A bound as typed: 1000000, not 1e+06; 0.5 as 0.5."""
-    return str(int(bound)) if float(bound).is_integer() and abs(bound) < 1e15 else f"{bound:g}"
+def Span(  # noqa: N802 - a range is a spec without a name: `gripkit.params.Param`
+    low: float, high: float, unit: str = "", *, low_open: bool = False, integer: bool = False,
+) -> Param:
+    """An allowed range: `low`..`high`, `low` itself excluded when `low_open`; `integer` refuses fractions."""
+    return Param(int if integer else float, unit=unit, low=low, high=high, low_open=low_open)
 
 
 def check_range(
     option: str, value: float | None, low: float, high: float, unit: str = "", *, low_open: bool = False,
     integer: bool = False,
 ) -> None:
-    """Raise `UsageError` "OPTION VALUE: must be … in LOW..HIGH UNIT" unless `value` is None or within the range."""
-    if value is None:
-        return
-    span = Span(low, high, unit, low_open, integer)
-    if not span.accepts(value):
-        raise UsageError(f"{option} {value!r}: must be {span.describe()}")
+    """Raise `UsageError` "OPTION must be … in LOW..HIGH UNIT, got VALUE" unless `value` is None or in range."""
+    check_flag(Span(low, high, unit, low_open=low_open, integer=integer), value, option)
 
 
-SLAVE_ID = Span(1, 247, integer=True)
-"""Modbus RTU slave addresses (the rig file's range)."""
-BAUD = Span(1200, 1_000_000, "baud", integer=True)
-"""The rig file's range: below 1200 no RS-485 adapter runs, above 1 Mbaud no Robotiq does."""
 SEED = Span(0, 2**32 - 1, integer=True)
 """numpy's seeds: non-negative and 32-bit."""
 WAIT_S = Span(0, 600, "s", low_open=True)
@@ -89,6 +54,6 @@ SPEED_MM_S = Span(0, max(profile.max_speed_mm_s for profile in PROFILES.values()
 """A finger speed any supported model can do (0 where an option means "off"); a rig's own limit follows."""
 
 
-def check(option: str, value: float | None, span: Span) -> None:
-    """`check_range` with a named range of this module."""
-    check_range(option, value, span.low, span.high, span.unit, low_open=span.low_open, integer=span.integer)
+def check(option: str, value: float | None, span: Param) -> None:
+    """A command-line value against a named range of this module (or the rig file's `SLAVE_ID`, `BAUD`)."""
+    check_flag(span, value, option)
