@@ -58,8 +58,9 @@ def test_run_controller_and_evaluate_agree_run_by_run(tmp_path: Path) -> None:
     [
         ("[gel]\nthickness_mm = 4\n" + STEEL_BAR, "a lab catalog holds [objects.NAME] tables only"),
         (STEEL_BAR.replace("steel_bar", "banana"), "[objects.banana] is a packaged object; give yours another name"),
-        (STEEL_BAR.replace("mass_kg = 0.94", "mass_kg = -1"), "[objects.steel_bar]: key 'mass_kg' must be > 0"),
-        (STEEL_BAR.replace('shape = "block"', 'shape = "torus"'), "key 'shape' must be one of"),
+        (STEEL_BAR.replace("mass_kg = 0.94", "mass_kg = -1"), "objects.steel_bar.mass_kg must be a number > 0, got -1"),
+        (STEEL_BAR.replace('shape = "block"', 'shape = "torus"'),
+         "objects.steel_bar.shape must be one of block, cylinder, bag, none, got 'torus'"),
         ("[objects]\n", "[objects] has no entries"),
         ("[objects.x\n", "is not valid TOML"),
         ("a = " + "[" * 50_000 + "]" * 50_000, "nested more than 32 levels deep"),
@@ -99,7 +100,7 @@ def test_collect_holds_a_lab_object_and_refuses_a_bad_catalog(tmp_path: Path) ->
     refused = gripkit("collect", "--sim", "--material", "wood", "--object", "steel_bar", "--catalog", str(bad),
                       "--trials", "1", "--out", str(tmp_path / "never"), "-q")
     assert refused.returncode == 2 and not (tmp_path / "never").exists()
-    assert_one_line_error(refused, "bad.toml [objects.steel_bar]", "com_offset_mm")
+    assert_one_line_error(refused, "bad.toml: objects.steel_bar.com_offset_mm")
     # a lighter bar than the steel one to collect on: at its widths the 0.94 kg steel bar shears the gel so far
     # that the frame check may read a moved camera, and sliding it past slip can drop it (docs/simulator.md)
     good.write_text(STEEL_BAR + ALU_BAR)

@@ -74,13 +74,14 @@ def write_catalog(tmp_path: Path, replace_text: tuple[str, str] | None = None, e
 @pytest.mark.parametrize(
     ("change", "words"),
     [
-        (('mass_kg = 0.28', 'mass_kg = -0.28'), ("wood_block", "mass_kg", "> 0")),
+        (('mass_kg = 0.28', 'mass_kg = -0.28'), ("objects.wood_block.mass_kg must be a number > 0, got -0.28",)),
         (('shape = "block"', 'shape = "sphere"'), ("wood_block", "shape", "sphere")),
         (('friction = 0.5\n', 'friction = "high"\n'), ("wood_block", "friction", "number")),
         (('com_offset_mm = 10.0', 'com_offset_mm = 500.0'), ("banana", "com_offset_mm")),
         (('curvature_radius_mm = 11.0\n', ''), ("pepperoni_stick", "curvature_radius_mm")),
         (('damage_force_n = 2000.0\n', 'damage_force_n = 2000.0\ncolour = "red"\n'), ("wood_block", "colour")),
-        (('stiffness_n_per_mm = 22.0', 'stiffness_n_per_mm = 0'), ("[gel]", "stiffness_n_per_mm")),
+        (('stiffness_n_per_mm = 22.0', 'stiffness_n_per_mm = 0'),
+         ("gel.stiffness_n_per_mm must be a number > 0 N/mm, got 0",)),
     ],
 )
 def test_catalog_errors_name_file_entry_and_key(tmp_path: Path, change: tuple[str, str], words: tuple) -> None:
@@ -475,11 +476,11 @@ def test_the_kinetic_coefficient_comes_from_the_entry_or_the_gel(tmp_path: Path)
 
 
 def test_textures_need_their_keys(tmp_path: Path) -> None:
-    with pytest.raises(ConfigError, match=r"wood_block\].*texture 'cells' needs key 'texture_contact_radius_mm'"):
+    with pytest.raises(ConfigError, match=r"wood_block: texture 'cells' needs key 'texture_contact_radius_mm'"):
         load_catalog(write_catalog(tmp_path, ('texture = "grain"', 'texture = "cells"')))
-    with pytest.raises(ConfigError, match=r"key 'texture' must be one of smooth, grain, print, peel, cells"):
+    with pytest.raises(ConfigError, match=r"\.texture must be one of smooth, grain, print, peel, cells, got"):
         load_catalog(write_catalog(tmp_path, ('texture = "grain"', 'texture = "velvet"')))
-    with pytest.raises(ConfigError, match=r"pvc_pipe\].*key 'texture_pitch_mm' does not apply to texture 'smooth'"):
+    with pytest.raises(ConfigError, match=r"objects\.pvc_pipe\.texture_pitch_mm does not apply to texture 'smooth'"):
         load_catalog(write_catalog(tmp_path, ("surface_modulus_mpa = 3000.0\n",
                                               "surface_modulus_mpa = 3000.0\ntexture_pitch_mm = 1.0\n")))
 

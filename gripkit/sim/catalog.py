@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, UsageError
+from ..params import Param, param, read_table, unknown_key
 from ..safe_read import FileKind, read_toml
 
 DEFAULT_CATALOG = Path(__file__).with_name("objects.toml")
@@ -95,21 +96,23 @@ class ObjectSpec:
 class GelSpec:
     """The GelSight Mini elastomer and the pad the camera sees (its frame at `frame_*_px`)."""
 
-    stiffness_n_per_mm: float
+    stiffness_n_per_mm: float = param(help="Finger-level normal stiffness.", unit="N/mm", low=0, low_open=True)
     """Finger-level normal stiffness with the whole visible pad pressed (a smaller patch is proportionally
     softer): what the grip mechanics use for force against opening. The imprint comes from the modulus."""
-    youngs_modulus_mpa: float
+    youngs_modulus_mpa: float = param(help="The elastomer's modulus.", unit="MPa", low=0, low_open=True)
     """The elastomer's modulus: what the contact model (`gripkit.sim.contact`) turns forces into imprints with."""
-    face_tilt_deg: float
+    face_tilt_deg: float = param(help="A block face's tilt off the pad.", unit="degrees", low=0, high=5)
     """How far a block's face sits off parallel to the pad: it first touches along one edge."""
-    thickness_mm: float
-    max_indentation_mm: float
-    bottom_out_factor: float
-    kinetic_friction_ratio: float
+    thickness_mm: float = param(help="Gel thickness.", unit="mm", low=0, low_open=True)
+    max_indentation_mm: float = param(help="Deepest indentation (below the thickness).", unit="mm", low=0,
+                                      low_open=True)
+    bottom_out_factor: float = param(help="Stiffening once bottomed out.", low=1)
+    kinetic_friction_ratio: float = param(help="Kinetic over static friction (kinetic never exceeds static).",
+                                          low=0, high=1, low_open=True)
     """Kinetic over static friction of an object sliding on the gel, where its entry gives no kinetic value."""
-    mm_per_px: float
-    frame_width_px: int
-    frame_height_px: int
+    mm_per_px: float = param(help="Pad size of a pixel.", unit="mm", low=0, low_open=True)
+    frame_width_px: int = param(help="Frame width.", unit="px", low=1, high=10_000)
+    frame_height_px: int = param(help="Frame height.", unit="px", low=1, high=10_000)
 
     @property
     def pad_length_mm(self) -> float:
@@ -149,8 +152,6 @@ _GRAIN_KEYS = {"grain_length_mm", "grain_width_mm", "grain_radius_mm"}
 _OPTIONAL_OBJECT_KEYS = {"curvature_radius_mm", "surface_modulus_mpa", "ranges", "kinetic_friction", "texture",
                          "texture_relief_mm", "texture_pitch_mm", "texture_contact_radius_mm", *_GRAIN_KEYS}
 _OBJECT_KEYS = {f.name for f in fields(ObjectSpec)} - {"name"}
-_GEL_KEYS = {f.name for f in fields(GelSpec)}
-_GEL_ZERO_ALLOWED = {"face_tilt_deg"}
 
 
 def load_catalog(path: Path | str | None = None) -> Catalog:
@@ -172,7 +173,7 @@ def catalog_for(extra: Path | str | None = None) -> Catalog:
     where = path.name
     unknown = set(data) - {"objects"}
     if unknown:
-        raise ConfigError(f"{where}: unknown table(s) {', '.join(sorted(unknown))}; a lab catalog holds "
+        raise ConfigError(f"{unknown_key(where, '', sorted(unknown)[0], ['objects'])}: a lab catalog holds "
                           "[objects.NAME] tables only (the gel is the packaged catalog's)")
     table = _table(data, "objects", where)
     if not table:
@@ -219,7 +220,7 @@ def _read_catalog(path: Path) -> Catalog:
     where = path.name
     unknown = set(data) - {"gel", "objects"}
     if unknown:
-        raise ConfigError(f"{where}: unknown table(s) {', '.join(sorted(unknown))}; expected [gel] and [objects.*]")
+        raise ConfigError(unknown_key(where, "", sorted(unknown)[0], ["gel", "objects"]))
     gel_table = _table(data, "gel", where)
     objects_table = _table(data, "objects", where)
     if not objects_table:
@@ -237,92 +238,69 @@ def _table(data: dict[str, Any], key: str, where: str, prefix: str = "") -> dict
 
 
 def _check_keys(table: dict[str, Any], required: set[str], optional: set[str], where: str) -> None:
+    source, _, prefix = where.rpartition(": ")
     unknown = set(table) - required - optional
     if unknown:
-        raise ConfigError(f"{where}: unknown key {sorted(unknown)[0]!r}")
+        raise ConfigError(unknown_key(source, prefix + ".", sorted(unknown)[0], sorted(required | optional)))
     missing = required - set(table)
     if missing:
-        raise ConfigError(f"{where}: missing key {sorted(missing)[0]!r}")
+        raise ConfigError(f"{source}: missing key {prefix}.{sorted(missing)[0]}")
 
 
-def _number(table: dict[str, Any], key: str, where: str, *, minimum: float, strict: bool) -> float:
-    value = table[key]
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(f"{where}: key {key!r} must be a number, got {value!r}")
-    if value < minimum or (strict and value == minimum):
-        bound = f"> {minimum:g}" if strict else f">= {minimum:g}"
-        raise ConfigError(f"{where}: key {key!r} must be {bound}, got {value!r}")
-    return float(value)
+_POSITIVE = Param(float, low=0, low_open=True)
+_NOT_NEGATIVE = Param(float, low=0)
+_ANY = Param(float)
+_TEXT = Param(str)
+_SHAPE = Param(str, choices=SHAPES)
+_TEXTURE = Param(str, choices=TEXTURES)
+
+
+def _number(table: dict[str, Any], key: str, where: str, *, positive: bool) -> float:
+    """An object's number: positive, or (the empty entry's, which has nothing to measure) at least zero."""
+    return (_POSITIVE if positive else _NOT_NEGATIVE).check(table[key], f"{where}.{key}", ConfigError)
 
 
 def _parse_gel(table: dict[str, Any], file: str) -> GelSpec:
-    where = f"{file} [gel]"
-    _check_keys(table, _GEL_KEYS, set(), where)
-    numbers = {k: _number(table, k, where, minimum=0.0, strict=k not in _GEL_ZERO_ALLOWED) for k in _GEL_KEYS}
-    for key in ("frame_width_px", "frame_height_px"):
-        if not isinstance(table[key], int):
-            raise ConfigError(f"{where}: key {key!r} must be an integer, got {table[key]!r}")
-    if numbers["bottom_out_factor"] < 1:
-        raise ConfigError(f"{where}: key 'bottom_out_factor' must be >= 1, got {table['bottom_out_factor']!r}")
-    if numbers["max_indentation_mm"] >= numbers["thickness_mm"]:
-        raise ConfigError(f"{where}: key 'max_indentation_mm' must be less than thickness_mm")
-    if numbers["face_tilt_deg"] > 5:
-        raise ConfigError(f"{where}: key 'face_tilt_deg' must be at most 5 degrees, got {table['face_tilt_deg']!r}")
-    if numbers["kinetic_friction_ratio"] > 1:
-        raise ConfigError(f"{where}: key 'kinetic_friction_ratio' must be at most 1 (kinetic friction never exceeds "
-                          f"static), got {table['kinetic_friction_ratio']!r}")
-    return GelSpec(
-        stiffness_n_per_mm=numbers["stiffness_n_per_mm"],
-        youngs_modulus_mpa=numbers["youngs_modulus_mpa"],
-        face_tilt_deg=numbers["face_tilt_deg"],
-        thickness_mm=numbers["thickness_mm"],
-        max_indentation_mm=numbers["max_indentation_mm"],
-        bottom_out_factor=numbers["bottom_out_factor"],
-        kinetic_friction_ratio=numbers["kinetic_friction_ratio"],
-        mm_per_px=numbers["mm_per_px"],
-        frame_width_px=int(table["frame_width_px"]),
-        frame_height_px=int(table["frame_height_px"]),
-    )
+    gel = GelSpec(**read_table(GelSpec, table, file, "gel."))
+    if gel.max_indentation_mm >= gel.thickness_mm:
+        raise ConfigError(f"{file}: gel.max_indentation_mm must be less than gel.thickness_mm ({gel.thickness_mm:g}), "
+                          f"got {gel.max_indentation_mm:g}")
+    return gel
 
 
 def _parse_object(name: str, table: dict[str, Any], file: str) -> ObjectSpec:
-    where = f"{file} [objects.{name}]"
+    where = f"{file}: objects.{name}"
     _check_keys(table, _OBJECT_KEYS - _OPTIONAL_OBJECT_KEYS, _OPTIONAL_OBJECT_KEYS, where)
-    description, shape = table["description"], table["shape"]
-    if not isinstance(description, str) or not description.strip():
-        raise ConfigError(f"{where}: key 'description' must be a non-empty string")
-    if shape not in SHAPES:
-        raise ConfigError(f"{where}: key 'shape' must be one of {', '.join(SHAPES)}, got {shape!r}")
+    description = _TEXT.check(table["description"], f"{where}.description", ConfigError)
+    shape = _SHAPE.check(table["shape"], f"{where}.shape", ConfigError)
     empty = shape == "none"
     positive = not empty  # the empty entry has nothing to measure: zeros are its honest values
     values = {
-        key: _number(table, key, where, minimum=0.0, strict=positive)
+        key: _number(table, key, where, positive=positive)
         for key in ("length_mm", "width_mm", "height_mm", "mass_kg", "stiffness_n_per_mm", "friction",
                     "damage_force_n")
     }
-    com = table["com_offset_mm"]
-    if isinstance(com, bool) or not isinstance(com, int | float) or not math.isfinite(com):
-        raise ConfigError(f"{where}: key 'com_offset_mm' must be a number, got {com!r}")
+    com = _ANY.check(table["com_offset_mm"], f"{where}.com_offset_mm", ConfigError)
     if abs(com) > values["length_mm"] / 2:
-        raise ConfigError(f"{where}: key 'com_offset_mm' ({com:g}) lies outside the object's half length")
+        raise ConfigError(f"{where}.com_offset_mm ({com:g}) lies outside the object's half length")
     radius = None
     if "curvature_radius_mm" in table:
-        radius = _number(table, "curvature_radius_mm", where, minimum=0.0, strict=True)
+        radius = _number(table, "curvature_radius_mm", where, positive=True)
     if shape == "cylinder" and radius is None:
         raise ConfigError(f"{where}: a cylinder needs key 'curvature_radius_mm'")
     modulus = math.inf
     if "surface_modulus_mpa" in table:
-        modulus = _number(table, "surface_modulus_mpa", where, minimum=0.0, strict=True)
-    grains = {k: _number(table, k, where, minimum=0.0, strict=True) for k in sorted(_GRAIN_KEYS & set(table))}
+        modulus = _number(table, "surface_modulus_mpa", where, positive=True)
+    grains = {k: _number(table, k, where, positive=True) for k in sorted(_GRAIN_KEYS & set(table))}
     if shape == "bag" and len(grains) != len(_GRAIN_KEYS):
         raise ConfigError(f"{where}: a bag needs keys {', '.join(sorted(_GRAIN_KEYS))} (the grains felt through it)")
     if shape != "bag" and grains:
-        raise ConfigError(f"{where}: key {sorted(grains)[0]!r} is for bags only")
+        raise ConfigError(f"{where}.{sorted(grains)[0]} is for bags only")
     kinetic = None
     if "kinetic_friction" in table:
-        kinetic = _number(table, "kinetic_friction", where, minimum=0.0, strict=True)
+        kinetic = _number(table, "kinetic_friction", where, positive=True)
         if kinetic > values["friction"]:
-            raise ConfigError(f"{where}: key 'kinetic_friction' ({kinetic:g}) must not exceed 'friction' "
+            raise ConfigError(f"{where}.kinetic_friction ({kinetic:g}) must not exceed 'friction' "
                               f"({values['friction']:g}): kinetic friction never exceeds static")
     spec = ObjectSpec(name=name, description=description.strip(), shape=shape, com_offset_mm=float(com),
                       curvature_radius_mm=radius, surface_modulus_mpa=modulus, kinetic_friction=kinetic,
@@ -333,20 +311,18 @@ def _parse_object(name: str, table: dict[str, Any], file: str) -> ObjectSpec:
 def _parse_texture(table: dict[str, Any], where: str) -> dict[str, Any]:
     """The texture keys: a kind of `TEXTURES`; all but "smooth" need a relief and a pitch, "cells" a contact
     radius too (smaller than the pitch)."""
-    kind = table.get("texture", "smooth")
-    if kind not in TEXTURES:
-        raise ConfigError(f"{where}: key 'texture' must be one of {', '.join(TEXTURES)}, got {kind!r}")
+    kind = _TEXTURE.check(table.get("texture", "smooth"), f"{where}.texture", ConfigError)
     keys = {"texture_relief_mm", "texture_pitch_mm"} | ({"texture_contact_radius_mm"} if kind == "cells" else set())
     if kind == "smooth":
         keys = set()
     given = {k for k in ("texture_relief_mm", "texture_pitch_mm", "texture_contact_radius_mm") if k in table}
     if given - keys:
-        raise ConfigError(f"{where}: key {sorted(given - keys)[0]!r} does not apply to texture {kind!r}")
+        raise ConfigError(f"{where}.{sorted(given - keys)[0]} does not apply to texture {kind!r}")
     if keys - given:
         raise ConfigError(f"{where}: texture {kind!r} needs key {sorted(keys - given)[0]!r}")
-    values = {k: _number(table, k, where, minimum=0.0, strict=True) for k in keys}
+    values = {k: _number(table, k, where, positive=True) for k in keys}
     if values.get("texture_contact_radius_mm", 0.0) * 2 >= values.get("texture_pitch_mm", math.inf):
-        raise ConfigError(f"{where}: key 'texture_contact_radius_mm' must be under half of 'texture_pitch_mm'")
+        raise ConfigError(f"{where}.texture_contact_radius_mm must be under half of 'texture_pitch_mm'")
     return {"texture": kind, **values}
 
 
@@ -354,20 +330,21 @@ def _parse_ranges(table: Any, spec: ObjectSpec, where: str) -> tuple[tuple[str, 
     """`[objects.NAME.ranges]`: key = [low, high] for keys of `VARIED_KEYS`, around the nominal value."""
     if table is None:
         return ()
-    where = f"{where[:-1]}.ranges]"
+    where = f"{where}.ranges"
     if not isinstance(table, dict):
         raise ConfigError(f"{where}: must be a table of key = [low, high]")
     ranges = []
     for key, value in table.items():
         if key not in VARIED_KEYS:
-            raise ConfigError(f"{where}: unknown key {key!r}; ranges can be given for {', '.join(VARIED_KEYS)}")
+            source, _, prefix = where.rpartition(": ")
+            raise ConfigError(unknown_key(source, prefix + ".", key, list(VARIED_KEYS)))
         ok = isinstance(value, list) and len(value) == 2 and all(
             isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in value
         )
         nominal = getattr(spec, key)
         if not ok or not value[0] <= nominal <= value[1]:
             raise ConfigError(
-                f"{where}: key {key!r} must be [low, high], positive numbers around the nominal {nominal:g}, "
+                f"{where}.{key} must be [low, high], positive numbers around the nominal {nominal:g}, "
                 f"got {value!r}"
             )
         ranges.append((key, float(value[0]), float(value[1])))
