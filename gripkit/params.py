@@ -128,6 +128,13 @@ def param(default: Any = REQUIRED, help: str = "", **rule: Any) -> Any:  # noqa:
     return field(default=default, metadata={"param": spec, **extra})
 
 
+def field_of(spec: Param) -> Any:
+    """A group's field declared by a spec written elsewhere (in a light module the CLI builds its options from)."""
+    if spec.required:
+        return field(metadata={"param": spec})
+    return field(default=spec.default, metadata={"param": spec})
+
+
 @cache
 def specs(group: type) -> tuple[Param, ...]:
     """Every parameter of `group`, in declaration order, with its name and its type from the annotation."""
@@ -196,15 +203,18 @@ def unknown_key(source: str, prefix: str, key: str, allowed: list[str]) -> str:
     return f"{source}: unknown key {prefix}{_short_key(key)}{hint}; allowed: {', '.join(allowed)}"
 
 
-def option(spec: Param, *declarations: str, given_default: Any = MISSING) -> Any:
-    """The typer option of `spec`: its flag (or `declarations`), its help with range and default, its default
-    (or `given_default`, e.g. None where a later layer fills the spec's default in). Imports typer."""
+def option(spec: Param, *declarations: str, given_default: Any = MISSING, lead: str = "") -> Any:
+    """The typer option of `spec`: its flag (or `declarations`), its help with range and default (after `lead`,
+    what the command adds: "With --sim: "), its default (or `given_default`, e.g. None where a later layer fills
+    the spec's default in). Imports typer."""
     import typer
 
     default = spec.default if given_default is MISSING else given_default
     if not declarations:
         declarations = (f"{spec.flag}/--no-{spec.flag[2:]}",) if spec.kind is bool else (spec.flag,)
-    return typer.Option(default, *declarations, help=spec.option_help(), show_default=False)
+    text = spec.option_help()
+    text = lead + text[:1].lower() + text[1:] if lead else text
+    return typer.Option(default, *declarations, help=text, show_default=False)
 
 
 def _show(bound: Any) -> str:

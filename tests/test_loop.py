@@ -451,14 +451,14 @@ def test_bad_requests_are_refused_before_anything_moves(make_rig: Callable[..., 
         run_closed_loop(rig, controller, start_width_mm=90.0)
     with pytest.raises(LimitError, match="force 80 % is outside its limit"):
         run_closed_loop(rig, controller, force_pct=80.0)
-    with pytest.raises(UsageError, match="hold duration"):
+    with pytest.raises(UsageError, match="loop setting duration_s must be a number > 0"):
         run_closed_loop(rig, controller, duration_s=0.0)
     with pytest.raises(UsageError, match="control log"):
         run_closed_loop(rig, controller, log=tmp_path / "no" / "such" / "dir.jsonl")
     with pytest.raises(UsageError, match="made for 10 Hz .* not 25 Hz"):
         run_closed_loop(rig, controller, rate_hz=25.0, start_width_mm=START_MM)
     for speed in (-1.0, math.nan, math.inf):
-        with pytest.raises(UsageError, match="approach speed must be >= 0 mm/s"):
+        with pytest.raises(UsageError, match="loop setting approach_speed_mm_s must be a number >= 0 mm/s"):
             run_closed_loop(rig, controller, approach_speed_mm_s=speed, start_width_mm=START_MM)
     assert rig.grippers[0].status().opening_mm == opening
 

@@ -37,11 +37,11 @@ def test_settings_are_frozen_and_refuse_what_no_run_can_do() -> None:
     assert not LoopSettings(approach_speed_mm_s=0.0).approaching
     assert settings.margin_s(0.04) == 0.04 and LoopSettings(overrun_margin_s=0.5).margin_s(0.04) == 0.5
     for bad, message in (
-        ({"duration_s": 0.0}, "hold duration"),
-        ({"duration_s": math.inf}, "hold duration"),
-        ({"grasp_timeout_s": -1.0}, "grasp timeout"),
-        ({"frame_timeout_s": 0.0}, "frame timeout"),
-        ({"approach_speed_mm_s": math.nan}, "approach speed must be >= 0 mm/s"),
+        ({"duration_s": 0.0}, r"^loop setting duration_s must be a number > 0 and <= 86400 s, got 0.0$"),
+        ({"duration_s": math.inf}, "loop setting duration_s must be a number > 0 and <= 86400 s, got inf"),
+        ({"grasp_timeout_s": -1.0}, "loop setting grasp_timeout_s must be a number > 0 and <= 600 s, got -1.0"),
+        ({"frame_timeout_s": 0.0}, "loop setting frame_timeout_s must be a number > 0 s, got 0.0"),
+        ({"approach_speed_mm_s": math.nan}, "loop setting approach_speed_mm_s must be a number >= 0 mm/s, got nan"),
     ):
         with pytest.raises(UsageError, match=message):
             LoopSettings(**bad)

@@ -202,3 +202,31 @@ def test_train_options_are_their_specs() -> None:
             assert f"({spec.describe()})" in got.help, spec.name
         if spec.show_default():
             assert got.help.endswith(f"Default: {spec.show_default()}."), spec.name
+
+
+@pytest.mark.parametrize(
+    ("command", "flags"),
+    [
+        ("run-controller", {"--hold": "duration_s", "--approach-speed": "approach_speed_mm_s",
+                            "--grasp-timeout": "grasp_timeout_s", "--rate": "rate_hz"}),
+        ("evaluate", {"--hold": "duration_s", "--grasp-timeout": "grasp_timeout_s"}),
+    ],
+)
+def test_loop_options_are_the_loop_settings_specs(command: str, flags: dict[str, str]) -> None:
+    """The loop's options of run-controller and evaluate show `LoopSettings`' default and range, and the
+    command's own check of the value is the same spec."""
+    from gripkit.cli import app
+    from gripkit.commands import _numbers
+    from gripkit.control.loop.settings import LoopSettings
+
+    built = typer.main.get_command(app).commands[command]  # type: ignore[attr-defined]
+    by_flag = {opt: p for p in _options(built).values() for opt in p.opts}  # type: ignore[attr-defined]
+    loop = {s.name: s for s in specs(LoopSettings)}
+    for flag, name in flags.items():
+        spec, got = loop[name], by_flag[flag]
+        assert got.default == spec.default == getattr(LoopSettings(), name), flag
+        assert f"({spec.describe()})" in got.help, flag
+        assert spec.show_default() == "" or got.help.endswith(f"Default: {spec.show_default()}."), flag
+    assert _numbers.HOLD_S.describe() == loop["duration_s"].describe()
+    assert _numbers.LOOP_RATE_HZ.describe() == loop["rate_hz"].describe()
+    assert _numbers.WAIT_S.describe() == loop["grasp_timeout_s"].describe()

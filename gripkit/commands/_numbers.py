@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from ..config import BAUD as BAUD
 from ..config import SLAVE_ID as SLAVE_ID
+from ..control.defaults import HOLD, LOOP_RATE, MAX_WAIT_S
 from ..drivers.robotiq_codec import PROFILES
 from ..params import Param, check_flag
 from ..sim.latency import MAX_LATENCY_S
@@ -32,7 +33,7 @@ def check_range(
 
 SEED = Span(0, 2**32 - 1, integer=True)
 """numpy's seeds: non-negative and 32-bit."""
-WAIT_S = Span(0, 600, "s", low_open=True)
+WAIT_S = Span(0, MAX_WAIT_S, "s", low_open=True)
 """A wait for activation, motion or a grasp: a positive time of at most ten minutes."""
 TCP_PORT = Span(0, 65535, integer=True)
 WIDTH_MM = Span(0, 300, "mm")
@@ -40,12 +41,10 @@ WIDTH_MM = Span(0, 300, "mm")
 STIFFNESS_N_MM = Span(0, 10_000, "N/mm", low_open=True)
 """From foam (0.1 N/mm) to wood and steel parts (10^4 N/mm is far stiffer than the gel in series with it)."""
 TRIALS = Span(1, 10_000, integer=True)
-LOOP_RATE_HZ = Span(1, 60, "Hz")
-"""A loop reading GelSight frames (25 fps on a Mini): LeTac-MPC ran its camera-bound loops at 25-60 Hz."""
+LOOP_RATE_HZ = LOOP_RATE
 FRAME_LATENCY_MS = Span(0, MAX_LATENCY_S * 1000.0, "ms")
 """The simulated sensors' frame latency (`gripkit.sim.latency`)."""
-HOLD_S = Span(0, 24 * 3600, "s", low_open=True)
-"""How long a stable grasp is held: up to a day (a hold may be an endurance test)."""
+HOLD_S = HOLD
 RUNS = Span(1, 1000, integer=True)
 """Evaluation runs per object and controller (the paper: 10); every run's spec is built before the first."""
 JOBS = Span(1, 256, integer=True)

@@ -23,13 +23,8 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from ..control.defaults import (
-    CONTROLLERS,
-    DEFAULT_APPROACH_SPEED_MM_S,
-    DEFAULT_GRASP_TIMEOUT_S,
-    DEFAULT_HOLD_S,
-    LEARNED,
-)
+from .. import params
+from ..control.defaults import APPROACH_SPEED, CONTROLLERS, GRASP_TIMEOUT, HOLD, LEARNED, LOOP_RATE
 from .view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
 
 if TYPE_CHECKING:
@@ -66,7 +61,7 @@ def run_controller(
     no_box: bool = typer.Option(False, "--no-box", help="Learned controllers: no plan box around first touch "
                                 "(the plan is bounded by the gripper's limits only)."),
     rig_file: Path | None = typer.Option(None, "--rig", help="Rig file (default: ./gripkit.toml)."),
-    duration: float = typer.Option(DEFAULT_HOLD_S, "--hold", help="How long to hold the stable grasp (s)."),
+    duration: float = params.option(HOLD, "--hold"),
     old_duration: float | None = typer.Option(None, "--duration", hidden=True, help="Old name of --hold."),
     start_width: float | None = typer.Option(
         None,
@@ -74,12 +69,7 @@ def run_controller(
         help="Opening (mm) both grippers start from (default: with --sim --object the object's width + 5 mm, "
         "else their maximum opening).",
     ),
-    approach_speed: float = typer.Option(
-        DEFAULT_APPROACH_SPEED_MM_S,
-        "--approach-speed",
-        help="Close at this speed (mm/s, within the limits) until each gripper first touches, then hand over "
-        "to the controller; 0 = no approach.",
-    ),
+    approach_speed: float = params.option(APPROACH_SPEED, "--approach-speed"),
     log: Path | None = typer.Option(None, "--log", help="Write the tick log here, JSON lines (default: none)."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --log or --display-save file."),
     json_output: bool = typer.Option(False, "--json", help="Print the result as one JSON object."),
@@ -91,12 +81,8 @@ def run_controller(
         0.0, "--frame-latency-ms",
         help="With --sim: each sensor frame reaches the controller this long after exposure (ms).",
     ),
-    grasp_timeout: float = typer.Option(
-        DEFAULT_GRASP_TIMEOUT_S, "--grasp-timeout", help="Give up if no stable grasp by then (s)."
-    ),
-    rate: float | None = typer.Option(
-        None, "--rate", help="Baselines only: loop rate in Hz (default: the weights' if given, else 25)."
-    ),
+    grasp_timeout: float = params.option(GRASP_TIMEOUT, "--grasp-timeout"),
+    rate: float | None = params.option(LOOP_RATE, "--rate", lead="Baselines only: "),
     display: bool = typer.Option(False, "--display", help=DISPLAY_HELP),
     display_save: Path | None = typer.Option(None, "--display-save", help=DISPLAY_SAVE_HELP),
     display_connect: str | None = typer.Option(None, "--display-connect", help=DISPLAY_CONNECT_HELP),

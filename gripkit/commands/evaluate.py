@@ -13,7 +13,8 @@ from pathlib import Path
 
 import typer
 
-from ..control.defaults import CONTROLLERS, DEFAULT_GRASP_TIMEOUT_S, DEFAULT_HOLD_S
+from .. import params
+from ..control.defaults import CONTROLLERS, GRASP_TIMEOUT, HOLD
 from ..evaluate.defaults import DEFAULT_OBJECTS
 
 DEFAULT_OBJECT_LIST = ",".join(DEFAULT_OBJECTS)
@@ -40,9 +41,8 @@ def evaluate(
     jobs: int = typer.Option(os.cpu_count() or 1, "--jobs", "-j", help="Runs in parallel (worker processes)."),
     vary: str = typer.Option("all", "--vary", help="What each run varies: all, none, or some of object, grasp, "
                              "start, sensors (comma-separated)."),
-    hold: float = typer.Option(DEFAULT_HOLD_S, "--hold", help="Hold the stable grasp this long for a success (s)."),
-    grasp_timeout: float = typer.Option(DEFAULT_GRASP_TIMEOUT_S, "--grasp-timeout",
-                                        help="No stable grasp by then (s after the hand-over) ends the run."),
+    hold: float = params.option(HOLD, "--hold"),
+    grasp_timeout: float = params.option(GRASP_TIMEOUT, "--grasp-timeout"),
     frame_latency_ms: float = typer.Option(0.0, "--frame-latency-ms", help="Frames reach the controller this long "
                                            "after exposure (ms; 0: at once)."),
     markdown_file: Path | None = typer.Option(None, "--markdown", help="Also write the tables as markdown here."),

@@ -1,5 +1,7 @@
-"""The controllers' names and the closed loop's defaults, in a module that imports nothing: the CLI shows them
-in `--help` without loading the loop (onnxruntime, OSQP)."""
+"""The controllers' names and the closed loop's parameters (their specs: `gripkit.params`), in a module that
+imports nothing else: the CLI builds its options from them without loading the loop (onnxruntime, OSQP)."""
+
+from ..params import Param
 
 LEARNED = ("two-agent", "single")
 """The learned MPCs: they need a weights file."""
@@ -15,3 +17,18 @@ BASELINE_RATE_HZ = 25.0
 loops at 25-60 Hz; faster than the sensor only re-reads the same frame)."""
 DEFAULT_APPROACH_SPEED_MM_S = 20.0
 """The 2F-85's slowest speed (a 2F-140 is raised to its own 30 mm/s): 0.8 mm per approach tick at 25 Hz."""
+MAX_WAIT_S = 600.0
+"""A wait for activation, motion or a grasp: at most ten minutes (a longer one never ends in a test)."""
+MAX_HOLD_S = 24 * 3600.0
+"""A hold may be an endurance test: up to a day."""
+
+HOLD = Param(float, "duration_s", DEFAULT_HOLD_S, "How long the stable grasp is held (for a success).", "s", low=0,
+             high=MAX_HOLD_S, low_open=True)
+GRASP_TIMEOUT = Param(float, "grasp_timeout_s", DEFAULT_GRASP_TIMEOUT_S, "No stable grasp by then (after the "
+                      "hand-over) ends the run.", "s", low=0, high=MAX_WAIT_S, low_open=True)
+APPROACH_SPEED = Param(float, "approach_speed_mm_s", DEFAULT_APPROACH_SPEED_MM_S, "Close at this speed (within the "
+                       "grippers' limits) until each first touches, then hand over to the controller; 0: no approach.",
+                       "mm/s", low=0)
+LOOP_RATE = Param(float, "rate_hz", None, "Loop rate (default: the controller's own, 1/dt; the baselines' 25 Hz).",
+                  "Hz", low=1, high=60, optional=True)
+"""A loop reading GelSight frames (25 fps on a Mini): LeTac-MPC ran its camera-bound loops at 25-60 Hz."""

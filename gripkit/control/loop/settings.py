@@ -7,7 +7,17 @@ from dataclasses import dataclass, field
 
 from ...drivers.base import Rig
 from ...errors import LimitError, UsageError
-from ..defaults import BASELINE_RATE_HZ, DEFAULT_APPROACH_SPEED_MM_S, DEFAULT_GRASP_TIMEOUT_S, DEFAULT_HOLD_S
+from ...params import check_group, field_of, param
+from ..defaults import (
+    APPROACH_SPEED,
+    BASELINE_RATE_HZ,
+    DEFAULT_APPROACH_SPEED_MM_S,
+    DEFAULT_GRASP_TIMEOUT_S,
+    DEFAULT_HOLD_S,
+    GRASP_TIMEOUT,
+    HOLD,
+    LOOP_RATE,
+)
 from .judge import GraspCriteria
 
 __all__ = [  # the defaults' home is `gripkit.control.defaults`; the loop's callers find them here too
@@ -33,15 +43,19 @@ class LoopSettings:
     period (of the phase's ticks); `force_pct` None leaves each gripper's force setting alone.
     """
 
-    rate_hz: float | None = None
-    duration_s: float = DEFAULT_HOLD_S
+    rate_hz: float | None = field_of(LOOP_RATE)
+    duration_s: float = field_of(HOLD)
     """The hold: how long a stable grasp must last."""
-    start_width_mm: float | None = None
-    approach_speed_mm_s: float = DEFAULT_APPROACH_SPEED_MM_S
-    grasp_timeout_s: float = DEFAULT_GRASP_TIMEOUT_S
-    force_pct: float | None = None
-    overrun_margin_s: float | None = None
-    frame_timeout_s: float = FRAME_TIMEOUT_S
+    start_width_mm: float | None = param(None, "Both grippers start at this opening (default: each one's maximum; "
+                                         "checked against its limits).", unit="mm", optional=True)
+    approach_speed_mm_s: float = field_of(APPROACH_SPEED)
+    grasp_timeout_s: float = field_of(GRASP_TIMEOUT)
+    force_pct: float | None = param(None, "Grip force (default: each gripper's own setting; checked against its "
+                                    "limit).", unit="%", low=0, high=100, optional=True)
+    overrun_margin_s: float | None = param(None, "How late a tick may end before the watchdog stops the run "
+                                           "(default: one period).", unit="s", low=0, optional=True)
+    frame_timeout_s: float = param(FRAME_TIMEOUT_S, "A sensor with no fresh frame this long has stalled.", unit="s",
+                                   low=0, low_open=True)
     criteria: GraspCriteria = field(default_factory=GraspCriteria)
     end_on_contact_loss: bool = True
     """False: a gripper the contact watch sees out of contact does not end the hold. `gripkit evaluate` runs so,
@@ -51,18 +65,10 @@ class LoopSettings:
     opening once the approach found it; None: no box (the plan is bounded by the gripper's limits only)."""
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise UsageError(f"the hold duration must be a positive number of seconds, got {self.duration_s}")
-        if not (math.isfinite(self.grasp_timeout_s) and self.grasp_timeout_s > 0):
-            raise UsageError(f"the grasp timeout must be a positive number of seconds, got {self.grasp_timeout_s}")
-        if not self.frame_timeout_s > 0:
-            raise UsageError(f"the frame timeout must be > 0 s, got {self.frame_timeout_s}")
+        check_group(self, lambda name: f"loop setting {name}")
         box = self.plan_box_mm
         if box is not None and not (len(box) == 2 and all(math.isfinite(b) and b > 0 for b in box)):
             raise UsageError(f"the plan box must be two positive distances in mm (closing, opening), got {box}")
-        speed = self.approach_speed_mm_s
-        if not (math.isfinite(speed) and speed >= 0):
-            raise UsageError(f"the approach speed must be >= 0 mm/s (0: no approach), got {speed}")
 
     @property
     def approaching(self) -> bool:
