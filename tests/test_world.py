@@ -471,7 +471,7 @@ def test_the_kinetic_coefficient_comes_from_the_entry_or_the_gel(tmp_path: Path)
     wood = get_object("wood_block")
     assert wood.kinetic_mu(gel) == pytest.approx(wood.friction * gel.kinetic_friction_ratio)
     assert replace(wood, kinetic_friction=0.3).kinetic_mu(gel) == 0.3
-    with pytest.raises(ConfigError, match=r"wood_block.*'kinetic_friction' \(0.9\) must not exceed 'friction'"):
+    with pytest.raises(ConfigError, match=r"objects\.wood_block\.kinetic_friction \(0.9\) must not exceed 'friction'"):
         load_catalog(write_catalog(tmp_path, ("friction = 0.5\n", "friction = 0.5\nkinetic_friction = 0.9\n")))
 
 
