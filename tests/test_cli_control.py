@@ -164,7 +164,10 @@ def test_approach_speed_0_hands_the_start_opening_to_the_controller(
 
 
 def test_the_cli_approach_speed_is_the_loops() -> None:
-    assert control_command.DEFAULT_APPROACH_SPEED_MM_S == DEFAULT_APPROACH_SPEED_MM_S, "the CLI's default is the loop's"
+    import inspect
+
+    option = inspect.signature(control_command.run_controller).parameters["approach_speed"].default
+    assert option.default == DEFAULT_APPROACH_SPEED_MM_S, "the CLI's default is the loop's"
 
 
 def test_misbehaving_weights_through_the_cli_stay_inside_the_limits(

@@ -52,8 +52,8 @@ class LoopSettings:
     grasp_timeout_s: float = field_of(GRASP_TIMEOUT)
     force_pct: float | None = param(None, "Grip force (default: each gripper's own setting; checked against its "
                                     "limit).", unit="%", low=0, high=100, optional=True)
-    overrun_margin_s: float | None = param(None, "How late a tick may end before the watchdog stops the run "
-                                           "(default: one period).", unit="s", low=0, optional=True)
+    overrun_margin_s: float | None = None
+    """How late a tick may end before the watchdog stops the run (None: one period; inf: never)."""
     frame_timeout_s: float = param(FRAME_TIMEOUT_S, "A sensor with no fresh frame this long has stalled.", unit="s",
                                    low=0, low_open=True)
     criteria: GraspCriteria = field(default_factory=GraspCriteria)
