@@ -55,9 +55,12 @@ def test_a_frame_latency_changes_what_the_controller_sees(tmp_path: Path, capsys
 
 @pytest.mark.parametrize(("args", "fragment"), [
     (("--frame-latency-ms", "40"), "--frame-latency-ms needs --sim"),
-    (("--sim", "--object", "banana", "--frame-latency-ms", "-1"), "--frame-latency-ms -1"),
-    (("--sim", "--object", "banana", "--frame-latency-ms", "nan"), "--frame-latency-ms nan"),
-    (("--sim", "--object", "banana", "--frame-latency-ms", "500"), "--frame-latency-ms 500"),
+    (("--sim", "--object", "banana", "--frame-latency-ms", "-1"),
+     "--frame-latency-ms must be a number in 0..400 ms, got -1.0"),
+    (("--sim", "--object", "banana", "--frame-latency-ms", "nan"),
+     "--frame-latency-ms must be a number in 0..400 ms, got nan"),
+    (("--sim", "--object", "banana", "--frame-latency-ms", "500"),
+     "--frame-latency-ms must be a number in 0..400 ms, got 500.0"),
 ])
 def test_bad_frame_latency_is_one_line(
     capsys: pytest.CaptureFixture[str], args: tuple[str, ...], fragment: str
@@ -69,4 +72,4 @@ def test_bad_frame_latency_is_one_line(
 @pytest.mark.parametrize("value", ["-1", "nan", "500"])
 def test_evaluate_refuses_a_bad_frame_latency_in_one_line(capsys: pytest.CaptureFixture[str], value: str) -> None:
     code, _, err = run_in_process(capsys, "evaluate", "--sim", "--runs", "1", "--frame-latency-ms", value)
-    assert_one_line_error(code, err, f"--frame-latency-ms {value}")
+    assert_one_line_error(code, err, f"--frame-latency-ms must be a number in 0..400 ms, got {float(value)}")

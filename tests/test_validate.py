@@ -276,7 +276,7 @@ def test_edited_protocol_is_caught_by_its_hash(root: Path) -> None:
     ]
     edit_json(root / "dataset.json", lambda d: d["protocol"]["motion"].update(force_pct="high"))
     assert problems(root) == [
-        "dataset.json: unusable protocol: protocol: motion.force_pct must be a number > 0 and <= 100, got 'high'"
+        "dataset.json: unusable protocol: protocol: motion.force_pct must be a number > 0 and <= 100 %, got 'high'"
     ]
 
 
