@@ -89,10 +89,10 @@ def main() -> int:
     materials = tuple(m for m in args.materials.split(",") if m)
     train_sets = collect(args.work, materials, args.trials, args.seed, "train")
     test_sets = collect(args.work, materials, args.test_trials, args.test_seed, "test")
-    weights = args.work / "heldout.npz"
+    weights = args.work / "heldout" / "weights.npz"  # a run folder; its bundle is RUN/weights.npz
     if not weights.exists():
-        gripkit(args.work, "train", *train_sets, "--out", str(weights), "--backbone", "small", "--image-px", "64",
-                "--lr", "1e-3", "--epochs", str(args.epochs), "--threads", "1", *train_args)
+        gripkit(args.work, "train", *train_sets, "--out", str(weights.parent), "--backbone", "small",
+                "--image-px", "64", "--lr", "1e-3", "--epochs", str(args.epochs), "--threads", "1", *train_args)
     open_train, target_train, _ = frames_of(args.work, train_sets)
     predicted, target_test, open_test, material_test = predictions_of(args.work, test_sets, weights)
     constant = np.full_like(target_test, target_train.mean())
