@@ -15,6 +15,7 @@ import re
 from collections.abc import Sequence
 from pathlib import Path
 
+from .atomic import write_text
 from .drivers.serial_ports import UDEV_RULE as LATENCY_RULE
 from .errors import UsageError
 
@@ -86,14 +87,6 @@ def write_rules(text: str, path: Path, *, force: bool, euid: int | None = None) 
         raise UsageError(f"writing {path} needs root: rerun with sudo (`sudo gripkit setup udev`) "
                          "or write the rules elsewhere with --out FILE")
     check_output_file(path, "--out", force=force)
-    temporary = path.with_name(f".{path.name}.partial")
-    try:
-        temporary.write_text(text, encoding="utf-8")
-        os.replace(temporary, path)
-    except PermissionError:
-        raise UsageError(f"cannot write {path}: permission denied; rerun with sudo or choose another --out FILE")\
-            from None
-    except OSError as exc:
-        raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
-    finally:
-        temporary.unlink(missing_ok=True)
+    if not os.access(path.parent, os.W_OK):  # the temporary file beside it could not be made
+        raise UsageError(f"cannot write {path}: permission denied; rerun with sudo or choose another --out FILE")
+    write_text(path, text, overwrite=force, error=UsageError)

@@ -55,6 +55,7 @@ from .dataset import (
     reference_file_name,
     trial_folder_name,
 )
+from .dataset.fsio import write_fsynced
 from .frame_record import FrameRecord
 from .jpeg_check import jpeg_problem
 from .letac import SourceFolder, SourceFrame, SourceTrial, scan_letac
@@ -254,10 +255,7 @@ class _Writer:
 
     def _write(self, path: Path, data: bytes) -> None:
         try:
-            with open(path, "wb") as handle:
-                handle.write(data)
-                handle.flush()
-                os.fsync(handle.fileno())
+            write_fsynced(path, data)  # a new file in the staging folder, which moves into place whole
         except OSError as exc:
             raise _WriteFailed(path, exc.strerror or str(exc)) from None
 

@@ -31,7 +31,6 @@ unless `include_interrupted` (then /index/interrupted marks their rows).
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -39,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import DataError
 from ..interrupts import check_stop, deferred_stop
 from .dataset import SubTrial, Trial, open_dataset
@@ -92,13 +92,12 @@ def _pack(
             "run `gripkit dataset validate` and fix them before packing"
         )
     dataset = open_dataset(root)
-    tmp = out.with_name(f".{out.name}.tmp")
     index = _Index(dataset.agents)
     # A stop signal is only recorded while h5py works (raised there, it can be swallowed by a weakref
     # callback and the pack would finish); each frame checks it, and the temporary file always goes.
     with deferred_stop():
-        try:
-            check_stop()
+        check_stop()
+        with atomic_path(out, overwrite=force) as tmp:
             with h5py.File(tmp, "w") as h5, ThreadPoolExecutor(max_workers=2) as pool:
                 h5.attrs["format"] = PACK_FORMAT
                 h5.attrs["version"] = PACK_VERSION
@@ -112,17 +111,7 @@ def _pack(
                     if progress is not None:
                         progress(done, len(all_trials))
                 index.write(h5.create_group("index"))
-            with open(tmp, "rb") as handle:
-                os.fsync(handle.fileno())
             check_stop()
-            if (out.exists() or out.is_symlink()) and not force:
-                raise DataError(f"{out}: appeared while this pack was written; not replaced (pass --force to "
-                                "replace it)")
-            os.replace(tmp, out)
-        except OSError as exc:
-            raise DataError(f"cannot write {out}: {exc.strerror or exc}") from None
-        finally:
-            tmp.unlink(missing_ok=True)  # gone after the rename; a failed or stopped pack leaves nothing behind
     return out
 
 

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from ..atomic import is_temporary
 from ..errors import ConfigError, DataError, UsageError
 from .dataset import (
     DATASET_FILE,
@@ -149,7 +150,7 @@ def _check_root_entries(ctx: Checking) -> dict[str, TrialSummary]:
                 summaries[name] = summary
         elif PARTIAL_TRIAL.match(name) and entry.is_dir():
             ctx.note(entry, "a trial being created when the collection was killed (--resume finalises it)")
-        elif name.startswith(".") and name.endswith(".tmp"):
+        elif is_temporary(name):
             ctx.note(entry, "leftover of an interrupted atomic write (the real file is intact)")
         else:
             ctx.problem(entry, "unexpected entry: not part of the dataset layout")

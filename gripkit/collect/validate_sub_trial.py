@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from ..atomic import is_temporary
 from ..errors import DataError
 from .dataset import (
     COMPLETE_SUB,
@@ -189,7 +190,7 @@ def _check_frames(
             continue
         if kind == "partial" and entry.suffix == ".png":
             ctx.note(entry, "image of the pair in flight when the collection was killed (not journalled)")
-        elif entry.name.startswith(".") and entry.name.endswith(".tmp"):
+        elif is_temporary(entry.name):
             ctx.note(entry, "leftover of an interrupted atomic write (the real file is intact)")
         else:
             ctx.problem(entry, f"not referenced by {FRAMES_FILE}")

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..atomic import is_temporary
 from .dataset import (
     COMPLETE_SUB,
     FRAMES_FILE,
@@ -130,7 +131,7 @@ def _check_trial_entries(ctx: Checking, path: Path, meta: dict[str, Any] | None)
             result = check_sub_trial(ctx, entry, meta or {})
             if result is not None:
                 folders[name] = result
-        elif name.startswith(".") and name.endswith(".tmp"):
+        elif is_temporary(name):
             ctx.note(entry, "leftover of an interrupted atomic write (the real file is intact)")
         else:
             ctx.problem(entry, "unexpected entry: not part of the trial layout")

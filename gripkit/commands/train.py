@@ -160,15 +160,9 @@ def _configuration(
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    from ..errors import DataError
+    from ..atomic import write_text
 
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise DataError(f"cannot write {path}: {exc.strerror or exc}") from None
+    write_text(path, text, overwrite=True)
 
 
 class _Log:

@@ -26,14 +26,13 @@ untrained demo bundle `demo_weights.init_weights`.
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_path, write_failed
 from ..errors import ConfigError, UsageError, one_line
 from .bundle import BOUNDS, KINDS, KNOWN, REQUIRED, SCALARS, TWO_AGENT_ONLY, WeightsBundle
 from .bundle_checks import check_bundle
@@ -211,17 +210,12 @@ def save_weights(path: str | Path, bundle: WeightsBundle) -> Path:
             arrays[name] = np.array(getattr(bundle, name), dtype=np.float64)
     if bundle.encoder_input != EncoderInput.FRAME.value:
         arrays["encoder_input"] = np.array(bundle.encoder_input)
-    tmp = path.with_name(f".{path.name}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as handle:
-            np.savez(handle, **arrays)
-        os.replace(tmp, path)
     except OSError as exc:
-        raise UsageError(f"cannot write weights file {path}: {exc.strerror or exc}") from None
-    finally:
-        with contextlib.suppress(OSError):
-            tmp.unlink(missing_ok=True)
+        raise write_failed(path, exc, UsageError) from None
+    with atomic_path(path, overwrite=True, error=UsageError) as tmp, open(tmp, "wb") as handle:
+        np.savez(handle, **arrays)
     return path
 
 

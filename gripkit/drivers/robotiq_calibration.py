@@ -9,6 +9,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from ..atomic import write_text
 from ..errors import ConfigError, UsageError
 from ..safe_read import MIB, FileKind, read_json
 from .robotiq_codec import Calibration, implausible_calibration, model_profile
@@ -73,9 +74,8 @@ class CalibrationStore:
         if model:
             grippers[key]["model"] = model
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = self.path.with_name(self.path.name + ".tmp")
-        temporary.write_text(json.dumps({"version": self.VERSION, "grippers": grippers}, indent=2) + "\n")
-        os.replace(temporary, self.path)
+        text = json.dumps({"version": self.VERSION, "grippers": grippers}, indent=2) + "\n"
+        write_text(self.path, text, overwrite=True, error=ConfigError)
 
     def _read(self) -> dict[str, Any]:
         try:

@@ -9,10 +9,10 @@ extension, so no display is ever needed.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ..atomic import atomic_path
 from ..errors import UsageError
 
 if TYPE_CHECKING:
@@ -84,12 +84,6 @@ def save_figure(figure: Figure, path: Path, *, dpi: int = DEFAULT_DPI) -> Path:
     if not path.parent.is_dir():
         raise UsageError(f"cannot write plot {path}: folder {path.parent} does not exist")
     metadata = {"png": {"Software": None}, "pdf": {"CreationDate": None}, "svg": {"Date": None}}[fmt]
-    temporary = path.with_name(f".{path.name}.partial")
-    try:
+    with atomic_path(path, overwrite=True, error=UsageError) as temporary:
         figure.savefig(temporary, format=fmt, dpi=dpi, metadata=metadata)
-        os.replace(temporary, path)
-    except OSError as exc:
-        raise UsageError(f"cannot write plot {path}: {exc.strerror or exc}") from None
-    finally:
-        temporary.unlink(missing_ok=True)
     return path

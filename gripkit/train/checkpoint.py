@@ -10,15 +10,14 @@ holds everything a resume needs): a run of 200 epochs does not leave 200 files.
 
 from __future__ import annotations
 
-import contextlib
 import io
-import os
 import re
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from ..atomic import write_bytes, write_failed
 from ..errors import DataError, UsageError, one_line
 
 NAME = re.compile(r"^epoch_(\d{4,})\.pt$")
@@ -33,26 +32,19 @@ def saved_epochs(folder: Path) -> list[int]:
 def save(folder: Path, epoch: int, state: dict[str, Any]) -> Path:
     """Write epoch `epoch` (temporary file, fsync, rename): a kill or a full disk leaves the last one whole."""
     final = folder / f"epoch_{epoch:04d}.pt"
-    tmp = folder / f".{final.name}.tmp"
     buffer = io.BytesIO()
     torch.save(state, buffer)  # in memory first: torch's writer reports a failed write as a RuntimeError
     try:
         folder.mkdir(exist_ok=True)
-        with open(tmp, "wb") as handle:
-            handle.write(buffer.getbuffer())
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, final)
+        write_bytes(final, buffer.getvalue(), overwrite=True)
         for older in saved_epochs(folder):
             if older != epoch:
                 (folder / f"epoch_{older:04d}.pt").unlink(missing_ok=True)
-    except OSError as exc:
+    except (OSError, DataError) as exc:
         kept = saved_epochs(folder)
         last = f"; epoch {kept[-1]}'s checkpoint is intact (--resume continues from it)" if kept else ""
-        raise DataError(f"cannot write checkpoint {final}: {exc.strerror or exc}{last}") from None
-    finally:  # also on Ctrl-C mid-write: never leave a temporary file behind
-        with contextlib.suppress(OSError):
-            tmp.unlink(missing_ok=True)
+        failed = exc if isinstance(exc, DataError) else write_failed(final, exc)
+        raise DataError(f"{failed}{last}") from None
     return final
 
 

@@ -9,7 +9,6 @@ stale hit.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import os
@@ -17,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import DataError
+from ..atomic import atomic_path, write_failed
 
 KEY_BYTES = 16
 
@@ -82,24 +81,15 @@ class FeatureCache:
         """Write what was added since the last flush as a new shard (temporary file, fsync, rename)."""
         if not self._pending:
             return
-        tmp: Path | None = None
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
             (self.folder / "config.json").write_text(self._config_text)
             number = len(list(self.folder.glob("shard_*.npz")))
             final = self.folder / f"shard_{number:05d}_{os.getpid()}.npz"
-            tmp = final.with_name(f".{final.name}.tmp")
             keys = np.frombuffer(b"".join(self._pending_keys), dtype=np.uint8).reshape(-1, KEY_BYTES)
-            with open(tmp, "wb") as handle:
+            with atomic_path(final) as tmp, open(tmp, "wb") as handle:  # a new shard: never replaces one
                 np.savez(handle, keys=keys, features=np.stack(self._pending).astype(np.float32))
-                handle.flush()
-                os.fsync(handle.fileno())
-            os.replace(tmp, final)
         except OSError as exc:
-            raise DataError(f"feature cache {self.folder}: cannot write ({exc.strerror or exc})") from None
-        finally:  # also on Ctrl-C mid-write
-            if tmp is not None:
-                with contextlib.suppress(OSError):
-                    tmp.unlink(missing_ok=True)
+            raise write_failed(self.folder, exc) from None
         self._pending_keys.clear()
         self._pending.clear()

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
 
+from ..atomic import is_temporary
 from ..errors import DataError, UsageError
 
 WEIGHTS = "weights.npz"
@@ -80,8 +81,8 @@ class RunFolder:
 
 
 def _temporary(name: str) -> bool:
-    """A run's own temporary files (`.weights.npz.tmp`, `.loss.tmp.png`): written and renamed, or removed."""
-    return name.startswith(".") and ".tmp" in name
+    """A run's own temporary files (`.weights.npz.tmp`, `.loss.png.tmp`, `gripkit.atomic`): renamed, or removed."""
+    return is_temporary(name)
 
 
 class _Lock:

@@ -5,12 +5,12 @@ failures are one-line `DataError`s naming the file."""
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
+from ...atomic import fsync_folder, write_bytes, write_failed
 from ...errors import DataError
 from ...safe_read import MIB, FileKind, load_json, read_bytes
 from .names import DATASET_FILE, FRAMES_FILE, TRIAL_FILE
@@ -31,16 +31,12 @@ _OTHER_JSON = FileKind("a dataset JSON file", 8 * MIB, DataError)
 
 def io_error(path: Path, exc: OSError) -> DataError:
     """The one-line error for a write that failed (ENOSPC, EACCES ...), naming the file."""
-    return DataError(f"cannot write {path}: {exc.strerror or exc}")
+    return cast(DataError, write_failed(path, exc))
 
 
 def fsync_dir(folder: Path) -> None:
     """Make a rename or a new file inside `folder` durable (the writer and the LeTac importer use it)."""
-    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+    fsync_folder(folder)
 
 
 def write_fsynced(path: Path, data: bytes) -> None:
@@ -52,16 +48,9 @@ def write_fsynced(path: Path, data: bytes) -> None:
 
 
 def write_atomic(path: Path, data: bytes) -> None:
-    """Write a file so that it is either the old one or the whole new one, even after kill -9 or power loss."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        write_fsynced(tmp, data)
-        os.replace(tmp, path)
-        fsync_dir(path.parent)
-    except OSError as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise io_error(path, exc) from None
+    """Write a file of the dataset so that it is either the old one or the whole new one (`gripkit.atomic`);
+    the writer rewrites its own JSON files as the dataset grows, so an existing file is replaced."""
+    write_bytes(path, data, overwrite=True)
 
 
 def json_bytes(data: Any) -> bytes:

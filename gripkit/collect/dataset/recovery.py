@@ -12,6 +12,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from ...atomic import TEMPORARY_SUFFIX, is_temporary
 from ...errors import DataError
 from ..frame_record import FrameRecord
 from .folders import free_interrupted_name, sub_trial_folders, trial_numbers_on_disk, unfinished_sub_trials
@@ -71,8 +72,8 @@ def read_trial_record(path: Path) -> TrialRecord:
 
 def remove_temporaries(root: Path) -> None:
     """Atomic writes that a kill interrupted leave `.NAME.tmp` files: the real file is still the old one."""
-    for path in root.rglob(".*.tmp"):
-        if path.is_file():
+    for path in root.rglob(f".*{TEMPORARY_SUFFIX}"):
+        if path.is_file() and is_temporary(path.name):
             path.unlink()
 
 

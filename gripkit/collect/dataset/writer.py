@@ -17,6 +17,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from ...atomic import temporary_path
 from ...clock import Clock, RealClock
 from ...console import note
 from ...errors import DataError, UsageError
@@ -236,7 +237,7 @@ class DatasetWriter:
         write_json_atomic(self.root / DATASET_FILE, self.meta)
 
 
-_CREATION_TMP = f".{DATASET_FILE}.tmp"
+_CREATION_TMP = temporary_path(Path(DATASET_FILE)).name
 """What `write_atomic` leaves of dataset.json when the run creating the dataset is killed mid-write."""
 
 
