@@ -14,10 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .control.loop.ticklog import PER_AGENT_KEYS, TICK_KEYS, RecordType
 from .errors import UsageError
 
-TICK_KEYS = ("tick", "phase", "start_s", "openings_mm", "commands_mm", "contact_px", "status")
-RECORD_TYPES = ("start", "tick", "event", "end", "error")
 MAX_LOG_BYTES = 2 * 1024**3
 """A 10 Hz run logs about 3 kB a tick: 2 GB is several days of ticks, and far more than a figure can show."""
 
@@ -42,7 +41,7 @@ class RunLog:
         """How the run ended, in the log's own words."""
         if self.last is None:
             return "log ends without an end record (run killed?)"
-        if self.last["type"] == "error":
+        if self.last["type"] == RecordType.ERROR:
             return f"stopped: {self.last.get('message', '')}"
         verdict = self.last.get("verdict")
         if isinstance(verdict, dict) and verdict.get("outcome"):  # the simulated world's, as evaluate judges
@@ -56,7 +55,7 @@ def read_run_log(path: Path, *, partial: bool = False) -> RunLog:
     path = Path(path)
     lines = _lines(path)
     start = _record(path, lines, 0) if lines else None
-    if not isinstance(start, dict) or start.get("type") != "start":
+    if not isinstance(start, dict) or start.get("type") != RecordType.START:
         raise UsageError(
             f"{path} is not a gripkit tick log (its first line is not a \"start\" record; "
             "`gripkit run-controller --log FILE` writes one)"
@@ -69,16 +68,16 @@ def read_run_log(path: Path, *, partial: bool = False) -> RunLog:
         kind = record.get("type")
         if log.last is not None:
             raise UsageError(f"{path} line {number + 1}: a {kind!r} record after the run's {log.last['type']!r} record")
-        if kind == "tick":
+        if kind == RecordType.TICK:
             _check_tick(path, number, record, log)
             log.ticks.append(record)
-        elif kind == "event":
+        elif kind == RecordType.EVENT:
             log.events.append(record)
-        elif kind in ("end", "error"):
+        elif kind in (RecordType.END, RecordType.ERROR):
             object.__setattr__(log, "last", record)
         else:
             raise UsageError(f"{path} line {number + 1}: unknown record type {kind!r} (expected one of "
-                             f"{', '.join(RECORD_TYPES[1:])})")
+                             f"{', '.join(t for t in RecordType if t is not RecordType.START)})")
     if not log.ticks:
         raise UsageError(f"{path} has no tick records: the run stopped before its first tick ({log.outcome})")
     if log.last is None and not partial:
@@ -131,7 +130,7 @@ def _check_tick(path: Path, number: int, record: dict[str, Any], log: RunLog) ->
     if missing:
         raise UsageError(f"{path} line {number + 1}: tick record without {', '.join(missing)}")
     agents = len(log.ticks[0]["openings_mm"]) if log.ticks else None
-    for key in ("openings_mm", "commands_mm", "contact_px", "status"):
+    for key in PER_AGENT_KEYS:
         value = record[key]
         if not isinstance(value, list) or not value or (agents is not None and len(value) != agents):
             want = f"{agents} value(s)" if agents else "one value per agent"

@@ -15,10 +15,10 @@ import pytest
 
 from gripkit.cli import main
 from gripkit.collect.dataset import DatasetWriter, open_dataset
+from gripkit.collect.dataset.split import split_by_trial
 from gripkit.errors import DataError, UsageError
 from gripkit.export.episodes import nominal_fps
 from gripkit.export.robomimic import export_robomimic
-from gripkit.export.split import split_by_trial
 from gripkit.export.staging import check_output_folder, staged
 from tests.dataset_builder import RIG, begin, commit_sub_trial, small_protocol, write_sub_trial, write_trial
 from tests.test_letac_import import tree  # noqa: F401 - the fixture: a small LeTac-MPC tree
@@ -90,16 +90,46 @@ def test_robomimic_masks_split_whole_trials(root: Path, tmp_path: Path) -> None:
     assert not {trial_of[n] for n in train} & {trial_of[n] for n in valid}
 
 
-def test_split_by_trial_is_seeded_and_never_empty_or_total() -> None:
-    names = [f"trial_{i:03d}" for i in range(1, 11)]
-    train, valid = split_by_trial(names, 0.2, seed=1)
-    assert len(valid) == 2 and train | valid == set(names) and not train & valid
-    assert split_by_trial(names, 0.2, seed=1) == (train, valid)
-    assert len({frozenset(split_by_trial(names, 0.2, seed=s)[1]) for s in range(8)}) > 1
-    assert split_by_trial(names[:2], 0.01, seed=0)[1] != set()  # at least one of two
-    assert len(split_by_trial(names[:2], 0.9, seed=0)[0]) == 1  # never all of them
-    assert split_by_trial(names, 0.0, seed=0) == (set(names), set())
-    assert split_by_trial(names[:1], 0.5, seed=0) == (set(names[:1]), set())
+def test_split_by_trial_is_seeded_per_material_and_never_empty_or_total() -> None:
+    material_of = {f"trial_{i:03d}": ("wood" if i <= 6 else "foam") for i in range(1, 11)} | {"trial_011": "gel"}
+    split = split_by_trial(material_of, seed=1, val_fraction=0.2)
+    assert len(split.val_trials) == 2 and split.unvalidated == ("gel",)  # one of 6 wood, one of 4 foam
+    assert {material_of[t] for t in split.val_trials} == {"wood", "foam"}
+    assert set(split.train_trials) | set(split.val_trials) == set(material_of)
+    assert not set(split.train_trials) & set(split.val_trials)
+    assert split_by_trial(material_of, seed=1, val_fraction=0.2) == split
+    assert len({split_by_trial(material_of, seed=s, val_fraction=0.2).val_trials for s in range(8)}) > 1
+    two = {"trial_001": "wood", "trial_002": "wood"}
+    assert len(split_by_trial(two, seed=0, val_fraction=0.01).val_trials) == 1  # at least one of two
+    assert len(split_by_trial(two, seed=0, val_fraction=0.9).train_trials) == 1  # never all of them
+    assert split_by_trial(material_of, seed=0, val_fraction=0.0).val_trials == ()  # 0 asks for no validation
+    held = split_by_trial(material_of, seed=0, val_material="foam")
+    assert {material_of[t] for t in held.val_trials} == {"foam"} and "foam" not in {material_of[t] for t in
+                                                                                     held.train_trials}
+
+
+@pytest.mark.parametrize(
+    ("material_of", "kwargs", "message"),
+    [
+        ({"a": "wood", "b": "wood"}, {"val_fraction": 1.0}, "the validation fraction must lie in 0..1"),
+        ({"a": "wood", "b": "wood"}, {"val_fraction": -0.1}, "the validation fraction must lie in 0..1"),
+        ({"a": "wood", "b": "wood"}, {"val_fraction": float("nan")}, "the validation fraction must lie in 0..1"),
+        ({"a": "wood", "b": "foam"}, {"val_fraction": 0.5}, "none of a material with two or more"),
+        ({"a": "wood"}, {"val_material": "gel"}, "validation material 'gel' is not in the data"),
+        ({"a": "wood"}, {"val_material": "wood"}, "leaves no trial to train on"),
+    ],
+)
+def test_split_by_trial_refuses_what_cannot_be_had(material_of: dict, kwargs: dict, message: str) -> None:
+    with pytest.raises(UsageError, match=message):
+        split_by_trial(material_of, seed=0, **kwargs)
+
+
+def test_the_export_validates_the_trials_training_would(root: Path, tmp_path: Path) -> None:
+    """The one rule: the same dataset and seed give the same validation trials to the export and to training."""
+    written = export_robomimic(root, tmp_path / "rm.hdf5", valid_fraction=0.4, seed=5)
+    material_of = {t.name: t.material for t, _ in _complete_sub_trials(root)}
+    assert written.split is not None
+    assert written.split[2] == split_by_trial(material_of, seed=5, val_fraction=0.4).val_trials
 
 
 def test_nominal_fps_is_the_recorded_sensor_rate_else_the_minis(root: Path) -> None:

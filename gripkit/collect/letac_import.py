@@ -49,6 +49,9 @@ from .dataset import (
     FRAMES_FILE,
     TRIAL_FILE,
     VERSION,
+    IndexEntry,
+    SubTrialEntry,
+    TrialRecord,
     complete_folder_name,
     encode_png,
     fsync_dir,
@@ -191,20 +194,20 @@ class _Writer:
         slip = None if trial.material == EMPTY_MATERIAL else rule.slippage_opening_mm(trial.label_mm)  # type: ignore[arg-type]
         subs = [self._write_sub_trial(path, index, folder, trial.material, slip)
                 for index, folder in enumerate(trial.folders, start=1)]
-        meta = {
-            "trial": number, "name": name, "material": trial.material, "sim_object": None, "seed": None,
-            "nominal": None, "initial_width_mm": None, "slip_opening_mm": slip, "first_active_agent": 1,
-            "started": None, "ended": None, "status": "complete", "interruption": None, "sub_trials": subs,
-            "reference_images": [] if reference is None else [reference_file_name(1)],
-            "source": {"material_folder": trial.material, "trial": trial.trial, "label_mm": trial.label_mm,
-                       "folders": [f.describe() for f in trial.folders]},
-        }
-        self.write_json(path / TRIAL_FILE, meta)
-        return {"name": name, "material": trial.material, "status": "complete", "sub_trials": len(subs)}
+        record = TrialRecord(
+            trial=number, name=name, material=trial.material, sim_object=None, seed=None,
+            nominal_initial_width_mm=None, nominal_slip_opening_mm=None, initial_width_mm=None, slip_opening_mm=slip,
+            first_active_agent=1, started=None, ended=None, status="complete", interruption=None,
+            sub_trials=tuple(subs), reference_images=() if reference is None else (reference_file_name(1),),
+            source={"material_folder": trial.material, "trial": trial.trial, "label_mm": trial.label_mm,
+                    "folders": [f.describe() for f in trial.folders]},
+        )
+        self.write_json(path / TRIAL_FILE, record.to_json())
+        return IndexEntry.of(record).to_json()
 
     def _write_sub_trial(
         self, trial_path: Path, index: int, folder: SourceFolder, material: str, slip: float | None
-    ) -> dict[str, Any]:
+    ) -> SubTrialEntry:
         records = [_record(k, frame, material, slip) for k, frame in enumerate(folder.frames)]
         last = records[-1].measured_opening_mm[0]
         path = trial_path / complete_folder_name(index, last if slip is None else slip)
@@ -226,7 +229,7 @@ class _Writer:
             "labels_mm": rule.sub_trial_labels_mm(material, slip, 1), **rule.rule_fields(material),
             "status": "complete", "interruption": None, "source": folder.describe(), "frames": frames,
         })
-        return {"index": index, "folder": path.name, "active_agent": 1, "status": "complete"}
+        return SubTrialEntry(index=index, folder=path.name, active_agent=1, status="complete")
 
     def _convert(self, png: Path, frame: SourceFrame) -> tuple[int, ...]:
         """Decode one JPEG to RGB exactly as stored (no EXIF rotation, no resampling) and write it as PNG."""

@@ -8,7 +8,8 @@
         actions                              (F, A) f8: the commanded openings
         target_mm                            (F, A) f8: the labels, per frame (add it to `dataset_keys`)
         rewards, dones                       (F,): no reward is defined (zeros); done on the last frame
-    mask/train, mask/valid   the demo names, split by trial
+    mask/train, mask/valid   the demo names, split by trial per material (`gripkit.collect.dataset.split`, as
+                             training splits)
 
 There is no next_obs (train with `hdf5_load_next_obs` off): images are most of the bytes and it would double them.
 """
@@ -22,10 +23,10 @@ from typing import Any
 import numpy as np
 
 from ..collect.dataset.lock import OutputLock
+from ..collect.dataset.split import split_by_trial
 from ..errors import DataError
 from ..interrupts import check_stop, deferred_stop
 from .episodes import Episode, episodes, nominal_fps, open_checked
-from .split import split_by_trial
 from .staging import check_outside, staged
 from .written import Written
 
@@ -47,10 +48,10 @@ def _export(root: Path, out: Path, valid_fraction: float, seed: int, force: bool
     import h5py
 
     dataset = open_checked(root)
-    exported = sorted({episode.trial.name for episode in episodes(dataset)})
+    exported = {episode.trial.name: episode.trial.material for episode in episodes(dataset)}
     if not exported:
         raise DataError(f"{root}: no complete sub-trial to export")
-    _, valid_trials = split_by_trial(exported, valid_fraction, seed)
+    valid_trials = set(split_by_trial(exported, seed=seed, val_fraction=valid_fraction).val_trials)
     names: dict[str, list[str]] = {"train": [], "valid": []}
     total = 0
     with deferred_stop(), staged(out, force=force) as tmp, h5py.File(tmp, "w") as h5:

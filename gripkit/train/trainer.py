@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..collect.dataset.split import Split, split_by_trial
 from ..control.encoder import Preprocessing
 from ..errors import TrainingError, UsageError
 from . import backbones, checkpoint
@@ -31,7 +32,6 @@ from .metrics import baselines, report
 from .model import Head, TactileModel, paper_loss
 from .samples import SampleSet, build_samples
 from .settings import Augment, TrainConfig
-from .split import Split, split_by_trial
 
 NORM_MEAN = (0.0,)
 NORM_STD = (0.2,)
@@ -160,9 +160,10 @@ def train(
     if config.kind == "single":
         samples = samples.per_agent()
     split = split_by_trial(
-        samples, seed=config.seed, val_fraction=config.val_fraction, val_material=config.val_material
+        dict(zip(samples.trial_key.tolist(), samples.material.tolist(), strict=True)),
+        seed=config.seed, val_fraction=config.val_fraction, val_material=config.val_material,
     )
-    train_rows, val_rows = split.rows(samples)
+    train_rows, val_rows = split.rows(samples.trial_key)
     train_set, val_set = samples.take(train_rows), samples.take(val_rows)
     constants = MPCConstants(
         agents=1 if config.kind == "single" else 2, embedding_size=config.embedding_size,

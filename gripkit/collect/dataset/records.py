@@ -67,25 +67,27 @@ class TrialRecord:
     """trial.json. Widths in mm: nominal (the preset's) and jittered (the ones the trial ran with). `ended` is
     None until the trial finishes (and stays None if the run was killed); status "in_progress" | "complete" |
     "interrupted" | "discarded" (a complete trial the operator rejected), `interruption` a one-line reason or
-    None, `note` the operator's one line about the trial or None (absent from files written before it existed)."""
+    None, `note` the operator's one line about the trial or None (absent from files written before it existed).
+    An imported trial (`source`: what it was converted from) has no seed, widths or times: those are null."""
 
     trial: int
     name: str
     material: str
     sim_object: str | None
-    seed: int
-    nominal_initial_width_mm: float
-    nominal_slip_opening_mm: float
-    initial_width_mm: float
-    slip_opening_mm: float
+    seed: int | None
+    nominal_initial_width_mm: float | None
+    nominal_slip_opening_mm: float | None
+    initial_width_mm: float | None
+    slip_opening_mm: float | None
     first_active_agent: int
-    started: Timestamp
+    started: Timestamp | None
     ended: Timestamp | None = None
     status: str = "in_progress"
     interruption: str | None = None
     sub_trials: tuple[SubTrialEntry, ...] = ()
     reference_images: tuple[str, ...] = ()
     note: str | None = None
+    source: dict[str, Any] | None = None
 
     @classmethod
     def begin(cls, number: int, *, started: Timestamp, **fields: Any) -> TrialRecord:
@@ -93,18 +95,19 @@ class TrialRecord:
         return cls(trial=number, name=trial_folder_name(number), started=started, **fields)
 
     def to_json(self) -> dict[str, Any]:
-        return {
+        nominal = (self.nominal_initial_width_mm, self.nominal_slip_opening_mm)
+        data = {
             "trial": self.trial,
             "name": self.name,
             "material": self.material,
             "sim_object": self.sim_object,
             "seed": self.seed,
-            "nominal": {"initial_width_mm": self.nominal_initial_width_mm,
-                        "slip_opening_mm": self.nominal_slip_opening_mm},
+            "nominal": None if nominal == (None, None) else {"initial_width_mm": nominal[0],
+                                                              "slip_opening_mm": nominal[1]},
             "initial_width_mm": self.initial_width_mm,
             "slip_opening_mm": self.slip_opening_mm,
             "first_active_agent": self.first_active_agent,
-            "started": self.started.to_json(),
+            "started": None if self.started is None else self.started.to_json(),
             "ended": None if self.ended is None else self.ended.to_json(),
             "status": self.status,
             "interruption": self.interruption,
@@ -112,28 +115,35 @@ class TrialRecord:
             "reference_images": list(self.reference_images),
             "note": self.note,
         }
+        if self.source is not None:
+            data["source"] = self.source
+        return data
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> TrialRecord:
-        nominal = data["nominal"]
+        nominal = data["nominal"] or {"initial_width_mm": None, "slip_opening_mm": None}
+        source = data.get("source")
+        if source is not None and not isinstance(source, dict):
+            raise TypeError(f"source must be an object, got {type(source).__name__}")
         return cls(
             trial=_integer(data["trial"]),
             name=_text(data["name"]),
             material=_text(data["material"]),
             sim_object=_optional(_text, data["sim_object"]),
-            seed=_integer(data["seed"]),
-            nominal_initial_width_mm=_number(nominal["initial_width_mm"]),
-            nominal_slip_opening_mm=_number(nominal["slip_opening_mm"]),
-            initial_width_mm=_number(data["initial_width_mm"]),
-            slip_opening_mm=_number(data["slip_opening_mm"]),
+            seed=_optional(_integer, data["seed"]),
+            nominal_initial_width_mm=_optional(_number, nominal["initial_width_mm"]),
+            nominal_slip_opening_mm=_optional(_number, nominal["slip_opening_mm"]),
+            initial_width_mm=_optional(_number, data["initial_width_mm"]),
+            slip_opening_mm=_optional(_number, data["slip_opening_mm"]),
             first_active_agent=_integer(data["first_active_agent"]),
-            started=Timestamp.from_json(data["started"]),
+            started=_optional(Timestamp.from_json, data["started"]),
             ended=_optional(Timestamp.from_json, data["ended"]),
             status=_text(data["status"]),
             interruption=_optional(_text, data["interruption"]),
             sub_trials=tuple(SubTrialEntry.from_json(s) for s in _list(data["sub_trials"])),
             reference_images=tuple(_text(n) for n in _list(data["reference_images"])),
             note=_optional(_text, data.get("note")),
+            source=source,
         )
 
 

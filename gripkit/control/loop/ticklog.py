@@ -7,7 +7,8 @@ written here and nowhere else.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
+from enum import StrEnum
 from pathlib import Path
 from typing import IO, Any
 
@@ -18,6 +19,16 @@ from ...errors import DataError, UsageError
 from ...jsonsafe import finite_or_null
 from .phases import Phase
 from .settings import LoopSettings
+
+
+class RecordType(StrEnum):
+    """The "type" of a record, in the order a log holds them: one start, ticks and events, one end or error."""
+
+    START = "start"
+    TICK = "tick"
+    EVENT = "event"
+    END = "end"
+    ERROR = "error"
 
 
 @dataclass(frozen=True)
@@ -46,7 +57,14 @@ class TickRecord:
     truth: dict[str, Any] | None
 
     def to_json(self) -> dict[str, Any]:
-        return {"type": "tick", **asdict(self)}
+        return {"type": RecordType.TICK.value, **asdict(self)}
+
+
+TICK_KEYS = tuple(f.name for f in fields(TickRecord))
+"""Every key of a tick record besides "type", in the order written."""
+PER_AGENT_KEYS = ("openings_mm", "velocities_mm_s", "targets_mm", "commands_mm", "speeds_mm_s", "status",
+                  "contact_px", "contact")
+"""The tick keys holding one value per agent, in agent order."""
 
 
 def status_json(status: GripperStatus) -> dict[str, Any]:
@@ -80,7 +98,7 @@ def start_json(
     """The first record: what the run was asked to do, on which rig, from where."""
     approaching = settings.approaching
     return {
-        "type": "start",
+        "type": RecordType.START.value,
         "controller": controller,
         "rate_hz": 1.0 / period_s,
         "period_s": period_s,
@@ -107,18 +125,18 @@ def plan_json(plan: np.ndarray | None) -> list[list[float]] | None:
 
 def event_json(event: str, tick: int, **fields: Any) -> dict[str, Any]:
     """An event of the run: first_contact, approach_done, approach_failed, stable_grasp."""
-    return {"type": "event", "event": event, "tick": tick, **fields}
+    return {"type": RecordType.EVENT.value, "event": event, "tick": tick, **fields}
 
 
 def error_json(tick: int, phase: Phase, message: str) -> dict[str, Any]:
     """The last record of a run stopped by a fault or Ctrl-C."""
-    return {"type": "error", "tick": tick, "phase": phase, "message": message}
+    return {"type": RecordType.ERROR.value, "tick": tick, "phase": phase, "message": message}
 
 
 def end_json(result: dict[str, Any], verdict: dict[str, Any] | None = None) -> dict[str, Any]:
     """The last record of a run that ended normally: its result (`LoopResult.to_json`) and, on the simulated rig,
     the world's verdict (`gripkit.evaluate.runs`: what success means there)."""
-    record: dict[str, Any] = {"type": "end", "result": result}
+    record: dict[str, Any] = {"type": RecordType.END.value, "result": result}
     if verdict is not None:
         record["verdict"] = verdict
     return record
