@@ -23,7 +23,7 @@ def _within(module: str, *roots: str) -> bool:
 
 
 def test_the_drivers_import_nothing_above_them() -> None:
-    allowed = ("gripkit.drivers", "gripkit.clock", "gripkit.errors", "gripkit.safe_read")
+    allowed = ("gripkit.drivers", "gripkit.clock", "gripkit.errors", "gripkit.safe_read", "gripkit.atomic")
     above = {
         f"{module_name(path)} imports {module}"
         for path in _sources("drivers")

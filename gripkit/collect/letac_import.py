@@ -51,7 +51,9 @@ from .dataset import (
     VERSION,
     IndexEntry,
     SubTrialEntry,
+    SubTrialStatus,
     TrialRecord,
+    TrialStatus,
     complete_folder_name,
     encode_png,
     fsync_dir,
@@ -197,7 +199,7 @@ class _Writer:
         record = TrialRecord(
             trial=number, name=name, material=trial.material, sim_object=None, seed=None,
             nominal_initial_width_mm=None, nominal_slip_opening_mm=None, initial_width_mm=None, slip_opening_mm=slip,
-            first_active_agent=1, started=None, ended=None, status="complete", interruption=None,
+            first_active_agent=1, started=None, ended=None, status=TrialStatus.COMPLETE, interruption=None,
             sub_trials=tuple(subs), reference_images=() if reference is None else (reference_file_name(1),),
             source={"material_folder": trial.material, "trial": trial.trial, "label_mm": trial.label_mm,
                     "folders": [f.describe() for f in trial.folders]},
@@ -227,9 +229,10 @@ class _Writer:
         self.write_json(path / FRAMES_FILE, {
             "sub_trial": index, "active_agent": 1, "stationary_agent": None, "slip_opening_mm": slip,
             "labels_mm": rule.sub_trial_labels_mm(material, slip, 1), **rule.rule_fields(material),
-            "status": "complete", "interruption": None, "source": folder.describe(), "frames": frames,
+            "status": SubTrialStatus.COMPLETE.value, "interruption": None, "source": folder.describe(),
+            "frames": frames,
         })
-        return SubTrialEntry(index=index, folder=path.name, active_agent=1, status="complete")
+        return SubTrialEntry(index=index, folder=path.name, active_agent=1, status=SubTrialStatus.COMPLETE)
 
     def _convert(self, png: Path, frame: SourceFrame) -> tuple[int, ...]:
         """Decode one JPEG to RGB exactly as stored (no EXIF rotation, no resampling) and write it as PNG."""

@@ -41,7 +41,7 @@ import numpy as np
 from ..atomic import atomic_path
 from ..errors import DataError
 from ..interrupts import check_stop, deferred_stop
-from .dataset import SubTrial, Trial, open_dataset
+from .dataset import SubTrial, SubTrialStatus, Trial, open_dataset
 from .dataset.lock import OutputLock, refuse_while_written
 from .validate import check_dataset
 
@@ -135,7 +135,7 @@ class _Index:
             self.rows["labels_mm"].append(labels)
             self.rows["material"].append(trial.material)
             self.rows["group"].append(group)
-            self.rows["interrupted"].append(sub.status != "complete")
+            self.rows["interrupted"].append(sub.status != SubTrialStatus.COMPLETE)
 
     def write(self, group: Any) -> None:
         import h5py
@@ -169,7 +169,7 @@ def _pack_trial(parent: Any, trial: Trial, pool: ThreadPoolExecutor, index: _Ind
         image = trial.load_reference(agent)
         group.create_dataset(f"reference_{agent}", data=image, compression="gzip", compression_opts=1)
     for sub in trial.sub_trials():
-        if not sub.frames or (sub.status != "complete" and not include_interrupted):
+        if not sub.frames or (sub.status != SubTrialStatus.COMPLETE and not include_interrupted):
             continue
         _pack_sub_trial(group, trial, sub, pool, index)
 

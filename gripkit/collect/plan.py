@@ -28,6 +28,12 @@ class TrialPlan:
     grasp_check: bool = True
     """Confirm contact on both grippers after the grasp (the material preset's `grasp_check`)."""
 
+    @property
+    def holds_object(self) -> bool:
+        """An object is between the fingers: False for the `empty` baseline, whose trial places nothing, grasps
+        nothing and lifts nothing, and whose sub-trials open the empty jaws instead of probing for slip."""
+        return self.material != EMPTY_MATERIAL
+
     def active_agent(self, sub_trial: int) -> int:
         """Roles swap every sub-trial, starting from the trial's first active agent."""
         return sub_trial_active_agent(self.first_active_agent, sub_trial)

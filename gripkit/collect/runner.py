@@ -21,11 +21,11 @@ import numpy as np
 
 from ..drivers.base import GripperStatus, ObjectState, Rig, TactileFrame
 from ..errors import DeviceError, GripkitError
-from .dataset import DatasetWriter, FrameRecord, SubTrialWriter, TrialWriter
+from .dataset import DatasetWriter, FrameRecord, SubTrialWriter, TrialStatus, TrialWriter
 from .grasp import confirm_grasp, shows_contact
 from .labels import FramePhase, SlipSource, expected_slip, frame_slips
 from .plan import TrialPlan, check_plan, light_contact_start_mm, pregrasp_opening_mm
-from .protocol import EMPTY_MATERIAL, Protocol
+from .protocol import Protocol
 
 NUDGE_MM = 0.1
 MAX_NUDGES = 10
@@ -117,7 +117,7 @@ class SlippageRunner:
             self.position = f"in {trial.name} (grasp)"
             self._start_trial(plan, trial)
             grasped = _Pending()
-            if plan.material != EMPTY_MATERIAL:
+            if plan.holds_object:
                 self._frame = 0
                 self._grasp(plan, trial.name, plan.active_agent(1), grasped)
             for index in range(1, self.protocol.sub_trials + 1):
@@ -126,7 +126,7 @@ class SlippageRunner:
                 sub = trial.begin_sub_trial(index, active, plan.slip_opening_mm)
                 self._frame = len(grasped.pairs) if index == 1 else 0
                 source = None
-                if plan.material == EMPTY_MATERIAL:
+                if not plan.holds_object:
                     self._empty_sub_trial(plan, trial.name, index, active, sub)
                 else:
                     for pair in grasped.pairs if index == 1 else ():
@@ -134,17 +134,17 @@ class SlippageRunner:
                     source = self._slip_sub_trial(plan, trial.name, index, active, sub)
                 sub.commit(mm_per_count=self._mm_per_count(), source=source)  # labelled: `gripkit.collect.labels`
                 sub = None
-                if index < self.protocol.sub_trials and plan.material != EMPTY_MATERIAL:
+                if index < self.protocol.sub_trials and plan.holds_object:
                     self._between_sub_trials(plan, active)
         except BaseException as exc:
             reason = describe_interruption(exc)
             if sub is not None:
                 _quietly(lambda: sub.abort(reason))
-            _quietly(lambda: trial.finish("interrupted", reason))
+            _quietly(lambda: trial.finish(TrialStatus.INTERRUPTED, reason))
             raise
-        trial.finish("complete")
+        trial.finish(TrialStatus.COMPLETE)
         self.position = f"after {trial.name} (complete)"  # until the next trial begins
-        if self.lift is not None and plan.material != EMPTY_MATERIAL:
+        if self.lift is not None and plan.holds_object:
             self.position += ", lowering the lift"
             self.lift.lower()  # the trial is written and complete; a failure here stops the session
         return trial.name
@@ -153,7 +153,7 @@ class SlippageRunner:
 
     def _start_trial(self, plan: TrialPlan, trial: TrialWriter) -> None:
         """Open, take the references, place the object."""
-        if plan.material == EMPTY_MATERIAL:
+        if not plan.holds_object:
             start = self.protocol.empty.start_width_mm
         else:
             start = pregrasp_opening_mm(self.rig, self.protocol, plan)
@@ -163,7 +163,7 @@ class SlippageRunner:
         for agent, sensor in enumerate(self.rig.sensors, start=1):
             self._references.append(sensor.capture_reference(self.protocol.reference_frames))
             trial.write_reference(agent, self._references[-1])
-        if self.place_object is not None and plan.material != EMPTY_MATERIAL:
+        if self.place_object is not None and plan.holds_object:
             self.place_object()
 
     def _grasp(self, plan: TrialPlan, trial_name: str, active: int, sub: _Pending) -> None:

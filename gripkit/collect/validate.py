@@ -25,6 +25,7 @@ from .dataset import (
     READABLE_VERSIONS,
     TRIAL_FILE,
     TRIAL_NAME,
+    TrialStatus,
     trial_folder_name,
 )
 from .dataset.links import links_leaving
@@ -190,7 +191,7 @@ def _check_index(ctx: Checking, meta: dict[str, Any], summaries: dict[str, Trial
 def _check_alternation(ctx: Checking, summaries: dict[str, TrialSummary]) -> None:
     if ctx.protocol is None:
         return  # imported: no routine decided who was active first
-    complete = sorted((s for s in summaries.values() if s.status == "complete"), key=lambda s: s.number)
+    complete = sorted((s for s in summaries.values() if s.status == TrialStatus.COMPLETE), key=lambda s: s.number)
     for before, after in zip(complete, complete[1:], strict=False):
         if isinstance(before.first_active_agent, bool) or before.first_active_agent not in (1, 2):
             continue  # already reported on its own trial.json

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import DataError
-from .dataset import FRAMES_FILE, TRIAL_FILE, load_png, read_json_object, reference_file_name
+from .dataset import FRAMES_FILE, TRIAL_FILE, SubTrialStatus, load_png, read_json_object, reference_file_name
 from .frame_check import CONTACT_MIN_PX, FROZEN_RUN, FrameCheck, FrameChecker, FrameFinding
 from .protocol import EMPTY_MATERIAL, load_materials
 
@@ -111,7 +111,7 @@ def _prepare(trial_dir: Path, trial: dict[str, Any], agents: int, jobs: list[_Jo
         else:
             checkers[agent] = checker
     for entry in entries:
-        if not isinstance(entry, dict) or entry.get("status") != "complete" or not checkers:
+        if not isinstance(entry, dict) or entry.get("status") != SubTrialStatus.COMPLETE or not checkers:
             continue
         folder = trial_dir / str(entry.get("folder"))
         try:

@@ -44,7 +44,7 @@ class Report:
 
 
 Folder = tuple[int, str, int | None]
-"""A checked sub-trial folder: index, "complete" | "interrupted" | "partial", active agent (None if unreadable)."""
+"""A checked sub-trial folder: index, its `SubTrialKind`, active agent (None if unreadable)."""
 
 
 class Checking:

@@ -18,6 +18,8 @@ from .dataset import (
     MIN_OPENING_STEPS,
     PARTIAL_SUB,
     FrameRecord,
+    SubTrialKind,
+    SubTrialStatus,
     complete_folder_name,
     read_journal,
 )
@@ -28,10 +30,11 @@ from .validate_targets import SubTrialLabels, folder_slip_opening_mm, interrupte
 
 
 def check_sub_trial(ctx: Checking, path: Path, trial: dict[str, Any]) -> Folder | None:
-    """Check one sub-trial folder; return (index, "complete"|"interrupted"|"partial", active agent or None
+    """Check one sub-trial folder; return (index, its `SubTrialKind`, active agent or None
     where unreadable), or None for an empty folder a kill left."""
     name = path.name
-    kind = "complete" if COMPLETE_SUB.match(name) else "interrupted" if INTERRUPTED_SUB.match(name) else "partial"
+    kind = (SubTrialKind.COMPLETE if COMPLETE_SUB.match(name)
+            else SubTrialKind.INTERRUPTED if INTERRUPTED_SUB.match(name) else SubTrialKind.PARTIAL)
     match = COMPLETE_SUB.match(name) or INTERRUPTED_SUB.match(name) or PARTIAL_SUB.match(name)
     index = int(match.group(1))  # type: ignore[union-attr]
     ctx.report.sub_trials += 1
@@ -39,7 +42,7 @@ def check_sub_trial(ctx: Checking, path: Path, trial: dict[str, Any]) -> Folder 
     has_frames_json = frames_path.is_file()
     has_journal = (path / JOURNAL_FILE).is_file()
 
-    if kind == "complete" or has_frames_json:
+    if kind == SubTrialKind.COMPLETE or has_frames_json:
         meta = ctx.load(frames_path, "a sub-trial description")
         if meta is None:
             return index, kind, None
@@ -53,22 +56,22 @@ def check_sub_trial(ctx: Checking, path: Path, trial: dict[str, Any]) -> Folder 
         if header is None:
             ctx.note(path, "empty sub-trial folder of a killed collection (--resume removes it)")
             return None
-        meta = {**header, "status": "interrupted", "labels_mm": None}
+        meta = {**header, "status": SubTrialStatus.INTERRUPTED.value, "labels_mm": None}
         raw_frames = [r.to_json() for r in records]
-    if kind == "complete" and has_journal:
+    if kind == SubTrialKind.COMPLETE and has_journal:
         ctx.problem(path / JOURNAL_FILE, "a complete sub-trial keeps no journal")
 
     status = meta.get("status")
-    if kind == "complete" and status != "complete":
+    if kind == SubTrialKind.COMPLETE and status != SubTrialStatus.COMPLETE:
         ctx.problem(frames_path, f"status is {status!r} in a folder named as complete")
-    elif kind == "interrupted" and status != "interrupted":
+    elif kind == SubTrialKind.INTERRUPTED and status != SubTrialStatus.INTERRUPTED:
         ctx.problem(frames_path, f"status is {status!r} in a folder named as interrupted")
-    if kind == "partial" and has_frames_json:
+    if kind == SubTrialKind.PARTIAL and has_frames_json:
         ctx.note(path, "sub-trial killed while it was committed, frames.json written but not renamed into place "
                  "(--resume keeps it as interrupted, without labels)")
-    elif kind == "partial":
+    elif kind == SubTrialKind.PARTIAL:
         ctx.note(path, "sub-trial in flight when the collection was killed (--resume keeps it as interrupted)")
-    elif kind == "interrupted":
+    elif kind == SubTrialKind.INTERRUPTED:
         ctx.note(path, f"interrupted sub-trial: {meta.get('interruption') or 'no reason recorded'}")
 
     if meta.get("sub_trial") != index:
@@ -82,9 +85,9 @@ def check_sub_trial(ctx: Checking, path: Path, trial: dict[str, Any]) -> Folder 
         ctx.problem(frames_path, f"stationary_agent must be {stationary}, got {meta.get('stationary_agent')!r}")
 
     records = _check_frames(ctx, path, raw_frames, trial, active, kind)
-    if kind == "complete":
+    if kind == SubTrialKind.COMPLETE:
         _check_labels(ctx, path, meta, raw_frames, records, trial, active, index)
-    elif kind == "interrupted":  # a partial folder's frames.json may be the commit's, labels and all
+    elif kind == SubTrialKind.INTERRUPTED:  # a partial folder's frames.json may be the commit's, labels and all
         for what in interrupted_label_problems(meta, ctx.version):
             ctx.problem(frames_path, what)
     return index, kind, active
@@ -177,7 +180,7 @@ def _check_frames(
     ctx.report.pairs += len(records)
     wanted_pairs = len(raw_frames) if ctx.protocol is None else ctx.protocol.pairs_per_sub_trial
     steps = sum(r.opening_phase is FramePhase.OPEN for r in records)
-    if kind != "complete":
+    if kind != SubTrialKind.COMPLETE:
         pass
     elif ctx.version < 3 or material == EMPTY_MATERIAL or ctx.imported:
         if len(raw_frames) != wanted_pairs:
@@ -188,7 +191,7 @@ def _check_frames(
     for entry in sorted(path.iterdir()):
         if entry.name in referenced:
             continue
-        if kind == "partial" and entry.suffix == ".png":
+        if kind == SubTrialKind.PARTIAL and entry.suffix == ".png":
             ctx.note(entry, "image of the pair in flight when the collection was killed (not journalled)")
         elif is_temporary(entry.name):
             ctx.note(entry, "leftover of an interrupted atomic write (the real file is intact)")

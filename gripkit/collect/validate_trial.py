@@ -16,6 +16,9 @@ from .dataset import (
     TRIAL_FILE,
     TRIAL_NAME,
     TRIAL_STATUSES,
+    SubTrialKind,
+    SubTrialStatus,
+    TrialStatus,
     reference_file_name,
 )
 from .protocol import sub_trial_active_agent
@@ -65,9 +68,9 @@ def check_trial(ctx: Checking, path: Path) -> TrialSummary | None:
             ctx.problem(json_path, f"seed must be an integer, got {meta.get('seed')!r}")
         _check_times(ctx, json_path, meta)
         _check_jitter(ctx, json_path, meta)
-    if status == "in_progress":
+    if status == TrialStatus.IN_PROGRESS:
         ctx.note(path, "still in progress: the collection was killed or is running (--resume finalises it)")
-    elif status == "interrupted":
+    elif status == TrialStatus.INTERRUPTED:
         ctx.note(path, f"interrupted: {meta.get('interruption') or 'no reason recorded'}")
     _check_trial_entries(ctx, path, meta)
     return TrialSummary(number, str(status), first)
@@ -76,7 +79,7 @@ def check_trial(ctx: Checking, path: Path) -> TrialSummary | None:
 def _check_times(ctx: Checking, json_path: Path, meta: dict[str, Any]) -> None:
     for key in ("started", "ended"):
         stamp = meta.get(key)
-        if stamp is None and key == "ended" and meta.get("status") != "complete":
+        if stamp is None and key == "ended" and meta.get("status") != TrialStatus.COMPLETE:
             continue
         whole = isinstance(stamp, dict) and isinstance(stamp.get("utc"), str)
         if not (whole and finite_number(stamp.get("monotonic_s"))):
@@ -104,7 +107,7 @@ def _check_jitter(ctx: Checking, json_path: Path, meta: dict[str, Any]) -> None:
 def _check_trial_entries(ctx: Checking, path: Path, meta: dict[str, Any] | None) -> None:
     """The trial folder's entries; with `meta` None (a broken trial.json) only what needs no trial.json."""
     json_path = path / TRIAL_FILE
-    status = "in_progress" if meta is None else meta.get("status")
+    status = TrialStatus.IN_PROGRESS if meta is None else meta.get("status")
     listed_refs = [] if meta is None else meta.get("reference_images")
     if not isinstance(listed_refs, list):
         ctx.problem(json_path, "reference_images must be a list")
@@ -115,11 +118,11 @@ def _check_trial_entries(ctx: Checking, path: Path, meta: dict[str, Any] | None)
         if name not in refs_on_disk:
             ctx.problem(path / str(name), f"listed in {TRIAL_FILE} but missing")
     wanted_refs = {reference_file_name(a) for a in ctx.agent_numbers()}
-    if status == "complete" and not ctx.imported and set(listed_refs) != wanted_refs:
+    if status == TrialStatus.COMPLETE and not ctx.imported and set(listed_refs) != wanted_refs:
         ctx.problem(json_path, "a complete trial lists both reference_1.png and reference_2.png")
     for name in sorted(refs_on_disk):
         ctx.images.append(path / name)
-        if status != "in_progress" and name not in listed_refs:
+        if status != TrialStatus.IN_PROGRESS and name not in listed_refs:
             ctx.problem(path / name, f"not listed in {TRIAL_FILE} reference_images")
 
     folders: dict[str, Folder] = {}
@@ -159,7 +162,7 @@ def _check_sub_trial_list(ctx: Checking, path: Path, meta: dict[str, Any], folde
                 ctx.problem(json_path, f"lists sub-trial folder {name} but it is missing")
             continue
         index, sub_status, active = found
-        sub_status = "interrupted" if sub_status == "partial" else sub_status
+        sub_status = str(SubTrialStatus.INTERRUPTED if sub_status == SubTrialKind.PARTIAL else sub_status)
         known = (index, sub_status, entry.get("active_agent") if active is None else active)
         if (entry.get("index"), entry.get("status"), entry.get("active_agent")) != known:
             ctx.problem(
@@ -168,7 +171,7 @@ def _check_sub_trial_list(ctx: Checking, path: Path, meta: dict[str, Any], folde
                 f"{entry.get('status')!r}, active agent {entry.get('active_agent')!r}; the folder has "
                 f"{index}, {sub_status!r}, {active!r}",
             )
-    if status != "in_progress":
+    if status != TrialStatus.IN_PROGRESS:
         for name in sorted(set(folders) - listed_names):
             ctx.problem(path / name, f"not listed in {TRIAL_FILE} sub_trials")
 
@@ -176,10 +179,10 @@ def _check_sub_trial_list(ctx: Checking, path: Path, meta: dict[str, Any], folde
     indices = [f[0] for f in by_index]
     if indices != list(range(1, len(indices) + 1)):
         ctx.problem(path, f"sub-trial folders must be numbered 1, 2, ... in order, found {indices}")
-    elif any(f[1] != "complete" for f in by_index[:-1]):
+    elif any(f[1] != SubTrialKind.COMPLETE for f in by_index[:-1]):
         ctx.problem(path, "only the last sub-trial of a trial may be interrupted")
-    if status == "complete":
-        done = sum(1 for f in by_index if f[1] == "complete")
+    if status == TrialStatus.COMPLETE:
+        done = sum(1 for f in by_index if f[1] == SubTrialKind.COMPLETE)
         wanted_count = done if ctx.protocol is None else ctx.protocol.sub_trials  # an import: as many as it has
         if done != wanted_count or len(by_index) != done or not done:
             ctx.problem(

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..collect.dataset import Dataset, SubTrial, Trial, open_dataset
+from ..collect.dataset import Dataset, SubTrial, SubTrialStatus, Trial, open_dataset
 from ..collect.dataset.lock import refuse_while_written
 from ..collect.validate import check_dataset
 from ..drivers.gelsight import CAPTURE_FPS
@@ -82,7 +82,7 @@ def episodes(dataset: Dataset) -> Iterator[Episode]:
     agents = dataset.agents
     for trial in dataset.kept_trials():
         for sub in trial.sub_trials():
-            if sub.status != "complete" or not sub.frames:
+            if sub.status != SubTrialStatus.COMPLETE or not sub.frames:
                 continue
             targets = sub.targets_mm
             count = len(sub.frames)

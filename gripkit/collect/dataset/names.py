@@ -4,6 +4,7 @@ sub-trials (complete, interrupted, in flight). Pure: nothing here touches the di
 from __future__ import annotations
 
 import re
+from enum import StrEnum
 
 FORMAT = "gripkit-slippage"
 AGENTS = 2
@@ -25,10 +26,37 @@ TRIAL_FILE = "trial.json"
 FRAMES_FILE = "frames.json"
 JOURNAL_FILE = "frames.jsonl"
 LOCK_FILE = ".lock"
-TRIAL_STATUSES = ("in_progress", "complete", "interrupted", "discarded")
-DISCARDED = "discarded"
-"""A complete trial the operator rejected (`collect`'s keep / discard / redo): kept on disk with its note, never
-deleted, and left out of training, packs and exports as an interrupted one is."""
+
+
+class TrialStatus(StrEnum):
+    """A trial's status in trial.json and the index (str-valued: the files hold the value)."""
+
+    IN_PROGRESS = "in_progress"
+    """Being recorded, or left so by a killed run until `--resume` finalises it."""
+    COMPLETE = "complete"
+    INTERRUPTED = "interrupted"
+    DISCARDED = "discarded"
+    """A complete trial the operator rejected (`collect`'s keep / discard / redo): kept on disk with its note,
+    never deleted, and left out of training, packs and exports as an interrupted one is."""
+
+
+class SubTrialStatus(StrEnum):
+    """A sub-trial's status in frames.json and trial.json; its folder name says the same."""
+
+    COMPLETE = "complete"
+    INTERRUPTED = "interrupted"
+
+
+class SubTrialKind(StrEnum):
+    """What a sub-trial folder is by its name: complete, interrupted, or `.sub_k.partial` (in flight when killed)."""
+
+    COMPLETE = "complete"
+    INTERRUPTED = "interrupted"
+    PARTIAL = "partial"
+
+
+TRIAL_STATUSES = tuple(TrialStatus)
+DISCARDED = TrialStatus.DISCARDED
 
 TRIAL_NAME = re.compile(r"^trial_(\d{3,})$")
 COMPLETE_SUB = re.compile(r"^sub_(\d+)_slip_(-?\d+\.\d\d)mm$")

@@ -22,14 +22,14 @@ from .links import first_link_leaving
 from .names import (
     AGENTS,
     DATASET_FILE,
-    DISCARDED,
     FORMAT,
     FRAMES_FILE,
     JOURNAL_FILE,
     PARTIAL_SUB,
     READABLE_VERSIONS,
     TRIAL_FILE,
-    TRIAL_STATUSES,
+    SubTrialStatus,
+    TrialStatus,
     reference_file_name,
     sub_trial_index,
     trial_folder_name,
@@ -57,9 +57,9 @@ class SubTrial:
                 raise DataError(f"{path / FRAMES_FILE}: malformed frames ({exc})") from None
         else:
             header, self.frames = read_journal(path / JOURNAL_FILE)
-            meta = {**(header or {}), "status": "interrupted", "labels_mm": None}
+            meta = {**(header or {}), "status": SubTrialStatus.INTERRUPTED.value, "labels_mm": None}
         if self.partial:
-            meta["status"] = "interrupted"
+            meta["status"] = SubTrialStatus.INTERRUPTED.value
         self.meta: dict[str, Any] = meta
         self.status = str(meta.get("status"))
         self.active_agent = meta.get("active_agent")
@@ -70,7 +70,7 @@ class SubTrial:
             if labels is not None:  # either format: a number per agent (format 2: all equal to S)
                 [float(labels[str(agent)]) for agent in range(1, self.agents + 1)]
             slip = None
-            if self.status == "complete" and trial.material != EMPTY_MATERIAL:
+            if self.status == SubTrialStatus.COMPLETE and trial.material != EMPTY_MATERIAL:
                 slip = _labels.stored_slip_opening_mm(labels, self.active_agent)
         except (KeyError, TypeError, ValueError) as exc:
             where = path / FRAMES_FILE if (path / FRAMES_FILE).exists() else path / JOURNAL_FILE
@@ -121,7 +121,7 @@ class SubTrial:
         """The targets by another rule than the recorded one (training asks for its own)."""
         openings = [r.measured_opening_mm for r in self.frames]
         return _labels.sub_trial_targets_mm(
-            self.trial.material, self.status == "complete", openings, self.measured_slip_opening_mm,
+            self.trial.material, self.status == SubTrialStatus.COMPLETE, openings, self.measured_slip_opening_mm,
             settings=settings, mm_per_count=self.mm_per_count,
         )
 
@@ -196,7 +196,7 @@ class Dataset:
 
     def kept_trials(self) -> list[Trial]:
         """The trials data is learned from or handed on: every one but those the operator discarded."""
-        return [trial for trial in self.trials() if trial.status != DISCARDED]
+        return [trial for trial in self.trials() if trial.status != TrialStatus.DISCARDED]
 
     def _trial_named(self, name: str) -> Trial:
         return Trial(self, self.root / name)
@@ -217,13 +217,13 @@ class Dataset:
     def info(self) -> dict[str, Any]:
         """Counts for a summary: trials per material and status, sub-trials and pairs per status, bytes."""
         materials: dict[str, dict[str, int]] = {}
-        sub_trials = {"complete": 0, "interrupted": 0}
-        pairs = {"complete": 0, "interrupted": 0}
+        sub_trials = {s.value: 0 for s in SubTrialStatus}
+        pairs = {s.value: 0 for s in SubTrialStatus}
         for trial in self.trials():
-            counts = materials.setdefault(trial.material, {s: 0 for s in TRIAL_STATUSES})
+            counts = materials.setdefault(trial.material, {s.value: 0 for s in TrialStatus})
             counts[trial.status] = counts.get(trial.status, 0) + 1
             for sub in trial.sub_trials():
-                kind = "complete" if sub.status == "complete" else "interrupted"
+                kind = SubTrialStatus.COMPLETE if sub.status == SubTrialStatus.COMPLETE else SubTrialStatus.INTERRUPTED
                 sub_trials[kind] += 1
                 pairs[kind] += len(sub.frames)
         size = self.root.stat().st_size if self.root.is_file() else sum(

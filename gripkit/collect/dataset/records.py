@@ -17,7 +17,7 @@ from ...clock import Clock
 from .. import labels as _labels
 from ..frame_record import FrameRecord
 from ..protocol import Protocol
-from .names import AGENTS, FORMAT, VERSION, trial_folder_name, trial_number
+from .names import AGENTS, FORMAT, VERSION, SubTrialStatus, TrialStatus, trial_folder_name, trial_number
 
 
 def utc_now() -> str:
@@ -51,7 +51,7 @@ class SubTrialEntry:
     index: int
     folder: str
     active_agent: int
-    status: str
+    status: SubTrialStatus
 
     def to_json(self) -> dict[str, Any]:
         return {"index": self.index, "folder": self.folder, "active_agent": self.active_agent, "status": self.status}
@@ -59,7 +59,7 @@ class SubTrialEntry:
     @classmethod
     def from_json(cls, data: Any) -> SubTrialEntry:
         return cls(index=_integer(data["index"]), folder=_text(data["folder"]),
-                   active_agent=_integer(data["active_agent"]), status=_text(data["status"]))
+                   active_agent=_integer(data["active_agent"]), status=SubTrialStatus(_text(data["status"])))
 
 
 @dataclass(frozen=True)
@@ -82,7 +82,7 @@ class TrialRecord:
     first_active_agent: int
     started: Timestamp | None
     ended: Timestamp | None = None
-    status: str = "in_progress"
+    status: TrialStatus = TrialStatus.IN_PROGRESS
     interruption: str | None = None
     sub_trials: tuple[SubTrialEntry, ...] = ()
     reference_images: tuple[str, ...] = ()
@@ -138,7 +138,7 @@ class TrialRecord:
             first_active_agent=_integer(data["first_active_agent"]),
             started=_optional(Timestamp.from_json, data["started"]),
             ended=_optional(Timestamp.from_json, data["ended"]),
-            status=_text(data["status"]),
+            status=TrialStatus(_text(data["status"])),
             interruption=_optional(_text, data["interruption"]),
             sub_trials=tuple(SubTrialEntry.from_json(s) for s in _list(data["sub_trials"])),
             reference_images=tuple(_text(n) for n in _list(data["reference_images"])),
@@ -177,7 +177,7 @@ class SubTrialRecord:
     records the rule's margin, each agent's gripper count and how S was observed."""
 
     header: SubTrialHeader
-    status: str
+    status: SubTrialStatus
     interruption: str | None
     frames: tuple[FrameRecord, ...]
     labels_mm: dict[str, float] | None = None
@@ -206,7 +206,7 @@ class SubTrialRecord:
                                            settings=settings, mm_per_count=mm_per_count)
         empty = material == _labels.EMPTY_MATERIAL
         return cls(
-            header=header, status="complete", interruption=None, frames=tuple(frames),
+            header=header, status=SubTrialStatus.COMPLETE, interruption=None, frames=tuple(frames),
             labels_mm=_labels.sub_trial_labels_mm(material, slip_opening_mm, AGENTS),
             target_rule=rule["target_rule"],
             empty_target_displacement_mm=rule.get("empty_target_displacement_mm"),
@@ -219,7 +219,7 @@ class SubTrialRecord:
     @classmethod
     def interrupted(cls, header: SubTrialHeader, frames: list[FrameRecord], reason: str | None) -> SubTrialRecord:
         """The pairs written before a stop; never labelled (its last opening is no slippage opening)."""
-        return cls(header=header, status="interrupted", interruption=reason, frames=tuple(frames))
+        return cls(header=header, status=SubTrialStatus.INTERRUPTED, interruption=reason, frames=tuple(frames))
 
     @property
     def target_settings(self) -> _labels.TargetSettings | None:
@@ -265,7 +265,7 @@ class SubTrialRecord:
         counts = data.get("mm_per_count")
         return cls(
             header=SubTrialHeader.from_json(data),
-            status=_text(data["status"]),
+            status=SubTrialStatus(_text(data["status"])),
             interruption=_optional(_text, data["interruption"]),
             frames=tuple(FrameRecord.from_json(f) for f in raw_frames),
             labels_mm=labels,
@@ -284,7 +284,7 @@ class IndexEntry:
 
     name: str
     material: str
-    status: str
+    status: TrialStatus
     sub_trials: int
 
     @classmethod

@@ -25,6 +25,8 @@ from .names import (
     PARTIAL_SUB,
     PARTIAL_TRIAL,
     TRIAL_FILE,
+    SubTrialStatus,
+    TrialStatus,
     reference_file_name,
     trial_folder_name,
 )
@@ -51,12 +53,12 @@ def finalise_leftovers(root: Path, trials_index: list[Any]) -> tuple[list[Any], 
     for number in sorted(trial_numbers_on_disk(root)):
         path = root / trial_folder_name(number)
         trial = read_trial_record(path)
-        if trial.status == "in_progress" or any(unfinished_sub_trials(path)):
+        if trial.status == TrialStatus.IN_PROGRESS or any(unfinished_sub_trials(path)):
             trial = finalise_trial(path, trial)
         indexed = {t.get("name"): t for t in trials_index}.get(trial.name)
         if indexed is None or indexed.get("status") != trial.status:
             trials_index = with_index_entry(trials_index, IndexEntry.of(trial))
-        if trial.status == "complete":
+        if trial.status == TrialStatus.COMPLETE:
             last_complete_first_agent = trial.first_active_agent
     return trials_index, last_complete_first_agent
 
@@ -80,8 +82,8 @@ def remove_temporaries(root: Path) -> None:
 def finalise_trial(path: Path, trial: TrialRecord) -> TrialRecord:
     """Mark a trial that a killed run left in progress as interrupted, keeping every journalled pair; its
     trial.json is rewritten to list the sub-trial folders and reference images there are."""
-    if trial.status == "in_progress":
-        trial = replace(trial, status="interrupted", interruption=KILLED_TRIAL)
+    if trial.status == TrialStatus.IN_PROGRESS:
+        trial = replace(trial, status=TrialStatus.INTERRUPTED, interruption=KILLED_TRIAL)
     trial = replace(
         trial,
         sub_trials=finalise_sub_trials(path),
@@ -100,7 +102,7 @@ def finalise_sub_trials(trial_path: Path) -> tuple[SubTrialEntry, ...]:
     entries = []
     for folder in sub_trial_folders(trial_path):
         header = _parsed(folder / FRAMES_FILE, SubTrialHeader.from_json)
-        status = "complete" if COMPLETE_SUB.match(folder.name) else "interrupted"
+        status = SubTrialStatus.COMPLETE if COMPLETE_SUB.match(folder.name) else SubTrialStatus.INTERRUPTED
         entries.append(SubTrialEntry(index=header.sub_trial, folder=folder.name, active_agent=header.active_agent,
                                      status=status))
     return tuple(entries)

@@ -26,6 +26,8 @@ from .names import (
     MAX_PAIRS,
     MIN_OPENING_STEPS,
     TRIAL_FILE,
+    SubTrialStatus,
+    TrialStatus,
     complete_folder_name,
     partial_folder_name,
     reference_file_name,
@@ -123,7 +125,7 @@ class SubTrialWriter:
         except OSError as exc:
             raise io_error(final, exc) from None
         self._done = True
-        self.trial._closed_sub_trial(self, final.name, "complete")
+        self.trial._closed_sub_trial(self, final.name, SubTrialStatus.COMPLETE)
         return final
 
     def abort(self, reason: str) -> Path | None:
@@ -148,7 +150,7 @@ class SubTrialWriter:
             os.rename(self.path, target)
             fsync_dir(self.trial.path)
             folder = target
-        self.trial._closed_sub_trial(self, folder.name, "interrupted")
+        self.trial._closed_sub_trial(self, folder.name, SubTrialStatus.INTERRUPTED)
         return folder if folder.exists() else None
 
     def close(self) -> None:
@@ -205,16 +207,17 @@ class TrialWriter:
         self._open_sub = SubTrialWriter(self, index, active_agent, slip_opening_mm)
         return self._open_sub
 
-    def finish(self, status: str, interruption: str | None = None) -> None:
+    def finish(self, status: TrialStatus | str, interruption: str | None = None) -> None:
         """End the trial ("complete" or "interrupted"): write trial.json, then the dataset's index."""
         if self._finished:
             raise DataError(f"{self.path}: trial already finished")
         self.dataset.check_open()
-        if status not in ("complete", "interrupted"):
+        if status not in (TrialStatus.COMPLETE, TrialStatus.INTERRUPTED):
             raise DataError(f"{self.path}: status must be 'complete' or 'interrupted', got {status!r}")
+        status = TrialStatus(status)
         reason = None if interruption is None else " ".join(str(interruption).split())
-        if status == "complete":
-            done = [s for s in self.record.sub_trials if s.status == "complete"]
+        if status == TrialStatus.COMPLETE:
+            done = [s for s in self.record.sub_trials if s.status == SubTrialStatus.COMPLETE]
             if self._open_sub is not None or len(done) != self.dataset.protocol.sub_trials:
                 raise DataError(
                     f"{self.path}: cannot finish complete with {len(done)} of "
@@ -245,7 +248,7 @@ class TrialWriter:
             raise DataError(f"{self.path}: trial already finished")
         self.dataset.check_open()
 
-    def _closed_sub_trial(self, sub: SubTrialWriter, folder: str, status: str) -> None:
+    def _closed_sub_trial(self, sub: SubTrialWriter, folder: str, status: SubTrialStatus) -> None:
         self._open_sub = None
         entry = SubTrialEntry(index=sub.index, folder=folder, active_agent=sub.active_agent, status=status)
         self.record = replace(self.record, sub_trials=(*self.record.sub_trials, entry))

@@ -25,7 +25,7 @@ from ..protocol import Protocol
 from .folders import trial_numbers_on_disk
 from .fsio import fsync_dir, io_error, write_json_atomic
 from .lock import DatasetLock
-from .names import DATASET_FILE, DISCARDED, LOCK_FILE, TRIAL_FILE, VERSION, partial_trial_folder_name
+from .names import DATASET_FILE, LOCK_FILE, TRIAL_FILE, VERSION, TrialStatus, partial_trial_folder_name
 from .reader import read_dataset_meta
 from .records import IndexEntry, Timestamp, TrialRecord, new_dataset_json, utc_now, with_index_entry
 from .recovery import finalise_leftovers
@@ -210,11 +210,12 @@ class DatasetWriter:
         with its note, and the next trial's first active agent is the one this trial had); the note is one line.
         Rewrites trial.json, then the index, atomically."""
         self.check_open()
-        if self._judgeable is None or self._judgeable[0].name != name or self._judgeable[0].status != "complete":
+        judgeable = self._judgeable
+        if judgeable is None or judgeable[0].name != name or judgeable[0].status != TrialStatus.COMPLETE:
             raise DataError(f"{self.root / name}: only the complete trial just finished can be kept or discarded")
         record, before = self._judgeable
         note = None if note is None else (" ".join(str(note).split()) or None)
-        judged = replace(record, status=DISCARDED if discarded else record.status, note=note)
+        judged = replace(record, status=TrialStatus.DISCARDED if discarded else record.status, note=note)
         write_json_atomic(self.root / record.name / TRIAL_FILE, judged.to_json())
         if discarded:
             self._last_complete_first_agent = before
@@ -226,7 +227,7 @@ class DatasetWriter:
     def _trial_finished(self, trial: TrialWriter) -> None:
         self._open_trial = None
         self._judgeable = (trial.record, self._last_complete_first_agent)
-        if trial.record.status == "complete":
+        if trial.record.status == TrialStatus.COMPLETE:
             self._last_complete_first_agent = trial.record.first_active_agent
         self.meta["trials"] = with_index_entry(self.meta["trials"], IndexEntry.of(trial.record))
         write_json_atomic(self.root / DATASET_FILE, self.meta)
