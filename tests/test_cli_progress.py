@@ -33,10 +33,10 @@ def test_collect_json_summary_is_what_the_dataset_holds(tmp_path: Path, capsys: 
         assert entry["initial_width_mm"] == trial.meta["initial_width_mm"]
         assert entry["labels_mm"] == [s.measured_slip_opening_mm for s in subs]
         assert entry["pairs"] == sum(len(s.frames) for s in subs)
-        for sub, slip_frame in zip(subs, entry["slip_frames"], strict=True):
+        for sub, slip_frame in zip(subs, entry["first_slip_frames"], strict=True):
             flagged = [f.index for f in sub.frames if f.slip[sub.active_agent - 1]]
             assert slip_frame == (flagged[0] if flagged else None)
-        assert any(f is not None for f in entry["slip_frames"])  # wood slips in the simulated routine
+        assert any(f is not None for f in entry["first_slip_frames"])  # wood slips in the simulated routine
         assert entry["duration_s"] > 0 and entry["warnings"] == []
 
 

@@ -118,7 +118,7 @@ class TrialSummary:
     pairs: int
     labels_mm: tuple[float | None, ...]
     """Each sub-trial's label S (mm; None: interrupted, or the `empty` material)."""
-    slip_frames: tuple[int | None, ...]
+    first_slip_frames: tuple[int | None, ...]
     """Each sub-trial's first frame with the active gripper slipping (None: no slip flagged)."""
     duration_s: float | None
     warnings: tuple[str, ...] = field(default=())
@@ -130,7 +130,8 @@ class TrialSummary:
             "name": self.name, "status": self.status, "initial_width_mm": self.initial_width_mm,
             "slip_opening_mm": self.slip_opening_mm, "sub_trials_complete": self.sub_trials_complete,
             "sub_trials": self.sub_trials, "pairs": self.pairs, "labels_mm": list(self.labels_mm),
-            "slip_frames": list(self.slip_frames), "duration_s": self.duration_s, "warnings": list(self.warnings),
+            "first_slip_frames": list(self.first_slip_frames), "duration_s": self.duration_s,
+            "warnings": list(self.warnings),
             "note": self.note,
         }
 
@@ -153,7 +154,7 @@ def summarise(dataset_root, names: list[str], warnings: dict[str, list[str]]) ->
             sub_trials=len(subs),
             pairs=sum(len(s.frames) for s in subs),
             labels_mm=tuple(s.measured_slip_opening_mm for s in subs),
-            slip_frames=tuple(_first_slip(s) for s in subs),
+            first_slip_frames=tuple(_first_slip(s) for s in subs),
             duration_s=_duration_s(subs),
             warnings=tuple(warnings.get(name, ())),
             note=meta.get("note") if isinstance(meta.get("note"), str) else None,
@@ -187,7 +188,7 @@ def print_summary(summaries: list[TrialSummary], dataset_root, seed: int) -> Non
         labels = [v for v in s.labels_mm if v is not None]
         label = "-" if not labels else (f"{min(labels):.2f}" if max(labels) - min(labels) < 0.005
                                         else f"{min(labels):.2f}-{max(labels):.2f}")
-        slips = " ".join("-" if v is None else str(v) for v in s.slip_frames)
+        slips = " ".join("-" if v is None else str(v) for v in s.first_slip_frames)
         table.add_row(s.name, f"{s.status} {s.sub_trials_complete}/{s.sub_trials}",
                       f"{s.initial_width_mm:.2f}/{s.slip_opening_mm:.2f}", label, slips,
                       "-" if s.duration_s is None else f"{s.duration_s:.0f}", str(len(s.warnings)))

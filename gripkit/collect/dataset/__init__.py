@@ -18,7 +18,6 @@ from ..labels import SLIP_TOLERANCE_MM, expected_slip
 from .fsio import fsync_dir, read_json, read_json_object, write_atomic, write_json_atomic
 from .journal import read_journal
 from .names import (
-    AGENTS,
     COMPLETE_SUB,
     DATASET_FILE,
     DISCARDED,
@@ -32,6 +31,7 @@ from .names import (
     PARTIAL_SUB,
     PARTIAL_TRIAL,
     READABLE_VERSIONS,
+    RECORDED_AGENTS,
     TRIAL_FILE,
     TRIAL_NAME,
     TRIAL_STATUSES,
@@ -53,8 +53,9 @@ from .trial_writer import SubTrialWriter, TrialWriter
 from .writer import DatasetWriter, check_destination
 
 __all__ = [
-    "AGENTS", "COMPLETE_SUB", "DATASET_FILE", "DISCARDED", "FORMAT", "FRAMES_FILE", "INTERRUPTED_SUB", "JOURNAL_FILE",
+    "COMPLETE_SUB", "DATASET_FILE", "DISCARDED", "FORMAT", "FRAMES_FILE", "INTERRUPTED_SUB", "JOURNAL_FILE",
     "LOCK_FILE", "MAX_PAIRS", "MIN_OPENING_STEPS", "PARTIAL_SUB", "PARTIAL_TRIAL", "READABLE_VERSIONS",
+    "RECORDED_AGENTS",
     "SLIP_TOLERANCE_MM", "TRIAL_FILE", "TRIAL_NAME", "TRIAL_STATUSES", "VERSION", "Dataset", "DatasetWriter",
     "FrameRecord", "IndexEntry", "SubTrial", "SubTrialEntry", "SubTrialHeader", "SubTrialRecord", "SubTrialWriter",
     "SubTrialKind", "SubTrialStatus", "TrialStatus",

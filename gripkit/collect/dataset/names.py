@@ -7,8 +7,9 @@ import re
 from enum import StrEnum
 
 FORMAT = "gripkit-slippage"
-AGENTS = 2
-"""The writer records the bi-manual rig; an imported dataset may have one agent (`gripkit.collect.letac`)."""
+RECORDED_AGENTS = 2
+"""How many agents the writer records (the bi-manual rig); an imported dataset may have one
+(`gripkit.collect.letac`). Not `gripkit.drivers.agents.AGENTS`, the agents' numbers (1, 2)."""
 VERSION = 3
 READABLE_VERSIONS = (1, 2, 3)
 """Format 1 stored each gripper's own final opening as its label, format 2 the slippage opening S as every

@@ -20,13 +20,13 @@ from .fsio import read_json, read_json_object
 from .journal import read_journal
 from .links import first_link_leaving
 from .names import (
-    AGENTS,
     DATASET_FILE,
     FORMAT,
     FRAMES_FILE,
     JOURNAL_FILE,
     PARTIAL_SUB,
     READABLE_VERSIONS,
+    RECORDED_AGENTS,
     TRIAL_FILE,
     SubTrialStatus,
     TrialStatus,
@@ -63,7 +63,8 @@ class SubTrial:
         self.meta: dict[str, Any] = meta
         self.status = str(meta.get("status"))
         self.active_agent = meta.get("active_agent")
-        self.agents = self.frames[0].agents if self.frames else agent_count(trial.dataset.meta.get("rig")) or AGENTS
+        recorded = agent_count(trial.dataset.meta.get("rig")) or RECORDED_AGENTS
+        self.agents = self.frames[0].agents if self.frames else recorded
         labels = meta.get("labels_mm")
         try:
             self.index = int(meta.get("sub_trial") or sub_trial_index(path.name) or 0)

@@ -17,7 +17,7 @@ from ...clock import Clock
 from .. import labels as _labels
 from ..frame_record import FrameRecord
 from ..protocol import Protocol
-from .names import AGENTS, FORMAT, VERSION, SubTrialStatus, TrialStatus, trial_folder_name, trial_number
+from .names import FORMAT, RECORDED_AGENTS, VERSION, SubTrialStatus, TrialStatus, trial_folder_name, trial_number
 
 
 def utc_now() -> str:
@@ -207,7 +207,7 @@ class SubTrialRecord:
         empty = material == _labels.EMPTY_MATERIAL
         return cls(
             header=header, status=SubTrialStatus.COMPLETE, interruption=None, frames=tuple(frames),
-            labels_mm=_labels.sub_trial_labels_mm(material, slip_opening_mm, AGENTS),
+            labels_mm=_labels.sub_trial_labels_mm(material, slip_opening_mm, RECORDED_AGENTS),
             target_rule=rule["target_rule"],
             empty_target_displacement_mm=rule.get("empty_target_displacement_mm"),
             targets_mm=tuple(tuple(float(t) for t in row) for row in targets),

@@ -20,11 +20,11 @@ from .folders import free_interrupted_name
 from .fsio import fsync_dir, io_error, write_atomic, write_json_atomic
 from .journal import start_journal
 from .names import (
-    AGENTS,
     FRAMES_FILE,
     JOURNAL_FILE,
     MAX_PAIRS,
     MIN_OPENING_STEPS,
+    RECORDED_AGENTS,
     TRIAL_FILE,
     SubTrialStatus,
     TrialStatus,
@@ -64,8 +64,8 @@ class SubTrialWriter:
             raise self._sink.error
         if record.index != self._count:
             raise DataError(f"{self.path}: frame index {record.index} out of order, expected {self._count}")
-        record.check(AGENTS)
-        if len(images_rgb) != AGENTS:
+        record.check(RECORDED_AGENTS)
+        if len(images_rgb) != RECORDED_AGENTS:
             raise DataError(f"{self.path}: a pair holds two images (sensor 1, sensor 2), got {len(images_rgb)}")
         images = tuple(check_image(image, f"sensor {a} image") for a, image in enumerate(images_rgb, start=1))
         if images[0].shape != images[1].shape:
