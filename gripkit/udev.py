@@ -76,17 +76,20 @@ def discovered(sysfs_root: Path = Path("/sys"), dev_root: Path = Path("/dev")) -
     return udev_rules(adapters, [(s.serial, str(s.path)) for s in sensors])
 
 
-def write_rules(text: str, path: Path, *, force: bool, euid: int | None = None) -> None:
-    """Write the rules file; the system's rules folder needs root, which is said in one line with both ways
-    out (sudo, or `--out` somewhere else) rather than as a permission traceback."""
-    from .commands._outputs import check_output_file
-
+def check_rules_path(path: Path, *, euid: int | None = None) -> None:
+    """The system's rules folder needs root, which is said in one line with both ways out (sudo, or another
+    file) rather than as a permission traceback."""
     euid = os.geteuid() if euid is None else euid
     needs_root = path.resolve().is_relative_to("/etc")
     if needs_root and euid != 0:
         raise UsageError(f"writing {path} needs root: rerun with sudo (`sudo gripkit setup udev`) "
                          "or write the rules elsewhere with --out FILE")
-    check_output_file(path, "--out", force=force)
+
+
+def write_rules(text: str, path: Path, *, force: bool, euid: int | None = None) -> None:
+    """Write the rules file atomically, replacing one there only with `force` (the command checks its --out
+    first, in its own words)."""
+    check_rules_path(path, euid=euid)
     if not os.access(path.parent, os.W_OK):  # the temporary file beside it could not be made
         raise UsageError(f"cannot write {path}: permission denied; rerun with sudo or choose another --out FILE")
     write_text(path, text, overwrite=force, error=UsageError)

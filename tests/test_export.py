@@ -221,7 +221,8 @@ def test_cli_export_writes_refuses_and_forces(root: Path, tmp_path: Path) -> Non
     out = tmp_path / "rm.hdf5"
     result = gripkit("dataset", "export", root, "--format", "robomimic", "--out", out, "--seed", "2")
     assert result.returncode == 0, result.stderr
-    assert result.stdout == f"exported 17 episodes (85 frames, 13 train / 4 valid) of {root} as robomimic into {out}\n"
+    # one of the two wood trials and one of the two foam trials validate (4 sub-trials each); `empty` has one trial
+    assert result.stdout == f"exported 17 episodes (85 frames, 9 train / 8 valid) of {root} as robomimic into {out}\n"
     before = out.read_bytes()
     again = gripkit("dataset", "export", root, "--format", "robomimic", "--out", out)
     assert again.returncode == 2 and again.stdout == ""

@@ -42,7 +42,7 @@ def test_the_system_rules_folder_needs_root_and_says_both_ways_out(tmp_path: Pat
     target = tmp_path / "99-gripkit.rules"
     write_rules("rules\n", target, force=False, euid=1000)
     assert target.read_text() == "rules\n"
-    with pytest.raises(UsageError, match="already exists; pass --force"):
+    with pytest.raises(UsageError, match=f"cannot write {target}: it already exists"):
         write_rules("new\n", target, force=False, euid=1000)
     write_rules("new\n", target, force=True, euid=1000)
     assert target.read_text() == "new\n"

@@ -24,3 +24,28 @@ def check_output_file(path: Path, option: str, *, force: bool, suffix: str | Non
         raise UsageError(f"{option} {path}: folder {path.parent} does not exist (gripkit does not create it)")
     if (path.exists() or path.is_symlink()) and not force:
         raise UsageError(f"{option} {path} already exists; pass --force to overwrite it")
+
+
+def check_dpi(dpi: int, option: str = "--dpi") -> None:
+    from ..figures import DPI_RANGE
+    from ._numbers import check_range
+
+    check_range(option, dpi, *DPI_RANGE, "dpi", integer=True)
+
+
+def check_plot_file(path: Path, option: str, *, force: bool) -> None:
+    """Everything that would stop the figure being written, checked before any work: the extension, the
+    folder, an existing file without `force`, a path that cannot be opened for writing, and matplotlib."""
+    from ..figures import plot_format, require_matplotlib
+
+    plot_format(path, option)
+    check_output_file(path, option, force=force)
+    existed = path.exists()
+    try:
+        with open(path, "ab"):
+            pass
+    except OSError as exc:
+        raise UsageError(f"{option} {path} cannot be written: {exc.strerror or exc}") from None
+    if not existed:
+        path.unlink(missing_ok=True)
+    require_matplotlib()

@@ -114,7 +114,7 @@ def _demo_predictions(recorded: Trial) -> TrialPredictions | None:
 
 def _check_plot_path(plot: Path, force: bool, dpi: int) -> None:
     """Refuse a --plot that could not be written before any frame is encoded or any gripper moves."""
-    from ..figures import check_dpi, check_plot_file
+    from ._outputs import check_dpi, check_plot_file
 
     check_dpi(dpi)
     check_plot_file(plot, "--plot", force=force)

@@ -22,13 +22,16 @@ def setup_udev(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing rules file."),
 ) -> None:
     """FTDI latency timer 1 ms, and /dev/gripkit-gripper-SERIAL and /dev/gripkit-mini-SERIAL links."""
-    from ..udev import RELOAD, RULES_FILE, discovered, gripper_link, write_rules
+    from ..udev import RELOAD, RULES_FILE, check_rules_path, discovered, gripper_link, write_rules
+    from ._outputs import check_output_file
 
     text = discovered()
     if dry_run:
         typer.echo(text, nl=False)
         return
     path = out or RULES_FILE
+    check_rules_path(path)
+    check_output_file(path, "--out", force=force)
     write_rules(text, path, force=force)
     typer.echo(f"wrote {path}")
     if out is None:

@@ -8,13 +8,11 @@ from .output import (
     DPI_RANGE,
     FORMATS,
     INSTALL_HINT,
-    check_dpi,
-    check_plot_file,
     new_figure,
     plot_format,
     require_matplotlib,
     save_figure,
 )
 
-__all__ = ["DEFAULT_DPI", "DPI_RANGE", "FORMATS", "INSTALL_HINT", "check_dpi", "check_plot_file", "new_figure",
+__all__ = ["DEFAULT_DPI", "DPI_RANGE", "FORMATS", "INSTALL_HINT", "new_figure",
            "plot_format", "require_matplotlib", "save_figure"]

@@ -51,36 +51,14 @@ def plot_format(path: Path, option: str = "plot file") -> str:
     return fmt
 
 
-def check_dpi(dpi: int, option: str = "--dpi") -> None:
-    from ..commands._numbers import check_range
-
-    check_range(option, dpi, *DPI_RANGE, "dpi", integer=True)
-
-
-def check_plot_file(path: Path, option: str, *, force: bool) -> None:
-    """Everything that would stop the figure being written, checked before any work: the extension, the
-    folder, an existing file without `force`, a path that cannot be opened for writing, and matplotlib."""
-    from ..commands._outputs import check_output_file
-
-    plot_format(path, option)
-    check_output_file(path, option, force=force)
-    existed = path.exists()
-    try:
-        with open(path, "ab"):
-            pass
-    except OSError as exc:
-        raise UsageError(f"{option} {path} cannot be written: {exc.strerror or exc}") from None
-    if not existed:
-        path.unlink(missing_ok=True)
-    require_matplotlib()
-
-
 def save_figure(figure: Figure, path: Path, *, dpi: int = DEFAULT_DPI) -> Path:
     """Write the figure in the format its extension names, atomically: a full disk or a Ctrl-C never leaves
     half a file where an old figure was. Dates are left out of PDF and SVG so the same data gives the same file."""
     path = Path(path)
     fmt = plot_format(path)
-    check_dpi(dpi, "dpi")
+    low, high = DPI_RANGE
+    if isinstance(dpi, bool) or not isinstance(dpi, int) or not low <= dpi <= high:
+        raise UsageError(f"cannot write plot {path}: dpi {dpi!r} is not a whole number in {low}..{high}")
     if not path.parent.is_dir():
         raise UsageError(f"cannot write plot {path}: folder {path.parent} does not exist")
     metadata = {"png": {"Software": None}, "pdf": {"CreationDate": None}, "svg": {"Date": None}}[fmt]
