@@ -71,3 +71,15 @@ def test_rigs_are_assembled_in_one_place() -> None:
         if name not in sim_builders and _calls(path, {"build_sim_rig"}):
             misplaced.append(f"{name} calls build_sim_rig")
     assert not misplaced, sorted(misplaced)
+
+
+def test_no_library_module_imports_the_cli() -> None:
+    """The CLI depends on the library, never the reverse: only cli.py and commands/ import gripkit.commands."""
+    upward = {
+        f"{module_name(path)} imports {module}"
+        for path in PACKAGE.rglob("*.py")
+        if not _within(module_name(path), "gripkit.commands", "gripkit.cli")
+        for module in imports(path)
+        if _within(module, "gripkit.commands")
+    }
+    assert not upward, sorted(upward)
