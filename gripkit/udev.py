@@ -90,6 +90,6 @@ def write_rules(text: str, path: Path, *, force: bool, euid: int | None = None) 
     """Write the rules file atomically, replacing one there only with `force` (the command checks its --out
     first, in its own words)."""
     check_rules_path(path, euid=euid)
-    if not os.access(path.parent, os.W_OK):  # the temporary file beside it could not be made
+    if path.parent.is_dir() and not os.access(path.parent, os.W_OK):  # no temporary file could be made beside it
         raise UsageError(f"cannot write {path}: permission denied; rerun with sudo or choose another --out FILE")
     write_text(path, text, overwrite=force, error=UsageError)

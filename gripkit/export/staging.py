@@ -11,6 +11,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from ..atomic import fsync_folder, write_failed
 from ..collect.dataset.lock import OutputLock
 from ..errors import DataError, UsageError
 from ..interrupts import check_stop
@@ -70,8 +71,9 @@ def _staged(out: Path, force: bool) -> Iterator[Path]:
             if aside:
                 os.replace(old, out)  # the new export could not take its place: the old one keeps it
             raise
+        fsync_folder(out.parent)  # the rename survives a power loss
     except OSError as exc:
-        raise DataError(f"cannot write {out}: {exc.strerror or exc}") from None
+        raise write_failed(out, exc) from None
     finally:
         _remove(tmp)
         _remove(old)
