@@ -137,6 +137,7 @@ class TrialSummary:
 
 
 def summarise(dataset_root, names: list[str], warnings: dict[str, list[str]]) -> list[TrialSummary]:  # noqa: ANN001
+    from ..collect.dataset import SubTrialStatus
     from ..collect.dataset.reader import open_dataset
 
     dataset = open_dataset(dataset_root)
@@ -150,7 +151,7 @@ def summarise(dataset_root, names: list[str], warnings: dict[str, list[str]]) ->
             status=trial.status,
             initial_width_mm=float(meta["initial_width_mm"]),
             slip_opening_mm=float(meta["slip_opening_mm"]),
-            sub_trials_complete=sum(s.status == "complete" for s in subs),
+            sub_trials_complete=sum(s.status == SubTrialStatus.COMPLETE for s in subs),
             sub_trials=len(subs),
             pairs=sum(len(s.frames) for s in subs),
             labels_mm=tuple(s.measured_slip_opening_mm for s in subs),

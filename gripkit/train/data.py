@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..collect.dataset import reference_file_name
+from ..collect.dataset import SubTrialStatus, reference_file_name
 from ..collect.dataset.rigcheck import mm_per_count
 from ..collect.labels import TargetSettings, sub_trial_targets_mm
 from ..control.feedback import command_velocity_mm_s
@@ -159,7 +159,7 @@ def _read_folder(path: Path, settings: TargetSettings) -> tuple[Source, list[Sub
         references = _folder_references(trial, agents)
         for sub in trial.sub_trials():
             targets = sub.targets_for(settings)
-            if sub.status != "complete" or targets is None or not sub.frames:
+            if sub.status != SubTrialStatus.COMPLETE or targets is None or not sub.frames:
                 continue
             frames = sub.frames
             commanded = np.array([r.commanded_opening_mm for r in frames], dtype=np.float64)
@@ -238,7 +238,7 @@ def _pack_sub_trials(
                 continue
             at = f"{where}/{key}"
             sub = pack.group(trial, key, where)
-            if pack.attr(sub, "status", (str,), at) != "complete":
+            if pack.attr(sub, "status", (str,), at) != SubTrialStatus.COMPLETE:
                 continue
             if "target_mm" not in sub:
                 raise DataError(f"{path}: {at} has no target_mm (a pack of an older gripkit): pack the dataset again")
