@@ -15,6 +15,7 @@ import re
 from collections.abc import Sequence
 from pathlib import Path
 
+from .atomic import write_text
 from .drivers.serial_ports import UDEV_RULE as LATENCY_RULE
 from .errors import UsageError
 
@@ -75,25 +76,20 @@ def discovered(sysfs_root: Path = Path("/sys"), dev_root: Path = Path("/dev")) -
     return udev_rules(adapters, [(s.serial, str(s.path)) for s in sensors])
 
 
-def write_rules(text: str, path: Path, *, force: bool, euid: int | None = None) -> None:
-    """Write the rules file; the system's rules folder needs root, which is said in one line with both ways
-    out (sudo, or `--out` somewhere else) rather than as a permission traceback."""
-    from .commands._outputs import check_output_file
-
+def check_rules_path(path: Path, *, euid: int | None = None) -> None:
+    """The system's rules folder needs root, which is said in one line with both ways out (sudo, or another
+    file) rather than as a permission traceback."""
     euid = os.geteuid() if euid is None else euid
     needs_root = path.resolve().is_relative_to("/etc")
     if needs_root and euid != 0:
         raise UsageError(f"writing {path} needs root: rerun with sudo (`sudo gripkit setup udev`) "
                          "or write the rules elsewhere with --out FILE")
-    check_output_file(path, "--out", force=force)
-    temporary = path.with_name(f".{path.name}.partial")
-    try:
-        temporary.write_text(text, encoding="utf-8")
-        os.replace(temporary, path)
-    except PermissionError:
-        raise UsageError(f"cannot write {path}: permission denied; rerun with sudo or choose another --out FILE")\
-            from None
-    except OSError as exc:
-        raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
-    finally:
-        temporary.unlink(missing_ok=True)
+
+
+def write_rules(text: str, path: Path, *, force: bool, euid: int | None = None) -> None:
+    """Write the rules file atomically, replacing one there only with `force` (the command checks its --out
+    first, in its own words)."""
+    check_rules_path(path, euid=euid)
+    if path.parent.is_dir() and not os.access(path.parent, os.W_OK):  # no temporary file could be made beside it
+        raise UsageError(f"cannot write {path}: permission denied; rerun with sudo or choose another --out FILE")
+    write_text(path, text, overwrite=force, error=UsageError)

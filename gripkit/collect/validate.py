@@ -15,6 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from ..atomic import is_temporary
 from ..errors import ConfigError, DataError, UsageError
 from .dataset import (
     DATASET_FILE,
@@ -24,6 +25,7 @@ from .dataset import (
     READABLE_VERSIONS,
     TRIAL_FILE,
     TRIAL_NAME,
+    TrialStatus,
     trial_folder_name,
 )
 from .dataset.links import links_leaving
@@ -149,7 +151,7 @@ def _check_root_entries(ctx: Checking) -> dict[str, TrialSummary]:
                 summaries[name] = summary
         elif PARTIAL_TRIAL.match(name) and entry.is_dir():
             ctx.note(entry, "a trial being created when the collection was killed (--resume finalises it)")
-        elif name.startswith(".") and name.endswith(".tmp"):
+        elif is_temporary(name):
             ctx.note(entry, "leftover of an interrupted atomic write (the real file is intact)")
         else:
             ctx.problem(entry, "unexpected entry: not part of the dataset layout")
@@ -189,7 +191,7 @@ def _check_index(ctx: Checking, meta: dict[str, Any], summaries: dict[str, Trial
 def _check_alternation(ctx: Checking, summaries: dict[str, TrialSummary]) -> None:
     if ctx.protocol is None:
         return  # imported: no routine decided who was active first
-    complete = sorted((s for s in summaries.values() if s.status == "complete"), key=lambda s: s.number)
+    complete = sorted((s for s in summaries.values() if s.status == TrialStatus.COMPLETE), key=lambda s: s.number)
     for before, after in zip(complete, complete[1:], strict=False):
         if isinstance(before.first_active_agent, bool) or before.first_active_agent not in (1, 2):
             continue  # already reported on its own trial.json

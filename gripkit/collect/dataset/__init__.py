@@ -18,7 +18,6 @@ from ..labels import SLIP_TOLERANCE_MM, expected_slip
 from .fsio import fsync_dir, read_json, read_json_object, write_atomic, write_json_atomic
 from .journal import read_journal
 from .names import (
-    AGENTS,
     COMPLETE_SUB,
     DATASET_FILE,
     DISCARDED,
@@ -32,10 +31,14 @@ from .names import (
     PARTIAL_SUB,
     PARTIAL_TRIAL,
     READABLE_VERSIONS,
+    RECORDED_AGENTS,
     TRIAL_FILE,
     TRIAL_NAME,
     TRIAL_STATUSES,
     VERSION,
+    SubTrialKind,
+    SubTrialStatus,
+    TrialStatus,
     complete_folder_name,
     interrupted_folder_name,
     partial_folder_name,
@@ -50,10 +53,12 @@ from .trial_writer import SubTrialWriter, TrialWriter
 from .writer import DatasetWriter, check_destination
 
 __all__ = [
-    "AGENTS", "COMPLETE_SUB", "DATASET_FILE", "DISCARDED", "FORMAT", "FRAMES_FILE", "INTERRUPTED_SUB", "JOURNAL_FILE",
+    "COMPLETE_SUB", "DATASET_FILE", "DISCARDED", "FORMAT", "FRAMES_FILE", "INTERRUPTED_SUB", "JOURNAL_FILE",
     "LOCK_FILE", "MAX_PAIRS", "MIN_OPENING_STEPS", "PARTIAL_SUB", "PARTIAL_TRIAL", "READABLE_VERSIONS",
+    "RECORDED_AGENTS",
     "SLIP_TOLERANCE_MM", "TRIAL_FILE", "TRIAL_NAME", "TRIAL_STATUSES", "VERSION", "Dataset", "DatasetWriter",
     "FrameRecord", "IndexEntry", "SubTrial", "SubTrialEntry", "SubTrialHeader", "SubTrialRecord", "SubTrialWriter",
+    "SubTrialKind", "SubTrialStatus", "TrialStatus",
     "Timestamp", "Trial", "TrialRecord", "TrialWriter", "check_destination", "complete_folder_name", "encode_png",
     "expected_slip", "frame_file_name", "fsync_dir", "interrupted_folder_name", "labels_note", "load_png",
     "open_dataset", "partial_folder_name", "read_journal", "read_json", "read_json_object", "reference_file_name",

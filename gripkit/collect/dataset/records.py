@@ -17,7 +17,7 @@ from ...clock import Clock
 from .. import labels as _labels
 from ..frame_record import FrameRecord
 from ..protocol import Protocol
-from .names import AGENTS, FORMAT, VERSION, trial_folder_name, trial_number
+from .names import FORMAT, RECORDED_AGENTS, VERSION, SubTrialStatus, TrialStatus, trial_folder_name, trial_number
 
 
 def utc_now() -> str:
@@ -51,7 +51,7 @@ class SubTrialEntry:
     index: int
     folder: str
     active_agent: int
-    status: str
+    status: SubTrialStatus
 
     def to_json(self) -> dict[str, Any]:
         return {"index": self.index, "folder": self.folder, "active_agent": self.active_agent, "status": self.status}
@@ -59,7 +59,7 @@ class SubTrialEntry:
     @classmethod
     def from_json(cls, data: Any) -> SubTrialEntry:
         return cls(index=_integer(data["index"]), folder=_text(data["folder"]),
-                   active_agent=_integer(data["active_agent"]), status=_text(data["status"]))
+                   active_agent=_integer(data["active_agent"]), status=SubTrialStatus(_text(data["status"])))
 
 
 @dataclass(frozen=True)
@@ -67,25 +67,27 @@ class TrialRecord:
     """trial.json. Widths in mm: nominal (the preset's) and jittered (the ones the trial ran with). `ended` is
     None until the trial finishes (and stays None if the run was killed); status "in_progress" | "complete" |
     "interrupted" | "discarded" (a complete trial the operator rejected), `interruption` a one-line reason or
-    None, `note` the operator's one line about the trial or None (absent from files written before it existed)."""
+    None, `note` the operator's one line about the trial or None (absent from files written before it existed).
+    An imported trial (`source`: what it was converted from) has no seed, widths or times: those are null."""
 
     trial: int
     name: str
     material: str
     sim_object: str | None
-    seed: int
-    nominal_initial_width_mm: float
-    nominal_slip_opening_mm: float
-    initial_width_mm: float
-    slip_opening_mm: float
+    seed: int | None
+    nominal_initial_width_mm: float | None
+    nominal_slip_opening_mm: float | None
+    initial_width_mm: float | None
+    slip_opening_mm: float | None
     first_active_agent: int
-    started: Timestamp
+    started: Timestamp | None
     ended: Timestamp | None = None
-    status: str = "in_progress"
+    status: TrialStatus = TrialStatus.IN_PROGRESS
     interruption: str | None = None
     sub_trials: tuple[SubTrialEntry, ...] = ()
     reference_images: tuple[str, ...] = ()
     note: str | None = None
+    source: dict[str, Any] | None = None
 
     @classmethod
     def begin(cls, number: int, *, started: Timestamp, **fields: Any) -> TrialRecord:
@@ -93,18 +95,19 @@ class TrialRecord:
         return cls(trial=number, name=trial_folder_name(number), started=started, **fields)
 
     def to_json(self) -> dict[str, Any]:
-        return {
+        nominal = (self.nominal_initial_width_mm, self.nominal_slip_opening_mm)
+        data = {
             "trial": self.trial,
             "name": self.name,
             "material": self.material,
             "sim_object": self.sim_object,
             "seed": self.seed,
-            "nominal": {"initial_width_mm": self.nominal_initial_width_mm,
-                        "slip_opening_mm": self.nominal_slip_opening_mm},
+            "nominal": None if nominal == (None, None) else {"initial_width_mm": nominal[0],
+                                                              "slip_opening_mm": nominal[1]},
             "initial_width_mm": self.initial_width_mm,
             "slip_opening_mm": self.slip_opening_mm,
             "first_active_agent": self.first_active_agent,
-            "started": self.started.to_json(),
+            "started": None if self.started is None else self.started.to_json(),
             "ended": None if self.ended is None else self.ended.to_json(),
             "status": self.status,
             "interruption": self.interruption,
@@ -112,28 +115,35 @@ class TrialRecord:
             "reference_images": list(self.reference_images),
             "note": self.note,
         }
+        if self.source is not None:
+            data["source"] = self.source
+        return data
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> TrialRecord:
-        nominal = data["nominal"]
+        nominal = data["nominal"] or {"initial_width_mm": None, "slip_opening_mm": None}
+        source = data.get("source")
+        if source is not None and not isinstance(source, dict):
+            raise TypeError(f"source must be an object, got {type(source).__name__}")
         return cls(
             trial=_integer(data["trial"]),
             name=_text(data["name"]),
             material=_text(data["material"]),
             sim_object=_optional(_text, data["sim_object"]),
-            seed=_integer(data["seed"]),
-            nominal_initial_width_mm=_number(nominal["initial_width_mm"]),
-            nominal_slip_opening_mm=_number(nominal["slip_opening_mm"]),
-            initial_width_mm=_number(data["initial_width_mm"]),
-            slip_opening_mm=_number(data["slip_opening_mm"]),
+            seed=_optional(_integer, data["seed"]),
+            nominal_initial_width_mm=_optional(_number, nominal["initial_width_mm"]),
+            nominal_slip_opening_mm=_optional(_number, nominal["slip_opening_mm"]),
+            initial_width_mm=_optional(_number, data["initial_width_mm"]),
+            slip_opening_mm=_optional(_number, data["slip_opening_mm"]),
             first_active_agent=_integer(data["first_active_agent"]),
-            started=Timestamp.from_json(data["started"]),
+            started=_optional(Timestamp.from_json, data["started"]),
             ended=_optional(Timestamp.from_json, data["ended"]),
-            status=_text(data["status"]),
+            status=TrialStatus(_text(data["status"])),
             interruption=_optional(_text, data["interruption"]),
             sub_trials=tuple(SubTrialEntry.from_json(s) for s in _list(data["sub_trials"])),
             reference_images=tuple(_text(n) for n in _list(data["reference_images"])),
             note=_optional(_text, data.get("note")),
+            source=source,
         )
 
 
@@ -167,7 +177,7 @@ class SubTrialRecord:
     records the rule's margin, each agent's gripper count and how S was observed."""
 
     header: SubTrialHeader
-    status: str
+    status: SubTrialStatus
     interruption: str | None
     frames: tuple[FrameRecord, ...]
     labels_mm: dict[str, float] | None = None
@@ -196,8 +206,8 @@ class SubTrialRecord:
                                            settings=settings, mm_per_count=mm_per_count)
         empty = material == _labels.EMPTY_MATERIAL
         return cls(
-            header=header, status="complete", interruption=None, frames=tuple(frames),
-            labels_mm=_labels.sub_trial_labels_mm(material, slip_opening_mm, AGENTS),
+            header=header, status=SubTrialStatus.COMPLETE, interruption=None, frames=tuple(frames),
+            labels_mm=_labels.sub_trial_labels_mm(material, slip_opening_mm, RECORDED_AGENTS),
             target_rule=rule["target_rule"],
             empty_target_displacement_mm=rule.get("empty_target_displacement_mm"),
             targets_mm=tuple(tuple(float(t) for t in row) for row in targets),
@@ -209,7 +219,7 @@ class SubTrialRecord:
     @classmethod
     def interrupted(cls, header: SubTrialHeader, frames: list[FrameRecord], reason: str | None) -> SubTrialRecord:
         """The pairs written before a stop; never labelled (its last opening is no slippage opening)."""
-        return cls(header=header, status="interrupted", interruption=reason, frames=tuple(frames))
+        return cls(header=header, status=SubTrialStatus.INTERRUPTED, interruption=reason, frames=tuple(frames))
 
     @property
     def target_settings(self) -> _labels.TargetSettings | None:
@@ -255,7 +265,7 @@ class SubTrialRecord:
         counts = data.get("mm_per_count")
         return cls(
             header=SubTrialHeader.from_json(data),
-            status=_text(data["status"]),
+            status=SubTrialStatus(_text(data["status"])),
             interruption=_optional(_text, data["interruption"]),
             frames=tuple(FrameRecord.from_json(f) for f in raw_frames),
             labels_mm=labels,
@@ -274,7 +284,7 @@ class IndexEntry:
 
     name: str
     material: str
-    status: str
+    status: TrialStatus
     sub_trials: int
 
     @classmethod
