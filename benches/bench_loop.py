@@ -31,8 +31,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from gripkit.clock import RealClock  # noqa: E402
-from gripkit.control.baselines import make_controller  # noqa: E402
+from gripkit.control.defaults import ControllerKind  # noqa: E402
 from gripkit.control.demo_weights import init_weights  # noqa: E402
+from gripkit.control.factory import make_controller  # noqa: E402
 from gripkit.control.learned import LearnedMPCController  # noqa: E402
 from gripkit.control.loop import LatencyStats, run_closed_loop  # noqa: E402
 from gripkit.sim.rig import build_sim_rig  # noqa: E402
@@ -72,7 +73,7 @@ def run(rate_hz: float, with_encoder: bool, duration_s: float) -> Row:
     rig = build_sim_rig(OBJECT, clock=RealClock(), seed=1)  # the wall clock: ticks take their real time
     try:
         bundle = replace(init_weights("two-agent"), dt=1.0 / rate_hz)
-        controller = make_controller("two-agent", weights=bundle, limits=[g.limits for g in rig.grippers])
+        controller = make_controller(ControllerKind.TWO_AGENT, weights=bundle, limits=[g.limits for g in rig.grippers])
         assert isinstance(controller, LearnedMPCController)
         if not with_encoder:
             controller.encoder = FixedEmbedding(2, bundle.embedding_size)

@@ -29,8 +29,9 @@ from _timing import p99, timed  # noqa: E402
 from bench_loop import FixedEmbedding  # noqa: E402
 
 from gripkit.clock import RealClock  # noqa: E402
-from gripkit.control.baselines import make_controller  # noqa: E402
+from gripkit.control.defaults import ControllerKind  # noqa: E402
 from gripkit.control.demo_weights import init_weights  # noqa: E402
+from gripkit.control.factory import make_controller  # noqa: E402
 from gripkit.control.learned import LearnedMPCController  # noqa: E402
 from gripkit.control.loop import run_closed_loop  # noqa: E402
 from gripkit.control.loop.pair import BothGrippers  # noqa: E402
@@ -63,7 +64,7 @@ def loop(parallel: bool, seconds: float) -> tuple[list[float], list[float], int]
     rig = build_sim_rig("wood_block", clock=RealClock(), seed=1)
     try:
         bundle = replace(init_weights("two-agent"), dt=0.04)
-        controller = make_controller("two-agent", weights=bundle, limits=[g.limits for g in rig.grippers])
+        controller = make_controller(ControllerKind.TWO_AGENT, weights=bundle, limits=[g.limits for g in rig.grippers])
         assert isinstance(controller, LearnedMPCController)
         controller.encoder = FixedEmbedding(2, bundle.embedding_size)
         records = []

@@ -14,13 +14,14 @@ from gripkit.control.baselines import (
     LETAC_AREA_SCALE,
     ContactAreaMPC,
     ContactAreaPD,
-    make_controller,
     rescaled_constants,
 )
 from gripkit.control.contact_area import contact_area_px, contact_mask
+from gripkit.control.defaults import ControllerKind
 from gripkit.control.demo_encoder import demo_encoder_onnx
 from gripkit.control.demo_weights import init_weights
 from gripkit.control.encoder import TactileEncoder
+from gripkit.control.factory import make_controller
 from gripkit.control.learned import LearnedMPCController
 from gripkit.control.mpc import TactileMPC
 from gripkit.control.opening import OpeningController
@@ -216,19 +217,20 @@ def test_learned_controller_stays_inside_gripper_limits() -> None:
 def test_make_controller_builds_every_kind_behind_one_interface(reference: np.ndarray) -> None:
     two, single = init_weights("two-agent"), init_weights("single")
     frames = [teal(seed=17), teal(seed=18)]
-    for kind, weights in (("two-agent", two), ("single", single), ("pd", None), ("model-mpc", two)):
+    kinds = ControllerKind
+    for kind, weights in ((kinds.TWO_AGENT, two), (kinds.SINGLE, single), (kinds.PD, None), (kinds.MODEL_MPC, two)):
         controller = make_controller(kind, weights=weights, references=[reference, reference])
         assert isinstance(controller, OpeningController)
         assert controller.name == kind and controller.dt == pytest.approx(0.1)
         targets = controller.step(frames, np.array([50.0, 50.0]), np.zeros(2))
         assert targets.shape == (2,) and (targets < 50.0).all()  # no contact: every controller closes
     with pytest.raises(ConfigError, match="needs single weights"):
-        make_controller("single", weights=two)
+        make_controller(kinds.SINGLE, weights=two)
     with pytest.raises(ConfigError, match="weights file"):
-        make_controller("two-agent")
+        make_controller(kinds.TWO_AGENT)
     with pytest.raises(ConfigError, match="reference"):
-        make_controller("pd")
+        make_controller(kinds.PD)
     with pytest.raises(ConfigError, match="run the loop at 10 Hz"):
-        make_controller("two-agent", weights=two, dt_s=0.04)
-    with pytest.raises(UsageError, match="unknown controller"):
-        make_controller("bang-bang")
+        make_controller(kinds.TWO_AGENT, weights=two, dt_s=0.04)
+    with pytest.raises(UsageError, match="--controller 'bang-bang' is not one of two-agent, single, pd, model-mpc"):
+        ControllerKind.parse("bang-bang")

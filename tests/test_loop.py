@@ -17,9 +17,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gripkit.control.baselines import LearnedMPCController, make_controller
+from gripkit.control.defaults import ControllerKind
 from gripkit.control.demo_weights import init_weights
 from gripkit.control.encoder import TactileEncoder
+from gripkit.control.factory import make_controller
+from gripkit.control.learned import LearnedMPCController
 from gripkit.control.loop import (
     ControlLoopError,
     GraspCriteria,
@@ -131,9 +133,9 @@ class Scripted:
         return targets
 
 
-def learned(kind: str, rig: Rig) -> LearnedMPCController:
+def learned(kind: ControllerKind, rig: Rig) -> LearnedMPCController:
     """The learned controller of a `weights init` bundle, bounded by the rig's limits (as run-controller builds it)."""
-    return make_controller(kind, weights=init_weights(kind), limits=[g.limits for g in rig.grippers])
+    return make_controller(ControllerKind(kind), weights=init_weights(kind), limits=[g.limits for g in rig.grippers])
 
 
 def on_tick_at(tick: int, action: Callable[[], None]) -> Callable[[TickRecord], None]:
@@ -145,13 +147,13 @@ def on_tick_at(tick: int, action: Callable[[], None]) -> Callable[[TickRecord], 
 
 
 # --------------------------------------------------------------------------- every controller
-@pytest.mark.parametrize("kind", ["two-agent", "single", "pd", "model-mpc"])
+@pytest.mark.parametrize("kind", list(ControllerKind))
 def test_each_controller_runs_logs_every_tick_and_stays_inside_limits(
-    kind: str, make_rig: Callable[..., Rig], tmp_path: Path
+    kind: ControllerKind, make_rig: Callable[..., Rig], tmp_path: Path
 ) -> None:
     rig = make_rig()
     limits = [g.limits for g in rig.grippers]
-    if kind in ("two-agent", "single"):
+    if kind.learned:
         controller: Any = learned(kind, rig)
         rate = 10.0
     else:
@@ -563,7 +565,7 @@ def test_an_approach_that_touches_nothing_ends_at_the_safe_minimum(
     rig = make_rig("empty")
     log = tmp_path / "nothing.jsonl"
     result = run_closed_loop(
-        rig, lambda refs: make_controller("pd", references=refs, dt_s=0.04), duration_s=HOLD_S,
+        rig, lambda refs: make_controller(ControllerKind.PD, references=refs, dt_s=0.04), duration_s=HOLD_S,
         start_width_mm=12.0, log=log,
     )
     assert not result.success and not result.stable_grasp and result.ticks == 0

@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 
 from gripkit.clock import SimClock
-from gripkit.control.baselines import make_controller
+from gripkit.control.defaults import ControllerKind
 from gripkit.control.demo_weights import init_weights
+from gripkit.control.factory import make_controller
 from gripkit.control.loop import ControlLoopError, Ending, GraspCriteria, LoopSettings, Outcome, Phase
 from gripkit.control.loop.judge import GraspJudge, verdict
 from gripkit.control.loop.schedule import TickGrid
@@ -218,7 +219,7 @@ class Wall:
 
 
 def test_the_learned_controller_step_returns_its_targets_plan_and_encode_time() -> None:
-    controller = make_controller("two-agent", weights=init_weights("two-agent"))
+    controller = make_controller(ControllerKind.TWO_AGENT, weights=init_weights("two-agent"))
     with ControllerStep(controller, wall=Wall()) as step:
         out = step(BLANK, np.array([40.0, 40.0]), np.zeros(2))
         assert out.encode_s == 1.0, "one encoder call, timed"
@@ -230,7 +231,7 @@ def test_the_learned_controller_step_returns_its_targets_plan_and_encode_time() 
 
 
 def test_a_baseline_step_times_its_contact_areas_and_a_pd_has_no_plan() -> None:
-    pd = make_controller("pd", references=BLANK, dt_s=0.04)
+    pd = make_controller(ControllerKind.PD, references=BLANK, dt_s=0.04)
     with ControllerStep(pd, wall=Wall()) as step:
         out = step(BLANK, np.array([40.0, 40.0]), np.zeros(2))
     assert out.encode_s == 1.0 and out.plan_mm is None and out.targets_mm.shape == (2,)

@@ -75,10 +75,11 @@ def test_a_bundle_says_what_its_encoder_takes(difference: Path, tmp_path: Path) 
 
 
 def test_the_loop_hands_the_references_to_a_learned_controller_that_asks(difference: Path) -> None:
-    from gripkit.control.baselines import make_controller
+    from gripkit.control.defaults import ControllerKind
+    from gripkit.control.factory import make_controller
     from gripkit.control.loop.step import build_controller
 
-    controller = make_controller("two-agent", weights=load_weights(difference))
+    controller = make_controller(ControllerKind.TWO_AGENT, weights=load_weights(difference))
     references = [np.full((240, 320, 3), 100, np.uint8)] * 2
     assert build_controller(controller, references) is controller
     targets = controller.step(references, np.array([30.0, 30.0]), np.zeros(2))

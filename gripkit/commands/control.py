@@ -24,11 +24,10 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from ..control.defaults import (
-    CONTROLLERS,
     DEFAULT_APPROACH_SPEED_MM_S,
     DEFAULT_GRASP_TIMEOUT_S,
     DEFAULT_HOLD_S,
-    LEARNED,
+    ControllerKind,
 )
 from .view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
 
@@ -114,8 +113,7 @@ def run_controller(
     if old_duration is not None:
         _log.warning("--duration is now --hold (the name evaluate uses); the old name goes in the next release")
         duration = old_duration
-    if controller not in CONTROLLERS:
-        raise UsageError(f"--controller {controller!r} is not one of {', '.join(CONTROLLERS)}")
+    kind = ControllerKind.parse(controller)
     if sim_object is not None and sim:
         from ._names import object_name
 
@@ -133,20 +131,20 @@ def run_controller(
     if frame_latency_ms and not sim:
         raise UsageError("--frame-latency-ms needs --sim (a real sensor has its own latency)")
     check("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)
-    if rate is not None and controller in LEARNED:
-        raise UsageError(f"--rate is for the baselines; a {controller} controller runs at its weights' 1/dt")
+    if rate is not None and kind.learned:
+        raise UsageError(f"--rate is for the baselines; a {kind} controller runs at its weights' 1/dt")
     check("--rate", rate, LOOP_RATE_HZ)
     for option, value, span in (("--hold", duration, HOLD_S), ("--grasp-timeout", grasp_timeout, WAIT_S),
                                 ("--start-width", start_width, WIDTH_MM), ("--seed", seed, SEED)):
         check(option, value, span)
     if not approach_speed >= 0:
         raise UsageError(f"--approach-speed must be >= 0 mm/s (0: no approach), got {approach_speed:g}")
-    if weights is None and controller in LEARNED and sim:
+    if weights is None and kind.learned and sim:
         from ..control.shipped import announce_demo, demo_weights_path
 
-        weights = demo_weights_path(controller)
-        announce_demo([controller])
-    bundle = _load_weights(weights, controller)
+        weights = demo_weights_path(kind)
+        announce_demo([kind])
+    bundle = _load_weights(weights, kind)
     if bundle is not None and not sim and bundle.model_card.get("simulated_data"):
         _log.warning(f"{weights} was trained on simulated frames only; on a real rig it sees images it never "
                     "learnt from (train on frames from this rig)")
@@ -160,7 +158,7 @@ def run_controller(
     if sim:
         assert sim_object is not None
         judged = _run_simulated(
-            controller, weights, bundle, sim_object, seed=seed, vary=vary, catalog=catalog, hold_s=duration,
+            kind, weights, bundle, sim_object, seed=seed, vary=vary, catalog=catalog, hold_s=duration,
             grasp_timeout_s=grasp_timeout, start_width_mm=start_width, approach_speed_mm_s=approach_speed,
             frame_latency_ms=frame_latency_ms, plan_box=not no_box, realtime=realtime, log=log, meta=meta,
             progress=progress, view_target=view_target, rate_hz=rate,
@@ -174,9 +172,9 @@ def run_controller(
             try:
                 rig.check_ready()
                 rig.check_speed(approach_speed, "--approach-speed")  # refused, not clamped
-                if bundle is not None and controller == "two-agent":
+                if bundle is not None and kind is ControllerKind.TWO_AGENT:
                     _check_agent_order(bundle, rig)
-                chosen = _controller_for(controller, bundle, rig, rate)
+                chosen = _controller_for(kind, bundle, rig, rate)
                 with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
                     result = run_loop(
                         rig, chosen,
@@ -195,7 +193,7 @@ def run_controller(
         raise typer.Exit(int(code))
 
 
-def _run_simulated(controller, weights, bundle, sim_object, *, seed, vary, catalog, hold_s, grasp_timeout_s,  # noqa: ANN001, ANN202
+def _run_simulated(kind, weights, bundle, sim_object, *, seed, vary, catalog, hold_s, grasp_timeout_s,  # noqa: ANN001, ANN202
                    start_width_mm, approach_speed_mm_s, frame_latency_ms, plan_box, realtime, log, meta, progress,
                    view_target, rate_hz):
     """One evaluation run of the object (the world's verdict), with this command's log, progress and live view."""
@@ -208,7 +206,7 @@ def _run_simulated(controller, weights, bundle, sim_object, *, seed, vary, catal
 
     catalog_for(catalog).get(sim_object)  # an unknown object or a bad catalog is refused before anything starts
     spec = RunSpec(
-        object_name=sim_object, controller=controller, index=0, seed=seed, parts=parse_vary(vary), hold_s=hold_s,
+        object_name=sim_object, controller=kind, index=0, seed=seed, parts=parse_vary(vary), hold_s=hold_s,
         grasp_timeout_s=grasp_timeout_s, weights_path=str(weights) if weights else None,
         frame_latency_s=frame_latency_ms / 1000.0, plan_box=plan_box,
         catalog_path=None if catalog is None else str(catalog), start_width_mm=start_width_mm,
@@ -219,7 +217,7 @@ def _run_simulated(controller, weights, bundle, sim_object, *, seed, vary, catal
         rig.check_ready()
         if approach_speed_mm_s is not None:
             rig.check_speed(approach_speed_mm_s, "--approach-speed")  # refused, not clamped
-        if bundle is not None and controller == "two-agent":
+        if bundle is not None and kind is ControllerKind.TWO_AGENT:
             _check_agent_order(bundle, rig)
         with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
             return start(None if view is None else view.on_frames)
@@ -291,14 +289,14 @@ def run_exit_code(result) -> RunExit:  # noqa: ANN001 - LoopResult, imported laz
     }[result.ending]
 
 
-def _load_weights(path: Path | None, controller: str):  # noqa: ANN202 - WeightsBundle, imported lazily
+def _load_weights(path: Path | None, kind: ControllerKind):  # noqa: ANN202 - WeightsBundle, imported lazily
     """The checked weights bundle, or None; the learned controllers refuse to run without one."""
     from ..control.weights import load_weights
     from ..errors import ConfigError
 
     if path is None:
-        if controller in LEARNED:
-            raise ConfigError(f"controller {controller!r} needs a weights file on a real rig: pass --weights W.npz "
+        if kind.learned:
+            raise ConfigError(f"controller {kind.value!r} needs a weights file on a real rig: pass --weights W.npz "
                               "(the shipped demo weights are trained on simulated frames and run only with --sim)")
         return None
     return load_weights(path)
@@ -322,21 +320,14 @@ def _check_agent_order(bundle, rig) -> None:  # noqa: ANN001
                 f"{', '.join(present)} (sensors differ: expect a different tactile appearance)")
 
 
-def _controller_for(kind: str, bundle, rig, rate: float | None):  # noqa: ANN001, ANN202
-    """A learned controller built now (its MPC bounded by the rig's limits), or a baseline factory that
-    gets the no-contact references once the loop has taken them."""
-    from ..control.baselines import make_controller
-    from ..control.loop import BASELINE_RATE_HZ
+def _controller_for(kind: ControllerKind, bundle, rig, rate: float | None):  # noqa: ANN001, ANN202
+    """The library's controller for the rig (`controller_for`), warning when this machine encodes too slowly."""
+    from ..control.factory import controller_for
 
-    limits = [g.limits for g in rig.grippers]
-    if kind in LEARNED:
-        learned = make_controller(kind, weights=bundle, limits=limits)
-        _warn_if_encoder_slow(learned.encoder, bundle.dt)
-        return learned
-    if rate is None:
-        rate = 1.0 / bundle.dt if bundle is not None else BASELINE_RATE_HZ
-    period = 1.0 / rate
-    return lambda references: make_controller(kind, references=references, limits=limits, dt_s=period)
+    chosen = controller_for(kind, weights=bundle, limits=[g.limits for g in rig.grippers], rate_hz=rate)
+    if kind.learned:
+        _warn_if_encoder_slow(chosen.encoder, bundle.dt)
+    return chosen
 
 
 ENCODER_SHARE_OF_PERIOD = 0.5

@@ -58,7 +58,7 @@ def evaluate(
     force: bool = typer.Option(False, "--force", help="Overwrite existing --markdown / --traces files."),
 ) -> None:
     """Grasp-and-hold runs of each controller on each object on the simulated rig; success by the world's truth."""
-    from ..control.defaults import LEARNED
+    from ..control.defaults import LEARNED, ControllerKind
     from ..control.shipped import announce_demo, demo_weights_path
     from ..errors import Interrupted
     from ..evaluate.plan import Settings, check_weights, make_specs, parse_controllers, parse_names
@@ -75,7 +75,7 @@ def evaluate(
     objects = object_names(objects, catalog)
     catalog_names = [name for name, obj in catalog_for(catalog).objects.items() if not obj.is_empty]
     chosen = parse_controllers(controllers)
-    given = {"two-agent": weights, "single": single_weights}
+    given = {ControllerKind.TWO_AGENT: weights, ControllerKind.SINGLE: single_weights}
     demo = [kind for kind in LEARNED if kind in chosen and given[kind] is None]
     given.update({kind: demo_weights_path(kind) for kind in demo})
     settings = Settings(

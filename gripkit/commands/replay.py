@@ -99,12 +99,13 @@ def _demo_predictions(recorded: Trial) -> TrialPredictions | None:
     """A trial recorded on the simulated rig is run through the shipped demo weights when none are given (a
     trial from a real rig is not: they were trained on simulated frames). They are an extra here, so a trial
     they cannot run over is still summarised, with a warning."""
+    from ..control.defaults import ControllerKind
     from ..control.shipped import announce_demo, demo_weights_path
     from ..errors import GripkitError
     from ..replay import predict_over_trial
 
-    path = demo_weights_path("two-agent")  # the simulated rig always has both agents
-    announce_demo(["two-agent"])
+    path = demo_weights_path(ControllerKind.TWO_AGENT)  # the simulated rig always has both agents
+    announce_demo([ControllerKind.TWO_AGENT])
     try:
         return predict_over_trial(recorded, path)
     except GripkitError as exc:
@@ -183,6 +184,8 @@ def _print(
     from rich.console import Console
     from rich.table import Table
 
+    from ..control.defaults import ControllerKind
+
     errors = {row["sub_trial"]: row["mean_abs_error_mm"] for row in predictions.per_sub_trial()} if predictions else {}
     agents = recorded.dataset.agents
     who = "agent 1 / agent 2" if agents == 2 else "agent 1 (one sensor)"
@@ -217,7 +220,7 @@ def _print(
     console.print(table)
     say = lambda text: console.print(text, soft_wrap=True, highlight=False, markup=False)  # noqa: E731
     if predictions:
-        if predictions.kind == "two-agent":
+        if predictions.kind == ControllerKind.TWO_AGENT:
             fed = "fed " + ", ".join(f"agent {a}" for a in predictions.agent_order) + " in the bundle's order"
         else:
             fed = "run on each gripper alone"

@@ -1,5 +1,5 @@
-"""LeTac-MPC's model-based baselines, per gripper and independent of each other, and `make_controller`, which builds
-any controller by its CLI name (the common interface is `opening.py`'s, the learned controller `learned.py`'s).
+"""LeTac-MPC's model-based baselines, per gripper and independent of each other (the common interface is
+`opening.py`'s, the learned controller `learned.py`'s; every controller is built in `factory.py`).
 
 Contact area c (`contact_area.ContactArea`): the frame against the sensor's no-contact reference of the run — both
 resized to the Mini's 320×240, blurred 5×5, per-pixel largest channel difference > 15 (of 255), a 7×7
@@ -37,18 +37,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from ..drivers.base import GripperLimits
-from ..errors import ConfigError, UsageError
+from ..errors import UsageError
 from .contact_area import ContactArea
-from .encoder import TactileEncoder
-from .learned import LearnedMPCController
-from .mpc import TactileMPC
+from .defaults import ControllerKind
 from .mpc_gains import condense
-from .opening import OpeningController, check_limits, clamp_targets, per_gripper
+from .opening import check_limits, clamp_targets, per_gripper
 
 LETAC_RATE_HZ = 60.0
 LETAC_AREA_SCALE = 3.5
@@ -137,7 +134,7 @@ class ContactAreaPD(_ContactAreaBase):
     public deployments do); too little contact (c < c_ref) closes, too much opens.
     """
 
-    name = "pd"
+    name = ControllerKind.PD
     _previous: np.ndarray | None = None
     """The contact areas of the previous step (None before the first)."""
 
@@ -167,7 +164,7 @@ class ContactAreaMPC(_ContactAreaBase):
     gripper's problem, that gripper holds its current opening.
     """
 
-    name = "model-mpc"
+    name = ControllerKind.MODEL_MPC
 
     def __init__(
         self,
@@ -245,38 +242,3 @@ class ContactAreaMPC(_ContactAreaBase):
             targets[i] = predicted[0]
         self.last_plan_mm = plans
         return clamp_targets(targets, self.limits)
-
-
-def make_controller(
-    kind: str,
-    *,
-    weights: Any = None,
-    references: Sequence[np.ndarray] | None = None,
-    limits: Sequence[GripperLimits] | None = None,
-    dt_s: float | None = None,
-    grippers: int = 2,
-    encoder_threads: int = 1,
-) -> OpeningController:
-    """Build a controller by its CLI name: "two-agent" | "single" (need `weights`, a `WeightsBundle`) or
-    "pd" | "model-mpc" (need one no-contact `references` frame per sensor; `dt_s` defaults to the
-    weights' dt, else 0.1 s). A learned controller runs at its weights' dt; another `dt_s` is refused."""
-    if kind in ("two-agent", "single"):
-        if weights is None:
-            raise ConfigError(f"controller {kind!r} needs a weights file (--weights)")
-        if weights.kind != kind:
-            raise ConfigError(f"controller {kind!r} needs {kind} weights, but {weights.source} holds {weights.kind}")
-        if dt_s is not None and abs(dt_s - weights.dt) > 1e-9:
-            raise ConfigError(
-                f"{weights.source} was made for a control period of {weights.dt:g} s; "
-                f"run the loop at {1 / weights.dt:g} Hz, not {1 / dt_s:g} Hz"
-            )
-        mpc = TactileMPC(weights)
-        encoder = TactileEncoder.from_bundle(weights, threads=encoder_threads)
-        return LearnedMPCController(encoder, mpc, grippers=grippers, limits=limits)
-    if kind in ("pd", "model-mpc"):
-        if references is None:
-            raise ConfigError(f"controller {kind!r} needs each sensor's no-contact reference frame")
-        period = dt_s if dt_s is not None else (weights.dt if weights is not None else 0.1)
-        cls = ContactAreaPD if kind == "pd" else ContactAreaMPC
-        return cls(references, dt_s=period, limits=limits)
-    raise UsageError(f"unknown controller {kind!r} (use two-agent, single, pd or model-mpc)")

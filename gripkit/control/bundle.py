@@ -9,9 +9,11 @@ from typing import Any
 
 import numpy as np
 
+from .defaults import ControllerKind
 from .paper import PAPER_CONSTANTS  # noqa: F401 - read from here by the demo weights and the layer
 
-KINDS = ("single", "two-agent")
+KINDS = (ControllerKind.SINGLE, ControllerKind.TWO_AGENT)
+"""The learned kinds a weights file may hold."""
 SCALARS = ("dt", "Q_v", "Q_a", "P", "eps")
 BOUNDS = ("a_max", "v_max", "p_min", "p_max")
 TWO_AGENT_ONLY = ("C_f", "L_qc", "alpha")
@@ -77,7 +79,7 @@ class WeightsBundle:
     @property
     def agents(self) -> int:
         """1 for a single-agent bundle, 2 for a two-agent one."""
-        return 2 if self.kind == "two-agent" else 1
+        return 2 if self.kind == ControllerKind.TWO_AGENT else 1
 
     @property
     def embedding_size(self) -> int:

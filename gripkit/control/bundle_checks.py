@@ -25,6 +25,7 @@ from .bundle import (
     WeightsBundle,
 )
 from .bundle_graph import check_graph
+from .defaults import ControllerKind
 
 
 def check_bundle(b: WeightsBundle, where: str | None = None) -> None:
@@ -33,7 +34,7 @@ def check_bundle(b: WeightsBundle, where: str | None = None) -> None:
     if b.kind not in KINDS:
         raise ConfigError(f"{where}: array 'kind' is {b.kind!r}, expected one of {', '.join(KINDS)}")
     M = b.embedding_size
-    two = b.kind == "two-agent"
+    two = b.kind == ControllerKind.TWO_AGENT
     matrices = {"A_f": (b.A_f, (M,)), "L_q": (b.L_q, (M, M))}
     if two:
         if b.C_f is None or b.L_qc is None or b.alpha is None:

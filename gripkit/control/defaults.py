@@ -1,9 +1,42 @@
-"""The controllers' names and the closed loop's defaults, in a module that imports nothing: the CLI shows them
-in `--help` without loading the loop (onnxruntime, OSQP)."""
+"""The controllers' kinds and the closed loop's defaults, in a module that imports only the kernel: the CLI shows
+them in `--help` without loading the loop (onnxruntime, OSQP)."""
 
-LEARNED = ("two-agent", "single")
+from __future__ import annotations
+
+from enum import StrEnum
+
+from ..errors import UsageError
+
+
+class ControllerKind(StrEnum):
+    """Which controller runs; its value is the name the command line and the logs use."""
+
+    TWO_AGENT = "two-agent"
+    """The paper's learned two-agent MPC (needs two-agent weights)."""
+    SINGLE = "single"
+    """LeTac-MPC's learned single-agent MPC, one per gripper (needs single weights)."""
+    PD = "pd"
+    """The contact-area PD baseline."""
+    MODEL_MPC = "model-mpc"
+    """The contact-area model-based MPC baseline."""
+
+    @property
+    def learned(self) -> bool:
+        """Whether it runs a weights bundle (and so needs one)."""
+        return self in LEARNED
+
+    @classmethod
+    def parse(cls, text: str, what: str = "--controller") -> ControllerKind:
+        """The kind a command-line word names; anything else is refused in one line naming `what`."""
+        try:
+            return cls(text.strip())
+        except ValueError:
+            raise UsageError(f"{what} {text!r} is not one of {', '.join(CONTROLLERS)}") from None
+
+
+LEARNED = (ControllerKind.TWO_AGENT, ControllerKind.SINGLE)
 """The learned MPCs: they need a weights file."""
-BASELINES = ("pd", "model-mpc")
+BASELINES = (ControllerKind.PD, ControllerKind.MODEL_MPC)
 """The contact-area baselines (`gripkit.control.baselines`)."""
 CONTROLLERS = (*LEARNED, *BASELINES)
 

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..errors import ConfigError, UsageError
 from .bundle import KINDS, PAPER_CONSTANTS, WeightsBundle
+from .defaults import ControllerKind
 from .demo_encoder import demo_encoder_onnx
 
 DEMO_CONTACT_TARGET = 0.8
@@ -58,7 +59,7 @@ def init_weights(
     A_f[0] = -DEMO_CONTACT_PER_MM * dt
     L_q = np.zeros((M, M))
     L_q[0, 0] = math.sqrt(DEMO_CONTACT_WEIGHT)
-    two = kind == "two-agent"
+    two = kind == ControllerKind.TWO_AGENT
     agents = ["agent 1", "agent 2"] if two else ["agent 1"]
     card = {
         "agent_order": agents,

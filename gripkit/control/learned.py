@@ -9,6 +9,7 @@ import numpy as np
 
 from ..drivers.base import GripperLimits
 from ..errors import ConfigError, UsageError
+from .defaults import ControllerKind
 from .encoder import TactileEncoder
 from .mpc import MPCPlan, TactileMPC
 from .opening import check_limits, clamp_targets, per_gripper
@@ -38,7 +39,7 @@ class LearnedMPCController:
         if mpc.agents not in (1, grippers):
             raise ConfigError(f"a {mpc.agents}-agent MPC cannot drive {grippers} grippers")
         self.encoder, self.mpc, self.grippers, self.bounded = encoder, mpc, grippers, bounded
-        self.name = "two-agent" if mpc.agents == 2 else "single"
+        self.name = ControllerKind.TWO_AGENT if mpc.agents == 2 else ControllerKind.SINGLE
         self.dt = mpc.dt
         self.limits = check_limits(limits, grippers)
         if self.limits is not None:

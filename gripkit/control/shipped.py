@@ -12,16 +12,17 @@ from pathlib import Path
 
 from ..console import note
 from ..errors import ConfigError
+from .defaults import ControllerKind
 
 log = logging.getLogger(__name__)
 
 DEMO_DIR = Path(__file__).resolve().parent / "demo"
-DEMO_FILES = {"two-agent": "two_agent.npz", "single": "single.npz"}
+DEMO_FILES = {ControllerKind.TWO_AGENT: "two_agent.npz", ControllerKind.SINGLE: "single.npz"}
 REBUILD = "python scripts/build_demo_weights.py"
 
 
-def demo_weights_path(kind: str) -> Path:
-    """The shipped bundle of `kind` ("two-agent" or "single"); refused with one line if this install lacks it."""
+def demo_weights_path(kind: ControllerKind) -> Path:
+    """The shipped bundle of a learned `kind`; refused with one line if this install lacks it."""
     if kind not in DEMO_FILES:
         raise ConfigError(f"no demo weights of kind {kind!r} ship with gripkit (kinds: {', '.join(DEMO_FILES)})")
     path = DEMO_DIR / DEMO_FILES[kind]
@@ -31,7 +32,7 @@ def demo_weights_path(kind: str) -> Path:
     return path
 
 
-def announce_demo(kinds: list[str] | tuple[str, ...]) -> None:
+def announce_demo(kinds: list[ControllerKind] | tuple[ControllerKind, ...]) -> None:
     """The one line that says a command runs the shipped demo weights because none were given."""
     which = " and ".join(kinds)
     verb = "runs" if len(kinds) == 1 else "run"

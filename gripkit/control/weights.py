@@ -37,6 +37,7 @@ import numpy as np
 from ..errors import ConfigError, UsageError, one_line
 from .bundle import BOUNDS, KINDS, KNOWN, REQUIRED, SCALARS, TWO_AGENT_ONLY, WeightsBundle
 from .bundle_checks import check_bundle
+from .defaults import ControllerKind
 from .encoder_input import EncoderInput
 from .npz_guard import check_archive
 
@@ -115,7 +116,7 @@ def _bundle_from_arrays(a: dict[str, np.ndarray], where: str) -> WeightsBundle:
     if A_f.ndim != 1 or A_f.shape[0] < 1:
         raise ConfigError(f"{where}: array 'A_f' has shape {A_f.shape}, expected (M,) with M >= 1")
     M = A_f.shape[0]
-    if kind == "two-agent":
+    if kind == ControllerKind.TWO_AGENT:
         for name in TWO_AGENT_ONLY:
             if name not in a:
                 raise ConfigError(f"{where}: array '{name}' is required for kind 'two-agent' and is missing")
@@ -147,7 +148,7 @@ def _bundle_from_arrays(a: dict[str, np.ndarray], where: str) -> WeightsBundle:
     encoder_input = text("encoder_input") if "encoder_input" in a else EncoderInput.FRAME.value
     if encoder_input not in {e.value for e in EncoderInput}:
         raise ConfigError(f"{where}: array 'encoder_input' is {encoder_input!r}, expected frame or difference")
-    two = kind == "two-agent"
+    two = kind == ControllerKind.TWO_AGENT
     return WeightsBundle(
         kind=kind,
         dt=scalar("dt"),
@@ -202,7 +203,7 @@ def save_weights(path: str | Path, bundle: WeightsBundle) -> Path:
         "norm_std": _norm_array(bundle.norm_std),
         "model_card": np.array(json.dumps(bundle.model_card, sort_keys=True)),
     }
-    if bundle.kind == "two-agent":
+    if bundle.kind == ControllerKind.TWO_AGENT:
         arrays["C_f"] = np.asarray(bundle.C_f, dtype=np.float64)
         arrays["L_qc"] = np.asarray(bundle.L_qc, dtype=np.float64)
         arrays["alpha"] = np.array(bundle.alpha, dtype=np.float64)

@@ -14,26 +14,26 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from ..control.defaults import CONTROLLERS, LEARNED
+from ..control.defaults import CONTROLLERS, LEARNED, ControllerKind
 from ..control.shipped import weights_label
 from ..errors import ConfigError, UsageError
 from ..sim.variation import VaryPart
 from .runs import RunSpec
 
-WEIGHTS_OPTIONS = {"two-agent": "--weights", "single": "--single-weights"}
+WEIGHTS_OPTIONS = {ControllerKind.TWO_AGENT: "--weights", ControllerKind.SINGLE: "--single-weights"}
 
 
 @dataclass(frozen=True)
 class Settings:
     objects: tuple[str, ...]
-    controllers: tuple[str, ...]
+    controllers: tuple[ControllerKind, ...]
     runs: int
     seed: int
     parts: frozenset[VaryPart]
     hold_s: float
     grasp_timeout_s: float
     jobs: int
-    weights: dict[str, str | None]
+    weights: dict[ControllerKind, str | None]
     """Weights file per learned controller asked for; None: the untrained `weights init` bundle, built in the run
     (what the library falls back to; `gripkit evaluate` always names a file, the shipped demo weights by default)."""
     frame_latency_s: float = 0.0
@@ -87,15 +87,18 @@ def parse_names(text: str, valid: Sequence[str], what: str) -> tuple[str, ...]:
     return names
 
 
-def parse_controllers(text: str) -> tuple[str, ...]:
-    return parse_names(text, CONTROLLERS, "controller")
+def parse_controllers(text: str) -> tuple[ControllerKind, ...]:
+    """The kinds a comma-separated list names (parsed here once: the runs carry the enum)."""
+    return tuple(ControllerKind(name) for name in parse_names(text, CONTROLLERS, "controller"))
 
 
-def check_weights(controllers: Sequence[str], paths: dict[str, Path | None]) -> dict[str, str | None]:
+def check_weights(
+    controllers: Sequence[ControllerKind], paths: dict[ControllerKind, Path | None]
+) -> dict[ControllerKind, str | None]:
     """Each learned controller's weights file, loaded and checked to be of its kind (before anything runs)."""
     from ..control.weights import load_weights
 
-    chosen: dict[str, str | None] = {}
+    chosen: dict[ControllerKind, str | None] = {}
     for kind in LEARNED:
         path = paths.get(kind)
         if path is not None:

@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import IO, Any
 
-from ..control.defaults import LEARNED
+from ..control.defaults import ControllerKind
 from ..control.loop import LoopResult, TickRecord
 from ..errors import GripkitError, one_line
 from ..sim.variation import VaryPart
@@ -29,7 +29,7 @@ class RunSpec:
     """What one run is: picklable, so a run process can be handed one."""
 
     object_name: str
-    controller: str
+    controller: ControllerKind
     index: int
     """The run's number within its (object, controller) cell, from 0."""
     seed: int
@@ -294,19 +294,13 @@ def _since(t: float | None, origin: float | None) -> float | None:
 
 
 def _controller(spec: RunSpec, limits):  # noqa: ANN001, ANN202 - an OpeningController or the loop's factory
-    from ..control.baselines import make_controller
+    """The run's controller (`controller_for`); a learned one without a weights file gets the untrained bundle."""
     from ..control.demo_weights import init_weights
-    from ..control.loop import BASELINE_RATE_HZ
+    from ..control.factory import controller_for
     from ..control.weights import load_weights
 
     kind = spec.controller
-    if kind in LEARNED:
+    bundle = None
+    if kind.learned:
         bundle = load_weights(spec.weights_path) if spec.weights_path else init_weights(kind)
-        return make_controller(kind, weights=bundle, limits=limits)
-
-    rate = spec.rate_hz or BASELINE_RATE_HZ
-
-    def factory(references):  # noqa: ANN001, ANN202 - the loop's ControllerFactory
-        return make_controller(kind, references=references, limits=limits, dt_s=1.0 / rate)
-
-    return factory
+    return controller_for(kind, weights=bundle, limits=limits, rate_hz=spec.rate_hz)

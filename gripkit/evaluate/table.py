@@ -7,22 +7,24 @@ from collections import Counter
 from collections.abc import Sequence
 from typing import Any
 
+from ..control.defaults import ControllerKind
 from .runs import RunResult
 
 PAPER_TRIALS = 10
+_TWO, _SINGLE, _PD = ControllerKind.TWO_AGENT, ControllerKind.SINGLE, ControllerKind.PD
 PAPER_SUCCESSES = {
     # /work/shared/reference/controller.md, Table III: successes in 10 real trials (no model-based MPC there)
-    "banana": {"two-agent": 10, "single": 9, "pd": 7},
-    "pepperoni_stick": {"two-agent": 10, "single": 7, "pd": 6},
-    "pringles_can": {"two-agent": 10, "single": 8, "pd": 5},
-    "pvc_pipe": {"two-agent": 10, "single": 10, "pd": 6},
-    "coffee_bean_bag": {"two-agent": 9, "single": 7, "pd": 6},
+    "banana": {_TWO: 10, _SINGLE: 9, _PD: 7},
+    "pepperoni_stick": {_TWO: 10, _SINGLE: 7, _PD: 6},
+    "pringles_can": {_TWO: 10, _SINGLE: 8, _PD: 5},
+    "pvc_pipe": {_TWO: 10, _SINGLE: 10, _PD: 6},
+    "coffee_bean_bag": {_TWO: 9, _SINGLE: 7, _PD: 6},
 }
 LEGEND = ("x/N: successes in N simulated runs (a stable grasp held for the hold time without drop, damage or slip, "
           "judged by the simulated world); (k/10): the paper's successes in 10 real trials, its Table III (the "
           "paper has no model-based MPC).")
-HEADINGS = {"two-agent": "two-agent MPC", "single": "single-agent MPC", "pd": "PD (contact area)",
-            "model-mpc": "model-based MPC"}
+HEADINGS = {_TWO: "two-agent MPC", _SINGLE: "single-agent MPC", _PD: "PD (contact area)",
+            ControllerKind.MODEL_MPC: "model-based MPC"}
 
 
 class Summary:

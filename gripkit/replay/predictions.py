@@ -19,11 +19,10 @@ from typing import Any
 import numpy as np
 
 from ..collect.dataset import FRAMES_FILE, Trial
-from ..control.encoder import TactileEncoder
+from ..control.defaults import ControllerKind
+from ..control.factory import make_controller
 from ..control.feedback import command_velocity_mm_s
-from ..control.learned import LearnedMPCController
 from ..control.loop.step import ControllerStep
-from ..control.mpc import TactileMPC
 from ..control.weights import load_weights
 from ..errors import DataError, UsageError
 from .frames import AGENTS, TrialFrame, finite_mean, frame_targets_mm, json_number, trial_frames
@@ -102,13 +101,12 @@ class TrialPredictions:
 def predict_over_trial(trial: Trial, weights_path: Path) -> TrialPredictions:
     """Encode and plan every frame of `trial` with the bundle at `weights_path` (checked on load)."""
     bundle = load_weights(weights_path)
-    mpc = TactileMPC(bundle)
-    encoder = TactileEncoder.from_bundle(bundle)
     frames = trial_frames(trial)
     if not frames:
         raise UsageError(f"{trial.path}: no recorded frames to run the controller over")
     agents = trial.dataset.agents
-    if agents == 1 and mpc.agents == 2:
+    kind = ControllerKind(bundle.kind)
+    if agents == 1 and kind is ControllerKind.TWO_AGENT:
         raise UsageError(
             f"{weights_path} is a two-agent controller and {trial.dataset.root} records one sensor: "
             "run single-agent weights over it"
@@ -118,15 +116,15 @@ def predict_over_trial(trial: Trial, weights_path: Path) -> TrialPredictions:
     else:
         order, notes = bundle_agent_order(bundle.kind, bundle.model_card, trial.dataset.meta.get("rig"))
     # the dataset agent in each of the controller's gripper slots: the bundle's order, or each gripper alone
-    slots = [a - 1 for a in order] if mpc.agents == 2 else list(range(agents))
+    slots = [a - 1 for a in order] if kind is ControllerKind.TWO_AGENT else list(range(agents))
     openings = np.array([f.record.measured_opening_mm for f in frames], dtype=float)
     for item, row in zip(frames, openings, strict=True):
         if not np.isfinite(row).all():
             raise DataError(f"{item.sub.path / FRAMES_FILE}: frame {item.record.index} has no measured opening")
     velocities = _fed_velocities(frames)
     labels = _targets_of(frames, agents)
-    controller = LearnedMPCController(encoder, mpc, grippers=agents, bounded=False)
-    if encoder.needs_references:  # the trial's own no-contact references, in the controller's gripper order
+    controller = make_controller(kind, weights=bundle, grippers=agents, bounded=False)
+    if controller.encoder.needs_references:  # the trial's own no-contact references, in the controller's gripper order
         controller.take_references([trial.load_reference(i + 1) for i in slots])
     plans = []
     with ControllerStep(controller) as step:
@@ -179,7 +177,7 @@ def bundle_agent_order(kind: str, card: dict[str, Any], recorded_rig: Any) -> tu
     serials = [str(s) for s in card.get("sensor_serials") or []]
     notes: list[str] = []
     if serials and all(recorded.count(s) == 1 for s in serials):
-        if kind != "two-agent":
+        if kind != ControllerKind.TWO_AGENT:
             return list(AGENTS), notes
         order = [recorded.index(s) + 1 for s in serials]
         if sorted(order) == list(AGENTS):
@@ -189,7 +187,7 @@ def bundle_agent_order(kind: str, card: dict[str, Any], recorded_rig: Any) -> tu
             f"the weights were trained with sensors {', '.join(serials)}; this trial was recorded with "
             f"{', '.join(recorded) or 'unknown sensors'}"
         )
-    if kind != "two-agent":
+    if kind != ControllerKind.TWO_AGENT:
         return list(AGENTS), notes
     named = [re.search(r"(\d+)\s*$", str(name)) for name in card.get("agent_order") or []]
     order = [int(m.group(1)) for m in named if m]

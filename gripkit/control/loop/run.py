@@ -19,7 +19,7 @@ from typing import IO, Any
 from ...clock import Clock, ClockKind, PacedClock
 from ...drivers.base import Rig
 from ...guard import guarded
-from ..baselines import OpeningController
+from ..opening import OpeningController
 from .approach import ApproachReport, ApproachStep, approach_period_s, run_approach
 from .grasp import GraspStep
 from .judge import GraspCriteria, GraspJudge, TactileContact, verdict
