@@ -52,7 +52,8 @@ def open_rig(
     frame_latency_s: float = 0.0,
     catalog: Path | None = None,
 ) -> Rig:
-    """Open the rig a command asked for; the caller owns it and must `close()` it. `frame_latency_s` is the
+    """Open the rig a command asked for, to use as `with open_rig(...) as rig:` (closed however the block ends).
+    `frame_latency_s` is the
     simulated sensors' (a real sensor has its own); `catalog` a lab's own objects beside the simulated world's."""
     if sim:
         from .sim.rig import build_sim_rig

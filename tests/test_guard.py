@@ -9,8 +9,9 @@ from collections.abc import Iterator
 import pytest
 
 from gripkit.drivers.base import SafeState
-from gripkit.errors import GripperFault, Interrupted, SensorError
+from gripkit.errors import DeviceError, GripperFault, Interrupted, SensorError
 from gripkit.guard import ActivityInterrupted, ActivityStopped, guarded
+from gripkit.rig import open_rig
 from gripkit.sim.rig import build_sim_rig
 
 
@@ -40,6 +41,27 @@ def test_a_fault_sends_both_grippers_safe_and_is_one_line_keeping_its_exit_code(
                     "state; data kept")
     assert recorded == [line] and caught.value.exit_code == SensorError.exit_code
     assert isinstance(caught.value.cause, SensorError) and sent_safe(rig)
+
+
+@pytest.mark.parametrize("failure", [SensorError("sensor SIM2-0002: no frame within 1 s"), ValueError("a bug")])
+def test_a_rig_in_a_with_block_is_made_safe_by_the_guard_then_closed_however_the_block_ends(failure) -> None:  # noqa: ANN001
+    """`with open_rig(...) as rig:` replaces open/try/finally/close: the guard's safe state first, then every
+    device released (a fault and a bug alike)."""
+    safe: list[bool] = []
+    with pytest.raises((ActivityStopped, ValueError)):
+        with open_rig(sim=True, sim_object="empty", safe_state=SafeState.OPEN) as rig:
+            try:
+                with guarded(rig, "rehearsal"):
+                    raise failure
+            finally:
+                safe.append(sent_safe(rig))
+    assert safe == [True]
+    for sensor in rig.sensors:
+        with pytest.raises(SensorError, match="not started"):
+            sensor.read_latest(0.1)
+    for gripper in rig.grippers:  # the emulators it talked to are stopped too
+        with pytest.raises(DeviceError):
+            gripper.status()
 
 
 def test_ctrl_c_is_an_interruption_with_exit_130(rig) -> None:  # noqa: ANN001

@@ -7,6 +7,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from gripkit.control.opening import start_near_mm
+from gripkit.drivers.base import GripperLimits
 from gripkit.errors import UsageError
 from gripkit.sim.catalog import VARIED_KEYS, default_gel, get_object
 from gripkit.sim.rig import build_sim_rig
@@ -61,8 +63,11 @@ def test_vary_none_is_the_catalog_run_and_parts_vary_alone() -> None:
     assert replace(draw_variation(obj, gel, 99, frozenset()), seed=3) == fixed, "the seed changes nothing"
     only_start = draw_variation(obj, gel, 3, frozenset({VaryPart.START}))
     assert only_start.obj == obj and only_start.start_clearance_mm != START_CLEARANCE_MM
-    assert only_start.start_width_mm(2.0, 85.0) == pytest.approx(obj.width_mm + only_start.start_clearance_mm)
-    assert only_start.start_width_mm(2.0, 35.0) == 35.0, "within the stroke"
+    full, short = GripperLimits(2.0, 85.0, 150.0, 100.0), GripperLimits(3.0, 35.0, 150.0, 100.0)
+    expected = obj.width_mm + only_start.start_clearance_mm
+    assert only_start.start_width_mm([full, full]) == pytest.approx(expected)
+    assert only_start.start_width_mm([full, short]) == 35.0, "within every gripper's stroke"
+    assert start_near_mm(1.0, 0.5, [full, short]) == 3.0, "no closer than the highest safe minimum"
 
 
 def test_parse_vary() -> None:

@@ -9,7 +9,8 @@ and variation asked for, judged by the world's truth as evaluate judges it: the 
 On a real rig the loop's own judge decides (contact and settled openings; slip and damage are not observable).
 
 Start opening: `--start-width`, else on the simulated rig the object's width plus the run's clearance (as the
-paper's controllers start, close to the object), else the grippers' maximum opening. The loop's approach
+paper's controllers start, close to the object: `gripkit.control.opening.start_near_mm`), else the grippers'
+maximum opening. The loop's approach
 (`--approach-speed`, 0 = off) then closes to first contact before the controller takes over.
 """
 
@@ -167,24 +168,20 @@ def run_controller(
         assert result is not None
         _report(result, json_output, judged)
     else:
-        with stop_signals_as_interrupt():
-            rig = open_rig(rig_file=rig_file, sim=False)
-            try:
-                rig.check_ready()
-                rig.check_speed(approach_speed, "--approach-speed")  # refused, not clamped
-                if bundle is not None and kind is ControllerKind.TWO_AGENT:
-                    _check_agent_order(bundle, rig)
-                chosen = _controller_for(kind, bundle, rig, rate)
-                with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
-                    result = run_loop(
-                        rig, chosen,
-                        LoopSettings(duration_s=duration, start_width_mm=start_width,
-                                     approach_speed_mm_s=approach_speed, grasp_timeout_s=grasp_timeout,
-                                     plan_box_mm=LoopSettings.plan_box_mm if not no_box else None),
-                        log=log, on_tick=progress, log_meta=meta, on_frames=None if view is None else view.on_frames,
-                    )
-            finally:
-                rig.close()
+        with stop_signals_as_interrupt(), open_rig(rig_file=rig_file, sim=False) as rig:
+            rig.check_ready()
+            rig.check_speed(approach_speed, "--approach-speed")  # refused, not clamped
+            if bundle is not None and kind is ControllerKind.TWO_AGENT:
+                _check_agent_order(bundle, rig)
+            chosen = _controller_for(kind, bundle, rig, rate)
+            with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
+                result = run_loop(
+                    rig, chosen,
+                    LoopSettings(duration_s=duration, start_width_mm=start_width,
+                                 approach_speed_mm_s=approach_speed, grasp_timeout_s=grasp_timeout,
+                                 plan_box_mm=LoopSettings.plan_box_mm if not no_box else None),
+                    log=log, on_tick=progress, log_meta=meta, on_frames=None if view is None else view.on_frames,
+                )
         code = run_exit_code(result)
         _report(result, json_output, None)
     if code is not RunExit.HELD:

@@ -87,12 +87,9 @@ def _sim_snapshots(folder: Path, rig_file: Path | None):  # noqa: ANN202 - (list
     from ..rig import open_rig
     from ..view.snapshot import Snapshot, check_snapshot_folder
 
-    rig = open_rig(sim=True, rig_file=rig_file)
-    try:
+    with open_rig(sim=True, rig_file=rig_file) as rig:
         check_snapshot_folder(folder, [s.serial for s in rig.sensors])
         return [Snapshot(s.serial, agent, s.read_latest().image) for agent, s in enumerate(rig.sensors, 1)], []
-    finally:
-        rig.close()
 
 
 def _plugged_snapshots(folder: Path, rig_file: Path | None):  # noqa: ANN202 - (list[Snapshot], list[str])

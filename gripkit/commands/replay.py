@@ -129,14 +129,10 @@ def _replay_on_rig(
     from ..replay import replay_on_rig
     from ..rig import open_rig
 
-    with stop_signals_as_interrupt():
-        rig = open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object)
-        try:
-            rig.check_ready()
-            with _Progress() as display:
-                return replay_on_rig(recorded, rig, out, progress=display.update, force=force)
-        finally:
-            rig.close()
+    with stop_signals_as_interrupt(), open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object) as rig:
+        rig.check_ready()
+        with _Progress() as display:
+            return replay_on_rig(recorded, rig, out, progress=display.update, force=force)
 
 
 class _Progress:

@@ -53,3 +53,11 @@ def check_limits(limits: Sequence[GripperLimits] | None, grippers: int) -> tuple
     if len(limits) != grippers:
         raise UsageError(f"{len(limits)} gripper limits given for {grippers} grippers")
     return limits
+
+
+def start_near_mm(width_mm: float, clearance_mm: float, limits: Sequence[GripperLimits]) -> float:
+    """The opening every gripper starts from close to an object, as the paper's controllers start: the object's
+    width plus a clearance, no wider than the narrowest stroke and no closer than the highest safe minimum."""
+    widest = min(lim.max_opening_mm for lim in limits)
+    closest = max(lim.min_opening_mm for lim in limits)
+    return max(min(width_mm + clearance_mm, widest), closest)

@@ -358,6 +358,14 @@ class Rig:
                     0x07,
                 )
 
+    def __enter__(self) -> Rig:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """`with rig:` closes it however the block ends; an activity inside has already made the grippers safe
+        (`gripkit.guard.guarded`), so closing never moves them."""
+        self.close()
+
     def close(self) -> None:
         """Release every device, sensors first (they hold threads), grippers last."""
         for device in (*self.sensors, *self.grippers):

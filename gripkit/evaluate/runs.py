@@ -220,17 +220,13 @@ def run_judged(spec: RunSpec, hooks: RunHooks | None = None) -> RunResult:
     result = None
     decided: str | None = None
     try:
-        rig = build_sim_rig(spec.object_name, seed=spec.seed, variation=variation,
-                            frame_latency_s=spec.frame_latency_s, realtime=hooks.realtime,
-                            catalog_path=spec.catalog_path)
-        try:
+        with build_sim_rig(spec.object_name, seed=spec.seed, variation=variation,
+                           frame_latency_s=spec.frame_latency_s, realtime=hooks.realtime,
+                           catalog_path=spec.catalog_path) as rig:
             from ..control.loop import LoopSettings, run_loop
 
             limits = [g.limits for g in rig.grippers]
-            start_mm = spec.start_width_mm
-            if start_mm is None:
-                start_mm = variation.start_width_mm(max(lim.min_opening_mm for lim in limits),
-                                                    min(lim.max_opening_mm for lim in limits))
+            start_mm = spec.start_width_mm if spec.start_width_mm is not None else variation.start_width_mm(limits)
             extra = {} if spec.approach_speed_mm_s is None else {"approach_speed_mm_s": spec.approach_speed_mm_s}
             # The loop's contact watch decides only the hand-over to the hold; the world's truth judges the rest.
             settings = LoopSettings(duration_s=spec.hold_s + HOLD_MARGIN_S, start_width_mm=start_mm,
@@ -250,8 +246,6 @@ def run_judged(spec: RunSpec, hooks: RunHooks | None = None) -> RunResult:
                                 on_end=verdict_json)
 
             result = start(None) if hooks.around is None else hooks.around(rig, start)
-        finally:
-            rig.close()
     except _Decided as stop:
         decided = str(stop)
     except GripkitError as exc:

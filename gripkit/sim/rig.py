@@ -95,7 +95,8 @@ def build_sim_rig(
     frame_latency_s: float = 0.0,
     catalog_path: str | Path | None = None,
 ) -> SimulatedRig:
-    """Assemble the simulated rig around the named catalog object, grippers activated; the caller must `close()` it.
+    """Assemble the simulated rig around the named catalog object, grippers activated (`with build_sim_rig(...) as
+    rig:` closes it).
 
     With a `variation` (`gripkit.sim.variation.draw_variation`) the world holds that run's object and gel and the
     sensors take that run's appearance; `seed` still drives the world's slip jitter. `frame_latency_s`: how long

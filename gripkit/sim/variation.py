@@ -13,10 +13,13 @@ from __future__ import annotations
 import math
 import random
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Any
 
+from ..control.opening import start_near_mm
+from ..drivers.base import GripperLimits
 from ..errors import UsageError
 from .catalog import VARIED_KEYS, GelSpec, ObjectSpec
 
@@ -60,9 +63,10 @@ class RunVariation:
     sensor_seeds: tuple[int | None, int | None]
     """Appearance seed of agent 1's and agent 2's sensor; None: the sensor's own look (fixed by its serial)."""
 
-    def start_width_mm(self, min_opening_mm: float, max_opening_mm: float) -> float:
-        """The opening both grippers start from: the object's width plus the clearance, within the stroke."""
-        return max(min(self.obj.width_mm + self.start_clearance_mm, max_opening_mm), min_opening_mm)
+    def start_width_mm(self, limits: Sequence[GripperLimits]) -> float:
+        """The opening both grippers start from: the object's width plus this run's clearance
+        (`gripkit.control.opening.start_near_mm`)."""
+        return start_near_mm(self.obj.width_mm, self.start_clearance_mm, limits)
 
     def to_json(self) -> dict[str, Any]:
         obj = self.obj
