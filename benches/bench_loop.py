@@ -35,7 +35,7 @@ from gripkit.control.defaults import ControllerKind  # noqa: E402
 from gripkit.control.demo_weights import init_weights  # noqa: E402
 from gripkit.control.factory import make_controller  # noqa: E402
 from gripkit.control.learned import LearnedMPCController  # noqa: E402
-from gripkit.control.loop import LatencyStats, run_closed_loop  # noqa: E402
+from gripkit.control.loop import LatencyStats, LoopSettings, run_closed_loop  # noqa: E402
 from gripkit.sim.rig import build_sim_rig  # noqa: E402
 
 OBJECT = "wood_block"
@@ -78,8 +78,9 @@ def run(rate_hz: float, with_encoder: bool, duration_s: float) -> Row:
         if not with_encoder:
             controller.encoder = FixedEmbedding(2, bundle.embedding_size)
         result = run_closed_loop(
-            rig, controller, duration_s=duration_s, start_width_mm=START_MM, grasp_timeout_s=duration_s,
-            overrun_margin_s=math.inf,
+            rig, controller,
+            LoopSettings(duration_s=duration_s, start_width_mm=START_MM, grasp_timeout_s=duration_s,
+                         overrun_margin_s=math.inf),
         )
     finally:
         rig.close()

@@ -33,7 +33,7 @@ from gripkit.control.defaults import ControllerKind  # noqa: E402
 from gripkit.control.demo_weights import init_weights  # noqa: E402
 from gripkit.control.factory import make_controller  # noqa: E402
 from gripkit.control.learned import LearnedMPCController  # noqa: E402
-from gripkit.control.loop import run_closed_loop  # noqa: E402
+from gripkit.control.loop import LoopSettings, run_closed_loop  # noqa: E402
 from gripkit.control.loop.pair import BothGrippers  # noqa: E402
 from gripkit.sim.rig import build_sim_rig  # noqa: E402
 
@@ -69,8 +69,9 @@ def loop(parallel: bool, seconds: float) -> tuple[list[float], list[float], int]
         controller.encoder = FixedEmbedding(2, bundle.embedding_size)
         records = []
         result = run_closed_loop(
-            rig, controller, duration_s=seconds, start_width_mm=42.0, grasp_timeout_s=seconds,
-            overrun_margin_s=math.inf, on_tick=records.append, parallel_commands=parallel,
+            rig, controller,
+            LoopSettings(duration_s=seconds, start_width_mm=42.0, grasp_timeout_s=seconds, overrun_margin_s=math.inf),
+            on_tick=records.append, parallel_commands=parallel,
         )
     finally:
         rig.close()

@@ -25,8 +25,10 @@ from gripkit.control.learned import LearnedMPCController
 from gripkit.control.loop import (
     ControlLoopError,
     GraspCriteria,
+    LoopSettings,
     TactileContact,
     TickRecord,
+    WorldTruth,
     run_closed_loop,
 )
 from gripkit.control.mpc import TactileMPC
@@ -162,7 +164,7 @@ def test_each_controller_runs_logs_every_tick_and_stays_inside_limits(
     log = tmp_path / "run.jsonl"
     seen: list[TickRecord] = []
     result = run_closed_loop(
-        rig, controller, duration_s=HOLD_S, start_width_mm=START_MM, log=log, grasp_timeout_s=2.0,
+        rig, controller, LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, grasp_timeout_s=2.0), log=log,
         on_tick=seen.append, log_meta={"test": kind}, ground_truth=ground_truth_of(rig),
     )
     records = read_log(log)
@@ -244,7 +246,9 @@ def test_single_agent_weights_drive_each_gripper_with_their_own_plan(
     rig = make_rig()
     controller = learned("single", rig)
     log = tmp_path / "single.jsonl"
-    run_closed_loop(rig, controller, duration_s=HOLD_S, start_width_mm=START_MM, log=log, grasp_timeout_s=2.0)
+    run_closed_loop(
+        rig, controller, LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, grasp_timeout_s=2.0), log=log,
+    )
     ticks = controller_ticks(read_log(log))
     plans = np.array([t["plan_mm"] for t in ticks])
     assert plans.shape[1:] == (2, 15)
@@ -275,7 +279,8 @@ def test_misbehaving_weights_never_command_outside_limits(make_rig: Callable[...
     rig = make_rig(limits=narrow)
     log = tmp_path / "wild.jsonl"
     run_closed_loop(
-        rig, misbehaving_controller(), duration_s=HOLD_S, start_width_mm=50.0, log=log, grasp_timeout_s=2.0
+        rig, misbehaving_controller(), LoopSettings(duration_s=HOLD_S, start_width_mm=50.0, grasp_timeout_s=2.0),
+        log=log,
     )
     records = read_log(log)
     targets = np.array([t["targets_mm"] for t in controller_ticks(records)])
@@ -291,7 +296,9 @@ def test_a_controller_jumping_between_extremes_moves_one_period_at_a_time(
     rig = make_rig("empty")
     jumpy = Scripted(lambda k, p: [1e6, -1e6] if k % 4 < 2 else [-1e6, 1e6])
     log = tmp_path / "jumpy.jsonl"
-    run_closed_loop(rig, jumpy, duration_s=HOLD_S, start_width_mm=40.0, log=log, grasp_timeout_s=1.5, **NO_APPROACH)
+    run_closed_loop(
+        rig, jumpy, LoopSettings(duration_s=HOLD_S, start_width_mm=40.0, grasp_timeout_s=1.5, **NO_APPROACH), log=log,
+    )
     records = read_log(log)
     assert_commands_inside_limits(rig, records)
     ticks = ticks_of(records)
@@ -307,7 +314,7 @@ def test_a_non_finite_target_stops_the_loop_in_the_safe_state(make_rig: Callable
     broken = Scripted(lambda k, p: [p[0] - 0.5, math.nan] if k == 3 else p - 0.5)
     log = tmp_path / "nan.jsonl"
     with pytest.raises(ControlLoopError, match=r"at tick 3 \(grasp\): agent 2 gripper: .*non-finite") as caught:
-        run_closed_loop(rig, broken, duration_s=HOLD_S, start_width_mm=START_MM, log=log, **NO_APPROACH)
+        run_closed_loop(rig, broken, LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, **NO_APPROACH), log=log)
     assert isinstance(caught.value.cause, LimitError) and caught.value.tick == 3
     records = read_log(log)
     assert_stopped_by_error(records, caught.value)
@@ -323,7 +330,8 @@ def test_a_gripper_that_goes_silent_mid_run(make_rig: Callable[..., Rig], tmp_pa
     hook = on_tick_at(5, rig.simulation.emulators[1].go_silent)
     with pytest.raises(ControlLoopError) as caught:
         run_closed_loop(
-            rig, controller, duration_s=HOLD_S, start_width_mm=START_MM, log=log, on_tick=hook, **NO_APPROACH
+            rig, controller, LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, **NO_APPROACH), log=log,
+            on_tick=hook,
         )
     message = str(caught.value)
     assert "at tick 6" in message and "agent 2 gripper" in message and "failed after" in message
@@ -340,8 +348,8 @@ def test_a_sensor_that_stalls_mid_run(make_rig: Callable[..., Rig], tmp_path: Pa
     log = tmp_path / "stall.jsonl"
     with pytest.raises(ControlLoopError, match=r"at tick 8 \(grasp\): sensor SIM1-0001: no frame") as caught:
         run_closed_loop(
-            rig, controller, duration_s=HOLD_S, start_width_mm=START_MM, log=log,
-            on_tick=on_tick_at(7, rig.simulation.sensors[0].stall), **NO_APPROACH,
+            rig, controller, LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, **NO_APPROACH), log=log,
+            on_tick=on_tick_at(7, rig.simulation.sensors[0].stall),
         )
     assert isinstance(caught.value.cause, SensorError)
     assert "safe state" in str(caught.value) and "except" not in str(caught.value)
@@ -355,8 +363,8 @@ def test_a_gripper_fault_mid_run(make_rig: Callable[..., Rig], tmp_path: Path) -
     log = tmp_path / "fault.jsonl"
     with pytest.raises(ControlLoopError, match=r"at tick 5 .*agent 1 gripper.*0x0E \(overcurrent\)") as caught:
         run_closed_loop(
-            rig, controller, duration_s=HOLD_S, start_width_mm=START_MM, log=log,
-            on_tick=on_tick_at(4, lambda: rig.simulation.emulators[0].raise_fault(0x0E)), **NO_APPROACH,
+            rig, controller, LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, **NO_APPROACH), log=log,
+            on_tick=on_tick_at(4, lambda: rig.simulation.emulators[0].raise_fault(0x0E)),
         )
     assert isinstance(caught.value.cause, GripperFault) and caught.value.exit_code == GripperFault.exit_code
     assert "except: agent 1 gripper: could not reach the safe state" in str(caught.value)
@@ -374,8 +382,8 @@ def test_ctrl_c_puts_the_grippers_in_the_safe_state(make_rig: Callable[..., Rig]
 
     with pytest.raises(Interrupted, match=r"at tick 12 .*Ctrl-C.*'open' safe state") as caught:
         run_closed_loop(
-            rig, controller, duration_s=HOLD_S, start_width_mm=START_MM, log=log, on_tick=on_tick_at(12, interrupt),
-            **NO_APPROACH,
+            rig, controller, LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, **NO_APPROACH), log=log,
+            on_tick=on_tick_at(12, interrupt),
         )
     assert_stopped_by_error(read_log(log), caught.value)
     assert_safe_state(rig)
@@ -389,7 +397,8 @@ def test_a_tick_that_overruns_is_counted_and_a_long_overrun_trips_the_watchdog(
     late = Scripted(lambda k, p: p - 0.2)
     hook = on_tick_at(3, lambda: rig.clock.advance(0.15))  # 50 ms past the 100 ms period: within the margin
     result = run_closed_loop(
-        rig, late, duration_s=HOLD_S, start_width_mm=START_MM, on_tick=hook, grasp_timeout_s=1.0, **NO_APPROACH
+        rig, late, LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, grasp_timeout_s=1.0, **NO_APPROACH),
+        on_tick=hook,
     )
     assert result.missed_ticks == 1
 
@@ -397,8 +406,10 @@ def test_a_tick_that_overruns_is_counted_and_a_long_overrun_trips_the_watchdog(
     log = tmp_path / "behind.jsonl"
     late = Scripted(lambda k, p: p - 0.2)
     result = run_closed_loop(
-        rig, late, duration_s=HOLD_S, start_width_mm=START_MM, log=log, grasp_timeout_s=1.0,
-        overrun_margin_s=math.inf, on_tick=on_tick_at(3, lambda: rig.clock.advance(0.35)), **NO_APPROACH,
+        rig, late,
+        LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, grasp_timeout_s=1.0, overrun_margin_s=math.inf,
+                     **NO_APPROACH),
+        log=log, on_tick=on_tick_at(3, lambda: rig.clock.advance(0.35)),
     )
     indices = [t["tick"] for t in ticks_of(read_log(log))]
     assert indices[:5] == [0, 1, 2, 3, 6] and late.calls == result.ticks == len(indices)
@@ -408,8 +419,8 @@ def test_a_tick_that_overruns_is_counted_and_a_long_overrun_trips_the_watchdog(
     late = Scripted(lambda k, p: p - 0.2)
     with pytest.raises(ControlLoopError, match=r"at tick 3 .*overran its 100 ms period by 150\.0 ms") as caught:
         run_closed_loop(
-            rig, late, duration_s=HOLD_S, start_width_mm=START_MM, log=log, overrun_margin_s=0.1,
-            on_tick=on_tick_at(3, lambda: rig.clock.advance(0.25)), **NO_APPROACH,
+            rig, late, LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, overrun_margin_s=0.1, **NO_APPROACH),
+            log=log, on_tick=on_tick_at(3, lambda: rig.clock.advance(0.25)),
         )
     assert caught.value.cause is not None
     assert_stopped_by_error(read_log(log), caught.value)
@@ -419,7 +430,9 @@ def test_a_tick_that_overruns_is_counted_and_a_long_overrun_trips_the_watchdog(
 def test_a_log_that_cannot_be_written_stops_the_loop_safely(make_rig: Callable[..., Rig]) -> None:
     rig = make_rig(safe_state=SafeState.OPEN)
     with pytest.raises(ControlLoopError, match="cannot write the control log /dev/full: No space left") as caught:
-        run_closed_loop(rig, learned("two-agent", rig), duration_s=HOLD_S, start_width_mm=START_MM, log="/dev/full")
+        run_closed_loop(
+            rig, learned("two-agent", rig), LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM), log="/dev/full",
+        )
     assert isinstance(caught.value.cause, DataError)
     assert_safe_state(rig)
 
@@ -429,17 +442,37 @@ def test_a_lost_grasp_is_reported_with_the_drop(make_rig: Callable[..., Rig], tm
     rig = make_rig()
     # close onto the 40 mm block, hold, then let go after 2.5 s: the loop sees the grasp lost, the world a drop
     letting_go = Scripted(lambda k, p: [45.0, 45.0] if k >= 25 else [38.5, 38.5])
-    result = run_closed_loop(rig, letting_go, duration_s=5.0, start_width_mm=START_MM, grasp_timeout_s=2.0,
-                             ground_truth=ground_truth_of(rig))
+    result = run_closed_loop(
+        rig, letting_go, LoopSettings(duration_s=5.0, start_width_mm=START_MM, grasp_timeout_s=2.0),
+        ground_truth=ground_truth_of(rig),
+    )
     assert result.stable_grasp and not result.success
     assert result.outcome.startswith("grasp lost: agent") and "dropped (ground truth)" in result.outcome
     assert 0 < result.held_s < 5.0
 
 
+def test_the_simulated_rig_hands_the_loop_its_world_as_typed_truth(make_rig: Callable[..., Rig]) -> None:
+    rig = make_rig()
+    read = ground_truth_of(rig)
+    assert read is not None
+    for gripper in rig.grippers:  # onto the block, so the forces are not all zero
+        gripper.move_and_wait(38.0, speed_mm_s=50.0)
+    truth, state = read(), rig.simulation.world.state()
+    assert isinstance(truth, WorldTruth) and truth.object_name == OBJECT == state.object_name
+    assert [a.normal_force_n for a in truth.agents] == [c.normal_force_n for c in state.agents]
+    assert all(a.in_contact and a.normal_force_n > 0 for a in truth.agents)
+    assert (truth.held, truth.dropped, truth.damaged) == (state.held, state.dropped, state.damaged)
+    logged = truth.to_json()
+    assert set(logged) == {"held", "dropped", "damaged", "agents"}
+    assert set(logged["agents"][1]) == {"in_contact", "normal_force_n", "slipping", "slip_mm", "damaged"}
+
+
 def test_on_hardware_slip_and_damage_are_reported_unobservable(make_rig: Callable[..., Rig]) -> None:
     rig = make_rig()  # given no ground truth, as on a real rig
     controller = learned("two-agent", rig)
-    result = run_closed_loop(rig, controller, duration_s=HOLD_S, start_width_mm=START_MM, grasp_timeout_s=2.0)
+    result = run_closed_loop(
+        rig, controller, LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, grasp_timeout_s=2.0),
+    )
     assert result.success and result.ground_truth is None
     report = result.to_json()
     assert report["slip_observable"] is False and "not observable on hardware" in report["ground_truth"]
@@ -450,18 +483,18 @@ def test_bad_requests_are_refused_before_anything_moves(make_rig: Callable[..., 
     controller = learned("two-agent", rig)
     opening = rig.grippers[0].status().opening_mm
     with pytest.raises(LimitError, match="agent 1 gripper: start width 90 mm is outside its limits 2..85 mm"):
-        run_closed_loop(rig, controller, start_width_mm=90.0)
+        run_closed_loop(rig, controller, LoopSettings(start_width_mm=90.0))
     with pytest.raises(LimitError, match="force 80 % is outside its limit"):
-        run_closed_loop(rig, controller, force_pct=80.0)
+        run_closed_loop(rig, controller, LoopSettings(force_pct=80.0))
     with pytest.raises(UsageError, match="hold duration"):
-        run_closed_loop(rig, controller, duration_s=0.0)
+        run_closed_loop(rig, controller, LoopSettings(duration_s=0.0))
     with pytest.raises(UsageError, match="control log"):
-        run_closed_loop(rig, controller, log=tmp_path / "no" / "such" / "dir.jsonl")
+        run_closed_loop(rig, controller, LoopSettings(), log=tmp_path / "no" / "such" / "dir.jsonl")
     with pytest.raises(UsageError, match="made for 10 Hz .* not 25 Hz"):
-        run_closed_loop(rig, controller, rate_hz=25.0, start_width_mm=START_MM)
+        run_closed_loop(rig, controller, LoopSettings(rate_hz=25.0, start_width_mm=START_MM))
     for speed in (-1.0, math.nan, math.inf):
         with pytest.raises(UsageError, match="approach speed must be >= 0 mm/s"):
-            run_closed_loop(rig, controller, approach_speed_mm_s=speed, start_width_mm=START_MM)
+            run_closed_loop(rig, controller, LoopSettings(approach_speed_mm_s=speed, start_width_mm=START_MM))
     assert rig.grippers[0].status().opening_mm == opening
 
 
@@ -469,7 +502,7 @@ def test_a_start_width_that_squeezes_the_object_is_refused(make_rig: Callable[..
     rig = make_rig()
     controller = learned("two-agent", rig)
     with pytest.raises(ControlLoopError, match="before the first tick .*touches something at the start width 30 mm"):
-        run_closed_loop(rig, controller, start_width_mm=30.0)
+        run_closed_loop(rig, controller, LoopSettings(start_width_mm=30.0))
 
 
 # --------------------------------------------------------------------------- contact
@@ -496,8 +529,10 @@ def test_tactile_contact_grows_with_the_press_and_is_nothing_in_free_air(make_ri
 def test_the_approach_closes_to_first_contact_and_hands_over(make_rig: Callable[..., Rig], tmp_path: Path) -> None:
     rig = make_rig()
     log = tmp_path / "approach.jsonl"
-    result = run_closed_loop(rig, learned("two-agent", rig), duration_s=HOLD_S, log=log, grasp_timeout_s=2.0,
-                             ground_truth=ground_truth_of(rig))
+    result = run_closed_loop(
+        rig, learned("two-agent", rig), LoopSettings(duration_s=HOLD_S, grasp_timeout_s=2.0), log=log,
+        ground_truth=ground_truth_of(rig),
+    )
     records = read_log(log)
     header, approach = records[0], approach_ticks(records)
     assert header["start_width_mm"] == [85.0, 85.0] and header["approach_speed_mm_s"] == 20.0
@@ -548,8 +583,9 @@ def test_a_gripper_stopped_by_its_own_contact_detection(make_rig: Callable[..., 
     blind = GraspCriteria(approach_contact_px=10**9)
     log = tmp_path / "gobj.jsonl"
     result = run_closed_loop(
-        rig, Scripted(lambda k, p: p), duration_s=HOLD_S, start_width_mm=START_MM, log=log, grasp_timeout_s=1.0,
-        force_pct=0.0, criteria=blind,
+        rig, Scripted(lambda k, p: p),
+        LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, grasp_timeout_s=1.0, force_pct=0.0, criteria=blind),
+        log=log,
     )
     assert result.approach is not None and result.approach.contact_by == ("gOBJ", "gOBJ")
     records = read_log(log)
@@ -565,8 +601,8 @@ def test_an_approach_that_touches_nothing_ends_at_the_safe_minimum(
     rig = make_rig("empty")
     log = tmp_path / "nothing.jsonl"
     result = run_closed_loop(
-        rig, lambda refs: make_controller(ControllerKind.PD, references=refs, dt_s=0.04), duration_s=HOLD_S,
-        start_width_mm=12.0, log=log,
+        rig, lambda refs: make_controller(ControllerKind.PD, references=refs, dt_s=0.04),
+        LoopSettings(duration_s=HOLD_S, start_width_mm=12.0), log=log,
     )
     assert not result.success and not result.stable_grasp and result.ticks == 0
     both = "agent 1 gripper and agent 2 gripper"
@@ -589,8 +625,8 @@ def test_an_approach_that_runs_out_of_time(make_rig: Callable[..., Rig], tmp_pat
     log = tmp_path / "late.jsonl"
     # the clock jumps 5 s inside tick 2: the fingers, only ever commanded two ticks ahead, are still far open
     result = run_closed_loop(
-        rig, Scripted(lambda k, p: p), duration_s=HOLD_S, start_width_mm=60.0, log=log, overrun_margin_s=math.inf,
-        on_tick=on_tick_at(2, lambda: rig.clock.advance(5.0)),
+        rig, Scripted(lambda k, p: p), LoopSettings(duration_s=HOLD_S, start_width_mm=60.0, overrun_margin_s=math.inf),
+        log=log, on_tick=on_tick_at(2, lambda: rig.clock.advance(5.0)),
     )
     timeout_s = (60.0 - 2.0) / 20.0 + 2.0
     assert result.outcome.startswith(f"approach: no first contact within {timeout_s:.3g} s (agent 1 gripper at 5")
@@ -605,8 +641,9 @@ def test_approach_speeds_are_kept_inside_the_limits(make_rig: Callable[..., Rig]
     for asked, ran in ((1000.0, 30.0), (5.0, 20.0)):  # at most the limit, at least the 2F-85's slowest
         log = tmp_path / f"speed-{asked:g}.jsonl"
         result = run_closed_loop(
-            rig, Scripted(lambda k, p: p), duration_s=HOLD_S, start_width_mm=50.0, log=log, grasp_timeout_s=1.0,
-            approach_speed_mm_s=asked,
+            rig, Scripted(lambda k, p: p),
+            LoopSettings(duration_s=HOLD_S, start_width_mm=50.0, grasp_timeout_s=1.0, approach_speed_mm_s=asked),
+            log=log,
         )
         assert result.approach is not None and result.approach.speed_mm_s == (ran, ran)
         records = read_log(log)
@@ -623,7 +660,9 @@ def test_ctrl_c_during_the_approach_ends_in_the_safe_state(make_rig: Callable[..
         raise KeyboardInterrupt
 
     with pytest.raises(Interrupted, match=r"at tick 5 \(approach\): stopped by the user \(Ctrl-C\).*'open'") as caught:
-        run_closed_loop(rig, learned("two-agent", rig), duration_s=HOLD_S, log=log, on_tick=on_tick_at(5, interrupt))
+        run_closed_loop(
+            rig, learned("two-agent", rig), LoopSettings(duration_s=HOLD_S), log=log, on_tick=on_tick_at(5, interrupt),
+        )
     records = read_log(log)
     assert_stopped_by_error(records, caught.value)
     assert records[-1]["phase"] == "approach" and not controller_ticks(records)
@@ -636,7 +675,7 @@ def test_a_gripper_that_goes_silent_during_the_approach(make_rig: Callable[..., 
     silent = r"at tick 4 \(approach\): gripper 'agent 2 gripper'.*failed after"
     with pytest.raises(ControlLoopError, match=silent) as caught:
         run_closed_loop(
-            rig, learned("two-agent", rig), duration_s=HOLD_S, log=log,
+            rig, learned("two-agent", rig), LoopSettings(duration_s=HOLD_S), log=log,
             on_tick=on_tick_at(3, rig.simulation.emulators[1].go_silent),
         )
     assert isinstance(caught.value.cause, DeviceError)
@@ -654,8 +693,8 @@ def test_a_bug_mid_run_is_logged_and_leaves_as_itself(make_rig: Callable[..., Ri
 
     with pytest.raises(ZeroDivisionError):
         run_closed_loop(
-            rig, learned("two-agent", rig), duration_s=HOLD_S, start_width_mm=START_MM, log=log,
-            on_tick=on_tick_at(6, bug), **NO_APPROACH,
+            rig, learned("two-agent", rig), LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, **NO_APPROACH),
+            log=log, on_tick=on_tick_at(6, bug),
         )
     last = read_log(log)[-1]
     assert last["type"] == "error" and last["tick"] == 6

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from gripkit.control.loop import ControlLoopError, run_closed_loop
+from gripkit.control.loop import ControlLoopError, LoopSettings, run_closed_loop
 from gripkit.control.loop.pair import BothGrippers
 from gripkit.drivers.base import Rig, SafeState
 from gripkit.errors import DeviceError, GripperFault
@@ -104,7 +104,7 @@ def test_parallel_and_serial_commands_run_the_same_grasp(make_rig: Callable[...,
         rig = make_rig()
         log = tmp_path / f"parallel_{parallel}.jsonl"
         result = run_closed_loop(
-            rig, learned("two-agent", rig), duration_s=HOLD_S, start_width_mm=START_MM, log=log,
+            rig, learned("two-agent", rig), LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM), log=log,
             parallel_commands=parallel,
         )
         runs.append((result.outcome, [t["commands_mm"] for t in ticks_of(read_log(log))]))
@@ -120,8 +120,8 @@ def test_a_fault_in_one_parallel_command_puts_both_grippers_in_the_safe_state(
     log = tmp_path / "fault.jsonl"
     with pytest.raises(ControlLoopError, match=r"at tick 5 \(grasp\): .*agent 2 gripper.*0x0C") as caught:
         run_closed_loop(
-            rig, learned("two-agent", rig), duration_s=HOLD_S, start_width_mm=START_MM, log=log,
-            on_tick=on_tick_at(4, lambda: rig.simulation.emulators[1].raise_fault(0x0C)), **NO_APPROACH,
+            rig, learned("two-agent", rig), LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, **NO_APPROACH),
+            log=log, on_tick=on_tick_at(4, lambda: rig.simulation.emulators[1].raise_fault(0x0C)),
         )
     assert isinstance(caught.value.cause, GripperFault) and caught.value.exit_code == GripperFault.exit_code
     assert_stopped_by_error(read_log(log), caught.value)
@@ -143,8 +143,8 @@ def test_both_parallel_commands_failing_is_one_line_naming_both(make_rig: Callab
 
     with pytest.raises(ControlLoopError) as caught:
         run_closed_loop(
-            rig, learned("two-agent", rig), duration_s=HOLD_S, start_width_mm=START_MM, log=log,
-            on_tick=on_tick_at(3, both_fail), **NO_APPROACH,
+            rig, learned("two-agent", rig), LoopSettings(duration_s=HOLD_S, start_width_mm=START_MM, **NO_APPROACH),
+            log=log, on_tick=on_tick_at(3, both_fail),
         )
     message = str(caught.value)
     assert "at tick 4" in message and "\n" not in message
@@ -159,7 +159,7 @@ def test_a_gripper_going_silent_during_the_parallel_approach(make_rig: Callable[
     log = tmp_path / "approach.jsonl"
     with pytest.raises(ControlLoopError, match=r"\(approach\): .*agent 1 gripper.*failed after") as caught:
         run_closed_loop(
-            rig, learned("two-agent", rig), duration_s=HOLD_S, start_width_mm=60.0, log=log,
+            rig, learned("two-agent", rig), LoopSettings(duration_s=HOLD_S, start_width_mm=60.0), log=log,
             on_tick=on_tick_at(2, rig.simulation.emulators[0].go_silent),
         )
     assert isinstance(caught.value.cause, DeviceError)

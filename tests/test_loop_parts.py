@@ -23,7 +23,7 @@ from gripkit.control.loop.judge import GraspJudge, verdict
 from gripkit.control.loop.schedule import TickGrid
 from gripkit.control.loop.step import ControllerStep
 from gripkit.control.loop.ticklog import TickLog, error_json
-from gripkit.control.loop.truth import GroundTruthReport, TruthObserver
+from gripkit.control.loop.truth import AgentTruth, GroundTruthReport, TruthObserver, WorldTruth
 from gripkit.errors import UsageError
 
 BLANK = [np.zeros((240, 320, 3), np.uint8)] * 2
@@ -151,16 +151,11 @@ class ScriptedWorld:
         self.states = states  # (dropped, force on agent 1 in N, slip of agent 2 in mm)
         self.calls = 0
 
-    def __call__(self) -> dict[str, Any]:
+    def __call__(self) -> WorldTruth:
         dropped, force, slip = self.states[min(self.calls, len(self.states) - 1)]
         self.calls += 1
-        agents = [
-            {"agent": a, "in_contact": True, "normal_force_n": force if a == 1 else 1.0, "slipping": False,
-             "slip_mm": slip if a == 2 else 0.0, "damaged": False, "shear_mm": 0.0}
-            for a in (1, 2)
-        ]
-        return {"time_s": 0.0, "agents": agents, "held": not dropped, "dropped": dropped, "damaged": False,
-                "object_name": "banana"}
+        agents = (AgentTruth(True, force, False, 0.0, False), AgentTruth(True, 1.0, False, slip, False))
+        return WorldTruth(agents=agents, held=not dropped, dropped=dropped, damaged=False, object_name="banana")
 
 
 def test_the_truth_observer_logs_part_of_the_world_and_keeps_what_the_report_needs() -> None:

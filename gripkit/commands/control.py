@@ -102,7 +102,7 @@ def run_controller(
     display_connect: str | None = typer.Option(None, "--display-connect", help=DISPLAY_CONNECT_HELP),
 ) -> None:
     """Grasp with a controller, hold for --hold and report success, time to grasp and tick statistics."""
-    from ..control.loop import LoopSettings, run_loop
+    from ..control.loop import LoopSettings, run_closed_loop
     from ..errors import UsageError
     from ..interrupts import stop_signals_as_interrupt
     from ..rig import open_rig
@@ -175,7 +175,7 @@ def run_controller(
                 _check_agent_order(bundle, rig)
             chosen = _controller_for(kind, bundle, rig, rate)
             with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
-                result = run_loop(
+                result = run_closed_loop(
                     rig, chosen,
                     LoopSettings(duration_s=duration, start_width_mm=start_width,
                                  approach_speed_mm_s=approach_speed, grasp_timeout_s=grasp_timeout,

@@ -223,7 +223,7 @@ def run_judged(spec: RunSpec, hooks: RunHooks | None = None) -> RunResult:
         with build_sim_rig(spec.object_name, seed=spec.seed, variation=variation,
                            frame_latency_s=spec.frame_latency_s, realtime=hooks.realtime,
                            catalog_path=spec.catalog_path) as rig:
-            from ..control.loop import LoopSettings, run_loop
+            from ..control.loop import LoopSettings, run_closed_loop
 
             limits = [g.limits for g in rig.grippers]
             start_mm = spec.start_width_mm if spec.start_width_mm is not None else variation.start_width_mm(limits)
@@ -241,9 +241,9 @@ def run_judged(spec: RunSpec, hooks: RunHooks | None = None) -> RunResult:
                         "reason": verdict.reason, "judged_by": "the simulated world (as gripkit evaluate)"}
 
             def start(on_frames: Any) -> LoopResult:
-                return run_loop(rig, _controller(spec, limits), settings, on_tick=recorder,
-                                ground_truth=rig.ground_truth, log=hooks.log, on_frames=on_frames, log_meta=meta,
-                                on_end=verdict_json)
+                return run_closed_loop(rig, _controller(spec, limits), settings, on_tick=recorder,
+                                       ground_truth=rig.ground_truth, log=hooks.log, on_frames=on_frames,
+                                       log_meta=meta, on_end=verdict_json)
 
             result = start(None) if hooks.around is None else hooks.around(rig, start)
     except _Decided as stop:

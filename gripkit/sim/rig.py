@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..clock import Clock, PacedClock, SimClock
 from ..config import default_limits
@@ -25,6 +25,9 @@ from .sensor import SimTactileSensor
 from .tactile import TactileRenderer
 from .variation import RunVariation
 from .world import World
+
+if TYPE_CHECKING:
+    from ..control.loop.truth import WorldTruth
 
 SIM_MODEL = "2F-85"
 SIM_SENSOR_SERIALS = ("SIM1-0001", "SIM2-0002")
@@ -51,9 +54,16 @@ class SimulatedRig(Rig):
 
     simulation: SimHandles
 
-    def ground_truth(self) -> dict[str, Any]:
-        """The world's state now: slip, damage, drops and forces, for the log and the report, never for control."""
-        return self.simulation.world.state().to_json()
+    def ground_truth(self) -> WorldTruth:
+        """The world's truth now, typed as the closed loop reads it: slip, damage, drops and forces, for the log
+        and the report, never for control."""
+        from ..control.loop.truth import AgentTruth, WorldTruth  # the loop's type; the rig itself runs without it
+
+        state = self.simulation.world.state()
+        first, second = (AgentTruth(in_contact=c.in_contact, normal_force_n=c.normal_force_n, slipping=c.slipping,
+                                    slip_mm=c.slip_mm, damaged=c.damaged) for c in state.agents)
+        return WorldTruth(agents=(first, second), held=state.held, dropped=state.dropped, damaged=state.damaged,
+                          object_name=state.object_name)
 
     def place_object(self) -> None:
         """Put the object back between the open fingers, as the operator does before each grasp."""

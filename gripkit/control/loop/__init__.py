@@ -9,7 +9,7 @@ from .judge import GraspCriteria, TactileContact
 from .moves import clamp_command_mm
 from .phases import ControlLoopError, Ending, Outcome, Phase
 from .result import LatencyStats, LoopResult
-from .run import ClosedLoop, run_closed_loop, run_loop
+from .run import ClosedLoop, run_closed_loop
 from .schedule import PARTS
 from .settings import (
     BASELINE_RATE_HZ,
@@ -22,7 +22,7 @@ from .settings import (
 from .start import REFERENCE_FRAMES, START_TIMEOUT_MARGIN_S
 from .step import ControllerFactory
 from .ticklog import TickRecord
-from .truth import GroundTruthReport
+from .truth import AgentTruth, GroundTruth, GroundTruthReport, WorldTruth
 
 __all__ = [
     "APPROACH_LEAD_PERIODS",
@@ -36,12 +36,14 @@ __all__ = [
     "PARTS",
     "REFERENCE_FRAMES",
     "START_TIMEOUT_MARGIN_S",
+    "AgentTruth",
     "ApproachReport",
     "ClosedLoop",
     "ControlLoopError",
     "ControllerFactory",
     "Ending",
     "GraspCriteria",
+    "GroundTruth",
     "GroundTruthReport",
     "LatencyStats",
     "LoopResult",
@@ -50,7 +52,7 @@ __all__ = [
     "Phase",
     "TactileContact",
     "TickRecord",
+    "WorldTruth",
     "clamp_command_mm",
     "run_closed_loop",
-    "run_loop",
 ]

@@ -22,20 +22,12 @@ from ...guard import guarded
 from ..opening import OpeningController
 from .approach import ApproachReport, ApproachStep, approach_period_s, run_approach
 from .grasp import GraspStep
-from .judge import GraspCriteria, GraspJudge, TactileContact, verdict
+from .judge import GraspJudge, TactileContact, verdict
 from .pair import BothGrippers
 from .phases import ControlLoopError, Ending
 from .result import LoopResult, TickStats
 from .schedule import FramesCallback, TickGrid, TickRunner
-from .settings import (
-    DEFAULT_APPROACH_SPEED_MM_S,
-    DEFAULT_GRASP_TIMEOUT_S,
-    DEFAULT_HOLD_S,
-    FRAME_TIMEOUT_S,
-    LoopSettings,
-    check_force,
-    start_widths_mm,
-)
+from .settings import LoopSettings, check_force, start_widths_mm
 from .start import open_to_start
 from .step import (
     ControllerFactory,
@@ -50,44 +42,6 @@ from .truth import GroundTruth, TruthObserver
 
 
 def run_closed_loop(
-    rig: Rig,
-    controller: OpeningController | ControllerFactory,
-    *,
-    rate_hz: float | None = None,
-    duration_s: float = DEFAULT_HOLD_S,
-    log: str | Path | IO[str] | None = None,
-    start_width_mm: float | None = None,
-    approach_speed_mm_s: float = DEFAULT_APPROACH_SPEED_MM_S,
-    grasp_timeout_s: float = DEFAULT_GRASP_TIMEOUT_S,
-    force_pct: float | None = None,
-    overrun_margin_s: float | None = None,
-    frame_timeout_s: float = FRAME_TIMEOUT_S,
-    criteria: GraspCriteria | None = None,
-    on_tick: Callable[[TickRecord], None] | None = None,
-    log_meta: dict[str, Any] | None = None,
-    parallel_commands: bool = True,
-    on_frames: FramesCallback | None = None,
-    ground_truth: GroundTruth | None = None,
-) -> LoopResult:
-    """`run_loop` with the settings as keywords (see `LoopSettings`)."""
-    settings = LoopSettings(
-        rate_hz=rate_hz,
-        duration_s=duration_s,
-        start_width_mm=start_width_mm,
-        approach_speed_mm_s=approach_speed_mm_s,
-        grasp_timeout_s=grasp_timeout_s,
-        force_pct=force_pct,
-        overrun_margin_s=overrun_margin_s,
-        frame_timeout_s=frame_timeout_s,
-        criteria=criteria or GraspCriteria(),
-    )
-    return run_loop(
-        rig, controller, settings, log=log, on_tick=on_tick, log_meta=log_meta, parallel_commands=parallel_commands,
-        on_frames=on_frames, ground_truth=ground_truth,
-    )
-
-
-def run_loop(
     rig: Rig,
     controller: OpeningController | ControllerFactory,
     settings: LoopSettings,

@@ -1,19 +1,50 @@
 """The simulated world's ground truth, observed each tick for the log and the report, never for control.
 
-Wired only when the command layer passes the simulated world's state in (`gripkit.rig.ground_truth_of`); on
-hardware slip, damage and drops are not observable and there is no observer.
+The simulated rig fills a `WorldTruth` from its world's state (`gripkit.sim.rig.SimulatedRig.ground_truth`), and
+the command layer hands that reader to the loop (`gripkit.rig.ground_truth_of`): control never imports the
+simulation. On hardware slip, damage and drops are not observable and there is no observer.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
-GroundTruth = Callable[[], dict[str, Any]]
-"""Reads the simulated world's state as `World.state().to_json()` gives it."""
 
-_AGENT_KEYS = ("in_contact", "normal_force_n", "slipping", "slip_mm", "damaged")
+@dataclass(frozen=True)
+class AgentTruth:
+    """One gripper's contact with the object, as only the simulated world knows it."""
+
+    in_contact: bool
+    normal_force_n: float
+    slipping: bool
+    """Gross slip: the whole contact slides."""
+    slip_mm: float
+    """Slip accumulated at this gripper since the object was placed."""
+    damaged: bool
+    """This gripper's force has exceeded the object's damage force (latched)."""
+
+
+@dataclass(frozen=True)
+class WorldTruth:
+    """The simulated world at one instant: what the loop logs and reports; `agents[0]` is agent 1."""
+
+    agents: tuple[AgentTruth, AgentTruth]
+    held: bool
+    """The grippers carry the object's weight."""
+    dropped: bool
+    damaged: bool
+    object_name: str
+
+    def to_json(self) -> dict[str, Any]:
+        """The part a tick logs (`TickRecord.truth`)."""
+        return {"held": self.held, "dropped": self.dropped, "damaged": self.damaged,
+                "agents": [asdict(agent) for agent in self.agents]}
+
+
+GroundTruth = Callable[[], WorldTruth]
+"""Reads the simulated world's truth now."""
 
 
 @dataclass(frozen=True)
@@ -28,37 +59,27 @@ class GroundTruthReport:
     object_name: str
 
 
-def truth_json(truth: dict[str, Any]) -> dict[str, Any]:
-    """The part of the world's state a tick logs."""
-    return {
-        "held": truth["held"],
-        "dropped": truth["dropped"],
-        "damaged": truth["damaged"],
-        "agents": [{k: a[k] for k in _AGENT_KEYS} for a in truth["agents"]],
-    }
-
-
 class TruthObserver:
-    """Reads the world's state once a tick and keeps what the report needs: maxima, drops, damage, and the
+    """Reads the world's truth once a tick and keeps what the report needs: maxima, drops, damage, and the
     slip at the start of the hold."""
 
     def __init__(self, ground_truth: GroundTruth) -> None:
         self._ground_truth = ground_truth
-        self.last: dict[str, Any] | None = None
-        self._at_hold: dict[str, Any] | None = None
+        self.last: WorldTruth | None = None
+        self._at_hold: WorldTruth | None = None
         self._max_force_n = [0.0, 0.0]
         self._dropped = False
         self._damaged = False
 
     def observe(self) -> dict[str, Any]:
         """This tick's truth, as logged."""
-        truth = truth_json(self._ground_truth())
+        truth = self._ground_truth()
         self.last = truth
-        self._dropped = self._dropped or truth["dropped"]
-        self._damaged = self._damaged or truth["damaged"]
-        for i, agent in enumerate(truth["agents"]):
-            self._max_force_n[i] = max(self._max_force_n[i], agent["normal_force_n"])
-        return truth
+        self._dropped = self._dropped or truth.dropped
+        self._damaged = self._damaged or truth.damaged
+        for i, agent in enumerate(truth.agents):
+            self._max_force_n[i] = max(self._max_force_n[i], agent.normal_force_n)
+        return truth.to_json()
 
     def mark_hold(self) -> None:
         """The hold begins: slip during the hold counts from the last observation."""
@@ -69,18 +90,16 @@ class TruthObserver:
         last = self.last
         if last is None:
             return None
-        slip = tuple(a["slip_mm"] for a in last["agents"])
+        first, second = (a.slip_mm for a in last.agents)
         during = None
         if self._at_hold is not None:
-            pairs = zip(last["agents"], self._at_hold["agents"], strict=True)
-            during = tuple(a["slip_mm"] - b["slip_mm"] for a, b in pairs)
-        world = self._ground_truth()
+            held_at = self._at_hold.agents
+            during = (first - held_at[0].slip_mm, second - held_at[1].slip_mm)
         return GroundTruthReport(
-            slip_mm=(slip[0], slip[1]),
-            slip_during_hold_mm=None if during is None else (during[0], during[1]),
+            slip_mm=(first, second),
+            slip_during_hold_mm=during,
             max_force_n=(self._max_force_n[0], self._max_force_n[1]),
             damaged=self._damaged,
             dropped=self._dropped,
-            object_name=str(world.get("object_name", "")),
+            object_name=last.object_name,
         )
-
