@@ -14,7 +14,7 @@ import pytest
 from onnx import TensorProto, external_data_helper, helper, numpy_helper
 
 from gripkit.control.bundle import PAPER_CONSTANTS
-from gripkit.control.bundle_checks import check_bundle
+from gripkit.control.bundle_checks import check_agent_order, check_bundle
 from gripkit.control.demo_encoder import demo_encoder_onnx
 from gripkit.control.demo_weights import init_weights
 from gripkit.control.weights import load_weights, save_weights
@@ -326,3 +326,14 @@ def test_save_refuses_an_invalid_bundle(tmp_path: Path) -> None:
         check_bundle(dataclasses.replace(init_weights("single"), A_f=np.full(20, np.nan)))
     with pytest.raises(ConfigError, match="kind"):
         init_weights("three-agent")
+
+
+def test_the_agent_order_of_two_agent_weights_is_checked_against_the_rig_sensors() -> None:
+    two = init_weights("two-agent")
+    trained = dataclasses.replace(two, model_card={**two.model_card, "sensor_serials": ["GS-A", "GS-B"]})
+    assert check_agent_order(trained, ["GS-A", "GS-B"]) is None
+    assert check_agent_order(two, ["GS-B", "GS-A"]) is None, "weights that name no sensors: nothing to check"
+    with pytest.raises(ConfigError, match="agent 1 = sensor GS-A and agent 2 = GS-B, but the rig has agent 1 = GS-B"):
+        check_agent_order(trained, ["GS-B", "GS-A"])
+    warning = check_agent_order(trained, ["GS-C", "GS-D"])
+    assert warning is not None and "trained with sensors GS-A, GS-B; this rig has GS-C, GS-D" in warning

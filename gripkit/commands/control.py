@@ -171,8 +171,7 @@ def run_controller(
         with stop_signals_as_interrupt(), open_rig(rig_file=rig_file, sim=False) as rig:
             rig.check_ready()
             rig.check_speed(approach_speed, "--approach-speed")  # refused, not clamped
-            if bundle is not None and kind is ControllerKind.TWO_AGENT:
-                _check_agent_order(bundle, rig)
+            _check_agent_order(bundle, rig)
             chosen = _controller_for(kind, bundle, rig, rate)
             with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
                 result = run_closed_loop(
@@ -214,8 +213,7 @@ def _run_simulated(kind, weights, bundle, sim_object, *, seed, vary, catalog, ho
         rig.check_ready()
         if approach_speed_mm_s is not None:
             rig.check_speed(approach_speed_mm_s, "--approach-speed")  # refused, not clamped
-        if bundle is not None and kind is ControllerKind.TWO_AGENT:
-            _check_agent_order(bundle, rig)
+        _check_agent_order(bundle, rig)
         with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
             return start(None if view is None else view.on_frames)
 
@@ -300,21 +298,12 @@ def _load_weights(path: Path | None, kind: ControllerKind):  # noqa: ANN202 - We
 
 
 def _check_agent_order(bundle, rig) -> None:  # noqa: ANN001
-    """The sensors differ and training fixes which one is agent 1: refuse a rig that has the weights' two sensors
-    the other way round; warn when the weights were trained on other sensors altogether."""
-    from ..errors import ConfigError
+    """The library's agent-order check of the weights against the rig's sensors (`check_agent_order`)."""
+    from ..control.bundle_checks import check_agent_order
 
-    trained = [str(s) for s in bundle.model_card.get("sensor_serials") or []]
-    present = [sensor.serial for sensor in rig.sensors]
-    if len(trained) != 2 or trained == present:
-        return
-    if sorted(trained) == sorted(present):
-        raise ConfigError(
-            f"{bundle.source}: trained with agent 1 = sensor {trained[0]} and agent 2 = {trained[1]}, but the rig "
-            f"has agent 1 = {present[0]}: swap agent1 and agent2 in the rig file"
-        )
-    _log.warning(f"{bundle.source} was trained with sensors {', '.join(trained)}; this rig has "
-                f"{', '.join(present)} (sensors differ: expect a different tactile appearance)")
+    warning = None if bundle is None else check_agent_order(bundle, [sensor.serial for sensor in rig.sensors])
+    if warning is not None:
+        _log.warning(warning)
 
 
 def _controller_for(kind: ControllerKind, bundle, rig, rate: float | None):  # noqa: ANN001, ANN202

@@ -42,18 +42,31 @@ def register(app: typer.Typer) -> None:
     app.add_typer(gripper_app, name="gripper")
 
 
-_rig_file: list[Path] = []
-"""The `--rig` given to the group, if any (a CLI process runs one command)."""
-
-
 @gripper_app.callback()
 def _group(
+    ctx: typer.Context,
     rig: Path | None = typer.Option(
         None, "--rig", help="Rig file whose limits apply to the named gripper (default: ./gripkit.toml if present)."
     ),
 ) -> None:
     """Drive one Robotiq 2F gripper: activate, calibrate, move, open, close, status."""
-    _rig_file[:] = [rig] if rig is not None else []
+    ctx.obj = _Group(rig)
+
+
+class _Group:
+    """What the group's own options hold for its command: click hands it down as the command context's `obj`."""
+
+    def __init__(self, rig_file: Path | None) -> None:
+        self.rig_file = rig_file
+
+
+def _group_rig_file() -> Path | None:
+    """The `--rig` given to the group, if any."""
+    import click
+
+    ctx = click.get_current_context(silent=True)
+    group = None if ctx is None else ctx.find_object(_Group)
+    return None if group is None else group.rig_file
 
 
 PORT = typer.Option(None, "--port", help="Serial port of the RS-485 adapter (see `gripkit devices`).")
@@ -294,7 +307,7 @@ def _named(
 
     _check_link(slave_id, baud)
     return name_gripper(port=port, tcp=tcp, slave_id=slave_id, baud=baud, model=model, serial=serial,
-                        rig_file=_rig_file[0] if _rig_file else None)
+                        rig_file=_group_rig_file())
 
 
 def _check_request(

@@ -7,7 +7,7 @@ Both loading and saving run `check_bundle`, so no bundle the runtime cannot use 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -226,3 +226,20 @@ def _tensors(graph: Any) -> Iterator[Any]:
             yield from attribute.tensors
             for subgraph in (*([attribute.g] if attribute.HasField("g") else []), *attribute.graphs):
                 yield from _tensors(subgraph)
+
+
+def check_agent_order(bundle: WeightsBundle, sensor_serials: Sequence[str]) -> str | None:
+    """Two-agent weights against the rig's sensors (agent order): the sensors differ and training fixes which one
+    is agent 1, so a rig with the weights' two sensors the other way round is refused; for one with other sensors
+    altogether the warning to give is returned (None: nothing to say)."""
+    trained = [str(s) for s in bundle.model_card.get("sensor_serials") or []]
+    present = list(sensor_serials)
+    if bundle.kind != ControllerKind.TWO_AGENT or len(trained) != 2 or trained == present:
+        return None
+    if sorted(trained) == sorted(present):
+        raise ConfigError(
+            f"{bundle.source}: trained with agent 1 = sensor {trained[0]} and agent 2 = {trained[1]}, but the rig "
+            f"has agent 1 = {present[0]}: swap agent1 and agent2 in the rig file"
+        )
+    return (f"{bundle.source} was trained with sensors {', '.join(trained)}; this rig has {', '.join(present)} "
+            "(sensors differ: expect a different tactile appearance)")
