@@ -10,8 +10,8 @@ On a real rig the loop's own judge decides (contact and settled openings; slip a
 
 Start opening: `--start-width`, else on the simulated rig the object's width plus the run's clearance (as the
 paper's controllers start, close to the object: `gripkit.control.opening.start_near_mm`), else the grippers'
-maximum opening. The loop's approach
-(`--approach-speed`, 0 = off) then closes to first contact before the controller takes over.
+maximum opening. The loop's approach (`--approach-speed`, 0 = off) then closes to first contact before the
+controller takes over.
 """
 
 from __future__ import annotations
@@ -171,7 +171,7 @@ def run_controller(
         with stop_signals_as_interrupt(), open_rig(rig_file=rig_file, sim=False) as rig:
             rig.check_ready()
             rig.check_speed(approach_speed, "--approach-speed")  # refused, not clamped
-            _check_agent_order(bundle, rig)
+            _check_agent_order(kind, bundle, rig)
             chosen = _controller_for(kind, bundle, rig, rate)
             with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
                 result = run_closed_loop(
@@ -213,7 +213,7 @@ def _run_simulated(kind, weights, bundle, sim_object, *, seed, vary, catalog, ho
         rig.check_ready()
         if approach_speed_mm_s is not None:
             rig.check_speed(approach_speed_mm_s, "--approach-speed")  # refused, not clamped
-        _check_agent_order(bundle, rig)
+        _check_agent_order(kind, bundle, rig)
         with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
             return start(None if view is None else view.on_frames)
 
@@ -297,11 +297,13 @@ def _load_weights(path: Path | None, kind: ControllerKind):  # noqa: ANN202 - We
     return load_weights(path)
 
 
-def _check_agent_order(bundle, rig) -> None:  # noqa: ANN001
-    """The library's agent-order check of the weights against the rig's sensors (`check_agent_order`)."""
+def _check_agent_order(kind: ControllerKind, bundle, rig) -> None:  # noqa: ANN001
+    """The library's agent-order check of two-agent weights against the rig's sensors (`check_agent_order`)."""
     from ..control.bundle_checks import check_agent_order
 
-    warning = None if bundle is None else check_agent_order(bundle, [sensor.serial for sensor in rig.sensors])
+    if kind is not ControllerKind.TWO_AGENT or bundle is None:
+        return
+    warning = check_agent_order(bundle, [sensor.serial for sensor in rig.sensors])
     if warning is not None:
         _log.warning(warning)
 

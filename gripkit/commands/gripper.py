@@ -60,14 +60,6 @@ class _Group:
         self.rig_file = rig_file
 
 
-def _group_rig_file() -> Path | None:
-    """The `--rig` given to the group, if any."""
-    import click
-
-    ctx = click.get_current_context(silent=True)
-    group = None if ctx is None else ctx.find_object(_Group)
-    return None if group is None else group.rig_file
-
 
 PORT = typer.Option(None, "--port", help="Serial port of the RS-485 adapter (see `gripkit devices`).")
 TCP = typer.Option(
@@ -99,6 +91,7 @@ _SWEEP_WARNING = ("activation sweeps the fingers fully open and fully closed ({s
 
 @gripper_app.command("activate")
 def activate(
+    ctx: typer.Context,
     port: str | None = PORT,
     tcp: str | None = TCP,
     slave_id: int = SLAVE_ID,
@@ -112,7 +105,7 @@ def activate(
 ) -> None:
     """Activate the gripper (left alone if it is already active)."""
     _check_timeout(timeout)
-    named = _named(port, tcp, slave_id, baud, model, serial)
+    named = _named(ctx, port, tcp, slave_id, baud, model, serial)
     with _connect(named.config) as gripper:
         before = gripper.status()
         if before.activated and not reset and not before.fault_major:
@@ -126,6 +119,7 @@ def activate(
 
 @gripper_app.command("calibrate")
 def calibrate(
+    ctx: typer.Context,
     port: str | None = PORT,
     tcp: str | None = TCP,
     slave_id: int = SLAVE_ID,
@@ -146,7 +140,7 @@ def calibrate(
     from ..errors import LimitError
 
     _check_timeout(timeout)
-    named = _named(port, tcp, slave_id, baud, model, serial)
+    named = _named(ctx, port, tcp, slave_id, baud, model, serial)
     named.check_may_move(no_limits=no_limits, activity="calibration")
     limits = named.config.limits
     if (limits.min_opening_mm > 0 or limits.max_opening_mm < model_profile(named.config.model).stroke_mm) and (
@@ -169,6 +163,7 @@ def calibrate(
 
 @gripper_app.command("move")
 def move(
+    ctx: typer.Context,
     width: float = typer.Option(..., "--width", help="Finger opening to go to, in mm."),
     speed: float | None = SPEED,
     force: float | None = FORCE,
@@ -184,12 +179,13 @@ def move(
     no_limits: bool = NO_LIMITS,
 ) -> None:
     """Move the fingers to an opening (checked against the limits before anything is sent)."""
-    named = _named(port, tcp, slave_id, baud, model, serial)
+    named = _named(ctx, port, tcp, slave_id, baud, model, serial)
     _move(named, "move", width, speed, _force(old_force, force), no_wait, timeout, no_limits)
 
 
 @gripper_app.command("open")
 def open_(
+    ctx: typer.Context,
     speed: float | None = SPEED,
     force: float | None = FORCE,
     old_force: float | None = OLD_FORCE,
@@ -204,13 +200,14 @@ def open_(
     no_limits: bool = NO_LIMITS,
 ) -> None:
     """Open the fingers fully."""
-    named = _named(port, tcp, slave_id, baud, model, serial)
+    named = _named(ctx, port, tcp, slave_id, baud, model, serial)
     limit = named.config.limits.max_opening_mm
     _move(named, "open", limit, speed, _force(old_force, force), no_wait, timeout, no_limits)
 
 
 @gripper_app.command("close")
 def close(
+    ctx: typer.Context,
     speed: float | None = SPEED,
     force: float | None = FORCE,
     old_force: float | None = OLD_FORCE,
@@ -225,13 +222,14 @@ def close(
     no_limits: bool = NO_LIMITS,
 ) -> None:
     """Close the fingers (they stop on an object at the force setting)."""
-    named = _named(port, tcp, slave_id, baud, model, serial)
+    named = _named(ctx, port, tcp, slave_id, baud, model, serial)
     limit = named.config.limits.min_opening_mm
     _move(named, "close", limit, speed, _force(old_force, force), no_wait, timeout, no_limits)
 
 
 @gripper_app.command("status")
 def status(
+    ctx: typer.Context,
     port: str | None = PORT,
     tcp: str | None = TCP,
     slave_id: int = SLAVE_ID,
@@ -241,7 +239,7 @@ def status(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Read and print the gripper status."""
-    with _connect(_named(port, tcp, slave_id, baud, model, serial).config) as gripper:
+    with _connect(_named(ctx, port, tcp, slave_id, baud, model, serial).config) as gripper:
         current = gripper.status()
         if as_json:
             data = current.to_json()
@@ -299,15 +297,22 @@ def _guarded(gripper: RobotiqGripper, activity: str, action: Callable[[], T]) ->
 
 
 def _named(
-    port: str | None, tcp: str | None, slave_id: int, baud: int, model: str | None, serial: str | None
+    ctx: typer.Context,
+    port: str | None,
+    tcp: str | None,
+    slave_id: int,
+    baud: int,
+    model: str | None,
+    serial: str | None,
 ) -> NamedGripper:
-    """The gripper the flags name, matched against the rig file (`--rig`, else ./gripkit.toml) by the library
-    (`gripkit.rig.name_gripper`); the link settings are checked first, before any port is opened."""
+    """The gripper the flags name, matched against the rig file (the group's `--rig`, else ./gripkit.toml) by the
+    library (`gripkit.rig.name_gripper`); the link settings are checked first, before any port is opened."""
     from ..rig import name_gripper
 
     _check_link(slave_id, baud)
+    group = ctx.find_object(_Group)
     return name_gripper(port=port, tcp=tcp, slave_id=slave_id, baud=baud, model=model, serial=serial,
-                        rig_file=_group_rig_file())
+                        rig_file=None if group is None else group.rig_file)
 
 
 def _check_request(
