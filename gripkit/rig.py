@@ -41,6 +41,23 @@ def resolve_rig_file(rig_file: Path | None, *, cwd: Path | None = None) -> Path:
     raise UsageError(NO_RIG_MESSAGE)
 
 
+def rig_file_if_any(rig_file: Path | None, *, cwd: Path | None = None) -> Path | None:
+    """The rig file that names the devices, where one is optional: `--rig`, else ./gripkit.toml if there is one,
+    else None (commands that work on unnamed devices too: `gripkit gripper`, `gripkit devices --snapshot`)."""
+    if rig_file is not None:
+        return rig_file
+    candidate = (cwd or Path.cwd()) / DEFAULT_RIG_FILE
+    return candidate if candidate.is_file() else None
+
+
+def sensor_agents(rig_file: Path | None, *, cwd: Path | None = None) -> dict[str, int]:
+    """Each sensor's agent number by its serial, as the rig file (`rig_file_if_any`) orders them; {} without one."""
+    path = rig_file_if_any(rig_file, cwd=cwd)
+    if path is None:
+        return {}
+    return {sensor.serial: agent for agent, sensor in zip(AGENTS, load_rig_file(path).sensors, strict=True)}
+
+
 def open_rig(
     *,
     rig_file: Path | None = None,
@@ -241,8 +258,8 @@ def name_gripper(
     profile = model_profile(model or "2F-85")
     named = GripperConfig(port=port, tcp=address, slave_id=slave_id, baud=baud, model=profile.model,
                           serial=serial or None, limits=whole_envelope(profile))
-    path = rig_file if rig_file is not None else (cwd or Path.cwd()) / DEFAULT_RIG_FILE
-    if rig_file is None and not path.is_file():
+    path = rig_file_if_any(rig_file, cwd=cwd)
+    if path is None:
         return NamedGripper(named, None, None)
     config = load_rig_file(path)
     matches = [(agent, cfg) for agent, cfg in zip(AGENTS, config.grippers, strict=True) if cfg.is_gripper(named)]

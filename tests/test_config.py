@@ -9,7 +9,7 @@ from gripkit.config import GripperConfig, draft_rig_file, load_rig_file
 from gripkit.drivers.base import GripperLimits, SafeState
 from gripkit.drivers.robotiq import Calibration, CalibrationStore
 from gripkit.errors import ConfigError, UsageError
-from gripkit.rig import open_rig_gripper, resolve_rig_file
+from gripkit.rig import open_rig_gripper, resolve_rig_file, rig_file_if_any, sensor_agents
 from gripkit.sim.gripper_model import GripperModel
 from gripkit.sim.robotiq_emulator import RobotiqEmulator
 
@@ -196,6 +196,16 @@ def test_no_rig_file_never_falls_back_to_simulation(tmp_path: Path) -> None:
         resolve_rig_file(None, cwd=tmp_path)
     (tmp_path / "gripkit.toml").write_text(GOOD)
     assert resolve_rig_file(None, cwd=tmp_path) == tmp_path / "gripkit.toml"
+
+
+def test_sensors_are_numbered_by_the_rig_file_where_there_is_one(tmp_path: Path) -> None:
+    assert rig_file_if_any(None, cwd=tmp_path) is None and sensor_agents(None, cwd=tmp_path) == {}
+    given = write(tmp_path, GOOD.replace('"28J3-CWXU"', '"28J3-XXXX"'))
+    (tmp_path / "gripkit.toml").write_text(GOOD)
+    assert sensor_agents(None, cwd=tmp_path) == {"28J3-CWXU": 1, "28J3-ABCD": 2}, "./gripkit.toml"
+    assert sensor_agents(given, cwd=tmp_path) == {"28J3-XXXX": 1, "28J3-ABCD": 2}, "--rig wins"
+    with pytest.raises(ConfigError, match="does not exist"):
+        sensor_agents(tmp_path / "nope.toml")
 
 
 def test_drafted_rig_file_loads(tmp_path: Path) -> None:

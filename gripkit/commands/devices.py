@@ -94,19 +94,15 @@ def _sim_snapshots(folder: Path, rig_file: Path | None):  # noqa: ANN202 - (list
 
 def _plugged_snapshots(folder: Path, rig_file: Path | None):  # noqa: ANN202 - (list[Snapshot], list[str])
     """Every Mini plugged in, numbered by the rig file (--rig, else ./gripkit.toml if there is one)."""
-    from ..config import DEFAULT_RIG_FILE, load_rig_file
     from ..drivers.gelsight import GelSightMini, list_sensors
     from ..errors import DeviceNotFound
+    from ..rig import sensor_agents
     from ..view.snapshot import Snapshot, check_snapshot_folder
 
     found = list_sensors()
     if not found:
         raise DeviceNotFound("no GelSight Mini found under /dev/v4l/by-id to take a snapshot of")
-    if rig_file is None and Path(DEFAULT_RIG_FILE).is_file():
-        rig_file = Path(DEFAULT_RIG_FILE)
-    agents = {}
-    if rig_file is not None:
-        agents = {s.serial: i for i, s in enumerate(load_rig_file(rig_file).sensors, start=1)}
+    agents = sensor_agents(rig_file)
     check_snapshot_folder(folder, [s["serial"] for s in found])
     shots = []
     for info in found:

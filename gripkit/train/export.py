@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from ..control.bundle import INPUT_NAME, OUTPUT_NAME, WeightsBundle
+from ..control.defaults import ControllerKind
 from ..control.encoder import TactileEncoder
 from ..control.weights import save_weights
 from ..errors import TrainingError
@@ -86,7 +87,7 @@ def build_bundle(run: TrainedRun) -> tuple[WeightsBundle, float]:
     c = model.layer.constants
     arrays = model.layer.arrays()
     source = run.sources[0]
-    two = run.config.kind == "two-agent"
+    two = run.config.kind == ControllerKind.TWO_AGENT
     card = {
         "agent_order": [f"agent {i}" for i in range(1, c.agents + 1)],
         "sensor_serials": _card_serials(source, two),

@@ -15,11 +15,13 @@ from enum import StrEnum
 from typing import Any
 
 from ..collect.target_rule import DEFAULT_MARGIN_COUNTS, MAX_MARGIN_COUNTS, TargetRule
+from ..control.defaults import LEARNED
 from ..control.encoder_input import EncoderInput
 from ..control.paper import PAPER_CONSTANTS
 from ..errors import UsageError
 
-KINDS = ("two-agent", "single")
+KINDS = tuple(kind.value for kind in LEARNED)
+"""The learned controllers a run trains (`gripkit.control.defaults.LEARNED`)."""
 BACKBONES = ("small", "resnet18", "resnet152")
 DEFAULT_IMAGE_PX = {"small": 112, "resnet18": 224, "resnet152": 224}
 """The paper feeds 224×224 to its ResNet; the compact CNN defaults to less, what a CPU trains in reasonable time."""

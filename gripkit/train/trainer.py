@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..control.defaults import ControllerKind
 from ..control.encoder import Preprocessing
 from ..errors import TrainingError, UsageError
 from . import backbones, checkpoint
@@ -141,7 +142,7 @@ def train(
     torch.manual_seed(config.seed)
     sources, subs = open_sources(paths, config.targets)
     agents = sources[0].agents
-    if config.kind == "two-agent" and agents != 2:
+    if config.kind == ControllerKind.TWO_AGENT and agents != 2:
         raise UsageError(f"--kind two-agent needs two-agent data; {sources[0].path} has {agents} agent(s)")
     preprocessing = Preprocessing(config.image_size, NORM_MEAN, NORM_STD, config.encoder_input)
     spec = backbones.spec(config.backbone)
@@ -157,7 +158,7 @@ def train(
     probe = _probe(subs[0], preprocessing)
     if cache is not None:
         cache.flush()
-    if config.kind == "single":
+    if config.kind == ControllerKind.SINGLE:
         samples = samples.per_agent()
     split = split_by_trial(
         samples, seed=config.seed, val_fraction=config.val_fraction, val_material=config.val_material
@@ -165,7 +166,7 @@ def train(
     train_rows, val_rows = split.rows(samples)
     train_set, val_set = samples.take(train_rows), samples.take(val_rows)
     constants = MPCConstants(
-        agents=1 if config.kind == "single" else 2, embedding_size=config.embedding_size,
+        agents=1 if config.kind == ControllerKind.SINGLE else 2, embedding_size=config.embedding_size,
         horizon=config.horizon, dt=config.dt,
     )
     generator = torch.Generator().manual_seed(config.seed)
