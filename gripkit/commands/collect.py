@@ -98,24 +98,20 @@ def collect(
         from dataclasses import replace
 
         request = replace(request, sim_object=sim_object)  # trial.json names the object the world holds
-    with stop_signals_as_interrupt():
-        rig = open_rig(rig_file=rig_file, sim=sim, sim_object=object_name, realtime=realtime, seed=seed or 0,
-                       catalog=catalog)
-        try:
-            if lift is not None:  # after the devices are found, before anything moves
-                lift.check_usable(interactive=sys.stdin.isatty())
-            with CollectProgress(trials=trials, sub_trials=protocol_used.sub_trials, quiet=quiet or json_output,
-                                 pairs_per_sub_trial=protocol_used.pairs_per_sub_trial) as status, \
-                    work_display(rig, view_target, "gripkit collect", CollectDisplay) as view:
-                # On the simulated rig the world puts the object back between the fingers before each grasp,
-                # as the operator does: a dropped object would otherwise stay dropped for every later trial.
-                place = place_object_of(rig)
-                progress = status.update if view is None else _both(status.update, view.update)
-                operator = _Operator(status) if not sim and sys.stdin.isatty() else None
-                result = run_collection(rig, request, progress=progress, place_object=place, lift=lift,
-                                        slip_probe=slip_probe_of(rig), prepared=prepared, review=operator)
-        finally:
-            rig.close()
+    with stop_signals_as_interrupt(), open_rig(rig_file=rig_file, sim=sim, sim_object=object_name,
+                                               realtime=realtime, seed=seed or 0, catalog=catalog) as rig:
+        if lift is not None:  # after the devices are found, before anything moves
+            lift.check_usable(interactive=sys.stdin.isatty())
+        with CollectProgress(trials=trials, sub_trials=protocol_used.sub_trials, quiet=quiet or json_output,
+                             pairs_per_sub_trial=protocol_used.pairs_per_sub_trial) as status, \
+                work_display(rig, view_target, "gripkit collect", CollectDisplay) as view:
+            # On the simulated rig the world puts the object back between the fingers before each grasp,
+            # as the operator does: a dropped object would otherwise stay dropped for every later trial.
+            place = place_object_of(rig)
+            progress = status.update if view is None else _both(status.update, view.update)
+            operator = _Operator(status) if not sim and sys.stdin.isatty() else None
+            result = run_collection(rig, request, progress=progress, place_object=place, lift=lift,
+                                    slip_probe=slip_probe_of(rig), prepared=prepared, review=operator)
     summaries = summarise(result.dataset, result.trials, status.warnings)
     if result.stopped:
         from ..collect.dataset import DISCARDED

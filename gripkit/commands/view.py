@@ -70,19 +70,15 @@ def view(
         raise UsageError("--no-realtime needs --sim (a real rig always runs on the wall clock)")
     save, connect = old_view_names(old_save, save, old_connect, connect)
     target = check_target(save, connect, force=force)
-    with stop_signals_as_interrupt():
-        rig = open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object, realtime=realtime)
-        pairs = 0
-        try:
-            # nothing else runs here: the view waits for its file rather than leave a pair out of it
-            with live_view(rig, target, "gripkit view", record_may_wait=True) as sink:
-                try:
-                    pairs = watch_rig(rig, sink, duration_s=duration)
-                except KeyboardInterrupt:
-                    raise Interrupted(f"view stopped by the user after {sink.offered} pair(s); the grippers were "
-                                      f"not moved; {target.describe()}") from None
-        finally:
-            rig.close()
+    with stop_signals_as_interrupt(), open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object,
+                                               realtime=realtime) as rig:
+        # nothing else runs here: the view waits for its file rather than leave a pair out of it
+        with live_view(rig, target, "gripkit view", record_may_wait=True) as sink:
+            try:
+                pairs = watch_rig(rig, sink, duration_s=duration)
+            except KeyboardInterrupt:
+                raise Interrupted(f"view stopped by the user after {sink.offered} pair(s); the grippers were "
+                                  f"not moved; {target.describe()}") from None
     typer.echo(f"viewed {pairs} pair(s): {target.describe()}")
 
 
