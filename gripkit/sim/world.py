@@ -127,7 +127,7 @@ class WorldState:
         return self.agents[agent_index(agent)]
 
     def to_json(self) -> dict[str, Any]:
-        """The ground truth as a JSON-ready dict (the simulated rig's ground-truth hook)."""
+        """The whole state as a JSON-ready dict (the closed loop reads the typed `SimulatedRig.ground_truth`)."""
         data = asdict(self)
         data["agents"] = [{"agent": i + 1, **asdict(c)} for i, c in enumerate(self.agents)]
         return data
