@@ -15,14 +15,15 @@ import numpy as np
 import pytest
 
 from gripkit.clock import SimClock
-from gripkit.control.baselines import make_controller
+from gripkit.control.defaults import ControllerKind
 from gripkit.control.demo_weights import init_weights
+from gripkit.control.factory import make_controller
 from gripkit.control.loop import ControlLoopError, Ending, GraspCriteria, LoopSettings, Outcome, Phase
 from gripkit.control.loop.judge import GraspJudge, verdict
 from gripkit.control.loop.schedule import TickGrid
 from gripkit.control.loop.step import ControllerStep
 from gripkit.control.loop.ticklog import TickLog, error_json
-from gripkit.control.loop.truth import GroundTruthReport, TruthObserver
+from gripkit.control.loop.truth import AgentTruth, GroundTruthReport, TruthObserver, WorldTruth
 from gripkit.errors import UsageError
 
 BLANK = [np.zeros((240, 320, 3), np.uint8)] * 2
@@ -150,16 +151,11 @@ class ScriptedWorld:
         self.states = states  # (dropped, force on agent 1 in N, slip of agent 2 in mm)
         self.calls = 0
 
-    def __call__(self) -> dict[str, Any]:
+    def __call__(self) -> WorldTruth:
         dropped, force, slip = self.states[min(self.calls, len(self.states) - 1)]
         self.calls += 1
-        agents = [
-            {"agent": a, "in_contact": True, "normal_force_n": force if a == 1 else 1.0, "slipping": False,
-             "slip_mm": slip if a == 2 else 0.0, "damaged": False, "shear_mm": 0.0}
-            for a in (1, 2)
-        ]
-        return {"time_s": 0.0, "agents": agents, "held": not dropped, "dropped": dropped, "damaged": False,
-                "object_name": "banana"}
+        agents = (AgentTruth(True, force, False, 0.0, False), AgentTruth(True, 1.0, False, slip, False))
+        return WorldTruth(agents=agents, held=not dropped, dropped=dropped, damaged=False, object_name="banana")
 
 
 def test_the_truth_observer_logs_part_of_the_world_and_keeps_what_the_report_needs() -> None:
@@ -218,7 +214,7 @@ class Wall:
 
 
 def test_the_learned_controller_step_returns_its_targets_plan_and_encode_time() -> None:
-    controller = make_controller("two-agent", weights=init_weights("two-agent"))
+    controller = make_controller(ControllerKind.TWO_AGENT, weights=init_weights("two-agent"))
     with ControllerStep(controller, wall=Wall()) as step:
         out = step(BLANK, np.array([40.0, 40.0]), np.zeros(2))
         assert out.encode_s == 1.0, "one encoder call, timed"
@@ -230,7 +226,7 @@ def test_the_learned_controller_step_returns_its_targets_plan_and_encode_time() 
 
 
 def test_a_baseline_step_times_its_contact_areas_and_a_pd_has_no_plan() -> None:
-    pd = make_controller("pd", references=BLANK, dt_s=0.04)
+    pd = make_controller(ControllerKind.PD, references=BLANK, dt_s=0.04)
     with ControllerStep(pd, wall=Wall()) as step:
         out = step(BLANK, np.array([40.0, 40.0]), np.zeros(2))
     assert out.encode_s == 1.0 and out.plan_mm is None and out.targets_mm.shape == (2,)

@@ -9,8 +9,9 @@ and variation asked for, judged by the world's truth as evaluate judges it: the 
 On a real rig the loop's own judge decides (contact and settled openings; slip and damage are not observable).
 
 Start opening: `--start-width`, else on the simulated rig the object's width plus the run's clearance (as the
-paper's controllers start, close to the object), else the grippers' maximum opening. The loop's approach
-(`--approach-speed`, 0 = off) then closes to first contact before the controller takes over.
+paper's controllers start, close to the object: `gripkit.control.opening.start_near_mm`), else the grippers'
+maximum opening. The loop's approach (`--approach-speed`, 0 = off) then closes to first contact before the
+controller takes over.
 """
 
 from __future__ import annotations
@@ -24,7 +25,13 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from .. import params
-from ..control.defaults import APPROACH_SPEED, CONTROLLERS, GRASP_TIMEOUT, HOLD, LEARNED, LOOP_RATE
+from ..control.defaults import (
+    APPROACH_SPEED,
+    GRASP_TIMEOUT,
+    HOLD,
+    LOOP_RATE,
+    ControllerKind,
+)
 from .view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
 
 if TYPE_CHECKING:
@@ -88,7 +95,7 @@ def run_controller(
     display_connect: str | None = typer.Option(None, "--display-connect", help=DISPLAY_CONNECT_HELP),
 ) -> None:
     """Grasp with a controller, hold for --hold and report success, time to grasp and tick statistics."""
-    from ..control.loop import LoopSettings, run_loop
+    from ..control.loop import LoopSettings, run_closed_loop
     from ..errors import UsageError
     from ..interrupts import stop_signals_as_interrupt
     from ..rig import open_rig
@@ -100,8 +107,7 @@ def run_controller(
     if old_duration is not None:
         _log.warning("--duration is now --hold (the name evaluate uses); the old name goes in the next release")
         duration = old_duration
-    if controller not in CONTROLLERS:
-        raise UsageError(f"--controller {controller!r} is not one of {', '.join(CONTROLLERS)}")
+    kind = ControllerKind.parse(controller)
     if sim_object is not None and sim:
         from ._names import object_name
 
@@ -119,20 +125,20 @@ def run_controller(
     if frame_latency_ms and not sim:
         raise UsageError("--frame-latency-ms needs --sim (a real sensor has its own latency)")
     check("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)
-    if rate is not None and controller in LEARNED:
-        raise UsageError(f"--rate is for the baselines; a {controller} controller runs at its weights' 1/dt")
+    if rate is not None and kind.learned:
+        raise UsageError(f"--rate is for the baselines; a {kind} controller runs at its weights' 1/dt")
     check("--rate", rate, LOOP_RATE_HZ)
     for option, value, span in (("--hold", duration, HOLD_S), ("--grasp-timeout", grasp_timeout, WAIT_S),
                                 ("--start-width", start_width, WIDTH_MM), ("--seed", seed, SEED)):
         check(option, value, span)
     if not approach_speed >= 0:
         raise UsageError(f"--approach-speed must be >= 0 mm/s (0: no approach), got {approach_speed:g}")
-    if weights is None and controller in LEARNED and sim:
+    if weights is None and kind.learned and sim:
         from ..control.shipped import announce_demo, demo_weights_path
 
-        weights = demo_weights_path(controller)
-        announce_demo([controller])
-    bundle = _load_weights(weights, controller)
+        weights = demo_weights_path(kind)
+        announce_demo([kind])
+    bundle = _load_weights(weights, kind)
     if bundle is not None and not sim and bundle.model_card.get("simulated_data"):
         _log.warning(f"{weights} was trained on simulated frames only; on a real rig it sees images it never "
                     "learnt from (train on frames from this rig)")
@@ -146,7 +152,7 @@ def run_controller(
     if sim:
         assert sim_object is not None
         judged = _run_simulated(
-            controller, weights, bundle, sim_object, seed=seed, vary=vary, catalog=catalog, hold_s=duration,
+            kind, weights, bundle, sim_object, seed=seed, vary=vary, catalog=catalog, hold_s=duration,
             grasp_timeout_s=grasp_timeout, start_width_mm=start_width, approach_speed_mm_s=approach_speed,
             frame_latency_ms=frame_latency_ms, plan_box=not no_box, realtime=realtime, log=log, meta=meta,
             progress=progress, view_target=view_target, rate_hz=rate,
@@ -155,24 +161,19 @@ def run_controller(
         assert result is not None
         _report(result, json_output, judged)
     else:
-        with stop_signals_as_interrupt():
-            rig = open_rig(rig_file=rig_file, sim=False)
-            try:
-                rig.check_ready()
-                rig.check_speed(approach_speed, "--approach-speed")  # refused, not clamped
-                if bundle is not None and controller == "two-agent":
-                    _check_agent_order(bundle, rig)
-                chosen = _controller_for(controller, bundle, rig, rate)
-                with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
-                    result = run_loop(
-                        rig, chosen,
-                        LoopSettings(duration_s=duration, start_width_mm=start_width,
-                                     approach_speed_mm_s=approach_speed, grasp_timeout_s=grasp_timeout,
-                                     plan_box_mm=LoopSettings.plan_box_mm if not no_box else None),
-                        log=log, on_tick=progress, log_meta=meta, on_frames=None if view is None else view.on_frames,
-                    )
-            finally:
-                rig.close()
+        with stop_signals_as_interrupt(), open_rig(rig_file=rig_file, sim=False) as rig:
+            rig.check_ready()
+            rig.check_speed(approach_speed, "--approach-speed")  # refused, not clamped
+            _check_agent_order(kind, bundle, rig)
+            chosen = _controller_for(kind, bundle, rig, rate)
+            with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
+                result = run_closed_loop(
+                    rig, chosen,
+                    LoopSettings(duration_s=duration, start_width_mm=start_width,
+                                 approach_speed_mm_s=approach_speed, grasp_timeout_s=grasp_timeout,
+                                 plan_box_mm=LoopSettings.plan_box_mm if not no_box else None),
+                    log=log, on_tick=progress, log_meta=meta, on_frames=None if view is None else view.on_frames,
+                )
         code = run_exit_code(result)
         _report(result, json_output, None)
     if code is not RunExit.HELD:
@@ -181,7 +182,7 @@ def run_controller(
         raise typer.Exit(int(code))
 
 
-def _run_simulated(controller, weights, bundle, sim_object, *, seed, vary, catalog, hold_s, grasp_timeout_s,  # noqa: ANN001, ANN202
+def _run_simulated(kind, weights, bundle, sim_object, *, seed, vary, catalog, hold_s, grasp_timeout_s,  # noqa: ANN001, ANN202
                    start_width_mm, approach_speed_mm_s, frame_latency_ms, plan_box, realtime, log, meta, progress,
                    view_target, rate_hz):
     """One evaluation run of the object (the world's verdict), with this command's log, progress and live view."""
@@ -194,7 +195,7 @@ def _run_simulated(controller, weights, bundle, sim_object, *, seed, vary, catal
 
     catalog_for(catalog).get(sim_object)  # an unknown object or a bad catalog is refused before anything starts
     spec = RunSpec(
-        object_name=sim_object, controller=controller, index=0, seed=seed, parts=parse_vary(vary), hold_s=hold_s,
+        object_name=sim_object, controller=kind, index=0, seed=seed, parts=parse_vary(vary), hold_s=hold_s,
         grasp_timeout_s=grasp_timeout_s, weights_path=str(weights) if weights else None,
         frame_latency_s=frame_latency_ms / 1000.0, plan_box=plan_box,
         catalog_path=None if catalog is None else str(catalog), start_width_mm=start_width_mm,
@@ -205,8 +206,7 @@ def _run_simulated(controller, weights, bundle, sim_object, *, seed, vary, catal
         rig.check_ready()
         if approach_speed_mm_s is not None:
             rig.check_speed(approach_speed_mm_s, "--approach-speed")  # refused, not clamped
-        if bundle is not None and controller == "two-agent":
-            _check_agent_order(bundle, rig)
+        _check_agent_order(kind, bundle, rig)
         with work_display(rig, view_target, "gripkit run-controller", ControlDisplay) as view:
             return start(None if view is None else view.on_frames)
 
@@ -277,52 +277,38 @@ def run_exit_code(result) -> RunExit:  # noqa: ANN001 - LoopResult, imported laz
     }[result.ending]
 
 
-def _load_weights(path: Path | None, controller: str):  # noqa: ANN202 - WeightsBundle, imported lazily
+def _load_weights(path: Path | None, kind: ControllerKind):  # noqa: ANN202 - WeightsBundle, imported lazily
     """The checked weights bundle, or None; the learned controllers refuse to run without one."""
     from ..control.weights import load_weights
     from ..errors import ConfigError
 
     if path is None:
-        if controller in LEARNED:
-            raise ConfigError(f"controller {controller!r} needs a weights file on a real rig: pass --weights W.npz "
+        if kind.learned:
+            raise ConfigError(f"controller {kind.value!r} needs a weights file on a real rig: pass --weights W.npz "
                               "(the shipped demo weights are trained on simulated frames and run only with --sim)")
         return None
     return load_weights(path)
 
 
-def _check_agent_order(bundle, rig) -> None:  # noqa: ANN001
-    """The sensors differ and training fixes which one is agent 1: refuse a rig that has the weights' two sensors
-    the other way round; warn when the weights were trained on other sensors altogether."""
-    from ..errors import ConfigError
+def _check_agent_order(kind: ControllerKind, bundle, rig) -> None:  # noqa: ANN001
+    """The library's agent-order check of two-agent weights against the rig's sensors (`check_agent_order`)."""
+    from ..control.bundle_checks import check_agent_order
 
-    trained = [str(s) for s in bundle.model_card.get("sensor_serials") or []]
-    present = [sensor.serial for sensor in rig.sensors]
-    if len(trained) != 2 or trained == present:
+    if kind is not ControllerKind.TWO_AGENT or bundle is None:
         return
-    if sorted(trained) == sorted(present):
-        raise ConfigError(
-            f"{bundle.source}: trained with agent 1 = sensor {trained[0]} and agent 2 = {trained[1]}, but the rig "
-            f"has agent 1 = {present[0]}: swap agent1 and agent2 in the rig file"
-        )
-    _log.warning(f"{bundle.source} was trained with sensors {', '.join(trained)}; this rig has "
-                f"{', '.join(present)} (sensors differ: expect a different tactile appearance)")
+    warning = check_agent_order(bundle, [sensor.serial for sensor in rig.sensors])
+    if warning is not None:
+        _log.warning(warning)
 
 
-def _controller_for(kind: str, bundle, rig, rate: float | None):  # noqa: ANN001, ANN202
-    """A learned controller built now (its MPC bounded by the rig's limits), or a baseline factory that
-    gets the no-contact references once the loop has taken them."""
-    from ..control.baselines import make_controller
-    from ..control.loop import BASELINE_RATE_HZ
+def _controller_for(kind: ControllerKind, bundle, rig, rate: float | None):  # noqa: ANN001, ANN202
+    """The library's controller for the rig (`controller_for`), warning when this machine encodes too slowly."""
+    from ..control.factory import controller_for
 
-    limits = [g.limits for g in rig.grippers]
-    if kind in LEARNED:
-        learned = make_controller(kind, weights=bundle, limits=limits)
-        _warn_if_encoder_slow(learned.encoder, bundle.dt)
-        return learned
-    if rate is None:
-        rate = 1.0 / bundle.dt if bundle is not None else BASELINE_RATE_HZ
-    period = 1.0 / rate
-    return lambda references: make_controller(kind, references=references, limits=limits, dt_s=period)
+    chosen = controller_for(kind, weights=bundle, limits=[g.limits for g in rig.grippers], rate_hz=rate)
+    if kind.learned:
+        _warn_if_encoder_slow(chosen.encoder, bundle.dt)
+    return chosen
 
 
 ENCODER_SHARE_OF_PERIOD = 0.5

@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import IO, Any
 
-from ..control.defaults import LEARNED
+from ..control.defaults import ControllerKind
 from ..control.loop import LoopResult, TickRecord
 from ..errors import GripkitError, one_line
 from ..sim.variation import VaryPart
@@ -29,7 +29,7 @@ class RunSpec:
     """What one run is: picklable, so a run process can be handed one."""
 
     object_name: str
-    controller: str
+    controller: ControllerKind
     index: int
     """The run's number within its (object, controller) cell, from 0."""
     seed: int
@@ -220,17 +220,13 @@ def run_judged(spec: RunSpec, hooks: RunHooks | None = None) -> RunResult:
     result = None
     decided: str | None = None
     try:
-        rig = build_sim_rig(spec.object_name, seed=spec.seed, variation=variation,
-                            frame_latency_s=spec.frame_latency_s, realtime=hooks.realtime,
-                            catalog_path=spec.catalog_path)
-        try:
-            from ..control.loop import LoopSettings, run_loop
+        with build_sim_rig(spec.object_name, seed=spec.seed, variation=variation,
+                           frame_latency_s=spec.frame_latency_s, realtime=hooks.realtime,
+                           catalog_path=spec.catalog_path) as rig:
+            from ..control.loop import LoopSettings, run_closed_loop
 
             limits = [g.limits for g in rig.grippers]
-            start_mm = spec.start_width_mm
-            if start_mm is None:
-                start_mm = variation.start_width_mm(max(lim.min_opening_mm for lim in limits),
-                                                    min(lim.max_opening_mm for lim in limits))
+            start_mm = spec.start_width_mm if spec.start_width_mm is not None else variation.start_width_mm(limits)
             extra = {} if spec.approach_speed_mm_s is None else {"approach_speed_mm_s": spec.approach_speed_mm_s}
             # The loop's contact watch decides only the hand-over to the hold; the world's truth judges the rest.
             settings = LoopSettings(duration_s=spec.hold_s + HOLD_MARGIN_S, start_width_mm=start_mm,
@@ -245,13 +241,11 @@ def run_judged(spec: RunSpec, hooks: RunHooks | None = None) -> RunResult:
                         "reason": verdict.reason, "judged_by": "the simulated world (as gripkit evaluate)"}
 
             def start(on_frames: Any) -> LoopResult:
-                return run_loop(rig, _controller(spec, limits), settings, on_tick=recorder,
-                                ground_truth=rig.ground_truth, log=hooks.log, on_frames=on_frames, log_meta=meta,
-                                on_end=verdict_json)
+                return run_closed_loop(rig, _controller(spec, limits), settings, on_tick=recorder,
+                                       ground_truth=rig.ground_truth, log=hooks.log, on_frames=on_frames,
+                                       log_meta=meta, on_end=verdict_json)
 
             result = start(None) if hooks.around is None else hooks.around(rig, start)
-        finally:
-            rig.close()
     except _Decided as stop:
         decided = str(stop)
     except GripkitError as exc:
@@ -294,19 +288,13 @@ def _since(t: float | None, origin: float | None) -> float | None:
 
 
 def _controller(spec: RunSpec, limits):  # noqa: ANN001, ANN202 - an OpeningController or the loop's factory
-    from ..control.baselines import make_controller
+    """The run's controller (`controller_for`); a learned one without a weights file gets the untrained bundle."""
     from ..control.demo_weights import init_weights
-    from ..control.loop import BASELINE_RATE_HZ
+    from ..control.factory import controller_for
     from ..control.weights import load_weights
 
     kind = spec.controller
-    if kind in LEARNED:
+    bundle = None
+    if kind.learned:
         bundle = load_weights(spec.weights_path) if spec.weights_path else init_weights(kind)
-        return make_controller(kind, weights=bundle, limits=limits)
-
-    rate = spec.rate_hz or BASELINE_RATE_HZ
-
-    def factory(references):  # noqa: ANN001, ANN202 - the loop's ControllerFactory
-        return make_controller(kind, references=references, limits=limits, dt_s=1.0 / rate)
-
-    return factory
+    return controller_for(kind, weights=bundle, limits=limits, rate_hz=spec.rate_hz)

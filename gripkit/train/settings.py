@@ -13,12 +13,14 @@ from enum import StrEnum
 from typing import Any
 
 from ..collect.target_rule import DEFAULT_MARGIN_COUNTS, MAX_MARGIN_COUNTS, TargetRule
+from ..control.defaults import LEARNED
 from ..control.encoder_input import EncoderInput
 from ..control.paper import PAPER_CONSTANTS
 from ..params import Param, check_group, param, spec_of, specs
 from ..params import flag as flag
 
-KINDS = ("two-agent", "single")
+KINDS = tuple(kind.value for kind in LEARNED)
+"""The learned controllers a run trains (`gripkit.control.defaults.LEARNED`)."""
 BACKBONES = ("small", "resnet18", "resnet152")
 DEFAULT_IMAGE_PX = {"small": 112, "resnet18": 224, "resnet152": 224}
 """The paper feeds 224×224 to its ResNet; the compact CNN defaults to less, what a CPU trains in reasonable time."""
