@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 
 from benches._timing import p99  # noqa: E402
 from gripkit.clock import SimClock  # noqa: E402
-from gripkit.collect.frame_check import FrameChecker, FrameFinding, classify_frame  # noqa: E402
+from gripkit.dataset.frame_check import FrameChecker, FrameFinding, classify_frame  # noqa: E402
 from gripkit.sim.catalog import load_catalog  # noqa: E402
 from gripkit.sim.grip import ContactModel  # noqa: E402
 from gripkit.sim.sensor import SimTactileSensor  # noqa: E402

@@ -31,8 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from gripkit.clock import RealClock  # noqa: E402
+from gripkit.control.bundle.demo_weights import init_weights  # noqa: E402
 from gripkit.control.defaults import ControllerKind  # noqa: E402
-from gripkit.control.demo_weights import init_weights  # noqa: E402
 from gripkit.control.factory import make_controller  # noqa: E402
 from gripkit.control.learned import LearnedMPCController  # noqa: E402
 from gripkit.control.loop import LatencyStats, LoopSettings, run_closed_loop  # noqa: E402

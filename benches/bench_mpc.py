@@ -20,10 +20,10 @@ if "--blas-threads" in sys.argv:
 
 import numpy as np  # noqa: E402
 
-from gripkit.control.demo_weights import init_weights  # noqa: E402
+from gripkit.control.bundle.demo_weights import init_weights  # noqa: E402
 from gripkit.control.encoder import TactileEncoder  # noqa: E402
-from gripkit.control.mpc import TactileMPC  # noqa: E402
-from gripkit.control.mpc_qp import CLOSED_FORM  # noqa: E402
+from gripkit.control.mpc.controller import TactileMPC  # noqa: E402
+from gripkit.control.mpc.qp import CLOSED_FORM  # noqa: E402
 from gripkit.drivers.base import GripperLimits  # noqa: E402
 
 BATCHES = (1, 2, 4, 8, 16, 32, 64, 128)

@@ -29,8 +29,8 @@ from _timing import p99, timed  # noqa: E402
 from bench_loop import FixedEmbedding  # noqa: E402
 
 from gripkit.clock import RealClock  # noqa: E402
+from gripkit.control.bundle.demo_weights import init_weights  # noqa: E402
 from gripkit.control.defaults import ControllerKind  # noqa: E402
-from gripkit.control.demo_weights import init_weights  # noqa: E402
 from gripkit.control.factory import make_controller  # noqa: E402
 from gripkit.control.learned import LearnedMPCController  # noqa: E402
 from gripkit.control.loop import LoopSettings, run_closed_loop  # noqa: E402

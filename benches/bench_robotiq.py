@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _timing import p99, timed  # noqa: E402
 
 from gripkit.clock import Clock, RealClock, SimClock  # noqa: E402
-from gripkit.drivers.robotiq import RobotiqGripper  # noqa: E402
+from gripkit.drivers.robotiq.driver import RobotiqGripper  # noqa: E402
 from gripkit.sim.gripper_model import GripperModel  # noqa: E402
 from gripkit.sim.robotiq_emulator import RobotiqEmulator  # noqa: E402
 

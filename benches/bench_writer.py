@@ -23,8 +23,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from gripkit.collect.dataset import DatasetWriter, FrameRecord, encode_png
-from gripkit.collect.protocol import load_protocol, sub_trial_active_agent
+from gripkit.dataset import DatasetWriter, FrameRecord, encode_png
+from gripkit.dataset.protocol import load_protocol, sub_trial_active_agent
 
 RIG_PAIRS_PER_S = 25.0
 TARGET_PAIRS_PER_S = 200.0

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gripkit.collect.dataset import open_dataset
+from gripkit.dataset import open_dataset
 from gripkit.replay.predictions import predict_over_trial
 
 MATERIALS = ("wood", "gel", "foam", "hard_rubber", "empty")

@@ -4,13 +4,13 @@ Stop signals are taken before the CLI's imports (a tenth of a second): a SIGTERM
 gripkit starts is then one line and exit 130 like any other stop, not a bare -15 or a traceback.
 """
 
-from .interrupts import record_stop_signals_early
+from gripkit.interrupts import record_stop_signals_early
 
 
 def main() -> None:
     """Record stop signals, then run the CLI (which raises a recorded one at once, in one line)."""
     record_stop_signals_early()
-    from .cli import main as run_cli
+    from gripkit.cli import main as run_cli
 
     run_cli()
 

@@ -11,15 +11,17 @@ from pathlib import Path
 
 import typer
 
-from . import __version__, completion, help_format
-from .commands import (
+from gripkit import __version__
+from gripkit.commands import (
     collect,
+    completion,
     control,
     dataset,
     devices,
     doctor,
     evaluate,
     gripper,
+    help_format,
     plot,
     replay,
     setup,
@@ -28,9 +30,9 @@ from .commands import (
     view,
     weights,
 )
-from .console import configure_logging, printable_line
-from .errors import GripkitError, Interrupted
-from .interrupts import raise_early_stop, stop_cause, stop_signals_as_interrupt
+from gripkit.console import configure_logging, printable_line
+from gripkit.errors import GripkitError, Interrupted
+from gripkit.interrupts import raise_early_stop, stop_cause, stop_signals_as_interrupt
 
 app = typer.Typer(
     name="gripkit",

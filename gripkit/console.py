@@ -109,7 +109,7 @@ def configure_logging(*, verbose: int = 0, quiet: bool = False, log_file: Path |
     stderr.setLevel(level)
     handlers = [stderr]
     if log_file is not None:
-        from .errors import UsageError
+        from gripkit.errors import UsageError
 
         if log_file.is_dir():
             raise UsageError(f"--log-file {log_file} is a folder, not a file")

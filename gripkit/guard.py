@@ -15,9 +15,9 @@ import logging
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
-from .drivers.base import Rig, SingleGripper
-from .errors import GripkitError, Interrupted, one_line
-from .interrupts import stop_cause, stop_signals_as_interrupt
+from gripkit.drivers.base import Rig, SingleGripper
+from gripkit.errors import GripkitError, Interrupted, one_line
+from gripkit.interrupts import stop_cause, stop_signals_as_interrupt
 
 Guarded = Rig | SingleGripper
 """What an activity moves: a rig's two grippers, or one gripper driven by hand."""

@@ -16,7 +16,7 @@ from difflib import get_close_matches
 from functools import cache
 from typing import Any
 
-from .errors import ConfigError, UsageError
+from gripkit.errors import ConfigError, UsageError
 
 
 class _Required:

@@ -1,4 +1,4 @@
-"""Rebuild the demo weights that ship in `gripkit/control/demo/` from a seed, with gripkit's own commands.
+"""Rebuild the demo weights that ship in `gripkit/control/bundle/demo/` from a seed, with gripkit's own commands.
 
     python scripts/build_demo_weights.py                      # collect, train both kinds, install
     python scripts/build_demo_weights.py --work /tmp/demo --no-install
@@ -21,7 +21,7 @@ MATERIALS = ("wood", "gel", "foam", "hard_rubber", "dowel", "soft_rod", "bag", "
 """The paper's four training blocks and `empty`, with a dowel, a soft rod and a bag of peas so that each contact
 shape of the simulated world is trained on (docs/simulator.md). The five test objects never enter training."""
 KINDS = {"two-agent": "two_agent.npz", "single": "single.npz"}
-PACKAGE_DIR = Path(__file__).resolve().parent.parent / "gripkit" / "control" / "demo"
+PACKAGE_DIR = Path(__file__).resolve().parent.parent / "gripkit" / "control" / "bundle" / "demo"
 TRAIN_ARGS = ("--threads", "1")
 """The command's defaults (docs/training.md: measured on real frames split by trial) except one torch thread, so
 that the same seed gives the same weights. Builds under today's simulated world held 22-30 of 50 test runs in

@@ -57,7 +57,7 @@ def make_rig() -> Iterator[Callable[..., Rig]]:
 @pytest.fixture(scope="session")
 def wood_trial(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """One simulated wood trial of the built-in routine, recorded once and valid: never edit it (`wood_trial_copy`)."""
-    from gripkit.collect.validate import check_dataset
+    from gripkit.dataset.validate import check_dataset
     from tests.test_collect_sim import collect_in_process
 
     out = tmp_path_factory.mktemp("wood") / "ds"

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gripkit.collect.dataset import DatasetWriter, FrameRecord, SubTrialWriter, TrialWriter
-from gripkit.collect.labels import FramePhase, SlipSource, frame_slips
-from gripkit.collect.protocol import Protocol, load_protocol, sub_trial_active_agent
+from gripkit.dataset import DatasetWriter, FrameRecord, SubTrialWriter, TrialWriter
+from gripkit.dataset.labels import FramePhase, SlipSource, frame_slips
+from gripkit.dataset.protocol import Protocol, load_protocol, sub_trial_active_agent
 
 FRAME_H, FRAME_W = 48, 64
 

@@ -8,7 +8,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from gripkit.drivers.gelsight_camera import FrameSource
+from gripkit.drivers.gelsight.camera import FrameSource
 from gripkit.errors import SensorError
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import struct
 
-from gripkit.drivers.robotiq_codec import (
+from gripkit.drivers.robotiq.codec import (
     FC_READ_HOLDING,
     FC_READ_INPUT,
     FC_READ_WRITE,

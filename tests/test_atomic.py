@@ -1,4 +1,4 @@
-"""gripkit.atomic on real files: the new bytes appear whole or not at all, an existing file is replaced only when
+"""gripkit.files.atomic on real files: the new bytes appear whole or not at all, an existing file is replaced only when
 asked, a failure is one line naming the file, and nothing temporary is left behind."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from gripkit.atomic import atomic_path, is_temporary, temporary_path, write_bytes, write_text
 from gripkit.errors import DataError, UsageError
+from gripkit.files.atomic import atomic_path, is_temporary, temporary_path, write_bytes, write_text
 
 
 def test_writes_bytes_and_text_and_leaves_only_the_file(tmp_path: Path) -> None:

@@ -10,20 +10,15 @@ import cv2
 import numpy as np
 import pytest
 
-from gripkit.control.baselines import (
-    LETAC_AREA_SCALE,
-    ContactAreaMPC,
-    ContactAreaPD,
-    rescaled_constants,
-)
+from gripkit.control.baselines import LETAC_AREA_SCALE, ContactAreaMPC, ContactAreaPD, rescaled_constants
+from gripkit.control.bundle.demo_encoder import demo_encoder_onnx
+from gripkit.control.bundle.demo_weights import init_weights
 from gripkit.control.contact_area import contact_area_px, contact_mask
 from gripkit.control.defaults import ControllerKind
-from gripkit.control.demo_encoder import demo_encoder_onnx
-from gripkit.control.demo_weights import init_weights
 from gripkit.control.encoder import TactileEncoder
 from gripkit.control.factory import make_controller
 from gripkit.control.learned import LearnedMPCController
-from gripkit.control.mpc import TactileMPC
+from gripkit.control.mpc.controller import TactileMPC
 from gripkit.control.opening import OpeningController
 from gripkit.drivers.base import GripperLimits
 from gripkit.errors import ConfigError, UsageError

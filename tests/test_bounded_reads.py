@@ -1,5 +1,5 @@
 """Every TOML and JSON file the tools read, and every dataset image, goes through one bounded reader
-(`gripkit.safe_read`): a FIFO or a device is refused without blocking, a file past its kind's size cap is not
+(`gripkit.files.safe_read`): a FIFO or a device is refused without blocking, a file past its kind's size cap is not
 read, a nest deeper than MAX_DEPTH (50,000 brackets used to be RecursionError, exit 70) and a frames.json of
 100,000 records are refused in one line naming the file, and in `validate` each bad file is a finding of its
 own while the report goes on.
@@ -18,15 +18,15 @@ from pathlib import Path
 
 import pytest
 
-from gripkit.collect.dataset import open_dataset
-from gripkit.collect.dataset.fsio import MAX_FRAME_RECORDS
-from gripkit.collect.letac import scan_letac
-from gripkit.collect.protocol import load_materials, load_protocol
-from gripkit.collect.validate import check_dataset
-from gripkit.config import load_rig_file
-from gripkit.drivers.robotiq_calibration import CalibrationStore
+from gripkit.collect.letac.reader import scan_letac
+from gripkit.dataset import open_dataset
+from gripkit.dataset.fsio import MAX_FRAME_RECORDS
+from gripkit.dataset.protocol import load_materials, load_protocol
+from gripkit.dataset.validate import check_dataset
+from gripkit.drivers.robotiq.calibration import CalibrationStore
 from gripkit.errors import ConfigError, DataError, GripkitError
-from gripkit.safe_read import MAX_DEPTH, MIB, FileKind, load_json, load_toml, read_bytes
+from gripkit.files.safe_read import MAX_DEPTH, MIB, FileKind, load_json, load_toml, read_bytes
+from gripkit.rig.config import load_rig_file
 from gripkit.sim.catalog import load_catalog
 from tests.test_collect_sim import assert_one_line_error, gripkit
 from tests.test_letac_import import tree  # noqa: F401 - fixture
@@ -51,7 +51,7 @@ def assert_refused_in_one_line(exc: GripkitError, path: Path, *words: str) -> No
 def test_a_fifo_is_refused_before_it_is_opened(tmp_path: Path) -> None:
     fifo = tmp_path / "protocol.toml"
     os.mkfifo(fifo)
-    code = ("import sys\nfrom gripkit.collect.protocol import load_protocol\nfrom gripkit.errors import ConfigError\n"
+    code = ("import sys\nfrom gripkit.dataset.protocol import load_protocol\nfrom gripkit.errors import ConfigError\n"
             "try:\n    load_protocol(sys.argv[1])\nexcept ConfigError as exc:\n    print(exc)\n")
     result = subprocess.run([sys.executable, "-c", code, str(fifo)], capture_output=True, text=True, timeout=60)
     assert result.stdout == f"{fifo}: a FIFO, not a regular file; not read as a protocol file\n", result.stderr

@@ -23,9 +23,9 @@ import pytest
 import gripkit.commands.control as control_command
 import gripkit.sim.rig as sim_rig_module
 from gripkit.cli import main
-from gripkit.control.demo_weights import init_weights
+from gripkit.control.bundle.demo_weights import init_weights
+from gripkit.control.bundle.weights import save_weights
 from gripkit.control.loop import DEFAULT_APPROACH_SPEED_MM_S
-from gripkit.control.weights import save_weights
 from gripkit.drivers.base import ObjectState, Rig
 
 SIM = ("--sim", "--object", "wood_block", "--start-width", "42")
@@ -325,7 +325,7 @@ def test_a_stop_signal_from_outside_is_one_line_and_the_log_stays_valid(
 def _weights_trained_with(serials: list[str], source: Path, out: Path) -> Path:
     from dataclasses import replace
 
-    from gripkit.control.weights import load_weights, save_weights
+    from gripkit.control.bundle.weights import load_weights, save_weights
 
     bundle = load_weights(source)
     save_weights(out, replace(bundle, model_card={**bundle.model_card, "sensor_serials": serials}))
@@ -350,7 +350,7 @@ def test_weights_trained_on_other_sensors_warn_and_run(weights: dict[str, Path],
 def test_simulated_weights_on_a_real_rig_warn_then_open_the_rig(tmp_path: Path, capsys) -> None:
     """The warning was logged through the --log option's value (a parameter named like the module's logger):
     an internal error, exit 70, and weights trained in simulation could never be run on a real rig."""
-    from gripkit.control.shipped import demo_weights_path
+    from gripkit.control.bundle.shipped import demo_weights_path
 
     rig_file = tmp_path / "none.toml"
     for log in ((), ("--log", tmp_path / "ticks.jsonl")):

@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
-from gripkit.collect.dataset import DatasetWriter
+from gripkit.dataset import DatasetWriter
 from tests.dataset_builder import RIG, begin, downgrade_to_v1, small_protocol, write_sub_trial, write_trial
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import pytest
 
-from gripkit.config import load_rig_file
+from gripkit.rig.config import load_rig_file
 from tests.test_cli_gripper import SimGripper, assert_one_line_failure, gripkit
 
 RIG = """
@@ -191,8 +191,8 @@ def test_devices_drafts_a_rig_file_and_never_overwrites(tmp_path: Path) -> None:
 def test_hand_driven_grippers_follow_the_rigs_calibration_rules(tmp_path: Path, calibration_file: Path) -> None:
     """`gripkit gripper` opens grippers as the rig does: a calibration is stored under the serial the rig file
     gives (where the rig looks first), and one measured on another model is refused rather than used."""
-    from gripkit.drivers.robotiq import Calibration, CalibrationStore
-    from gripkit.rig import stored_calibration
+    from gripkit.drivers.robotiq.driver import Calibration, CalibrationStore
+    from gripkit.rig.assembly import stored_calibration
 
     sim = SimGripper()
     try:
@@ -217,7 +217,7 @@ def test_hand_driven_grippers_follow_the_rigs_calibration_rules(tmp_path: Path, 
 def test_an_implausible_calibration_is_refused_before_anything_moves(tmp_path: Path, calibration_file: Path) -> None:
     """Counts 0 open and 255 closed on a 2F-85 made `close` report 20 mm with the fingers at 13 mm: refused in one
     line naming the file, the gripper's key and the counts; the fingers stay where they were."""
-    from gripkit.drivers.robotiq import Calibration, CalibrationStore
+    from gripkit.drivers.robotiq.driver import Calibration, CalibrationStore
 
     sim = SimGripper()
     try:

@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 from gripkit.cli import main
-from gripkit.collect.protocol import load_materials, load_protocol
 from gripkit.commands._numbers import LOOP_RATE_HZ, Span, check, check_range
-from gripkit.config import load_rig_file
+from gripkit.dataset.protocol import load_materials, load_protocol
 from gripkit.errors import ConfigError, UsageError
+from gripkit.rig.config import load_rig_file
 from tests.test_protocol import BUILTIN_TEXT, MATERIALS_TEXT, replace_line, variant
 
 NOWHERE = ["--port", "/dev/gripkit-no-such-port"]

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from gripkit.collect.dataset.reader import open_dataset
+from gripkit.dataset.opening import open_dataset
 from tests.test_cli_control import assert_one_line_error, run_in_process
 
 COLLECT = ("collect", "--sim", "--material", "wood", "--trials", "2", "--seed", "3")
@@ -126,7 +126,7 @@ def test_log_file_appends_every_message_with_a_timestamp(tmp_path: Path, capsys:
     run_in_process(capsys, "--log-file", log, "--quiet", *DEMO_RUN)
     text = log.read_text()
     assert text.startswith("an earlier session\n"), "appended, never overwritten"
-    assert "NOTE gripkit.control.shipped: no weights given" in text  # --quiet hides it on stderr only
+    assert "NOTE gripkit.control.bundle.shipped: no weights given" in text  # --quiet hides it on stderr only
 
 
 @pytest.mark.parametrize("where", ["missing/gripkit.log", "."])
@@ -138,8 +138,8 @@ def test_a_log_file_that_cannot_be_written_is_one_line(
 
 
 def test_weights_info_json_is_the_bundle(capsys: pytest.CaptureFixture[str]) -> None:
-    from gripkit.control.shipped import demo_weights_path
-    from gripkit.control.weights import load_weights
+    from gripkit.control.bundle.shipped import demo_weights_path
+    from gripkit.control.bundle.weights import load_weights
 
     path = demo_weights_path("two-agent")
     code, out, err = run_in_process(capsys, "weights", "info", path, "--json")

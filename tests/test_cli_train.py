@@ -18,7 +18,7 @@ import pytest
 torch = pytest.importorskip("torch", reason="the training extra (torch) is not installed")
 
 from gripkit.cli import main  # noqa: E402
-from gripkit.control.weights import load_weights  # noqa: E402
+from gripkit.control.bundle.weights import load_weights  # noqa: E402
 from tests.train_data import FAST, one_error_line, run, sim_data  # noqa: E402
 
 
@@ -110,7 +110,7 @@ def test_single_agent_training_learns_from_each_gripper(data: dict[str, Path], t
     bundle = load_weights(out / "weights.npz")
     assert bundle.kind == "single" and bundle.model_card["sensor_serials"] == []
     # each frame of both sensors is a sample of its own
-    from gripkit.collect.dataset import open_dataset
+    from gripkit.dataset import open_dataset
 
     frames = sum(len(sub.frames) for trial in open_dataset(data["wood"]).trials() for sub in trial.sub_trials()
                  if sub.status == "complete")
@@ -480,7 +480,7 @@ def resnet18_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def distinct_images(root: Path) -> set[bytes]:
-    from gripkit.collect.dataset import open_dataset
+    from gripkit.dataset import open_dataset
     from gripkit.train.features import image_key
 
     keys = set()
@@ -597,8 +597,8 @@ def test_the_target_rule_and_margin_reach_the_model_card(data: dict[str, Path], 
     written in the card, and the train command's default margin is the labels' one."""
     import inspect
 
-    from gripkit.collect.labels import DEFAULT_MARGIN_COUNTS
     from gripkit.commands import train as train_command
+    from gripkit.dataset.labels import DEFAULT_MARGIN_COUNTS
     from gripkit.train.settings import default_of
 
     options = inspect.signature(train_command.train).parameters

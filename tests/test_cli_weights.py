@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gripkit.control.weights import load_weights
+from gripkit.control.bundle.weights import load_weights
 
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -86,7 +86,7 @@ def test_info_json_of_a_card_with_an_undefined_metric_is_null(tmp_path: Path) ->
     import json
     from dataclasses import replace
 
-    from gripkit.control.weights import save_weights
+    from gripkit.control.bundle.weights import save_weights
 
     path = tmp_path / "W.npz"
     assert run("init", "--kind", "single", "--out", str(path)).returncode == 0

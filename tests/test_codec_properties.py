@@ -1,4 +1,4 @@
-"""Property-based tests of the driver's own codec (`gripkit.drivers.robotiq_codec`, hypothesis).
+"""Property-based tests of the driver's own codec (`gripkit.drivers.robotiq.codec`, hypothesis).
 
 The exhaustive tests in test_robotiq_codec.py check the manual's reference frames; these check the codec's rules
 for any input: every command and status survives a round trip and any register values decode into fields in
@@ -15,9 +15,9 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gripkit.drivers import robotiq_codec as codec
 from gripkit.drivers.base import GripperLimits
-from gripkit.drivers.robotiq_codec import PROFILES, Calibration, Command, FaultClass, Status
+from gripkit.drivers.robotiq import codec
+from gripkit.drivers.robotiq.codec import PROFILES, Calibration, Command, FaultClass, Status
 
 FAST = settings(derandomize=True, max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

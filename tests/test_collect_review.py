@@ -16,11 +16,11 @@ from pathlib import Path
 
 import pytest
 
-from gripkit.collect.dataset import DISCARDED, DatasetWriter, open_dataset
-from gripkit.collect.pack import pack_dataset
 from gripkit.collect.session import CollectionRequest, Review, Verdict, run_collection
-from gripkit.collect.validate import check_dataset
 from gripkit.commands._review import parse_verdict
+from gripkit.dataset import DISCARDED, DatasetWriter, open_dataset
+from gripkit.dataset.pack import pack_dataset
+from gripkit.dataset.validate import check_dataset
 from gripkit.errors import DataError
 from gripkit.export.episodes import episodes
 from gripkit.sim.rig import build_sim_rig
@@ -127,7 +127,7 @@ def test_a_trial_file_without_a_note_still_reads_and_only_the_trial_just_finishe
     data = json.loads(path.read_text())
     del data["note"]
     path.write_text(json.dumps(data))
-    from gripkit.collect.dataset.recovery import read_trial_record
+    from gripkit.dataset.recovery import read_trial_record
 
     assert read_trial_record(path.parent).note is None
     assert not check_dataset(tmp_path / "ds").problems

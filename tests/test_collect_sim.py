@@ -18,11 +18,11 @@ from pathlib import Path
 import cv2
 import pytest
 
-from gripkit.collect.dataset import open_dataset
-from gripkit.collect.protocol import load_materials, load_protocol
 from gripkit.collect.session import CollectionRequest, run_collection
-from gripkit.collect.validate import validate_dataset
 from gripkit.control.contact_area import contact_area_px
+from gripkit.dataset import open_dataset
+from gripkit.dataset.protocol import load_materials, load_protocol
+from gripkit.dataset.validate import validate_dataset
 from gripkit.drivers.base import SafeState
 from gripkit.errors import GripperFault, Interrupted, SensorError
 from gripkit.guard import ActivityStopped

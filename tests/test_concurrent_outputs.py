@@ -22,7 +22,7 @@ from pathlib import Path
 import h5py
 import pytest
 
-from gripkit.collect.dataset import DATASET_FILE, LOCK_FILE
+from gripkit.dataset import DATASET_FILE, LOCK_FILE
 from tests.test_collect_sim import assert_one_line_error, collect_in_process, gripkit
 
 BUILDER = Path(__file__).with_name("dataset_builder.py")

@@ -5,11 +5,11 @@ from pathlib import Path
 import pytest
 
 from gripkit.clock import SimClock
-from gripkit.config import GripperConfig, draft_rig_file, load_rig_file
 from gripkit.drivers.base import GripperLimits, SafeState
-from gripkit.drivers.robotiq import Calibration, CalibrationStore
+from gripkit.drivers.robotiq.driver import Calibration, CalibrationStore
 from gripkit.errors import ConfigError, UsageError
-from gripkit.rig import open_rig_gripper, resolve_rig_file, rig_file_if_any, sensor_agents
+from gripkit.rig.assembly import open_rig_gripper, resolve_rig_file, rig_file_if_any, sensor_agents
+from gripkit.rig.config import GripperConfig, draft_rig_file, load_rig_file
 from gripkit.sim.gripper_model import GripperModel
 from gripkit.sim.robotiq_emulator import RobotiqEmulator
 
@@ -136,7 +136,7 @@ def named_rig(tmp_path: Path) -> Path:
 
 @pytest.mark.parametrize("host", ["127.0.0.1", "localhost", "127.1", "LocalHost", "0x7f000001", "2130706433"])
 def test_any_spelling_of_the_rig_files_socket_gets_its_limits(named_rig: Path, host: str) -> None:
-    from gripkit.rig import name_gripper
+    from gripkit.rig.assembly import name_gripper
 
     named = name_gripper(port=None, tcp=f"{host}:5020", slave_id=9, baud=115200, cwd=named_rig)
     assert (named.agent, named.rig_file, named.config.limits.min_opening_mm) == (1, named_rig / "gripkit.toml", 20)
@@ -145,7 +145,7 @@ def test_any_spelling_of_the_rig_files_socket_gets_its_limits(named_rig: Path, h
 
 
 def test_a_serial_link_gets_the_limits_of_the_tty_it_names(named_rig: Path) -> None:
-    from gripkit.rig import name_gripper
+    from gripkit.rig.assembly import name_gripper
 
     link = named_rig / "by-id" / "usb-FTDI_FT230X_DQ00XYZ-if00-port0"
     named = name_gripper(port=str(link), tcp=None, slave_id=9, baud=115200, cwd=named_rig)
@@ -157,7 +157,7 @@ def test_a_serial_link_gets_the_limits_of_the_tty_it_names(named_rig: Path) -> N
 
 def test_a_gripper_no_rig_file_names_moves_only_with_no_limits(named_rig: Path) -> None:
     from gripkit.errors import LimitError
-    from gripkit.rig import name_gripper
+    from gripkit.rig.assembly import name_gripper
 
     for tcp in ("127.0.0.1:5021", "127.0.0.2:5020"):  # another port, another host
         named = name_gripper(port=None, tcp=tcp, slave_id=9, baud=115200, cwd=named_rig)
@@ -173,7 +173,7 @@ def test_a_gripper_no_rig_file_names_moves_only_with_no_limits(named_rig: Path) 
 
 
 def test_what_contradicts_the_matching_entry_is_refused(named_rig: Path) -> None:
-    from gripkit.rig import name_gripper
+    from gripkit.rig.assembly import name_gripper
 
     rig = named_rig / "gripkit.toml"
     with pytest.raises(UsageError, match="--model 2F-140 contradicts rig file .* a 2F-85"):
@@ -246,7 +246,7 @@ def test_a_rig_gripper_uses_its_stored_calibration_so_the_limits_hold(tmp_path: 
 
 
 def test_a_serial_gripper_finds_a_calibration_stored_under_the_device_its_link_names(tmp_path: Path) -> None:
-    from gripkit.rig import stored_calibration
+    from gripkit.rig.assembly import stored_calibration
 
     (tmp_path / "ttyUSB7").touch()
     link = tmp_path / "usb-FTDI_FT230X_DA1B2C3D-if00-port0"

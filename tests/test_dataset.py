@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gripkit.collect.dataset import DatasetWriter, open_dataset
-from gripkit.collect.labels import PAPER_TARGETS, FramePhase, TargetRule, TargetSettings
-from gripkit.collect.validate import check_dataset, validate_dataset
+from gripkit.dataset import DatasetWriter, open_dataset
+from gripkit.dataset.labels import PAPER_TARGETS, FramePhase, TargetRule, TargetSettings
+from gripkit.dataset.validate import check_dataset, validate_dataset
 from gripkit.errors import DataError, UsageError
 from tests.dataset_builder import (
     RIG,
@@ -329,7 +329,7 @@ def test_ctrl_c_while_a_sub_trial_folder_is_being_created_still_validates(
     """A Ctrl-C is raised between any two bytecodes: here after `.sub_2.partial/` and its journal exist but
     before the sub-trial writer is returned, so the runner has nothing to abort. finish() must still leave
     folders and trial.json in agreement."""
-    import gripkit.collect.dataset.trial_writer as trial_writer_module
+    import gripkit.dataset.trial_writer as trial_writer_module
 
     writer = new_writer(tmp_path, protocol)
     trial = begin(writer)
@@ -522,7 +522,7 @@ def test_sigterm_style_exit_without_finish_leaves_resumable_data(tmp_path: Path,
         "from pathlib import Path\n"
         "import numpy as np\n"
         "from dataset_builder import RIG, begin, small_protocol, write_sub_trial\n"
-        "from gripkit.collect.dataset import DatasetWriter\n"
+        "from gripkit.dataset import DatasetWriter\n"
         "p = small_protocol(Path(sys.argv[1]).parent, pairs=5)\n"
         "w = DatasetWriter.create(Path(sys.argv[1]), rig=RIG, protocol=p)\n"
         "t = begin(w)\n"

@@ -10,17 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gripkit.collect.dataset import (
-    DatasetWriter,
-    SubTrialHeader,
-    SubTrialRecord,
-    TrialRecord,
-    open_dataset,
-    read_journal,
-)
-from gripkit.collect.dataset.fsio import json_bytes
-from gripkit.collect.labels import PAPER_TARGETS, SlipSource, TargetSettings
-from gripkit.collect.validate import validate_dataset
+from gripkit.dataset import DatasetWriter, SubTrialHeader, SubTrialRecord, TrialRecord, open_dataset, read_journal
+from gripkit.dataset.fsio import json_bytes
+from gripkit.dataset.labels import PAPER_TARGETS, SlipSource, TargetSettings
+from gripkit.dataset.validate import validate_dataset
 from gripkit.errors import DataError
 from tests.dataset_builder import RIG, begin, commit_sub_trial, record, small_protocol, write_sub_trial, write_trial
 

@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from gripkit.control.demo_encoder import demo_encoder_onnx
-from gripkit.control.demo_weights import DEMO_CONTACT_TARGET, init_weights
+from gripkit.control.bundle.demo_encoder import demo_encoder_onnx
+from gripkit.control.bundle.demo_weights import DEMO_CONTACT_TARGET, init_weights
 from gripkit.control.encoder import TactileEncoder
 from gripkit.errors import ConfigError, UsageError
 from tests.test_weights import tiny_encoder

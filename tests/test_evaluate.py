@@ -19,8 +19,8 @@ from pathlib import Path
 import pytest
 
 from gripkit.cli import main
-from gripkit.control.demo_weights import init_weights
-from gripkit.control.weights import save_weights
+from gripkit.control.bundle.demo_weights import init_weights
+from gripkit.control.bundle.weights import save_weights
 from gripkit.evaluate.judge import Outcome
 from gripkit.evaluate.plan import Settings, make_specs, run_seed
 from gripkit.evaluate.pool import run_all
@@ -245,7 +245,7 @@ def _alive_in_group(pgid: int) -> list[str]:
 def test_logs_are_one_per_run_named_and_plottable(tmp_path: Path) -> None:
     """`--logs DIR` writes each run's tick log (object-controller-run.jsonl), ending in the world's verdict, which
     `gripkit plot` reads; an earlier evaluation's logs are overwritten only with --force; the files are named."""
-    from gripkit.run_log import read_run_log
+    from gripkit.control.loop.run_log import read_run_log
     from tests.test_collect_sim import gripkit
 
     logs = tmp_path / "logs"

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from gripkit.cli import main
-from gripkit.collect.dataset import DatasetWriter, open_dataset
-from gripkit.collect.dataset.split import split_by_trial
+from gripkit.dataset import DatasetWriter, open_dataset
+from gripkit.dataset.split import split_by_trial
 from gripkit.errors import DataError, UsageError
 from gripkit.export.episodes import nominal_fps
 from gripkit.export.robomimic import export_robomimic
@@ -286,7 +286,7 @@ def test_cli_export_stopped_by_ctrl_c_leaves_nothing(tmp_path: Path) -> None:
 
 
 def test_a_one_sensor_import_exports_one_image_and_one_value_per_agent(tree: Path, tmp_path: Path) -> None:  # noqa: F811
-    from gripkit.collect.letac_import import import_letac
+    from gripkit.collect.letac.importer import import_letac
 
     src = tree
     import_letac(src, tmp_path / "one")

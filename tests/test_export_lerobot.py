@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gripkit.collect.dataset import DatasetWriter, open_dataset
+from gripkit.dataset import DatasetWriter, open_dataset
 from gripkit.errors import UsageError
 from gripkit.export.lerobot import _one_element_arrays_are_scalars
 from tests.dataset_builder import RIG, begin, commit_sub_trial, small_protocol, write_sub_trial, write_trial
@@ -79,7 +79,7 @@ def test_a_one_sensor_import_exports_one_image_feature_or_is_refused(tree: Path,
                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from gripkit.collect.letac_import import import_letac
+    from gripkit.collect.letac.importer import import_letac
     from gripkit.export.lerobot import export_lerobot
 
     monkeypatch.setenv("HF_HOME", str(tmp_path / "hf"))

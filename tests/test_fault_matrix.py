@@ -26,8 +26,7 @@ from dataclasses import dataclass, field, replace
 
 from gripkit.clock import SimClock
 from gripkit.drivers.base import GripperLimits
-from gripkit.drivers.robotiq import RobotiqGripper
-from gripkit.drivers.robotiq_codec import (
+from gripkit.drivers.robotiq.codec import (
     FC_READ_HOLDING,
     FC_READ_INPUT,
     FC_READ_WRITE,
@@ -40,6 +39,7 @@ from gripkit.drivers.robotiq_codec import (
     rfr_to_force_pct,
     rsp_to_speed_mm_s,
 )
+from gripkit.drivers.robotiq.driver import RobotiqGripper
 from gripkit.errors import DeviceTimeout, GripkitError, GripperFault, LimitError
 from gripkit.sim.gripper_model import GripperModel
 from gripkit.sim.robotiq_emulator import RobotiqEmulator

@@ -16,14 +16,8 @@ import numpy as np
 import pytest
 
 from gripkit.clock import SimClock
-from gripkit.collect.frame_check import (
-    CONTACT_MIN_PX,
-    FrameChecker,
-    FrameFinding,
-    check_frame,
-    classify_frame,
-)
-from gripkit.collect.protocol import load_materials
+from gripkit.dataset.frame_check import CONTACT_MIN_PX, FrameChecker, FrameFinding, check_frame, classify_frame
+from gripkit.dataset.protocol import load_materials
 from gripkit.errors import UsageError
 from gripkit.sim.catalog import load_catalog
 from gripkit.sim.sensor import SimTactileSensor

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from gripkit.clock import SimClock
-from gripkit.drivers.gelsight import GelSightMini
-from gripkit.drivers.gelsight_decode import FrameDecoder
-from gripkit.drivers.gelsight_discovery import find_sensor, find_sensors, list_sensors
+from gripkit.drivers.gelsight.decode import FrameDecoder
+from gripkit.drivers.gelsight.discovery import find_sensor, find_sensors, list_sensors
+from gripkit.drivers.gelsight.sensor import GelSightMini
 from gripkit.errors import DeviceNotFound, SensorError, UsageError
 from tests.feed_source import FeedSource
 
@@ -347,7 +347,7 @@ class _ThreadUnsafeCapture:
 def test_closing_never_releases_the_camera_inside_a_read(monkeypatch: pytest.MonkeyPatch, read_s: float) -> None:
     """Normal reads end within a frame: close waits for them. A read that hangs longer than RELEASE_WAIT_S
     (a stalled camera): close returns, and the reader releases the camera when the read comes back."""
-    from gripkit.drivers import gelsight_camera
+    from gripkit.drivers.gelsight import camera as gelsight_camera
 
     captures: list[_ThreadUnsafeCapture] = []
 

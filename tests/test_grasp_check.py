@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from gripkit.collect.grasp import shows_contact
-from gripkit.collect.protocol import load_materials
 from gripkit.collect.session import CollectionRequest, run_collection
+from gripkit.dataset.protocol import load_materials
 from gripkit.drivers.base import TactileFrame, TactileSensor
 from gripkit.errors import ConfigError, GripkitError
 from gripkit.sim.rig import build_sim_rig

@@ -11,7 +11,7 @@ import pytest
 from gripkit.drivers.base import SafeState
 from gripkit.errors import DeviceError, GripperFault, Interrupted, SensorError
 from gripkit.guard import ActivityInterrupted, ActivityStopped, guarded
-from gripkit.rig import open_rig
+from gripkit.rig.assembly import open_rig
 from gripkit.sim.rig import build_sim_rig
 
 

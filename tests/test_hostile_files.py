@@ -16,14 +16,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gripkit.collect.dataset import load_png, open_dataset
-from gripkit.collect.dataset.png_check import png_problem
-from gripkit.collect.pack import pack_dataset
-from gripkit.control.weights import load_weights
+from gripkit.control.bundle.weights import load_weights
+from gripkit.dataset import load_png, open_dataset
+from gripkit.dataset.pack import pack_dataset
+from gripkit.dataset.png_check import png_problem
 from gripkit.errors import ConfigError, DataError
 from tests.test_validate import PNG, pristine, problems, root  # noqa: F401 - fixtures
 
-DEMO = Path(__file__).resolve().parents[1] / "gripkit" / "control" / "demo" / "single.npz"
+DEMO = Path(__file__).resolve().parents[1] / "gripkit" / "control" / "bundle" / "demo" / "single.npz"
 
 
 def _bundle_with(path: Path, name: str, write) -> Path:
@@ -112,7 +112,7 @@ def test_validate_refuses_a_real_20000_square_png_in_bounded_memory(root: Path) 
     (root / PNG).write_bytes(_png(20000, 20000))  # 5 MB on disk, 1.2 GB decoded
     code = (
         "import sys\n"
-        "from gripkit.collect.validate import validate_dataset\n"
+        "from gripkit.dataset.validate import validate_dataset\n"
         "print(*validate_dataset(sys.argv[1]), sep='\\n')\n"
         # VmHWM, not ru_maxrss: Linux carries the forking parent's peak into ru_maxrss across exec
         "print(next(int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmHWM')) // 1024)\n"

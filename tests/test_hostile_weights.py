@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gripkit.control.bundle_graph import ALLOWED_OPS
-from gripkit.control.demo_weights import init_weights
+from gripkit.control.bundle.demo_weights import init_weights
+from gripkit.control.bundle.graph import ALLOWED_OPS
+from gripkit.control.bundle.weights import load_weights, save_weights
 from gripkit.control.encoder import TactileEncoder
-from gripkit.control.weights import load_weights, save_weights
 from gripkit.errors import ConfigError
 from tests.hostile_onnx import HOSTILE
 
@@ -54,7 +54,7 @@ def test_a_hostile_encoder_is_refused_on_load_and_by_the_runtime(tmp_path: Path,
 
 def test_what_the_exporter_and_the_demo_write_passes(tmp_path: Path) -> None:
     """The check refuses the attacks, not gripkit's own encoders: both shipped bundles and a fresh demo bundle."""
-    from gripkit.control.shipped import demo_weights_path
+    from gripkit.control.bundle.shipped import demo_weights_path
 
     for kind in ("single", "two-agent"):
         assert load_weights(demo_weights_path(kind)).kind == kind

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gripkit.collect import labels
+from gripkit.dataset import labels
 
 
 def test_slippage_opening_is_the_active_opening_to_a_hundredth() -> None:

@@ -23,7 +23,7 @@ def _within(module: str, *roots: str) -> bool:
 
 
 def test_the_drivers_import_nothing_above_them() -> None:
-    allowed = ("gripkit.drivers", "gripkit.clock", "gripkit.errors", "gripkit.safe_read", "gripkit.atomic")
+    allowed = ("gripkit.drivers", "gripkit.clock", "gripkit.errors", "gripkit.files.safe_read", "gripkit.files.atomic")
     above = {
         f"{module_name(path)} imports {module}"
         for path in _sources("drivers")
@@ -58,11 +58,11 @@ def _calls(path: Path, names: set[str]) -> set[str]:
 
 
 def test_rigs_are_assembled_in_one_place() -> None:
-    """`Rig` and `SimulatedRig` are built only by gripkit/rig.py (the real rig) and gripkit/sim/rig.py (the
-    simulated one); the simulated rig is built through gripkit/rig.py, except by the evaluation, whose runs
-    each draw their own simulated variation."""
-    builders = {"rig": {"Rig"}, "sim.rig": {"SimulatedRig"}}
-    sim_builders = {"rig", "evaluate.runs"}
+    """`Rig` and `SimulatedRig` are built only by gripkit/rig/assembly.py (the real rig) and gripkit/sim/rig.py
+    (the simulated one); the simulated rig is built through gripkit/rig/assembly.py, except by the evaluation, whose
+    runs each draw their own simulated variation."""
+    builders = {"rig.assembly": {"Rig"}, "sim.rig": {"SimulatedRig"}}
+    sim_builders = {"rig.assembly", "evaluate.runs"}
     misplaced = []
     for path in PACKAGE.rglob("*.py"):
         name = module_name(path).removeprefix("gripkit.")
@@ -83,3 +83,29 @@ def test_no_library_module_imports_the_cli() -> None:
         if _within(module, "gripkit.commands")
     }
     assert not upward, sorted(upward)
+
+
+KERNEL = {"gripkit", "gripkit.__main__", "gripkit.cli", "gripkit.errors", "gripkit.clock", "gripkit.interrupts",
+          "gripkit.console", "gripkit.guard", "gripkit.params"}
+"""design.md's layout: the package root keeps the kernel (errors, clock, interrupts, console, guard, the parameter
+specs everything declares its settings with) and the CLI entry; everything else lives in a room."""
+CLI = ("gripkit.cli", "gripkit.__main__", "gripkit.commands")
+"""The command line: the top floor."""
+
+
+def test_the_package_root_keeps_only_the_kernel() -> None:
+    root = {module_name(path) for path in PACKAGE.glob("*.py")}
+    assert root <= KERNEL, sorted(root - KERNEL)
+
+
+def test_the_dataset_imports_nothing_that_reads_or_writes_it() -> None:
+    """The format is the hub: collection, control, training and every consumer import it, never the reverse."""
+    above = ("gripkit.collect", "gripkit.control", "gripkit.sim", "gripkit.train", "gripkit.evaluate",
+             "gripkit.replay", "gripkit.view", "gripkit.export", "gripkit.figures", *CLI)
+    found = {
+        f"{module_name(path)} imports {module}"
+        for path in _sources("dataset")
+        for module in imports(path)
+        if _within(module, *above)
+    }
+    assert not found, sorted(found)

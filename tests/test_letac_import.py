@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from gripkit.cli import main
-from gripkit.collect.dataset import open_dataset
-from gripkit.collect.letac_import import import_letac
-from gripkit.collect.pack import pack_dataset, read_packed
-from gripkit.collect.validate import check_dataset
+from gripkit.collect.letac.importer import import_letac
+from gripkit.dataset import open_dataset
+from gripkit.dataset.pack import pack_dataset, read_packed
+from gripkit.dataset.validate import check_dataset
 from gripkit.errors import UsageError
 from gripkit.figures.trial import plot_trial
 from gripkit.replay import predict_over_trial, replay_summary
@@ -190,7 +190,7 @@ def test_a_jpeg_bomb_is_refused_from_its_header(tree: Path, tmp_path: Path, caps
     ],
 )
 def test_jpeg_headers_that_say_nothing_usable(data: bytes, words: str) -> None:
-    from gripkit.collect.jpeg_check import jpeg_problem
+    from gripkit.collect.letac.jpeg_check import jpeg_problem
 
     assert words in jpeg_problem(data)
     assert jpeg_problem(jpeg_declaring(224, 224)) is None

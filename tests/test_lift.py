@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from gripkit.collect.protocol import load_materials
 from gripkit.collect.session import CollectionRequest, run_collection
-from gripkit.config import parse_rig
+from gripkit.dataset.protocol import load_materials
 from gripkit.errors import ConfigError, DeviceError
 from gripkit.guard import ActivityStopped
-from gripkit.lift import LiftConfig, LiftMode, LiftStep, parse_lift
+from gripkit.rig.config import parse_rig
+from gripkit.rig.lift import LiftConfig, LiftMode, LiftStep, parse_lift
 from gripkit.sim.rig import build_sim_rig
 
 SOURCE = Path("lab.toml")

@@ -30,14 +30,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gripkit.collect.protocol import load_materials, load_protocol
-from gripkit.config import load_rig_file
-from gripkit.control.bundle import KNOWN
-from gripkit.control.demo_weights import init_weights
-from gripkit.control.weights import load_weights, save_weights
-from gripkit.drivers.robotiq_codec import PROFILES
+from gripkit.control.bundle.contents import KNOWN
+from gripkit.control.bundle.demo_weights import init_weights
+from gripkit.control.bundle.weights import load_weights, save_weights
+from gripkit.dataset.protocol import load_materials, load_protocol
+from gripkit.drivers.robotiq.codec import PROFILES
 from gripkit.errors import GripkitError
-from gripkit.safe_read import MAX_DEPTH
+from gripkit.files.safe_read import MAX_DEPTH
+from gripkit.rig.config import load_rig_file
 
 ROOT = Path(__file__).resolve().parents[1]
 PROTOCOL = (ROOT / "protocols" / "slippage.toml").read_text()

@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gripkit.control.bundle.demo_weights import init_weights
 from gripkit.control.defaults import ControllerKind
-from gripkit.control.demo_weights import init_weights
 from gripkit.control.encoder import TactileEncoder
 from gripkit.control.factory import make_controller
 from gripkit.control.learned import LearnedMPCController
@@ -31,10 +31,10 @@ from gripkit.control.loop import (
     WorldTruth,
     run_closed_loop,
 )
-from gripkit.control.mpc import TactileMPC
+from gripkit.control.mpc.controller import TactileMPC
 from gripkit.drivers.base import GripperLimits, ObjectState, Rig, SafeState
 from gripkit.errors import DataError, DeviceError, GripperFault, Interrupted, LimitError, SensorError, UsageError
-from gripkit.rig import ground_truth_of
+from gripkit.rig.assembly import ground_truth_of
 
 OBJECT = "wood_block"  # 40 mm wide and rigid: contact is unambiguous, a grasp settles within ~2 s
 START_MM = 42.0

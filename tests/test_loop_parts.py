@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from gripkit.clock import SimClock
+from gripkit.control.bundle.demo_weights import init_weights
 from gripkit.control.defaults import ControllerKind
-from gripkit.control.demo_weights import init_weights
 from gripkit.control.factory import make_controller
 from gripkit.control.loop import ControlLoopError, Ending, GraspCriteria, LoopSettings, Outcome, Phase
 from gripkit.control.loop.judge import GraspJudge, verdict

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from gripkit.cli import main
-from gripkit.drivers.robotiq import LinkState
+from gripkit.drivers.robotiq.driver import LinkState
 from gripkit.errors import DeviceTimeout
 from tests.test_robotiq_driver import Bench, bench, transport  # noqa: F401 - fixtures
 from tests.test_validate import PNG, pristine, root  # noqa: F401 - fixtures
@@ -53,7 +53,7 @@ def test_a_gripper_going_silent_mid_move_is_said_to_have_stopped_answering(bench
 
 _LOAD = """
 import sys
-from gripkit.collect.dataset import load_png
+from gripkit.dataset import load_png
 from gripkit.errors import DataError
 try:
     load_png(sys.argv[1])
@@ -83,7 +83,7 @@ def test_a_damaged_png_is_one_message_and_libpng_prints_nothing(root: Path) -> N
 def test_warnings_of_the_packages_carry_the_gripkit_prefix(capsys) -> None:
     main(["--version"])  # the CLI sets up the warning line as it starts
     capsys.readouterr()
-    logging.getLogger("gripkit.rig").warning(
+    logging.getLogger("gripkit.rig.assembly").warning(
         "%s (%s): no stored calibration,\n using the nominal counts", "gripper1", "/dev/ttyUSB0"
     )
     err = capsys.readouterr().err

@@ -3,13 +3,14 @@ inside a function counts: it only hides a cycle), and no module of them much ove
 
 from __future__ import annotations
 
+import ast
 from pathlib import Path
 
 import pytest
 
 from tests.import_graph import PACKAGE, imports, modules
 
-CHECKED = ("gripkit.control", "gripkit.replay", "gripkit.collect.validate")
+CHECKED = ("gripkit.control", "gripkit.replay", "gripkit.dataset.validate")
 """The modules split for issue 12: gripkit.control (not its loop), the replay package and the validator's modules."""
 MAX_LINES = 350
 PACKAGE_MAX_LINES = 500
@@ -61,7 +62,7 @@ def test_no_import_cycle_in_the_split_modules() -> None:
     modules = _modules()
     graph = {name: _imports(name, path, modules) for name, path in modules.items()}
     checked = sorted(name for name in modules if _in_scope(name))
-    assert "gripkit.control.weights" in checked and "gripkit.control.encoder" in checked
+    assert "gripkit.control.bundle.weights" in checked and "gripkit.control.encoder" in checked
     cycles = [cycle for name in checked if (cycle := _cycle_through(name, graph))]
     assert not cycles, " ; ".join(" -> ".join(c) for c in cycles)
 
@@ -76,3 +77,27 @@ def test_each_split_module_stays_small(name: str) -> None:
 def test_no_module_in_the_package_is_a_god_module(name: str) -> None:
     lines = len(_modules()[name].read_text(encoding="utf-8").splitlines())
     assert lines <= PACKAGE_MAX_LINES, f"{name} has {lines} lines (issue 12: no module over about 500)"
+
+
+def _needs(name: str, path: Path, known: dict[str, Path]) -> set[str]:
+    """The gripkit modules `name` needs loaded: `from P import m` of a submodule needs P.m (Python loads P's face
+    first whatever the face holds, so that edge is not a dependency of ours), any other name from P needs P."""
+    package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom):
+            base = package[: len(package) - node.level + 1] if node.level else []
+            module = ".".join(base + ([node.module] if node.module else []))
+            found.update(f"{module}.{a.name}" if f"{module}.{a.name}" in known else module for a in node.names)
+        elif isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+    return {module for module in found if module in known and module != name}
+
+
+def test_no_import_cycle_in_the_package() -> None:
+    """Issue 21: not one cycle in the whole package, an import inside a function or under TYPE_CHECKING
+    included."""
+    known = _modules()
+    graph = {name: _needs(name, path, known) for name, path in known.items()}
+    cycles = {tuple(sorted(cycle[:-1])): cycle for name in sorted(known) if (cycle := _cycle_through(name, graph))}
+    assert not cycles, " ; ".join(" -> ".join(c) for c in cycles.values())

@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from gripkit.control.bundle_checks import check_bundle
-from gripkit.control.demo_weights import init_weights
-from gripkit.control.mpc import TactileMPC, load_mpc
-from gripkit.control.mpc_bounds import MPCBounds
-from gripkit.control.mpc_qp import CLOSED_FORM, OSQP, OSQP_RELAXED, RECOVERY
-from gripkit.control.weights import save_weights
+from gripkit.control.bundle.checks import check_bundle
+from gripkit.control.bundle.demo_weights import init_weights
+from gripkit.control.bundle.weights import save_weights
+from gripkit.control.mpc.bounds import MPCBounds
+from gripkit.control.mpc.controller import TactileMPC, load_mpc
+from gripkit.control.mpc.qp import CLOSED_FORM, OSQP, OSQP_RELAXED, RECOVERY
 from gripkit.drivers.base import GripperLimits
 from gripkit.errors import ConfigError, UsageError
 

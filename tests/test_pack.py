@@ -9,8 +9,8 @@ import h5py
 import numpy as np
 import pytest
 
-from gripkit.collect.dataset import DatasetWriter, open_dataset
-from gripkit.collect.pack import pack_dataset, read_packed
+from gripkit.dataset import DatasetWriter, open_dataset
+from gripkit.dataset.pack import pack_dataset, read_packed
 from gripkit.errors import DataError
 from tests.dataset_builder import (
     RIG,

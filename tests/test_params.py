@@ -12,8 +12,8 @@ import pytest
 import typer
 
 from gripkit.errors import ConfigError, UsageError
-from gripkit.lift import LiftConfig, parse_lift
 from gripkit.params import REQUIRED, Param, check_flag, check_group, option, param, read_table, specs
+from gripkit.rig.lift import LiftConfig, parse_lift
 
 
 class Colour(StrEnum):
@@ -121,7 +121,7 @@ def test_a_hostile_value_is_shown_short_and_escaped() -> None:
 
 def test_a_hostile_toml_file_is_refused_by_its_spec(tmp_path: Path) -> None:
     """A real file through a real loader: a 30-digit integer, nan and an escape sequence, each one line."""
-    from gripkit.config import load_rig_file
+    from gripkit.rig.config import load_rig_file
 
     text = _RIG
     for old, new, words in (

@@ -8,7 +8,7 @@ import pickle
 import numpy as np
 import pytest
 
-from gripkit.collect.pickle_safe import loads_labels
+from gripkit.collect.letac.pickle_safe import loads_labels
 from gripkit.errors import DataError
 
 

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gripkit.collect.protocol import (
+from gripkit.collect.plan import draw_trial_widths
+from gripkit.dataset.protocol import (
     MaterialPreset,
     Protocol,
-    draw_trial_widths,
     get_material,
     load_materials,
     load_protocol,

@@ -17,20 +17,15 @@ import cv2
 import numpy as np
 import pytest
 
-from gripkit.collect.dataset import open_dataset
-from gripkit.collect.labels import TargetSettings
 from gripkit.collect.session import CollectionRequest, run_collection
 from gripkit.control.feedback import command_velocity_mm_s
+from gripkit.dataset import open_dataset
+from gripkit.dataset.labels import TargetSettings
 from gripkit.drivers.base import SafeState
 from gripkit.errors import ConfigError, DataError, Interrupted, SensorError, UsageError
 from gripkit.figures.trial import plot_trial, trial_figure
 from gripkit.guard import ActivityStopped
-from gripkit.replay import (
-    bundle_agent_order,
-    predict_over_trial,
-    replay_on_rig,
-    replay_summary,
-)
+from gripkit.replay import bundle_agent_order, predict_over_trial, replay_on_rig, replay_summary
 from gripkit.sim.rig import build_sim_rig, sim_limits
 from tests.dataset_builder import downgrade_to_v1, small_protocol
 
@@ -151,7 +146,7 @@ def test_a_format_1_copy_shows_relabelled_labels_and_targets(
 
 def test_two_agent_predictions_match_the_controller_frame_by_frame(dataset: Path, weights: dict[str, Path]) -> None:
     from gripkit.control.encoder import TactileEncoder
-    from gripkit.control.mpc import load_mpc
+    from gripkit.control.mpc.controller import load_mpc
 
     trial = open_dataset(dataset).trial("trial_001")
     predictions = predict_over_trial(trial, weights["two-agent"])
@@ -188,7 +183,7 @@ def test_two_agent_predictions_match_the_controller_frame_by_frame(dataset: Path
 
 def test_single_agent_bundle_runs_on_each_gripper_alone(dataset: Path, weights: dict[str, Path]) -> None:
     from gripkit.control.encoder import TactileEncoder
-    from gripkit.control.mpc import load_mpc
+    from gripkit.control.mpc.controller import load_mpc
 
     trial = open_dataset(dataset).trial("1")
     predictions = predict_over_trial(trial, weights["single"])

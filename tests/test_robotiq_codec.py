@@ -6,8 +6,8 @@ import itertools
 
 import pytest
 
-from gripkit.drivers import robotiq_codec as codec
-from gripkit.drivers.robotiq_codec import Calibration, Command, FaultClass, Status
+from gripkit.drivers.robotiq import codec
+from gripkit.drivers.robotiq.codec import Calibration, Command, FaultClass, Status
 from gripkit.errors import LimitError, UsageError
 from tests import rtu_frames as rtu
 

@@ -19,17 +19,9 @@ import serial
 
 from gripkit.clock import SimClock
 from gripkit.drivers.base import GripperLimits, ObjectState
-from gripkit.drivers.robotiq import Calibration, CalibrationStore, LinkState, RobotiqGripper, calibration_key
-from gripkit.drivers.robotiq_codec import Command, decode_command, rfr_to_force_pct, rsp_to_speed_mm_s
-from gripkit.errors import (
-    ConfigError,
-    DeviceError,
-    DeviceNotFound,
-    DeviceTimeout,
-    GripperFault,
-    LimitError,
-    UsageError,
-)
+from gripkit.drivers.robotiq.codec import Command, decode_command, rfr_to_force_pct, rsp_to_speed_mm_s
+from gripkit.drivers.robotiq.driver import Calibration, CalibrationStore, LinkState, RobotiqGripper, calibration_key
+from gripkit.errors import ConfigError, DeviceError, DeviceNotFound, DeviceTimeout, GripperFault, LimitError, UsageError
 from gripkit.sim.gripper_model import MOVING_CURRENT_MA, ElasticObject, GripperModel
 from gripkit.sim.robotiq_emulator import RobotiqEmulator
 

@@ -11,8 +11,8 @@ import pytest
 import serial
 
 from gripkit.clock import SimClock
-from gripkit.drivers import robotiq_codec as codec
-from gripkit.drivers.robotiq_codec import Command, Status
+from gripkit.drivers.robotiq import codec
+from gripkit.drivers.robotiq.codec import Command, Status
 from gripkit.sim.gripper_model import HOLDING_BASE_MA, HOLDING_MA_PER_N, ElasticObject, GripperModel
 from gripkit.sim.robotiq_emulator import RobotiqEmulator
 from tests import rtu_frames as rtu

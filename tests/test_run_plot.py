@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gripkit.control.loop.run_log import read_run_log
 from gripkit.figures.run import run_figure, run_series
-from gripkit.run_log import read_run_log
 from tests.figure_checks import check_figure, check_title, legend_texts
 from tests.test_cli_control import run_in_process as run
 

@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from gripkit.completion import materials, object_list, objects, ports_under, trials
-from gripkit.doctor import Host, run_checks
+from gripkit.commands.completion import materials, object_list, objects, ports_under, trials
 from gripkit.errors import UsageError
-from gripkit.udev import LATENCY_RULE, udev_rules, write_rules
+from gripkit.host.doctor import Host, run_checks
+from gripkit.host.udev import LATENCY_RULE, udev_rules, write_rules
 from tests.test_cli_control import run_in_process as run
 
 BY_ID = "usb-FTDI_USB-RS485_Cable_FT1A2B3C-if00-port0"

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from gripkit.control import shipped
-from gripkit.control.mpc import TactileMPC
-from gripkit.control.shipped import DEMO_FILES, demo_weights_path
-from gripkit.control.weights import load_weights
+from gripkit.control.bundle import shipped
+from gripkit.control.bundle.shipped import DEMO_FILES, demo_weights_path
+from gripkit.control.bundle.weights import load_weights
+from gripkit.control.mpc.controller import TactileMPC
 from gripkit.errors import ConfigError
 from tests.test_cli_control import assert_one_line_error, read_log, run_in_process
 

@@ -23,7 +23,7 @@ def rig_file(folder: Path, agent1_max_mm: float, model: str = "2F-85", safe: str
 
 def test_a_rehearsal_in_simulation_applies_the_rig_files_limits_and_safe_state(tmp_path: Path) -> None:
     from gripkit.drivers.base import SafeState
-    from gripkit.rig import open_rig
+    from gripkit.rig.assembly import open_rig
 
     rig = open_rig(rig_file=rig_file(tmp_path, 60.0), sim=True, sim_object="wood_block")
     try:
@@ -59,7 +59,7 @@ def test_closing_the_simulated_rig_stops_the_emulated_grippers() -> None:
     nothing answers at their addresses afterwards."""
     import re
 
-    from gripkit.drivers.robotiq import RobotiqGripper, TcpAddress
+    from gripkit.drivers.robotiq.driver import RobotiqGripper, TcpAddress
     from gripkit.errors import DeviceNotFound
     from gripkit.sim.rig import build_sim_rig
 

@@ -56,7 +56,7 @@ def test_pack_stops_on_the_first_signal_and_leaves_nothing(wood: Path, tmp_path:
 
 _SIGNAL_MID_VALIDATE = """
 import os, signal, sys
-from gripkit.collect import validate_images
+from gripkit.dataset.validate import images as validate_images
 shape, seen = validate_images.image_shape, []
 def signalling(path):
     seen.append(path)
@@ -80,7 +80,7 @@ def test_validate_stops_on_sigterm_with_exit_130(wood: Path) -> None:
 
 _SIGNAL_ON_THIRD_FRAME = """
 import os, signal, sys
-from gripkit.collect import letac_import
+from gripkit.collect.letac import importer as letac_import
 convert, started = letac_import._Writer._convert, []
 def converting(self, png, frame):
     started.append(png)

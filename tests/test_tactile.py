@@ -303,8 +303,8 @@ def test_every_training_material_shows_an_imprint_where_it_is_held(material: str
     """At two gripper counts inside the world's slippage opening (the default target) every training material
     changes thousands of its sensor's pixels by more than the noise (foam by its cells, the rest by their shape
     too), where a frame of nothing pressed changes next to none: its frames do not look like `empty`'s."""
-    from gripkit.collect.labels import NOMINAL_MM_PER_COUNT
-    from gripkit.collect.protocol import load_materials
+    from gripkit.dataset.labels import NOMINAL_MM_PER_COUNT
+    from gripkit.dataset.protocol import load_materials
     from gripkit.sim.grip import slip_opening_mm
 
     preset = load_materials()[material]

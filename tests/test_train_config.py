@@ -126,8 +126,8 @@ def test_the_verdict_names_every_scope_where_the_model_is_not_better() -> None:
 def test_weights_info_shows_the_cards_verdict_and_warns(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from dataclasses import replace
 
-    from gripkit.control.demo_weights import init_weights
-    from gripkit.control.weights import save_weights
+    from gripkit.control.bundle.demo_weights import init_weights
+    from gripkit.control.bundle.weights import save_weights
 
     bundle = init_weights("single")
     card = {**bundle.model_card, "validation": _metrics(

@@ -9,9 +9,9 @@ import pytest
 
 torch = pytest.importorskip("torch", reason="the training extra (torch) is not installed")
 
-from gripkit.control.bundle_checks import check_bundle  # noqa: E402
-from gripkit.control.demo_weights import init_weights  # noqa: E402
-from gripkit.control.mpc import TactileMPC  # noqa: E402
+from gripkit.control.bundle.checks import check_bundle  # noqa: E402
+from gripkit.control.bundle.demo_weights import init_weights  # noqa: E402
+from gripkit.control.mpc.controller import TactileMPC  # noqa: E402
 from gripkit.train.layer import MPCConstants, MPCLayer  # noqa: E402
 from gripkit.train.model import paper_loss  # noqa: E402
 

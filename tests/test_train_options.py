@@ -13,9 +13,9 @@ import pytest
 torch = pytest.importorskip("torch", reason="the training extra (torch) is not installed")
 
 from gripkit.cli import main  # noqa: E402
+from gripkit.control.bundle.weights import load_weights  # noqa: E402
 from gripkit.control.encoder import Preprocessing, TactileEncoder  # noqa: E402
 from gripkit.control.encoder_input import EncoderInput  # noqa: E402
-from gripkit.control.weights import load_weights  # noqa: E402
 from gripkit.errors import UsageError  # noqa: E402
 from tests.train_data import FAST, one_error_line, run, sim_data  # noqa: E402
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gripkit.collect.dataset import DatasetWriter, open_dataset
+from gripkit.dataset import DatasetWriter, open_dataset
 from gripkit.errors import UsageError
 from gripkit.figures.trial import plot_trial, trial_figure, trial_series
 from tests.dataset_builder import RIG, small_protocol, write_trial
@@ -123,7 +123,7 @@ def test_a_panel_with_nothing_in_it_is_not_drawn_and_the_figure_says_so(tmp_path
 def test_an_imported_one_sensor_trial_without_times_says_frame_not_at(tree: Path, tmp_path: Path) -> None:  # noqa: F811
     """A LeTac-MPC import: one sensor, no capture times, no current. Frames are named by number ("frame 2"),
     never "at 2.00" without a unit, and the empty current panel is left out."""
-    from gripkit.collect.letac_import import import_letac
+    from gripkit.collect.letac.importer import import_letac
 
     figure = trial_figure(open_dataset(import_letac(tree, tmp_path / "ds").out).trial(1))
     panels = [ax.get_label() for ax in figure.axes if not ax.get_label().startswith("frame ")]

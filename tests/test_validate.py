@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from gripkit.collect.dataset import DatasetWriter
-from gripkit.collect.validate import check_dataset, validate_dataset
+from gripkit.dataset import DatasetWriter
+from gripkit.dataset.validate import check_dataset, validate_dataset
 from gripkit.errors import DataError
 from tests.dataset_builder import RIG, begin, downgrade_to_v1, small_protocol, write_sub_trial, write_trial
 
@@ -246,7 +246,7 @@ def test_hand_edited_values_of_the_wrong_type_are_problems_not_crashes(
     ("key", "value"), [("sub_trial", "x"), ("labels_mm", {}), ("labels_mm", {"1": None, "2": 3.0})]
 )
 def test_the_reader_names_a_malformed_sub_trial(root: Path, key: str, value: object) -> None:
-    from gripkit.collect.dataset import open_dataset
+    from gripkit.dataset import open_dataset
 
     edit_json(root / SUB / "frames.json", lambda d: d.update({key: value}))
     with pytest.raises(DataError, match=f"{SUB}/frames.json: malformed sub_trial or labels_mm"):
@@ -254,7 +254,7 @@ def test_the_reader_names_a_malformed_sub_trial(root: Path, key: str, value: obj
 
 
 def test_info_of_a_dataset_whose_rig_or_protocol_was_edited_away(root: Path) -> None:
-    from gripkit.collect.dataset import open_dataset
+    from gripkit.dataset import open_dataset
 
     edit_json(root / "dataset.json", lambda d: d.update(rig="x", protocol=[1]))
     info = open_dataset(root).info()

@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gripkit.collect.dataset import encode_png, load_png
-from gripkit.collect.protocol import load_materials
 from gripkit.collect.session import CollectionRequest, run_collection
-from gripkit.collect.validate import check_dataset
+from gripkit.dataset import encode_png, load_png
+from gripkit.dataset.protocol import load_materials
+from gripkit.dataset.validate import check_dataset
 from gripkit.sim.rig import build_sim_rig
 from tests.test_collect_sim import assert_one_line_error, collect_in_process, gripkit
 

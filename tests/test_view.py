@@ -164,7 +164,7 @@ def test_dataset_view_replays_a_trial_on_its_recorded_timestamps(collected, tmp_
             [f["measured_opening_mm"][agent - 1] for f in recorded])
     assert [r["sensor_time"] for r in rows["/agent1/tactile"]] == pytest.approx(
         [f["sensor_timestamps_s"][0] for f in recorded], abs=1e-6)
-    from gripkit.collect.dataset.png import load_png
+    from gripkit.dataset.png import load_png
 
     first = recorded[0]["files"][1]
     sub = sorted((collected["dataset"] / "trial_001").glob("sub_*"))[0]
@@ -351,7 +351,7 @@ def test_help_and_the_runtime_never_import_rerun() -> None:
 
 
 def test_devices_snapshot_saves_one_labelled_frame_per_sensor(tmp_path: Path, capsys) -> None:
-    from gripkit.collect.dataset.png import load_png
+    from gripkit.dataset.png import load_png
 
     code, stdout, stderr = run_in_process(capsys, "devices", "--snapshot", tmp_path, "--sim")
     assert code == 0, stderr
@@ -383,7 +383,7 @@ def test_devices_snapshot_with_write_rig_is_refused_not_half_done(tmp_path: Path
 
 
 def test_devices_snapshot_without_a_mini_is_one_line(tmp_path: Path, capsys) -> None:
-    from gripkit.drivers.gelsight import list_sensors
+    from gripkit.drivers.gelsight.sensor import list_sensors
 
     if list_sensors():
         pytest.skip("a GelSight Mini is plugged in here")
@@ -394,7 +394,7 @@ def test_devices_snapshot_without_a_mini_is_one_line(tmp_path: Path, capsys) -> 
 
 def test_dataset_view_of_an_imported_one_sensor_dataset_without_timestamps(tmp_path: Path, capsys) -> None:
     """A LeTac-MPC import has one sensor, no serial, no reference and no timestamps: shown by frame number."""
-    from gripkit.collect.letac_import import import_letac
+    from gripkit.collect.letac.importer import import_letac
     from tests.test_letac_import import GEL, save_npy_dict, write_folder
 
     src = tmp_path / "letac"

@@ -13,11 +13,11 @@ import onnx
 import pytest
 from onnx import TensorProto, external_data_helper, helper, numpy_helper
 
-from gripkit.control.bundle import PAPER_CONSTANTS
-from gripkit.control.bundle_checks import check_agent_order, check_bundle
-from gripkit.control.demo_encoder import demo_encoder_onnx
-from gripkit.control.demo_weights import init_weights
-from gripkit.control.weights import load_weights, save_weights
+from gripkit.control.bundle.checks import check_agent_order, check_bundle
+from gripkit.control.bundle.contents import PAPER_CONSTANTS
+from gripkit.control.bundle.demo_encoder import demo_encoder_onnx
+from gripkit.control.bundle.demo_weights import init_weights
+from gripkit.control.bundle.weights import load_weights, save_weights
 from gripkit.errors import ConfigError
 
 

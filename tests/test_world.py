@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from gripkit.clock import SimClock
-from gripkit.drivers.robotiq_codec import Command, encode_command
+from gripkit.drivers.robotiq.codec import Command, encode_command
 from gripkit.errors import ConfigError, UsageError
 from gripkit.sim.catalog import DEFAULT_CATALOG, ObjectSpec, default_gel, get_object, load_catalog
 from gripkit.sim.grip import ContactModel, lever_shares_n, slip_opening_mm

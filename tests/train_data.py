@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from gripkit.cli import main
-from gripkit.collect.protocol import load_protocol
+from gripkit.dataset.protocol import load_protocol
 
 FAST = ["--epochs", "2", "--batch-size", "32", "--image-px", "48", "--threads", "1", "--early-stop", "0"]
 """A run that takes seconds: two epochs at 48 px on one thread, every epoch kept."""

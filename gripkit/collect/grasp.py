@@ -15,9 +15,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..drivers.base import GripperStatus, ObjectState, Rig, TactileSensor
-from ..errors import DeviceError
-from .frame_check import CONTACT_MIN_PX, FROZEN_RUN, FrameCheck, FrameChecker, FrameFinding
+from gripkit.dataset.frame_check import CONTACT_MIN_PX, FROZEN_RUN, FrameCheck, FrameChecker, FrameFinding
+from gripkit.drivers.base import GripperStatus, ObjectState, Rig, TactileSensor
+from gripkit.errors import DeviceError
 
 
 def confirm_grasp(

@@ -7,9 +7,33 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..drivers.base import Rig
-from ..errors import LimitError
-from .protocol import EMPTY_MATERIAL, MaterialPreset, Protocol, draw_trial_widths, sub_trial_active_agent
+from gripkit.dataset.protocol import EMPTY_MATERIAL, MaterialPreset, Protocol, sub_trial_active_agent
+from gripkit.drivers.base import Rig
+from gripkit.errors import ConfigError, LimitError
+
+
+def draw_trial_widths(
+    preset: MaterialPreset, protocol: Protocol, rng: np.random.Generator
+) -> tuple[float, float]:
+    """Draw one trial's (initial_width_mm, slip_opening_mm): the initial width nominal + U(-half, +half), the
+    slippage opening nominal - U(0, half), only inward (the routine never opens past the measured opening to
+    find it; the authors' code jittered it outward, past where the object falls).
+
+    Refuses a preset whose slippage opening could be drawn at or below its initial width: the active gripper
+    must always open from one to the other.
+    """
+    jitter = protocol.jitter
+    gap = preset.slip_opening_mm - preset.initial_width_mm
+    if preset.name != EMPTY_MATERIAL and gap <= jitter.initial_width_mm + jitter.slip_opening_mm:
+        raise ConfigError(
+            f"material {preset.name}: slip_opening_mm {preset.slip_opening_mm:g} must exceed initial_width_mm "
+            f"{preset.initial_width_mm:g} by more than protocol {protocol.name}'s jitter "
+            f"({jitter.initial_width_mm:g} + {jitter.slip_opening_mm:g} mm), or a trial could start at its "
+            "slippage opening"
+        )
+    initial = preset.initial_width_mm + rng.uniform(-jitter.initial_width_mm, jitter.initial_width_mm)
+    slip = preset.slip_opening_mm - rng.uniform(0.0, jitter.slip_opening_mm)
+    return float(initial), float(slip)
 
 
 @dataclass(frozen=True)

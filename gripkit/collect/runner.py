@@ -19,20 +19,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..drivers.base import GripperStatus, ObjectState, Rig, TactileFrame
-from ..errors import DeviceError, GripkitError
-from .dataset import DatasetWriter, FrameRecord, SubTrialWriter, TrialStatus, TrialWriter
-from .grasp import confirm_grasp, shows_contact
-from .labels import FramePhase, SlipSource, expected_slip, frame_slips
-from .plan import TrialPlan, check_plan, light_contact_start_mm, pregrasp_opening_mm
-from .protocol import Protocol
+from gripkit.collect.grasp import confirm_grasp, shows_contact
+from gripkit.collect.plan import TrialPlan, check_plan, light_contact_start_mm, pregrasp_opening_mm
+from gripkit.dataset import DatasetWriter, FrameRecord, SubTrialWriter, TrialStatus, TrialWriter
+from gripkit.dataset.labels import FramePhase, SlipSource, expected_slip, frame_slips
+from gripkit.dataset.protocol import Protocol
+from gripkit.drivers.base import GripperStatus, ObjectState, Rig, TactileFrame
+from gripkit.errors import DeviceError, GripkitError
 
 NUDGE_MM = 0.1
 MAX_NUDGES = 10
 """How the last step of a sub-trial closes the gap a gripper's position resolution leaves (1 mm at most)."""
 SlipProbe = Callable[[int], bool]
 """Whether an agent's grip still holds the object without sliding: the simulated world's truth
-(`gripkit.rig.slip_probe_of`); a real rig has none, and its slippage opening is the routine's measured width."""
+(`gripkit.rig.assembly.slip_probe_of`); a real rig has none, and its slippage opening is the routine's measured
+width."""
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,7 @@ ProgressCallback = Callable[[FrameProgress], None]
 
 
 class Lift(typing.Protocol):
-    """How a rig lifts the held object between grasp and sub-trials (`gripkit.lift.LiftStep`)."""
+    """How a rig lifts the held object between grasp and sub-trials (`gripkit.rig.lift.LiftStep`)."""
 
     def lift(self) -> None: ...
     def lower(self) -> None: ...
@@ -82,7 +83,7 @@ class SlippageRunner:
         """Puts the object back between the open fingers before each grasp: on a simulated rig the world's
         reset (a dropped object stays dropped otherwise); None on hardware, where it rests on the rig's support."""
         self.lift = lift
-        """Lifts the grasped object before the sub-trials and lowers it after them (`gripkit.lift`); None on the
+        """Lifts the grasped object before the sub-trials and lowers it after them (`gripkit.rig.lift`); None on the
         simulated rig, whose world lifts the object once the grasp carries it."""
         self.writer = writer
         self.protocol = protocol
@@ -132,7 +133,7 @@ class SlippageRunner:
                     for pair in grasped.pairs if index == 1 else ():
                         sub.add_pair(*pair)
                     source = self._slip_sub_trial(plan, trial.name, index, active, sub)
-                sub.commit(mm_per_count=self._mm_per_count(), source=source)  # labelled: `gripkit.collect.labels`
+                sub.commit(mm_per_count=self._mm_per_count(), source=source)  # labelled: `gripkit.dataset.labels`
                 sub = None
                 if index < self.protocol.sub_trials and plan.holds_object:
                     self._between_sub_trials(plan, active)

@@ -16,13 +16,13 @@ from dataclasses import dataclass, replace
 from enum import Enum
 from pathlib import Path
 
-from ..drivers.base import Rig
-from ..guard import guarded
-from .dataset import DatasetWriter, check_destination, trial_folder_name
-from .plan import TrialPlan, check_plan, plan_trial
-from .protocol import MaterialPreset, Protocol, get_material, load_materials, load_protocol
-from .runner import Lift, ProgressCallback, SlippageRunner, SlipProbe
-from .validate_contact import warn_about_sensors
+from gripkit.collect.plan import TrialPlan, check_plan, plan_trial
+from gripkit.collect.runner import Lift, ProgressCallback, SlippageRunner, SlipProbe
+from gripkit.dataset import DatasetWriter, check_destination, trial_folder_name
+from gripkit.dataset.protocol import MaterialPreset, Protocol, get_material, load_materials, load_protocol
+from gripkit.dataset.validate.contact import warn_about_sensors
+from gripkit.drivers.base import Rig
+from gripkit.guard import guarded
 
 
 class Verdict(Enum):

@@ -6,7 +6,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from ..console import live_display, stderr_console
+from gripkit.console import live_display, stderr_console
 
 Counter = Callable[[int, int], None]
 """(done, total): called as the work goes."""

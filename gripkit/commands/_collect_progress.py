@@ -14,8 +14,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..console import live_display, printable_line, quiet_asked
-from ._bars import bar_progress
+from gripkit.commands._bars import bar_progress
+from gripkit.console import live_display, printable_line, quiet_asked
 
 
 class CollectProgress:
@@ -137,8 +137,8 @@ class TrialSummary:
 
 
 def summarise(dataset_root, names: list[str], warnings: dict[str, list[str]]) -> list[TrialSummary]:  # noqa: ANN001
-    from ..collect.dataset import SubTrialStatus
-    from ..collect.dataset.reader import open_dataset
+    from gripkit.dataset import SubTrialStatus
+    from gripkit.dataset.opening import open_dataset
 
     dataset = open_dataset(dataset_root)
     summaries = []

@@ -11,12 +11,12 @@ _log = logging.getLogger(__name__)
 def object_name(name: str, catalog: Path | None = None) -> str:
     """`name` if the catalog (and a lab's, `catalog`) has it; else the object of the material preset of that name
     (`wood` is `wood_block`); else the catalog's own refusal, naming near matches and the valid names."""
-    from ..sim.catalog import catalog_for
+    from gripkit.sim.catalog import catalog_for
 
     objects = catalog_for(catalog)
     if name in objects.objects:
         return name
-    from ..collect.protocol import load_materials
+    from gripkit.dataset.protocol import load_materials
 
     preset = load_materials().get(name)
     if preset is not None and preset.sim_object in objects.objects:

@@ -8,12 +8,12 @@ and a bad value is one line naming the option, the value and the range.
 
 from __future__ import annotations
 
-from ..config import BAUD as BAUD
-from ..config import SLAVE_ID as SLAVE_ID
-from ..control.defaults import HOLD, LOOP_RATE, MAX_WAIT_S
-from ..drivers.robotiq_codec import PROFILES
-from ..params import Param, check_flag
-from ..sim.latency import MAX_LATENCY_S
+from gripkit.control.defaults import HOLD, LOOP_RATE, MAX_WAIT_S
+from gripkit.drivers.robotiq.codec import PROFILES
+from gripkit.params import Param, check_flag
+from gripkit.rig.config import BAUD as BAUD
+from gripkit.rig.config import SLAVE_ID as SLAVE_ID
+from gripkit.sim.latency import MAX_LATENCY_S
 
 
 def Span(  # noqa: N802 - a range is a spec without a name: `gripkit.params.Param`

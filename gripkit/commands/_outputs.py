@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..errors import UsageError
+from gripkit.errors import UsageError
 
 
 def check_output_file(path: Path, option: str, *, force: bool, suffix: str | None = None) -> None:
@@ -27,8 +27,8 @@ def check_output_file(path: Path, option: str, *, force: bool, suffix: str | Non
 
 
 def check_dpi(dpi: int, option: str = "--dpi") -> None:
-    from ..figures import DPI_RANGE
-    from ._numbers import check_range
+    from gripkit.commands._numbers import check_range
+    from gripkit.figures import DPI_RANGE
 
     check_range(option, dpi, *DPI_RANGE, "dpi", integer=True)
 
@@ -36,7 +36,7 @@ def check_dpi(dpi: int, option: str = "--dpi") -> None:
 def check_plot_file(path: Path, option: str, *, force: bool) -> None:
     """Everything that would stop the figure being written, checked before any work: the extension, the
     folder, an existing file without `force`, a path that cannot be opened for writing, and matplotlib."""
-    from ..figures import plot_format, require_matplotlib
+    from gripkit.figures import plot_format, require_matplotlib
 
     plot_format(path, option)
     check_output_file(path, option, force=force)

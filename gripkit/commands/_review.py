@@ -8,7 +8,7 @@ import sys
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, nullcontext
 
-from ..collect.session import Review, Verdict
+from gripkit.collect.session import Review, Verdict
 
 ANSWERS = {"": Verdict.KEEP, "k": Verdict.KEEP, "keep": Verdict.KEEP, "d": Verdict.DISCARD,
            "discard": Verdict.DISCARD, "r": Verdict.REDO, "redo": Verdict.REDO}

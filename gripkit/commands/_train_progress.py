@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from ..console import NOTE, stderr_console
+from gripkit.console import NOTE, stderr_console
 
 EVERY_S = 30.0
 log = logging.getLogger("gripkit.train")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from .view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
+from gripkit.commands.view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
 
 
 def register(app: typer.Typer) -> None:
@@ -57,15 +57,15 @@ def collect(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --display-save file."),
 ) -> None:
     """Record labelled tactile image pairs with the four-sub-trial slippage routine."""
-    from ..collect.session import CollectionRequest, prepare, run_collection
-    from ..config import load_rig_file
-    from ..errors import UsageError
-    from ..interrupts import stop_signals_as_interrupt
-    from ..rig import open_rig, place_object_of, resolve_rig_file, slip_probe_of
-    from ..view.live import CollectDisplay
-    from ._collect_progress import CollectProgress, print_summary, summarise
-    from ._numbers import SEED, TRIALS, WIDTH_MM, check
-    from .view import display_target, work_display
+    from gripkit.collect.session import CollectionRequest, prepare, run_collection
+    from gripkit.commands._collect_progress import CollectProgress, print_summary, summarise
+    from gripkit.commands._numbers import SEED, TRIALS, WIDTH_MM, check
+    from gripkit.commands.view import display_target, work_display
+    from gripkit.errors import UsageError
+    from gripkit.interrupts import stop_signals_as_interrupt
+    from gripkit.rig.assembly import open_rig, place_object_of, resolve_rig_file, slip_probe_of
+    from gripkit.rig.config import load_rig_file
+    from gripkit.view.live import CollectDisplay
 
     if catalog is not None and not sim:
         raise UsageError("--catalog needs --sim (it describes the simulated world)")
@@ -86,7 +86,7 @@ def collect(
     realtime = bool(display or display_connect) if realtime is None else realtime
     lift = None
     if not sim:
-        from ..lift import LiftStep
+        from gripkit.rig.lift import LiftStep
 
         rig_file = resolve_rig_file(rig_file)
         config = load_rig_file(rig_file)  # a broken rig file is reported before the widths are asked for
@@ -114,8 +114,8 @@ def collect(
                                     slip_probe=slip_probe_of(rig), prepared=prepared, review=operator)
     summaries = summarise(result.dataset, result.trials, status.warnings)
     if result.stopped:
-        from ..collect.dataset import DISCARDED
-        from ..console import note
+        from gripkit.console import note
+        from gripkit.dataset import DISCARDED
 
         kept = sum(s.status != DISCARDED for s in summaries)
         note(logging.getLogger("gripkit.collect"), f"stopped by the operator with {kept} of {trials} trial(s) kept; "
@@ -134,13 +134,13 @@ class _Operator:
     way while asked, and the overall bar grown by a trial for each one to make up for."""
 
     def __init__(self, status) -> None:  # noqa: ANN001 - CollectProgress
-        from ._review import TerminalReview
+        from gripkit.commands._review import TerminalReview
 
         self.status = status
         self.terminal = TerminalReview(pause=status.paused)
 
     def verdict(self, trial: str):  # noqa: ANN201 - gripkit.collect.session.Review
-        from ..collect.session import Verdict
+        from gripkit.collect.session import Verdict
 
         said = self.terminal.verdict(trial)
         if said.verdict is not Verdict.KEEP:
@@ -163,7 +163,7 @@ def _ask_measurements(request, preset):
     """On a real rig the two widths are measured by hand for each setup: ask, offering the preset."""
     from dataclasses import replace
 
-    from ..errors import UsageError
+    from gripkit.errors import UsageError
 
     if not sys.stdin.isatty():
         raise UsageError(

@@ -24,15 +24,9 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from .. import params
-from ..control.defaults import (
-    APPROACH_SPEED,
-    GRASP_TIMEOUT,
-    HOLD,
-    LOOP_RATE,
-    ControllerKind,
-)
-from .view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
+from gripkit import params
+from gripkit.commands.view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
+from gripkit.control.defaults import APPROACH_SPEED, GRASP_TIMEOUT, HOLD, LOOP_RATE, ControllerKind
 
 if TYPE_CHECKING:
 
@@ -95,21 +89,21 @@ def run_controller(
     display_connect: str | None = typer.Option(None, "--display-connect", help=DISPLAY_CONNECT_HELP),
 ) -> None:
     """Grasp with a controller, hold for --hold and report success, time to grasp and tick statistics."""
-    from ..control.loop import LoopSettings, run_closed_loop
-    from ..errors import UsageError
-    from ..interrupts import stop_signals_as_interrupt
-    from ..rig import open_rig
-    from ..view.live import ControlDisplay
-    from ._numbers import FRAME_LATENCY_MS, HOLD_S, LOOP_RATE_HZ, SEED, WAIT_S, WIDTH_MM, check
-    from ._outputs import check_output_file
-    from .view import display_target, work_display
+    from gripkit.commands._numbers import FRAME_LATENCY_MS, HOLD_S, LOOP_RATE_HZ, SEED, WAIT_S, WIDTH_MM, check
+    from gripkit.commands._outputs import check_output_file
+    from gripkit.commands.view import display_target, work_display
+    from gripkit.control.loop import LoopSettings, run_closed_loop
+    from gripkit.errors import UsageError
+    from gripkit.interrupts import stop_signals_as_interrupt
+    from gripkit.rig.assembly import open_rig
+    from gripkit.view.live import ControlDisplay
 
     if old_duration is not None:
         _log.warning("--duration is now --hold (the name evaluate uses); the old name goes in the next release")
         duration = old_duration
     kind = ControllerKind.parse(controller)
     if sim_object is not None and sim:
-        from ._names import object_name
+        from gripkit.commands._names import object_name
 
         sim_object = object_name(sim_object, catalog)
     if sim_object is not None and not sim:
@@ -134,7 +128,7 @@ def run_controller(
     if not approach_speed >= 0:
         raise UsageError(f"--approach-speed must be >= 0 mm/s (0: no approach), got {approach_speed:g}")
     if weights is None and kind.learned and sim:
-        from ..control.shipped import announce_demo, demo_weights_path
+        from gripkit.control.bundle.shipped import announce_demo, demo_weights_path
 
         weights = demo_weights_path(kind)
         announce_demo([kind])
@@ -186,12 +180,12 @@ def _run_simulated(kind, weights, bundle, sim_object, *, seed, vary, catalog, ho
                    start_width_mm, approach_speed_mm_s, frame_latency_ms, plan_box, realtime, log, meta, progress,
                    view_target, rate_hz):
     """One evaluation run of the object (the world's verdict), with this command's log, progress and live view."""
-    from ..evaluate.runs import RunHooks, RunSpec, run_judged
-    from ..interrupts import stop_signals_as_interrupt
-    from ..sim.catalog import catalog_for
-    from ..sim.variation import parse_vary
-    from ..view.live import ControlDisplay
-    from .view import work_display
+    from gripkit.commands.view import work_display
+    from gripkit.evaluate.runs import RunHooks, RunSpec, run_judged
+    from gripkit.interrupts import stop_signals_as_interrupt
+    from gripkit.sim.catalog import catalog_for
+    from gripkit.sim.variation import parse_vary
+    from gripkit.view.live import ControlDisplay
 
     catalog_for(catalog).get(sim_object)  # an unknown object or a bad catalog is refused before anything starts
     spec = RunSpec(
@@ -226,7 +220,7 @@ def _report(result, json_output: bool, judged) -> None:  # noqa: ANN001 - LoopRe
                     "loop_outcome": result.outcome, "judged_by": "the simulated world (as gripkit evaluate)",
                     "time_to_stable_grasp_s": judged.time_to_stable_grasp_s, "held_s": judged.held_s,
                     "peak_force_n": judged.peak_force_n, "variation": judged.variation}
-        from ..jsonsafe import finite_or_null
+        from gripkit.files.jsonsafe import finite_or_null
 
         typer.echo(json.dumps(finite_or_null(data), allow_nan=False))
     else:
@@ -248,7 +242,7 @@ class RunExit(IntEnum):
 
 def sim_exit_code(judged) -> RunExit:  # noqa: ANN001 - RunResult, imported lazily
     """The exit code of the world's verdict (`gripkit.evaluate.judge.Outcome`) of a simulated run."""
-    from ..evaluate.judge import Outcome
+    from gripkit.evaluate.judge import Outcome
 
     return {
         Outcome.SUCCESS: RunExit.HELD,
@@ -264,7 +258,7 @@ def sim_exit_code(judged) -> RunExit:  # noqa: ANN001 - RunResult, imported lazi
 
 
 def run_exit_code(result) -> RunExit:  # noqa: ANN001 - LoopResult, imported lazily
-    from ..control.loop import Outcome
+    from gripkit.control.loop import Outcome
 
     if result.success:
         return RunExit.HELD
@@ -279,8 +273,8 @@ def run_exit_code(result) -> RunExit:  # noqa: ANN001 - LoopResult, imported laz
 
 def _load_weights(path: Path | None, kind: ControllerKind):  # noqa: ANN202 - WeightsBundle, imported lazily
     """The checked weights bundle, or None; the learned controllers refuse to run without one."""
-    from ..control.weights import load_weights
-    from ..errors import ConfigError
+    from gripkit.control.bundle.weights import load_weights
+    from gripkit.errors import ConfigError
 
     if path is None:
         if kind.learned:
@@ -292,7 +286,7 @@ def _load_weights(path: Path | None, kind: ControllerKind):  # noqa: ANN202 - We
 
 def _check_agent_order(kind: ControllerKind, bundle, rig) -> None:  # noqa: ANN001
     """The library's agent-order check of two-agent weights against the rig's sensors (`check_agent_order`)."""
-    from ..control.bundle_checks import check_agent_order
+    from gripkit.control.bundle.checks import check_agent_order
 
     if kind is not ControllerKind.TWO_AGENT or bundle is None:
         return
@@ -303,7 +297,7 @@ def _check_agent_order(kind: ControllerKind, bundle, rig) -> None:  # noqa: ANN0
 
 def _controller_for(kind: ControllerKind, bundle, rig, rate: float | None):  # noqa: ANN001, ANN202
     """The library's controller for the rig (`controller_for`), warning when this machine encodes too slowly."""
-    from ..control.factory import controller_for
+    from gripkit.control.factory import controller_for
 
     chosen = controller_for(kind, weights=bundle, limits=[g.limits for g in rig.grippers], rate_hz=rate)
     if kind.learned:
@@ -331,7 +325,7 @@ class _Progress:
     def __init__(self, duration_s: float) -> None:
         self.duration_s = duration_s
         self.phase: str | None = None
-        from ..console import live_display
+        from gripkit.console import live_display
 
         self.enabled = live_display()
 

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import typer
 
-from ..export.formats import ExportFormat
-from ._bars import counting_bar
-from .dataset_view import register as register_view
+from gripkit.commands._bars import counting_bar
+from gripkit.commands.dataset_view import register as register_view
+from gripkit.export.formats import ExportFormat
 
 _DIR = typer.Argument(..., help="The dataset folder (the --out of `gripkit collect`).", show_default=False)
 _JSON = typer.Option(False, "--json", help="Print machine-readable JSON instead of text.")
@@ -24,8 +24,8 @@ _JSON = typer.Option(False, "--json", help="Print machine-readable JSON instead 
 def _stopped_cleanly(message: str) -> Iterator[None]:
     """Ctrl-C, SIGTERM or SIGHUP stop the block at once (the code inside removes its temporary files) and
     end the command with exit 130 and `message`."""
-    from ..errors import Interrupted
-    from ..interrupts import stop_signals_as_interrupt
+    from gripkit.errors import Interrupted
+    from gripkit.interrupts import stop_signals_as_interrupt
 
     try:
         with stop_signals_as_interrupt():
@@ -53,7 +53,7 @@ def info(folder: Path = _DIR, as_json: bool = _JSON) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from ..collect.dataset import open_dataset
+    from gripkit.dataset import open_dataset
 
     with _stopped_cleanly(f"reading {folder} stopped by the user"):
         summary = open_dataset(folder).info()
@@ -98,7 +98,7 @@ def validate(
     ),
 ) -> None:
     """Check every file and label against the layout and the protocol; exit 1 if anything is inconsistent."""
-    from ..collect.validate import check_dataset
+    from gripkit.dataset.validate import check_dataset
 
     with counting_bar("checking images", quiet=as_json) as progress, \
             _stopped_cleanly(f"validation of {folder} stopped by the user"):
@@ -148,8 +148,8 @@ def pack(
     """Pack a validated dataset into one HDF5 file for training (chunked, lossless, all metadata)."""
     import h5py
 
-    from ..collect.pack import pack_dataset
-    from ._outputs import check_output_file
+    from gripkit.commands._outputs import check_output_file
+    from gripkit.dataset.pack import pack_dataset
 
     target = out if out is not None else folder.resolve().parent / f"{folder.resolve().name}.h5"
     check_output_file(target, "--out", force=force)
@@ -182,9 +182,9 @@ def export(
     as_json: bool = _JSON,
 ) -> None:
     """Export the complete sub-trials, one episode each, for LeRobot or robomimic (images lossless)."""
-    from ..export.staging import check_output_folder
-    from ._numbers import SEED, Span, check
-    from ._outputs import check_output_file
+    from gripkit.commands._numbers import SEED, Span, check
+    from gripkit.commands._outputs import check_output_file
+    from gripkit.export.staging import check_output_folder
 
     if old_valid_fraction is not None:
         logging.getLogger("gripkit.export").warning(
@@ -194,12 +194,12 @@ def export(
     check("--seed", seed, SEED)
     with _stopped_cleanly(f"export stopped by the user; nothing written at {out}"):
         if fmt is ExportFormat.LEROBOT:
-            from ..export.lerobot import export_lerobot
+            from gripkit.export.lerobot import export_lerobot
 
             check_output_folder(out, "--out", force=force)
             written = export_lerobot(folder, out, force=force)
         else:
-            from ..export.robomimic import export_robomimic
+            from gripkit.export.robomimic import export_robomimic
 
             check_output_file(out, "--out", force=force)
             written = export_robomimic(folder, out, valid_fraction=val_fraction, seed=seed, force=force)
@@ -223,7 +223,7 @@ def import_letac(
 ) -> None:
     """Convert the LeTac-MPC dataset into a one-sensor gripkit dataset (same pixels, lossless PNG)."""
 
-    from ..collect.letac_import import import_letac as run
+    from gripkit.collect.letac.importer import import_letac as run
 
     with counting_bar("importing", quiet=as_json) as progress, \
             _stopped_cleanly(f"import stopped by the user; nothing written at {out}"):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from .view import CONNECT_HELP, SAVE_HELP
+from gripkit.commands.view import CONNECT_HELP, SAVE_HELP
 
 
 def register(dataset_group: typer.Typer) -> None:
@@ -27,12 +27,12 @@ def view(
 ) -> None:
     """Show a recorded trial's pairs, their differences from the trial's references, and both openings."""
     trial, folder = _old_order(trial, old_trial, folder)
-    from ..collect.dataset import open_dataset
-    from ..errors import DataError, Interrupted
-    from ..interrupts import stop_signals_as_interrupt
-    from ..view.recorded import sensor_serials, show_trial
-    from ..view.rerun_log import open_writer
-    from .view import check_target, old_view_names
+    from gripkit.commands.view import check_target, old_view_names
+    from gripkit.dataset import open_dataset
+    from gripkit.errors import DataError, Interrupted
+    from gripkit.interrupts import stop_signals_as_interrupt
+    from gripkit.view.recorded import sensor_serials, show_trial
+    from gripkit.view.rerun_log import open_writer
 
     save, connect = old_view_names(old_save, save, old_connect, connect)
     target = check_target(save, connect, force=force)

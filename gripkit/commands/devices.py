@@ -17,7 +17,7 @@ import typer
 if TYPE_CHECKING:
     from rich.console import Console
 
-    from ..drivers.serial_ports import SerialPortInfo
+    from gripkit.drivers.serial_ports import SerialPortInfo
 
 
 def register(app: typer.Typer) -> None:
@@ -40,12 +40,12 @@ def devices(
     """List serial ports (Robotiq/FTDI adapters flagged, with their latency timer) and GelSight Mini sensors."""
     from rich.console import Console
 
-    from ..drivers.gelsight import list_sensors
-    from ..drivers.serial_ports import list_serial_ports, stable_port_path
+    from gripkit.drivers.gelsight.sensor import list_sensors
+    from gripkit.drivers.serial_ports import list_serial_ports, stable_port_path
 
     if snapshot is not None:
         if write_rig is not None:
-            from ..errors import UsageError
+            from gripkit.errors import UsageError
 
             raise UsageError("--write-rig and --snapshot are separate runs: draft the rig file first, then take "
                              "the snapshots with --rig FILE")
@@ -53,7 +53,7 @@ def devices(
             typer.echo(line)
         return
     if rig_file is not None or sim:
-        from ..errors import UsageError
+        from gripkit.errors import UsageError
 
         raise UsageError("--rig and --sim go with --snapshot DIR")
     ports = list_serial_ports()
@@ -75,7 +75,7 @@ def devices(
 def take_snapshots(folder: Path, *, rig_file: Path | None, sim: bool) -> list[str]:
     """One labelled PNG per sensor (the simulated rig's, else every Mini plugged in); one line per file written,
     then one per sensor of the rig file that is not plugged in."""
-    from ..view.snapshot import check_snapshot_folder, label_text, save_snapshot
+    from gripkit.view.snapshot import check_snapshot_folder, label_text, save_snapshot
 
     if not folder.is_dir():
         check_snapshot_folder(folder, [])
@@ -84,8 +84,8 @@ def take_snapshots(folder: Path, *, rig_file: Path | None, sim: bool) -> list[st
 
 
 def _sim_snapshots(folder: Path, rig_file: Path | None):  # noqa: ANN202 - (list[Snapshot], list[str])
-    from ..rig import open_rig
-    from ..view.snapshot import Snapshot, check_snapshot_folder
+    from gripkit.rig.assembly import open_rig
+    from gripkit.view.snapshot import Snapshot, check_snapshot_folder
 
     with open_rig(sim=True, rig_file=rig_file) as rig:
         check_snapshot_folder(folder, [s.serial for s in rig.sensors])
@@ -94,10 +94,10 @@ def _sim_snapshots(folder: Path, rig_file: Path | None):  # noqa: ANN202 - (list
 
 def _plugged_snapshots(folder: Path, rig_file: Path | None):  # noqa: ANN202 - (list[Snapshot], list[str])
     """Every Mini plugged in, numbered by the rig file (--rig, else ./gripkit.toml if there is one)."""
-    from ..drivers.gelsight import GelSightMini, list_sensors
-    from ..errors import DeviceNotFound
-    from ..rig import sensor_agents
-    from ..view.snapshot import Snapshot, check_snapshot_folder
+    from gripkit.drivers.gelsight.sensor import GelSightMini, list_sensors
+    from gripkit.errors import DeviceNotFound
+    from gripkit.rig.assembly import sensor_agents
+    from gripkit.view.snapshot import Snapshot, check_snapshot_folder
 
     found = list_sensors()
     if not found:
@@ -119,8 +119,8 @@ def _plugged_snapshots(folder: Path, rig_file: Path | None):  # noqa: ANN202 - (
 
 
 def _write_rig(path: Path, gripper_ports: list[str], sensor_serials: list[str]) -> None:
-    from ..config import draft_rig_file
-    from ..errors import UsageError
+    from gripkit.errors import UsageError
+    from gripkit.rig.config import draft_rig_file
 
     try:
         with open(path, "x") as handle:
@@ -179,7 +179,7 @@ def show_serial_ports(console: Console, ports: list[SerialPortInfo]) -> None:
     console.print(table)
     slow = [port for port in ports if not port.latency_ok]
     if slow:
-        from ..drivers.serial_ports import UDEV_RULE, UDEV_RULE_FILE, latency_timer_path, tty_name
+        from gripkit.drivers.serial_ports import UDEV_RULE, UDEV_RULE_FILE, latency_timer_path, tty_name
 
         console.print(
             "FTDI latency timer above 1 ms makes every gripper exchange ~3x slower. Fix:", highlight=False

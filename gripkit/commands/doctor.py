@@ -1,4 +1,4 @@
-"""`gripkit doctor`: check groups, latency timers, calibrations and the rig file; see `gripkit.doctor`."""
+"""`gripkit doctor`: check groups, latency timers, calibrations and the rig file; see `gripkit.host.doctor`."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ def doctor(
     as_json: bool = typer.Option(False, "--json", help="Print the checks as JSON."),
 ) -> None:
     """One line per check: ok, or the problem and its fix. Exit 0 when all are ok, else 1."""
-    from ..doctor import run_checks
+    from gripkit.host.doctor import run_checks
 
     checks = run_checks(rig_file=rig_file)
     if as_json:

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import typer
 
-from .. import params
-from ..control.defaults import CONTROLLERS, GRASP_TIMEOUT, HOLD
-from ..evaluate.defaults import DEFAULT_OBJECTS
+from gripkit import params
+from gripkit.control.defaults import CONTROLLERS, GRASP_TIMEOUT, HOLD
+from gripkit.evaluate.defaults import DEFAULT_OBJECTS
 
 DEFAULT_OBJECT_LIST = ",".join(DEFAULT_OBJECTS)
 DEFAULT_CONTROLLER_LIST = ",".join(CONTROLLERS)
@@ -58,19 +58,19 @@ def evaluate(
     force: bool = typer.Option(False, "--force", help="Overwrite existing --markdown / --traces files."),
 ) -> None:
     """Grasp-and-hold runs of each controller on each object on the simulated rig; success by the world's truth."""
-    from ..control.defaults import LEARNED, ControllerKind
-    from ..control.shipped import announce_demo, demo_weights_path
-    from ..errors import Interrupted
-    from ..evaluate.plan import Settings, check_weights, make_specs, parse_controllers, parse_names
-    from ..sim.catalog import catalog_for
-    from ..sim.variation import parse_vary
-    from ._numbers import FRAME_LATENCY_MS, HOLD_S, JOBS, RUNS, SEED, WAIT_S, check
+    from gripkit.commands._numbers import FRAME_LATENCY_MS, HOLD_S, JOBS, RUNS, SEED, WAIT_S, check
+    from gripkit.control.bundle.shipped import announce_demo, demo_weights_path
+    from gripkit.control.defaults import LEARNED, ControllerKind
+    from gripkit.errors import Interrupted
+    from gripkit.evaluate.plan import Settings, check_weights, make_specs, parse_controllers, parse_names
+    from gripkit.sim.catalog import catalog_for
+    from gripkit.sim.variation import parse_vary
 
     for option, value, span in (("--runs", runs, RUNS), ("--jobs", jobs, JOBS), ("--seed", seed, SEED),
                                 ("--hold", hold, HOLD_S), ("--grasp-timeout", grasp_timeout, WAIT_S),
                                 ("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)):
         check(option, value, span)
-    from ._names import object_names
+    from gripkit.commands._names import object_names
 
     objects = object_names(objects, catalog)
     catalog_names = [name for name, obj in catalog_for(catalog).objects.items() if not obj.is_empty]
@@ -105,7 +105,7 @@ def evaluate(
 
 
 def _check_outputs(paths: list[Path], traces_file: Path | None, force: bool) -> None:
-    from ..errors import UsageError
+    from gripkit.errors import UsageError
 
     if traces_file is not None and traces_file.suffix.lower() != ".png":
         raise UsageError(f"--traces must be a .png file, got {traces_file}")
@@ -125,7 +125,7 @@ def _check_outputs(paths: list[Path], traces_file: Path | None, force: bool) -> 
 def _check_logs(folder: Path, specs, force: bool) -> None:  # noqa: ANN001 - RunSpec list
     """The logs' folder: made if missing (its parent must exist); logs an earlier evaluation left there are
     overwritten only with --force."""
-    from ..errors import UsageError
+    from gripkit.errors import UsageError
 
     if folder.exists() and not folder.is_dir():
         raise UsageError(f"--logs {folder} is a file, not a folder")
@@ -144,7 +144,7 @@ def _name_written(outputs: list[Path], logs: Path | None, batch) -> None:  # noq
     """The files this evaluation wrote, one line each on stderr (results stay on stdout)."""
     import logging
 
-    from ..console import note
+    from gripkit.console import note
 
     log = logging.getLogger("gripkit.evaluate")
     for path in outputs:
@@ -155,8 +155,8 @@ def _name_written(outputs: list[Path], logs: Path | None, batch) -> None:  # noq
 
 
 def _run(specs, jobs: int):  # noqa: ANN001, ANN202 - RunSpec list → Batch (imported lazily)
-    from ..evaluate.pool import run_all
-    from ._bars import counting_bar
+    from gripkit.commands._bars import counting_bar
+    from gripkit.evaluate.pool import run_all
 
     with counting_bar(f"{len(specs)} runs on {jobs} processes") as progress:
         if progress is None:
@@ -174,10 +174,10 @@ def _write(settings, batch, planned: int, wall_s: float, markdown_file: Path | N
            traces_file: Path | None, json_output: bool) -> None:
     import json
 
-    from ..errors import DataError
-    from ..evaluate.report import evaluation_json
-    from ..evaluate.table import Summary, markdown, print_table
-    from ..evaluate.traces import write_traces
+    from gripkit.errors import DataError
+    from gripkit.evaluate.report import evaluation_json
+    from gripkit.evaluate.table import Summary, markdown, print_table
+    from gripkit.evaluate.traces import write_traces
 
     summary = Summary(batch.results, settings.objects, settings.controllers)
     try:
@@ -189,7 +189,7 @@ def _write(settings, batch, planned: int, wall_s: float, markdown_file: Path | N
         raise DataError(f"cannot write {exc.filename or 'an output file'}: {exc.strerror or exc}") from None
     if json_output:
         report = evaluation_json(settings, batch.results, interrupted=batch.interrupted, planned=planned, wall_s=wall_s)
-        from ..jsonsafe import finite_or_null
+        from gripkit.files.jsonsafe import finite_or_null
 
         typer.echo(json.dumps(finite_or_null(report), allow_nan=False))
     else:

@@ -2,7 +2,7 @@
 
 Every command names the gripper with `--port PORT` (RS-485 adapter) or `--tcp HOST:PORT` (RTU over TCP,
 e.g. a UR tool port or `gripkit sim gripper --tcp`). Where a rig file (`gripkit gripper --rig RIG.toml ...`,
-or ./gripkit.toml) names that gripper, however its address is spelled (`gripkit.rig.name_gripper`), its model
+or ./gripkit.toml) names that gripper, however its address is spelled (`gripkit.rig.assembly.name_gripper`), its model
 and configured limits apply, so `close` stops at the sensors' safe minimum; a gripper no rig file names moves
 only with `--no-limits` (then over its model's whole envelope). Requests outside the limits are refused before
 anything is sent; a stop signal or fault mid-motion stops the fingers where they are (docs/safety.md).
@@ -22,10 +22,10 @@ from typing import TYPE_CHECKING, TypeVar
 import typer
 
 if TYPE_CHECKING:
-    from ..config import GripperConfig
-    from ..drivers.base import GripperLimits, GripperStatus
-    from ..drivers.robotiq import RobotiqGripper
-    from ..rig import NamedGripper
+    from gripkit.drivers.base import GripperLimits, GripperStatus
+    from gripkit.drivers.robotiq.driver import RobotiqGripper
+    from gripkit.rig.assembly import NamedGripper
+    from gripkit.rig.config import GripperConfig
 
 T = TypeVar("T")
 
@@ -135,9 +135,9 @@ def calibrate(
     no_limits: bool = NO_LIMITS,
 ) -> None:
     """With EMPTY jaws: open and close fully, record the position counts, store them for this gripper."""
-    from ..drivers.robotiq import CalibrationStore
-    from ..drivers.robotiq_codec import model_profile
-    from ..errors import LimitError
+    from gripkit.drivers.robotiq.codec import model_profile
+    from gripkit.drivers.robotiq.driver import CalibrationStore
+    from gripkit.errors import LimitError
 
     _check_timeout(timeout)
     named = _named(ctx, port, tcp, slave_id, baud, model, serial)
@@ -289,8 +289,8 @@ def _move(
 def _guarded(gripper: RobotiqGripper, activity: str, action: Callable[[], T]) -> T:
     """`action` on the one guarded path (`gripkit.guard`): Ctrl-C, SIGTERM, SIGHUP or a fault stop the fingers
     where they are and end the command in one line (exit 130 for a signal)."""
-    from ..drivers.base import SingleGripper
-    from ..guard import guarded
+    from gripkit.drivers.base import SingleGripper
+    from gripkit.guard import guarded
 
     with guarded(SingleGripper(gripper), activity):
         return action()
@@ -306,8 +306,8 @@ def _named(
     serial: str | None,
 ) -> NamedGripper:
     """The gripper the flags name, matched against the rig file (the group's `--rig`, else ./gripkit.toml) by the
-    library (`gripkit.rig.name_gripper`); the link settings are checked first, before any port is opened."""
-    from ..rig import name_gripper
+    library (`gripkit.rig.assembly.name_gripper`); the link settings are checked first, before any port is opened."""
+    from gripkit.rig.assembly import name_gripper
 
     _check_link(slave_id, baud)
     group = ctx.find_object(_Group)
@@ -319,7 +319,7 @@ def _check_request(
     width: float, speed: float | None, force: float | None, model: str, limits: GripperLimits
 ) -> None:
     """Refuse an out-of-range request before connecting, so nothing at all is sent."""
-    from ..drivers.robotiq_codec import force_pct_to_rfr, model_profile, speed_mm_s_to_rsp
+    from gripkit.drivers.robotiq.codec import force_pct_to_rfr, model_profile, speed_mm_s_to_rsp
 
     profile = model_profile(model)
     limits.check(width, limits.max_speed_mm_s if speed is None else speed, 0.0 if force is None else force)
@@ -330,14 +330,14 @@ def _check_request(
 
 
 def _force(old: float | None, force: float | None) -> float | None:
-    from ._names import renamed
+    from gripkit.commands._names import renamed
 
     return renamed("--force", "--force-pct", old, force, "--force means overwrite in every other command")
 
 
 def _check_timeout(timeout: float) -> None:
     """A wait needs a positive, finite time-out: checked before anything is sent, so a bad one moves nothing."""
-    from ._numbers import WAIT_S, check
+    from gripkit.commands._numbers import WAIT_S, check
 
     check("--timeout", timeout, WAIT_S)
 
@@ -345,16 +345,16 @@ def _check_timeout(timeout: float) -> None:
 def _check_link(slave_id: int, baud: int) -> None:
     """The rig file's ranges for the link settings, before any port is opened (a baud rate of 0 divided by
     zero in the driver; a negative one read as a missing adapter)."""
-    from ._numbers import BAUD, SLAVE_ID, check
+    from gripkit.commands._numbers import BAUD, SLAVE_ID, check
 
     check("--slave-id", slave_id, SLAVE_ID)
     check("--baud", baud, BAUD)
 
 
 def _connect(config: GripperConfig, *, recalibrating: bool = False) -> RobotiqGripper:
-    """Open the named gripper the way the rig opens its grippers (`gripkit.rig.open_gripper`: the same
+    """Open the named gripper the way the rig opens its grippers (`gripkit.rig.assembly.open_gripper`: the same
     calibration lookup by serial or address, refusing one measured on another model or implausible)."""
-    from ..rig import open_gripper
+    from gripkit.rig.assembly import open_gripper
 
     return open_gripper(config, recalibrating=recalibrating)
 

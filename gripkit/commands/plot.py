@@ -22,9 +22,9 @@ def plot(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --out."),
 ) -> None:
     """Plot a run's openings, commands, predictions, phases, velocities, contact, currents and (simulated) truth."""
-    from ..figures.run import plot_run
-    from ..run_log import read_run_log
-    from ._outputs import check_dpi, check_plot_file
+    from gripkit.commands._outputs import check_dpi, check_plot_file
+    from gripkit.control.loop.run_log import read_run_log
+    from gripkit.figures.run import plot_run
 
     check_dpi(dpi)
     check_plot_file(out, "--out", force=force)

@@ -10,8 +10,8 @@ from typing import TYPE_CHECKING
 import typer
 
 if TYPE_CHECKING:
-    from ..collect.dataset import Trial
-    from ..replay import ReplayedFrame, RigReplayResult, SubTrialSummary, TrialPredictions
+    from gripkit.dataset import Trial
+    from gripkit.replay import ReplayedFrame, RigReplayResult, SubTrialSummary, TrialPredictions
 
 log = logging.getLogger(__name__)
 
@@ -42,10 +42,10 @@ def replay(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --plot, and an earlier replay in --out."),
 ) -> None:
     """Summarise a recorded trial; optionally run a controller over it, plot it, or replay it on a rig."""
-    from ..collect.dataset import open_dataset
-    from ..errors import UsageError
-    from ..figures.trial import plot_trial
-    from ..replay import check_replay_out_dir, check_replayable_on_rig, predict_over_trial, replay_summary
+    from gripkit.dataset import open_dataset
+    from gripkit.errors import UsageError
+    from gripkit.figures.trial import plot_trial
+    from gripkit.replay import check_replay_out_dir, check_replayable_on_rig, predict_over_trial, replay_summary
 
     if not on_rig:
         given = [name for name, value in (("--sim", sim), ("--object", sim_object), ("--rig", rig_file),
@@ -99,10 +99,10 @@ def _demo_predictions(recorded: Trial) -> TrialPredictions | None:
     """A trial recorded on the simulated rig is run through the shipped demo weights when none are given (a
     trial from a real rig is not: they were trained on simulated frames). They are an extra here, so a trial
     they cannot run over is still summarised, with a warning."""
-    from ..control.defaults import ControllerKind
-    from ..control.shipped import announce_demo, demo_weights_path
-    from ..errors import GripkitError
-    from ..replay import predict_over_trial
+    from gripkit.control.bundle.shipped import announce_demo, demo_weights_path
+    from gripkit.control.defaults import ControllerKind
+    from gripkit.errors import GripkitError
+    from gripkit.replay import predict_over_trial
 
     path = demo_weights_path(ControllerKind.TWO_AGENT)  # the simulated rig always has both agents
     announce_demo([ControllerKind.TWO_AGENT])
@@ -115,7 +115,7 @@ def _demo_predictions(recorded: Trial) -> TrialPredictions | None:
 
 def _check_plot_path(plot: Path, force: bool, dpi: int) -> None:
     """Refuse a --plot that could not be written before any frame is encoded or any gripper moves."""
-    from ._outputs import check_dpi, check_plot_file
+    from gripkit.commands._outputs import check_dpi, check_plot_file
 
     check_dpi(dpi)
     check_plot_file(plot, "--plot", force=force)
@@ -125,9 +125,9 @@ def _replay_on_rig(
     recorded: Trial, sim: bool, sim_object: str | None, rig_file: Path | None, out: Path, force: bool
 ) -> RigReplayResult:
     """Open the rig asked for (never a silent fallback to simulation), replay, and close it."""
-    from ..interrupts import stop_signals_as_interrupt
-    from ..replay import replay_on_rig
-    from ..rig import open_rig
+    from gripkit.interrupts import stop_signals_as_interrupt
+    from gripkit.replay import replay_on_rig
+    from gripkit.rig.assembly import open_rig
 
     with stop_signals_as_interrupt(), open_rig(rig_file=rig_file, sim=sim, sim_object=sim_object) as rig:
         rig.check_ready()
@@ -143,7 +143,7 @@ class _Progress:
         self._task = None
 
     def __enter__(self) -> _Progress:
-        from ..console import live_display
+        from gripkit.console import live_display
 
         if live_display():
             from rich.console import Console
@@ -180,7 +180,7 @@ def _print(
     from rich.console import Console
     from rich.table import Table
 
-    from ..control.defaults import ControllerKind
+    from gripkit.control.defaults import ControllerKind
 
     errors = {row["sub_trial"]: row["mean_abs_error_mm"] for row in predictions.per_sub_trial()} if predictions else {}
     agents = recorded.dataset.agents

@@ -1,4 +1,4 @@
-"""`gripkit setup udev`: write (or print) the udev rules a rig needs; see `gripkit.udev` for what they do."""
+"""`gripkit setup udev`: write (or print) the udev rules a rig needs; see `gripkit.host.udev` for what they do."""
 
 from __future__ import annotations
 
@@ -22,8 +22,8 @@ def setup_udev(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing rules file."),
 ) -> None:
     """FTDI latency timer 1 ms, and /dev/gripkit-gripper-SERIAL and /dev/gripkit-mini-SERIAL links."""
-    from ..udev import RELOAD, RULES_FILE, check_rules_path, discovered, gripper_link, write_rules
-    from ._outputs import check_output_file
+    from gripkit.commands._outputs import check_output_file
+    from gripkit.host.udev import RELOAD, RULES_FILE, check_rules_path, discovered, gripper_link, write_rules
 
     text = discovered()
     if dry_run:

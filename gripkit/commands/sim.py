@@ -41,12 +41,12 @@ def sim_gripper(
     host: str = typer.Option("127.0.0.1", "--host", help="With --tcp: the address to listen on."),
 ) -> None:
     """Serve one emulated gripper until Ctrl-C; prints its device path (or HOST:PORT) first."""
-    from ..clock import RealClock
-    from ..drivers.robotiq_codec import model_profile
-    from ..errors import UsageError
-    from ..sim.gripper_model import ElasticObject, GripperModel
-    from ..sim.robotiq_emulator import RobotiqEmulator
-    from ._numbers import SLAVE_ID, STIFFNESS_N_MM, TCP_PORT, Span, check
+    from gripkit.clock import RealClock
+    from gripkit.commands._numbers import SLAVE_ID, STIFFNESS_N_MM, TCP_PORT, Span, check
+    from gripkit.drivers.robotiq.codec import model_profile
+    from gripkit.errors import UsageError
+    from gripkit.sim.gripper_model import ElasticObject, GripperModel
+    from gripkit.sim.robotiq_emulator import RobotiqEmulator
 
     profile = model_profile(model)
     check("--slave-id", slave_id, SLAVE_ID)
@@ -96,8 +96,8 @@ def sim_gripper(
 def _catalog_jaw(object_name: str, model, clock):
     """A catalog object in the world, held at its other end by a partner gripper 1 mm into it, so this
     gripper feels the object's real contact mechanics (gel and object in series)."""
-    from ..sim.catalog import get_object
-    from ..sim.world import World
+    from gripkit.sim.catalog import get_object
+    from gripkit.sim.world import World
 
     obj = get_object(object_name)
     if obj.is_empty:
@@ -117,10 +117,10 @@ def sim_snapshot(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --out file."),
 ) -> None:
     """Write both simulated sensors' frames side by side, with both grippers at one opening around an object."""
-    from ..sim.rig import sim_limits
-    from ..sim.snapshot import write_snapshot
-    from ._numbers import SEED, Span, check
-    from ._outputs import check_output_file
+    from gripkit.commands._numbers import SEED, Span, check
+    from gripkit.commands._outputs import check_output_file
+    from gripkit.sim.rig import sim_limits
+    from gripkit.sim.snapshot import write_snapshot
 
     check("--width", width, Span(0, sim_limits().max_opening_mm, "mm (the simulated 2F-85's stroke)"))
     check("--seed", seed, SEED)

@@ -17,9 +17,9 @@ from typing import Any
 
 import typer
 
-from .. import params
-from ..console import live_display
-from ..train import settings
+from gripkit import params
+from gripkit.console import live_display
+from gripkit.train import settings
 
 INSTALL_HINT = "pip install 'gripkit[train]'"
 log = logging.getLogger("gripkit.train")
@@ -41,21 +41,21 @@ def _train(
     **given: Any,
 ) -> None:
     """Train the tactile encoder and the MPC (Sec. III-B of the paper) into a run folder."""
-    from ..errors import GripkitError, Interrupted, UsageError
+    from gripkit.errors import GripkitError, Interrupted, UsageError
 
     try:  # gripkit.train's trainer is the one package that imports torch
-        from ..train.device import resolve_device
-        from ..train.export import export
-        from ..train.trainer import train as run_training
+        from gripkit.train.device import resolve_device
+        from gripkit.train.export import export
+        from gripkit.train.trainer import train as run_training
     except ModuleNotFoundError as exc:
         if (exc.name or "").split(".")[0] != "torch":
             raise
         raise UsageError(f"gripkit train needs the training extra (torch): {INSTALL_HINT}") from None
-    from ..interrupts import stop_signals_as_interrupt
-    from ..train.config_file import config_text
-    from ..train.metrics import summary_lines, verdict
-    from ..train.run_folder import claim_new, claim_resume
-    from ._train_progress import TrainProgress
+    from gripkit.commands._train_progress import TrainProgress
+    from gripkit.interrupts import stop_signals_as_interrupt
+    from gripkit.train.config_file import config_text
+    from gripkit.train.metrics import summary_lines, verdict
+    from gripkit.train.run_folder import claim_new, claim_resume
 
     config, datasets = _configuration(data, out, resume, config_file, force, given)
     resolve_device(config.device)  # `--device cuda` without one: refused before any folder is touched
@@ -121,9 +121,9 @@ def _configuration(
     given: dict[str, Any],
 ) -> tuple[settings.TrainConfig, list[Path]]:
     """The run's settings and datasets: defaults < --config FILE < the command line; or --resume DIR's own."""
-    from ..errors import UsageError
-    from ..train.config_file import read_config
-    from ..train.run_folder import CONFIG
+    from gripkit.errors import UsageError
+    from gripkit.train.config_file import read_config
+    from gripkit.train.run_folder import CONFIG
 
     given = {k: v for k, v in given.items() if v is not None}
     if (out is None) == (resume is None):
@@ -161,7 +161,7 @@ def _configuration(
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    from ..atomic import write_text
+    from gripkit.files.atomic import write_text
 
     write_text(path, text, overwrite=True)
 
@@ -180,7 +180,7 @@ class _Log:
         return self
 
     def __call__(self, record: dict[str, Any]) -> None:
-        from ..errors import DataError
+        from gripkit.errors import DataError
 
         try:
             if self._handle is None:
@@ -201,7 +201,7 @@ def _plot(run, path: Path) -> Path | None:  # noqa: ANN001
     if importlib.util.find_spec("matplotlib") is None:
         log.warning(f"no loss plot written (matplotlib is missing: {INSTALL_HINT})")
         return None
-    from ..train.plot import plot_history
+    from gripkit.train.plot import plot_history
 
     return plot_history(run.history, path, title=f"gripkit train: {run.config.kind}, {run.config.backbone}")
 

@@ -13,12 +13,12 @@ from typing import TYPE_CHECKING, TypeVar
 
 import typer
 
-from ..console import note
+from gripkit.console import note
 
 if TYPE_CHECKING:
-    from ..drivers.base import Rig
-    from ..view.sink import ViewSink
-    from ..view.target import ViewTarget
+    from gripkit.drivers.base import Rig
+    from gripkit.view.sink import ViewSink
+    from gripkit.view.target import ViewTarget
 
 SAVE_HELP = "Record the view to this .rrd file (open it later with `rerun FILE.rrd`); never overwrites unless --force."
 CONNECT_HELP = "Stream the view to a rerun viewer elsewhere, e.g. rerun+http://HOST:9876/proxy."
@@ -57,11 +57,11 @@ def view(
 ) -> None:
     """Show both sensors side by side with their difference from the no-contact reference (taken at the start:
     nothing may touch the gels then), each gripper's opening and the frame rate. Never moves a gripper."""
-    from ..errors import Interrupted, UsageError
-    from ..interrupts import stop_signals_as_interrupt
-    from ..rig import open_rig
-    from ..view.live import watch_rig
-    from ._numbers import Span, check
+    from gripkit.commands._numbers import Span, check
+    from gripkit.errors import Interrupted, UsageError
+    from gripkit.interrupts import stop_signals_as_interrupt
+    from gripkit.rig.assembly import open_rig
+    from gripkit.view.live import watch_rig
 
     check("--duration", duration, Span(0, 24 * 3600, "s", low_open=True))  # up to a day, like a hold
     if sim_object is not None and not sim:
@@ -84,7 +84,7 @@ def view(
 
 def require_view_extra() -> None:
     """One line naming the extra when rerun is missing: before any device or file is opened."""
-    from ..view.rerun_log import require_rerun
+    from gripkit.view.rerun_log import require_rerun
 
     require_rerun()
 
@@ -92,7 +92,7 @@ def require_view_extra() -> None:
 def old_view_names(old_save: Path | None, save: Path | None, old_connect: str | None,
                    connect: str | None) -> tuple[Path | None, str | None]:
     """`--save` and `--connect`, the old names of `--display-save` and `--display-connect`."""
-    from ._names import renamed
+    from gripkit.commands._names import renamed
 
     why = "the name run-controller and collect use"
     return (renamed("--save", "--display-save", old_save, save, why),
@@ -103,15 +103,15 @@ def check_target(save: Path | None, connect: str | None, *, force: bool, save_op
                  connect_option: str = "--display-connect") -> ViewTarget:
     """The view's destinations, refused in one line before anything opens: an existing or misplaced file,
     a URL that is not a rerun viewer's, no viewer to spawn here."""
-    from ..errors import UsageError
-    from ..view.target import (
+    from gripkit.commands._outputs import check_output_file
+    from gripkit.errors import UsageError
+    from gripkit.view.target import (
         CONNECT_SCHEMES,
         DEFAULT_VIEWER_URL,
         ViewTarget,
         check_viewer_can_start,
         check_viewer_reachable,
     )
-    from ._outputs import check_output_file
 
     require_view_extra()
     if save is not None:
@@ -154,9 +154,9 @@ def live_view(rig: Rig, target: ViewTarget, name: str, *, record_may_wait: bool 
     on a simulated rig, whose clock does not run on meanwhile), a real rig's routine never does."""
     import uuid
 
-    from ..clock import SimClock
-    from ..view.rerun_log import open_writer
-    from ..view.sink import ViewSink
+    from gripkit.clock import SimClock
+    from gripkit.view.rerun_log import open_writer
+    from gripkit.view.sink import ViewSink
 
     serials = [sensor.serial for sensor in rig.sensors]
     same = str(uuid.uuid4())  # the file and the live view are one recording

@@ -1,7 +1,7 @@
 """`gripkit weights ...`: write a demo weights bundle, or show what a weights file holds.
 
 `weights init` writes a complete, valid but untrained bundle (the paper's MPC constants and a hand-built
-contact encoder, see `gripkit.control.demo_weights.init_weights`); `weights info` checks a file as the
+contact encoder, see `gripkit.control.bundle.demo_weights.init_weights`); `weights info` checks a file as the
 controller would (loads it, builds its MPC and runs its encoder once) and prints its model card and array
 shapes.
 """
@@ -38,12 +38,12 @@ def weights_init(
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --out."),
 ) -> None:
     """Write a demo weights bundle: the paper's MPC constants and a contact encoder; not trained."""
-    from ..control.bundle import KINDS
-    from ..control.demo_weights import init_weights
-    from ..control.weights import save_weights
-    from ..errors import UsageError
-    from ._numbers import SEED, check
-    from ._outputs import check_output_file
+    from gripkit.commands._numbers import SEED, check
+    from gripkit.commands._outputs import check_output_file
+    from gripkit.control.bundle.contents import KINDS
+    from gripkit.control.bundle.demo_weights import init_weights
+    from gripkit.control.bundle.weights import save_weights
+    from gripkit.errors import UsageError
 
     check("--seed", seed, SEED)
     if kind not in KINDS:
@@ -63,10 +63,10 @@ def weights_info(
 
     import numpy as np
 
-    from ..control.bundle import BOUNDS
-    from ..control.encoder import TactileEncoder
-    from ..control.mpc import TactileMPC
-    from ..control.weights import load_weights
+    from gripkit.control.bundle.contents import BOUNDS
+    from gripkit.control.bundle.weights import load_weights
+    from gripkit.control.encoder import TactileEncoder
+    from gripkit.control.mpc.controller import TactileMPC
 
     bundle = load_weights(path)
     TactileMPC(bundle)  # refuses weights whose QP cannot be built, as run-controller and replay would
@@ -105,7 +105,7 @@ def _print_validation(validation: dict, card: dict) -> None:
     card written before verdicts existed gets one too); a warning line when the model is not better."""
     import logging
 
-    from ..train.metrics import summary_lines, verdict
+    from gripkit.train.metrics import summary_lines, verdict
 
     try:
         lines, judged = summary_lines(validation), verdict(validation)
@@ -125,14 +125,14 @@ def _info_json(path: Path, bundle) -> dict:  # noqa: ANN001 - WeightsBundle
     """What `weights info` prints, as data: the card whole, the cost, the bounds and the arrays' shapes."""
     import numpy as np
 
-    from ..control.weights import BOUNDS
-    from ..jsonsafe import finite_or_null
+    from gripkit.control.bundle.weights import BOUNDS
+    from gripkit.files.jsonsafe import finite_or_null
 
     arrays = {"A_f": bundle.A_f, "L_q": bundle.L_q, "C_f": bundle.C_f, "L_qc": bundle.L_qc}
     judged = None
     validation = bundle.model_card.get("validation")
     if isinstance(validation, dict):
-        from ..train.metrics import verdict
+        from gripkit.train.metrics import verdict
 
         try:
             judged = finite_or_null(verdict(validation).to_json())

@@ -40,12 +40,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..drivers.base import GripperLimits
-from ..errors import UsageError
-from .contact_area import ContactArea
-from .defaults import ControllerKind
-from .mpc_gains import condense
-from .opening import check_limits, clamp_targets, per_gripper
+from gripkit.control.contact_area import ContactArea
+from gripkit.control.defaults import ControllerKind
+from gripkit.control.mpc.gains import condense
+from gripkit.control.opening import check_limits, clamp_targets, per_gripper
+from gripkit.drivers.base import GripperLimits
+from gripkit.errors import UsageError
 
 LETAC_RATE_HZ = 60.0
 LETAC_AREA_SCALE = 3.5

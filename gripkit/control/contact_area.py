@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from ..errors import UsageError
+from gripkit.errors import UsageError
 
 MINI_FRAME_SIZE = (320, 240)
 """(width, height) of the Mini's frames as the SDK delivers them; contact areas are in these pixels."""

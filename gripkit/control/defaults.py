@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from enum import StrEnum
 
-from ..errors import UsageError
-from ..params import Param
+from gripkit.errors import UsageError
+from gripkit.params import Param
 
 
 class ControllerKind(StrEnum):

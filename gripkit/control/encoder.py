@@ -18,10 +18,10 @@ import cv2
 import numpy as np
 import onnxruntime as ort
 
-from ..errors import ConfigError, UsageError, one_line
-from .bundle import WeightsBundle
-from .bundle_checks import encoder_output_size
-from .encoder_input import EncoderInput
+from gripkit.control.bundle.checks import encoder_output_size
+from gripkit.control.bundle.contents import WeightsBundle
+from gripkit.control.encoder_input import EncoderInput
+from gripkit.errors import ConfigError, UsageError, one_line
 
 GPU_PROVIDERS = ("CUDAExecutionProvider", "ROCMExecutionProvider", "CoreMLExecutionProvider")
 """onnxruntime providers used before the CPU where the installed build has them (onnxruntime-gpu etc.)."""

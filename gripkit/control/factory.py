@@ -10,18 +10,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..drivers.base import GripperLimits
-from ..errors import ConfigError
-from .baselines import ContactAreaMPC, ContactAreaPD
-from .defaults import BASELINE_RATE_HZ, ControllerKind
-from .encoder import TactileEncoder
-from .learned import LearnedMPCController
-from .mpc import TactileMPC
-from .opening import OpeningController
+from gripkit.control.baselines import ContactAreaMPC, ContactAreaPD
+from gripkit.control.defaults import BASELINE_RATE_HZ, ControllerKind
+from gripkit.control.encoder import TactileEncoder
+from gripkit.control.learned import LearnedMPCController
+from gripkit.control.mpc.controller import TactileMPC
+from gripkit.control.opening import OpeningController
+from gripkit.drivers.base import GripperLimits
+from gripkit.errors import ConfigError
 
 if TYPE_CHECKING:
-    from .bundle import WeightsBundle
-    from .loop.step import ControllerFactory
+    from gripkit.control.bundle.contents import WeightsBundle
+    from gripkit.control.loop.step import ControllerFactory
 
 UNSPECIFIED_DT_S = 0.1
 """A baseline built with neither a period nor weights runs at the learned controllers' 10 Hz."""

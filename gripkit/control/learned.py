@@ -7,12 +7,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..drivers.base import GripperLimits
-from ..errors import ConfigError, UsageError
-from .defaults import ControllerKind
-from .encoder import TactileEncoder
-from .mpc import MPCPlan, TactileMPC
-from .opening import check_limits, clamp_targets, per_gripper
+from gripkit.control.defaults import ControllerKind
+from gripkit.control.encoder import TactileEncoder
+from gripkit.control.mpc.controller import MPCPlan, TactileMPC
+from gripkit.control.opening import check_limits, clamp_targets, per_gripper
+from gripkit.drivers.base import GripperLimits
+from gripkit.errors import ConfigError, UsageError
 
 
 class LearnedMPCController:

@@ -8,8 +8,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..drivers.base import GripperLimits
-from ..errors import UsageError
+from gripkit.drivers.base import GripperLimits
+from gripkit.errors import UsageError
 
 
 @runtime_checkable

@@ -6,7 +6,7 @@ so the rig file, the simulated rig and every tuple of a `Rig` count agents from 
 
 from __future__ import annotations
 
-from ..errors import UsageError
+from gripkit.errors import UsageError
 
 AGENTS = (1, 2)
 

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from ..clock import Clock
-from ..errors import GripperFault, LimitError
+from gripkit.clock import Clock
+from gripkit.errors import GripperFault, LimitError
 
 
 class ObjectState(StrEnum):

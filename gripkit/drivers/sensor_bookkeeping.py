@@ -7,8 +7,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..errors import SensorError, UsageError
-from .base import TactileSensor
+from gripkit.drivers.base import TactileSensor
+from gripkit.errors import SensorError, UsageError
 
 
 class ReadStats:

@@ -22,7 +22,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from enum import Enum
 
-from ..control.loop import GraspCriteria, TickRecord
+from gripkit.control.loop import GraspCriteria, TickRecord
 
 SETTLED_SLIP_FRACTION = 0.1
 """A window over which slip grows by less than this fraction of the slip limit counts as not sliding."""

@@ -14,11 +14,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from ..control.defaults import CONTROLLERS, LEARNED, ControllerKind
-from ..control.shipped import weights_label
-from ..errors import ConfigError, UsageError
-from ..sim.variation import VaryPart
-from .runs import RunSpec
+from gripkit.control.bundle.shipped import weights_label
+from gripkit.control.defaults import CONTROLLERS, LEARNED, ControllerKind
+from gripkit.errors import ConfigError, UsageError
+from gripkit.evaluate.runs import RunSpec
+from gripkit.sim.variation import VaryPart
 
 WEIGHTS_OPTIONS = {ControllerKind.TWO_AGENT: "--weights", ControllerKind.SINGLE: "--single-weights"}
 
@@ -96,7 +96,7 @@ def check_weights(
     controllers: Sequence[ControllerKind], paths: dict[ControllerKind, Path | None]
 ) -> dict[ControllerKind, str | None]:
     """Each learned controller's weights file, loaded and checked to be of its kind (before anything runs)."""
-    from ..control.weights import load_weights
+    from gripkit.control.bundle.weights import load_weights
 
     chosen: dict[ControllerKind, str | None] = {}
     for kind in LEARNED:

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
-from ..errors import one_line
-from ..interrupts import STOP_SIGNALS, deferred_stop, leave_stop_signals_to_the_parent, stop_cause
-from .judge import Outcome
-from .runs import RunResult, RunSpec, failed, run_one
+from gripkit.errors import one_line
+from gripkit.evaluate.judge import Outcome
+from gripkit.evaluate.runs import RunResult, RunSpec, failed, run_one
+from gripkit.interrupts import STOP_SIGNALS, deferred_stop, leave_stop_signals_to_the_parent, stop_cause
 
 STOP_TIMEOUT_S = 5.0
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from .plan import Settings
-from .runs import RunResult
-from .table import Summary
+from gripkit.evaluate.plan import Settings
+from gripkit.evaluate.runs import RunResult
+from gripkit.evaluate.table import Summary
 
 
 def evaluation_json(

@@ -14,11 +14,11 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import IO, Any
 
-from ..control.defaults import ControllerKind
-from ..control.loop import LoopResult, TickRecord
-from ..errors import GripkitError, one_line
-from ..sim.variation import VaryPart
-from .judge import LoopView, Outcome, Verdict, WorldSample, judge
+from gripkit.control.defaults import ControllerKind
+from gripkit.control.loop import LoopResult, TickRecord
+from gripkit.errors import GripkitError, one_line
+from gripkit.evaluate.judge import LoopView, Outcome, Verdict, WorldSample, judge
+from gripkit.sim.variation import VaryPart
 
 TRACE_PERIOD_S = 0.1
 """Opening traces keep one sample per this much simulated time (10 Hz, the learned controllers' rate)."""
@@ -208,9 +208,9 @@ def run_one(spec: RunSpec) -> RunResult:
 
 def run_judged(spec: RunSpec, hooks: RunHooks | None = None) -> RunResult:
     """Run `spec` and judge it by the world's truth; a loop fault raises (its `variation` and `trace` attached)."""
-    from ..sim.catalog import catalog_for
-    from ..sim.rig import build_sim_rig
-    from ..sim.variation import draw_variation
+    from gripkit.sim.catalog import catalog_for
+    from gripkit.sim.rig import build_sim_rig
+    from gripkit.sim.variation import draw_variation
 
     hooks = hooks or RunHooks()
     wall = time.perf_counter()
@@ -223,7 +223,7 @@ def run_judged(spec: RunSpec, hooks: RunHooks | None = None) -> RunResult:
         with build_sim_rig(spec.object_name, seed=spec.seed, variation=variation,
                            frame_latency_s=spec.frame_latency_s, realtime=hooks.realtime,
                            catalog_path=spec.catalog_path) as rig:
-            from ..control.loop import LoopSettings, run_closed_loop
+            from gripkit.control.loop import LoopSettings, run_closed_loop
 
             limits = [g.limits for g in rig.grippers]
             start_mm = spec.start_width_mm if spec.start_width_mm is not None else variation.start_width_mm(limits)
@@ -289,9 +289,9 @@ def _since(t: float | None, origin: float | None) -> float | None:
 
 def _controller(spec: RunSpec, limits):  # noqa: ANN001, ANN202 - an OpeningController or the loop's factory
     """The run's controller (`controller_for`); a learned one without a weights file gets the untrained bundle."""
-    from ..control.demo_weights import init_weights
-    from ..control.factory import controller_for
-    from ..control.weights import load_weights
+    from gripkit.control.bundle.demo_weights import init_weights
+    from gripkit.control.bundle.weights import load_weights
+    from gripkit.control.factory import controller_for
 
     kind = spec.controller
     bundle = None

@@ -7,8 +7,8 @@ from collections import Counter
 from collections.abc import Sequence
 from typing import Any
 
-from ..control.defaults import ControllerKind
-from .runs import RunResult
+from gripkit.control.defaults import ControllerKind
+from gripkit.evaluate.runs import RunResult
 
 PAPER_TRIALS = 10
 _TWO, _SINGLE, _PD = ControllerKind.TWO_AGENT, ControllerKind.SINGLE, ControllerKind.PD

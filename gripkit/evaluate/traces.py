@@ -6,8 +6,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..errors import DataError, UsageError
-from .runs import RunResult
+from gripkit.errors import DataError, UsageError
+from gripkit.evaluate.runs import RunResult
 
 
 def write_traces(
@@ -15,8 +15,8 @@ def write_traces(
 ) -> None:
     """For each object and controller its first run with a trace; written atomically (a file that cannot be
     written is a DataError: the evaluation itself has finished)."""
-    from ..figures import save_figure
-    from ..figures.traces import TracePanel, traces_figure
+    from gripkit.figures import save_figure
+    from gripkit.figures.traces import TracePanel, traces_figure
 
     panels = []
     for obj in objects:

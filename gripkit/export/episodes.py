@@ -10,11 +10,11 @@ from typing import Any
 
 import numpy as np
 
-from ..collect.dataset import Dataset, SubTrial, SubTrialStatus, Trial, open_dataset
-from ..collect.dataset.lock import refuse_while_written
-from ..collect.validate import check_dataset
-from ..drivers.gelsight import CAPTURE_FPS
-from ..errors import DataError
+from gripkit.dataset import Dataset, SubTrial, SubTrialStatus, Trial, open_dataset
+from gripkit.dataset.lock import refuse_while_written
+from gripkit.dataset.validate import check_dataset
+from gripkit.drivers.gelsight.sensor import CAPTURE_FPS
+from gripkit.errors import DataError
 
 SIGNALS = ("measured_opening_mm", "commanded_opening_mm", "velocity_mm_s", "current_ma", "sensor_timestamps_s")
 """The per-frame numbers every export carries, one value per agent (NaN where a device reported none)."""

@@ -23,12 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from ..collect.dataset.lock import OutputLock
-from ..errors import DataError, UsageError, one_line
-from ..interrupts import check_stop, deferred_stop
-from .episodes import Episode, episodes, frame_sizes, nominal_fps, open_checked
-from .staging import check_outside, staged
-from .written import Written
+from gripkit.dataset.lock import OutputLock
+from gripkit.errors import DataError, UsageError, one_line
+from gripkit.export.episodes import Episode, episodes, frame_sizes, nominal_fps, open_checked
+from gripkit.export.staging import check_outside, staged
+from gripkit.export.written import Written
+from gripkit.interrupts import check_stop, deferred_stop
 
 LEROBOT_VERSION = "0.4.4"
 INSTALL_HINT = f"pip install 'gripkit[export]' 'lerobot=={LEROBOT_VERSION}' (beside training: docs/export.md)"

@@ -8,7 +8,7 @@
         actions                              (F, A) f8: the commanded openings
         target_mm                            (F, A) f8: the labels, per frame (add it to `dataset_keys`)
         rewards, dones                       (F,): no reward is defined (zeros); done on the last frame
-    mask/train, mask/valid   the demo names, split by trial per material (`gripkit.collect.dataset.split`, as
+    mask/train, mask/valid   the demo names, split by trial per material (`gripkit.dataset.split`, as
                              training splits)
 
 There is no next_obs (train with `hdf5_load_next_obs` off): images are most of the bytes and it would double them.
@@ -22,13 +22,13 @@ from typing import Any
 
 import numpy as np
 
-from ..collect.dataset.lock import OutputLock
-from ..collect.dataset.split import split_by_trial
-from ..errors import DataError
-from ..interrupts import check_stop, deferred_stop
-from .episodes import Episode, episodes, nominal_fps, open_checked
-from .staging import check_outside, staged
-from .written import Written
+from gripkit.dataset.lock import OutputLock
+from gripkit.dataset.split import split_by_trial
+from gripkit.errors import DataError
+from gripkit.export.episodes import Episode, episodes, nominal_fps, open_checked
+from gripkit.export.staging import check_outside, staged
+from gripkit.export.written import Written
+from gripkit.interrupts import check_stop, deferred_stop
 
 ENV_NAME = "gripkit-slippage"
 

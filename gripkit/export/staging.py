@@ -11,10 +11,10 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from ..atomic import fsync_folder, write_failed
-from ..collect.dataset.lock import OutputLock
-from ..errors import DataError, UsageError
-from ..interrupts import check_stop
+from gripkit.dataset.lock import OutputLock
+from gripkit.errors import DataError, UsageError
+from gripkit.files.atomic import fsync_folder, write_failed
+from gripkit.interrupts import check_stop
 
 
 def check_output_folder(path: Path, option: str, *, force: bool) -> None:

@@ -6,8 +6,8 @@ from __future__ import annotations
 import typing
 from collections.abc import Sequence
 
-from . import style
-from .output import new_figure
+from gripkit.figures import style
+from gripkit.figures.output import new_figure
 
 if typing.TYPE_CHECKING:
     from matplotlib.figure import Figure

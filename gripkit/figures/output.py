@@ -12,8 +12,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..atomic import atomic_path
-from ..errors import UsageError
+from gripkit.errors import UsageError
+from gripkit.files.atomic import atomic_path
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

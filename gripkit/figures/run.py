@@ -20,9 +20,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..run_log import RunLog
-from . import style
-from .output import DEFAULT_DPI, new_figure, save_figure
+from gripkit.control.loop.run_log import RunLog
+from gripkit.figures import style
+from gripkit.figures.output import DEFAULT_DPI, new_figure, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

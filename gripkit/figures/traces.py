@@ -7,8 +7,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from . import style
-from .output import new_figure
+from gripkit.figures import style
+from gripkit.figures.output import new_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

@@ -18,15 +18,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import style
-from .output import DEFAULT_DPI, new_figure, save_figure
+from gripkit.figures import style
+from gripkit.figures.output import DEFAULT_DPI, new_figure, save_figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from ..collect.dataset import Trial
-    from ..replay import RigReplayResult, TrialFrame, TrialPredictions
+    from gripkit.dataset import Trial
+    from gripkit.replay import RigReplayResult, TrialFrame, TrialPredictions
 
 UNTIMED_GAP_FRAMES = 3
 """Without capture times (an imported dataset) frames are placed by index, sub-trials this many apart."""
@@ -59,7 +59,7 @@ class TrialSeries:
 def trial_series(
     trial: Trial, predictions: TrialPredictions | None = None, rig_result: RigReplayResult | None = None
 ) -> TrialSeries:
-    from ..replay import frame_targets_mm, trial_frames
+    from gripkit.replay import frame_targets_mm, trial_frames
 
     frames = trial_frames(trial)
     agents = tuple(range(1, trial.dataset.agents + 1))
@@ -234,7 +234,7 @@ def _sub_trial_marks(ax: Axes, series: TrialSeries, *, labelled: bool) -> None:
 def _frame_strip(figure: Figure, grid: object, trial: Trial, series: TrialSeries) -> None:
     """Each sensor's no-contact reference, its first slip frame and the trial's last frame, in one row along the
     foot, framed in the agent's colour."""
-    from ..replay import trial_frames
+    from gripkit.replay import trial_frames
 
     frames = trial_frames(trial)
     column = 0
@@ -264,7 +264,7 @@ def _frame_strip(figure: Figure, grid: object, trial: Trial, series: TrialSeries
 
 def _strip_image(trial: Trial, frames: list[TrialFrame], series: TrialSeries, agent: int,
                  k: int | None) -> tuple[np.ndarray | None, str]:
-    from ..errors import DataError
+    from gripkit.errors import DataError
 
     try:
         if k is None:

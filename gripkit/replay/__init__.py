@@ -4,11 +4,11 @@ Each piece is callable from Python exactly as `gripkit replay` calls it; `gripki
 time axis. Everything callers use is importable from here.
 """
 
-from .frames import AGENTS, TrialFrame, frame_targets_mm, trial_frames
-from .on_rig import REPLAY_FILE, check_replay_out_dir, check_replayable_on_rig, replay_on_rig
-from .predictions import TrialPredictions, bundle_agent_order, predict_over_trial
-from .rig_result import ReplayedFrame, ReplayProgress, RigReplayResult
-from .summary import SubTrialSummary, replay_summary
+from gripkit.replay.frames import AGENTS, TrialFrame, frame_targets_mm, trial_frames
+from gripkit.replay.on_rig import REPLAY_FILE, check_replay_out_dir, check_replayable_on_rig, replay_on_rig
+from gripkit.replay.predictions import TrialPredictions, bundle_agent_order, predict_over_trial
+from gripkit.replay.rig_result import ReplayedFrame, ReplayProgress, RigReplayResult
+from gripkit.replay.summary import SubTrialSummary, replay_summary
 
 __all__ = [
     "AGENTS",

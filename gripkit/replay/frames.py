@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..collect.dataset import FrameRecord, SubTrial, Trial
+from gripkit.dataset import FrameRecord, SubTrial, Trial
 
 AGENTS = (1, 2)
 """The rig's agents; a one-sensor dataset (an import) has agent 1 only."""

@@ -10,12 +10,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..collect.dataset import FrameRecord, Trial, encode_png, rig_difference, write_atomic
-from ..drivers.base import Rig
-from ..errors import UsageError
-from ..guard import guarded
-from .frames import AGENTS, TrialFrame, trial_frames
-from .rig_result import ReplayedFrame, ReplayProgress, RigReplayResult
+from gripkit.dataset import FrameRecord, Trial, encode_png, rig_difference, write_atomic
+from gripkit.drivers.base import Rig
+from gripkit.errors import UsageError
+from gripkit.guard import guarded
+from gripkit.replay.frames import AGENTS, TrialFrame, trial_frames
+from gripkit.replay.rig_result import ReplayedFrame, ReplayProgress, RigReplayResult
 
 REPLAY_FILE = "replay.json"
 

@@ -3,7 +3,7 @@
 The images go in the bundle's agent order, p = measured openings, v = the velocities of the commanded openings
 (`gripkit.control.feedback`, as in training); the controller's predicted target per agent is its last planned
 opening p_N, set against each frame's target by the rule of
-`gripkit.collect.labels` (whatever the format version). The step is the closed loop's own
+`gripkit.dataset.labels` (whatever the format version). The step is the closed loop's own
 (`LearnedMPCController` through `ControllerStep`), run unbounded and unclamped: the plan is the unconstrained
 layer, the one training fits. An encoder fed the frame minus the no-contact reference gets the trial's
 own references. A single-agent bundle runs on each gripper alone.
@@ -18,14 +18,14 @@ from typing import Any
 
 import numpy as np
 
-from ..collect.dataset import FRAMES_FILE, Trial
-from ..control.defaults import ControllerKind
-from ..control.factory import make_controller
-from ..control.feedback import command_velocity_mm_s
-from ..control.loop.step import ControllerStep
-from ..control.weights import load_weights
-from ..errors import DataError, UsageError
-from .frames import AGENTS, TrialFrame, finite_mean, frame_targets_mm, json_number, trial_frames
+from gripkit.control.bundle.weights import load_weights
+from gripkit.control.defaults import ControllerKind
+from gripkit.control.factory import make_controller
+from gripkit.control.feedback import command_velocity_mm_s
+from gripkit.control.loop.step import ControllerStep
+from gripkit.dataset import FRAMES_FILE, Trial
+from gripkit.errors import DataError, UsageError
+from gripkit.replay.frames import AGENTS, TrialFrame, finite_mean, frame_targets_mm, json_number, trial_frames
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ class TrialPredictions:
     velocity_mm_s: np.ndarray
     """(F, A) the commanded openings' velocities, the v fed to the MPC (as in training)."""
     label_mm: np.ndarray
-    """(F, A) each frame's target by the rule of `gripkit.collect.labels` (NaN where a sub-trial has none)."""
+    """(F, A) each frame's target by the rule of `gripkit.dataset.labels` (NaN where a sub-trial has none)."""
     plan_mm: np.ndarray
     """(F, A, N) the planned openings p_1..p_N."""
     notes: tuple[str, ...] = ()

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .frames import json_number
+from gripkit.replay.frames import json_number
 
 
 @dataclass(frozen=True)

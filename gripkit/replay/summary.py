@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from ..collect.dataset import FrameRecord, SubTrial, Trial
-from .frames import finite, json_number
+from gripkit.dataset import FrameRecord, SubTrial, Trial
+from gripkit.replay.frames import finite, json_number
 
 
 @dataclass(frozen=True)

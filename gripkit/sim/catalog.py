@@ -13,13 +13,13 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from ..errors import ConfigError, UsageError
-from ..params import Param, param, read_table, unknown_key
-from ..safe_read import FileKind, read_toml
+from gripkit.errors import ConfigError, UsageError
+from gripkit.files.safe_read import FileKind, read_toml
+from gripkit.params import Param, param, read_table, unknown_key
 
 DEFAULT_CATALOG = Path(__file__).with_name("objects.toml")
 MAX_CATALOG_BYTES = 1_000_000
-"""A catalog is a few kB; a larger file is not one (and is not read: `gripkit.safe_read`)."""
+"""A catalog is a few kB; a larger file is not one (and is not read: `gripkit.files.safe_read`)."""
 SHAPES = ("block", "cylinder", "bag", "none")
 """Contact shapes the world and the renderer know; "none" is the empty catalog entry (nothing to touch)."""
 TEXTURES = ("smooth", "grain", "print", "peel", "cells")

@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import math
 
-from ..drivers.agents import agent_index
-from ..errors import UsageError
-from .catalog import GelSpec, ObjectSpec, default_gel
-from .contact import Imprint, bag_imprint, block_imprint, cylinder_imprint
+from gripkit.drivers.agents import agent_index
+from gripkit.errors import UsageError
+from gripkit.sim.catalog import GelSpec, ObjectSpec, default_gel
+from gripkit.sim.contact import Imprint, bag_imprint, block_imprint, cylinder_imprint
 
 GRASP_DEPTH_MM = 10.0
 """How far the fingertips reach below the top of a block or bag: its top edge crosses the pad this high."""

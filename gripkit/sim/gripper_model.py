@@ -26,8 +26,8 @@ import threading
 from dataclasses import dataclass
 from typing import Protocol
 
-from ..clock import Clock, RealClock
-from ..drivers.robotiq_codec import (
+from gripkit.clock import Clock, RealClock
+from gripkit.drivers.robotiq.codec import (
     GOBJ_AT_TARGET,
     GOBJ_CONTACT_CLOSING,
     GOBJ_MOVING,

@@ -12,22 +12,22 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..clock import Clock, PacedClock, SimClock
-from ..config import default_limits
-from ..drivers.agents import AGENTS, agent_index, gripper_name
-from ..drivers.base import GripperLimits, Rig, SafeState
-from ..drivers.robotiq import RobotiqGripper, TcpAddress
-from ..errors import UsageError
-from .catalog import get_object
-from .gripper_model import GripperModel
-from .robotiq_emulator import RobotiqEmulator
-from .sensor import SimTactileSensor
-from .tactile import TactileRenderer
-from .variation import RunVariation
-from .world import World
+from gripkit.clock import Clock, PacedClock, SimClock
+from gripkit.drivers.agents import AGENTS, agent_index, gripper_name
+from gripkit.drivers.base import GripperLimits, Rig, SafeState
+from gripkit.drivers.robotiq.driver import RobotiqGripper, TcpAddress
+from gripkit.errors import UsageError
+from gripkit.rig.config import default_limits
+from gripkit.sim.catalog import get_object
+from gripkit.sim.gripper_model import GripperModel
+from gripkit.sim.robotiq_emulator import RobotiqEmulator
+from gripkit.sim.sensor import SimTactileSensor
+from gripkit.sim.tactile import TactileRenderer
+from gripkit.sim.variation import RunVariation
+from gripkit.sim.world import World
 
 if TYPE_CHECKING:
-    from ..control.loop.truth import WorldTruth
+    from gripkit.control.loop.truth import WorldTruth
 
 SIM_MODEL = "2F-85"
 SIM_SENSOR_SERIALS = ("SIM1-0001", "SIM2-0002")
@@ -49,7 +49,7 @@ class SimulatedRig(Rig):
     """The production `Rig` plus what only a simulation has: the world (its ground truth, putting the object
     back), the emulators to stop on close, and the handles tests inject faults through.
 
-    Collection and control receive it as a `Rig`; the command layer (and `gripkit.rig`) hands them the
+    Collection and control receive it as a `Rig`; the command layer (and `gripkit.rig.assembly`) hands them the
     world's hooks explicitly."""
 
     simulation: SimHandles
@@ -57,7 +57,7 @@ class SimulatedRig(Rig):
     def ground_truth(self) -> WorldTruth:
         """The world's truth now, typed as the closed loop reads it: slip, damage, drops and forces, for the log
         and the report, never for control."""
-        from ..control.loop.truth import AgentTruth, WorldTruth  # the loop's type; the rig itself runs without it
+        from gripkit.control.loop.truth import AgentTruth, WorldTruth  # the loop's type; the rig itself runs without it
 
         state = self.simulation.world.state()
         first, second = (AgentTruth(in_contact=c.in_contact, normal_force_n=c.normal_force_n, slipping=c.slipping,

@@ -22,7 +22,7 @@ from collections.abc import Coroutine
 from types import TracebackType
 from typing import Any
 
-from ..drivers.robotiq_codec import (
+from gripkit.drivers.robotiq.codec import (
     COMMAND_ADDRESS,
     DEFAULT_SLAVE_ID,
     FC_READ_WRITE,
@@ -33,9 +33,9 @@ from ..drivers.robotiq_codec import (
     append_crc,
     encode_command,
 )
-from ..drivers.robotiq_transport import quiet_pymodbus_logging
-from ..errors import DeviceError
-from .gripper_model import GripperModel
+from gripkit.drivers.robotiq.transport import quiet_pymodbus_logging
+from gripkit.errors import DeviceError
+from gripkit.sim.gripper_model import GripperModel
 
 _BLOCK_REGISTERS = 8
 _PTY_BAUD = 115200

@@ -18,14 +18,14 @@ from typing import Any
 
 import numpy as np
 
-from ..clock import Clock
-from ..drivers.agents import agent_index
-from ..drivers.base import TactileFrame, TactileSensor
-from ..drivers.sensor_bookkeeping import ReadStats, SensorBookkeeping
-from ..errors import SensorError, UsageError
-from .latency import MAX_LATENCY_S
-from .tactile import RenderedFrame, TactileRenderer
-from .world import ContactState, World, WorldState
+from gripkit.clock import Clock
+from gripkit.drivers.agents import agent_index
+from gripkit.drivers.base import TactileFrame, TactileSensor
+from gripkit.drivers.sensor_bookkeeping import ReadStats, SensorBookkeeping
+from gripkit.errors import SensorError, UsageError
+from gripkit.sim.latency import MAX_LATENCY_S
+from gripkit.sim.tactile import RenderedFrame, TactileRenderer
+from gripkit.sim.world import ContactState, World, WorldState
 
 _EPS = 1e-9
 

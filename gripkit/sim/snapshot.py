@@ -8,13 +8,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..clock import SimClock
-from ..drivers.agents import AGENTS
-from ..errors import DataError, UsageError
-from .catalog import get_object
-from .rig import SIM_SENSOR_SERIALS, sim_limits
-from .tactile import TactileRenderer
-from .world import World
+from gripkit.clock import SimClock
+from gripkit.drivers.agents import AGENTS
+from gripkit.errors import DataError, UsageError
+from gripkit.sim.catalog import get_object
+from gripkit.sim.rig import SIM_SENSOR_SERIALS, sim_limits
+from gripkit.sim.tactile import TactileRenderer
+from gripkit.sim.world import World
 
 SETTLE_S = 1.0
 """Simulated time the world runs with both openings fixed before the frames are taken (slips play out)."""

@@ -18,12 +18,12 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..errors import UsageError
-from .catalog import GelSpec, ObjectSpec, default_gel
-from .grip import GRASP_DEPTH_MM
-from .profiles import band, blur_profile, dome, gaussian_kernel, hertz_profile
-from .texture import texture_depth_mm, texture_pattern
-from .world import ContactState
+from gripkit.errors import UsageError
+from gripkit.sim.catalog import GelSpec, ObjectSpec, default_gel
+from gripkit.sim.grip import GRASP_DEPTH_MM
+from gripkit.sim.profiles import band, blur_profile, dome, gaussian_kernel, hertz_profile
+from gripkit.sim.texture import texture_depth_mm, texture_pattern
+from gripkit.sim.world import ContactState
 
 MARKER_COLUMNS = 9
 MARKER_ROWS = 7

@@ -22,8 +22,8 @@ import zlib
 import cv2
 import numpy as np
 
-from .catalog import ObjectSpec
-from .contact import GEL_POISSON, effective_modulus_mpa, gel_share, plane_modulus_mpa
+from gripkit.sim.catalog import ObjectSpec
+from gripkit.sim.contact import GEL_POISSON, effective_modulus_mpa, gel_share, plane_modulus_mpa
 
 
 def texture_depth_mm(obj: ObjectSpec, gel_mpa: float, pressure_mpa: np.ndarray | float) -> np.ndarray | float:

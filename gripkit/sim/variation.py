@@ -18,10 +18,10 @@ from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Any
 
-from ..control.opening import start_near_mm
-from ..drivers.base import GripperLimits
-from ..errors import UsageError
-from .catalog import VARIED_KEYS, GelSpec, ObjectSpec
+from gripkit.control.opening import start_near_mm
+from gripkit.drivers.base import GripperLimits
+from gripkit.errors import UsageError
+from gripkit.sim.catalog import VARIED_KEYS, GelSpec, ObjectSpec
 
 
 class VaryPart(Enum):

@@ -33,10 +33,10 @@ from dataclasses import asdict, dataclass
 from enum import StrEnum
 from typing import Any
 
-from ..clock import Clock
-from ..drivers.agents import agent_index
-from .catalog import GelSpec, ObjectSpec, default_gel
-from .grip import ContactModel, lever_shares_n
+from gripkit.clock import Clock
+from gripkit.drivers.agents import agent_index
+from gripkit.sim.catalog import GelSpec, ObjectSpec, default_gel
+from gripkit.sim.grip import ContactModel, lever_shares_n
 
 OpeningFn = Callable[[float], float]
 """A gripper's finger opening (mm) at a time on the world's clock (s)."""
@@ -341,7 +341,8 @@ class World:
 
     def holds(self, agent: int) -> bool:
         """This agent's grip carries its load without sliding (gross slip): the truth the simulated rig's slip
-        probe reads, so collection records the widest opening that still holds (`gripkit.rig.slip_probe_of`)."""
+        probe reads, so collection records the widest opening that still holds
+        (`gripkit.rig.assembly.slip_probe_of`)."""
         state = self.state().agent(agent)
         return state.in_contact and state.slip_state is not SlipState.GROSS
 

@@ -15,8 +15,8 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from ..errors import ConfigError, UsageError, one_line
-from .settings import BACKBONES
+from gripkit.errors import ConfigError, UsageError, one_line
+from gripkit.train.settings import BACKBONES
 
 GROUPS = 8
 

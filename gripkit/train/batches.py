@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..control.encoder import Preprocessing
-from .samples import SampleSet
-from .settings import RANDOM_VELOCITY_MM_S, Augment, FedVelocity
+from gripkit.control.encoder import Preprocessing
+from gripkit.train.samples import SampleSet
+from gripkit.train.settings import RANDOM_VELOCITY_MM_S, Augment, FedVelocity
 
 GAIN = 0.10
 """Per-sample, per-channel gain U(1 ± GAIN): LED brightness and gel ageing between sessions."""

@@ -17,8 +17,8 @@ from typing import Any
 
 import torch
 
-from ..atomic import write_bytes, write_failed
-from ..errors import DataError, UsageError, one_line
+from gripkit.errors import DataError, UsageError, one_line
+from gripkit.files.atomic import write_bytes, write_failed
 
 NAME = re.compile(r"^epoch_(\d{4,})\.pt$")
 

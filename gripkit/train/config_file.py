@@ -14,9 +14,9 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from ..errors import UsageError
-from ..params import unknown_key
-from .settings import TrainConfig, declared
+from gripkit.errors import UsageError
+from gripkit.params import unknown_key
+from gripkit.train.settings import TrainConfig, declared
 
 DATASETS_KEY = "datasets"
 MAX_BYTES = 64 * 1024

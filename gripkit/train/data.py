@@ -15,12 +15,19 @@ from typing import Any
 
 import numpy as np
 
-from ..collect.dataset import SubTrialStatus, reference_file_name
-from ..collect.dataset.rigcheck import mm_per_count
-from ..collect.labels import TargetSettings, sub_trial_targets_mm
-from ..control.feedback import command_velocity_mm_s
-from ..errors import DataError
-from .pack_reader import MAX_FRAMES, PACK_FORMAT, PackFile, check_images, pack_image_loader, pack_reference_loader
+from gripkit.control.feedback import command_velocity_mm_s
+from gripkit.dataset import SubTrialStatus, reference_file_name
+from gripkit.dataset.labels import TargetSettings, sub_trial_targets_mm
+from gripkit.dataset.rigcheck import mm_per_count
+from gripkit.errors import DataError
+from gripkit.train.pack_reader import (
+    MAX_FRAMES,
+    PACK_FORMAT,
+    PackFile,
+    check_images,
+    pack_image_loader,
+    pack_reference_loader,
+)
 
 ImageLoader = Callable[[], list[tuple[np.ndarray, ...]]]
 ReferenceLoader = Callable[[], tuple[np.ndarray, ...]]
@@ -149,7 +156,7 @@ def _rig_source(path: Path, meta: dict[str, Any], agents: int) -> Source:
 
 
 def _read_folder(path: Path, settings: TargetSettings) -> tuple[Source, list[SubTrialData]]:
-    from ..collect.dataset import open_dataset
+    from gripkit.dataset import open_dataset
 
     dataset = open_dataset(path)
     agents = int(dataset.agents)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from ..errors import UsageError
+from gripkit.errors import UsageError
 
 
 def resolve_device(asked: str) -> torch.device:

@@ -1,4 +1,4 @@
-"""Export a trained run into the weights bundle the runtime loads (`gripkit.control.weights.save_weights`).
+"""Export a trained run into the weights bundle the runtime loads (`gripkit.control.bundle.weights.save_weights`).
 
 The encoder is the fused backbone + head as ONE ONNX file (weights inside, no external data; dynamic batch),
 checked against torch on real frames of the data through the runtime's own `TactileEncoder` before anything
@@ -15,15 +15,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..control.bundle import INPUT_NAME, OUTPUT_NAME, WeightsBundle
-from ..control.defaults import ControllerKind
-from ..control.encoder import TactileEncoder
-from ..control.weights import save_weights
-from ..errors import TrainingError
-from .features import file_digest
-from .metrics import verdict
-from .model import Encoder
-from .trainer import TrainedRun
+from gripkit.control.bundle.contents import INPUT_NAME, OUTPUT_NAME, WeightsBundle
+from gripkit.control.bundle.weights import save_weights
+from gripkit.control.defaults import ControllerKind
+from gripkit.control.encoder import TactileEncoder
+from gripkit.errors import TrainingError
+from gripkit.train.features import file_digest
+from gripkit.train.metrics import verdict
+from gripkit.train.model import Encoder
+from gripkit.train.trainer import TrainedRun
 
 ONNX_OPSET = 17
 ONNX_ATOL = 1e-4

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_path, write_failed
+from gripkit.files.atomic import atomic_path, write_failed
 
 KEY_BYTES = 16
 

@@ -1,6 +1,6 @@
 """The MPC layer in torch: the closed form of the unconstrained condensed QP, differentiable end to end.
 
-Built from the same matrices as the runtime (`gripkit.control.mpc`): the joint A, B, Q of the reference
+Built from the same matrices as the runtime (`gripkit.control.mpc.controller`): the joint A, B, Q of the reference
 (`joint_model`), the lifted T and S (`condense`), Q̄ = blockdiag(Q, …, Q, P·Q), H = 2(Q_a I + SᵀQ̄S) + eps I
 and g = 2SᵀQ̄T·X_0. Unconstrained, U* = −H⁻¹g exactly, so training solves one small linear system per
 batch instead of running an iterative QP (the public code's qpth constraints are vacuous anyway).
@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..control.paper import PAPER_CONSTANTS
+from gripkit.control.paper import PAPER_CONSTANTS
 
 INIT_A_F = 0.01
 INIT_L_Q = 10.0
@@ -79,7 +79,7 @@ class MPCLayer(nn.Module):
         return ALPHA_MARGIN / torch.clamp(lam, min=1.0)
 
     def joint_model(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """A, B and Q of the joint system, term for term as `gripkit.control.mpc_gains.joint_model`."""
+        """A, B and Q of the joint system, term for term as `gripkit.control.mpc.gains.joint_model`."""
         c = self.constants
         M, dt, dtype = c.embedding_size, c.dt, self.A_f.dtype
         n = M + 2

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from .samples import SampleSet
+    from gripkit.train.samples import SampleSet
 
 
 def _errors(predicted: np.ndarray, target: np.ndarray) -> dict[str, float]:

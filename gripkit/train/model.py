@@ -13,7 +13,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .layer import MPCLayer
+from gripkit.train.layer import MPCLayer
 
 HIDDEN = 128
 DROPOUT = 0.15

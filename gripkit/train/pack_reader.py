@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from ..collect.dataset.png_check import MAX_HEIGHT, MAX_WIDTH
-from ..collect.pack import PACK_FORMAT  # noqa: F401 - read with the pack's other names from here
-from ..errors import DataError
+from gripkit.dataset.pack import PACK_FORMAT  # noqa: F401 - read with the pack's other names from here
+from gripkit.dataset.png_check import MAX_HEIGHT, MAX_WIDTH
+from gripkit.errors import DataError
 
 MAX_FRAMES = 100_000
 """Frames of one sub-trial (a protocol records tens; a LeTac folder ten)."""

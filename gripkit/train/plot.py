@@ -6,16 +6,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..errors import DataError, UsageError
+from gripkit.errors import DataError, UsageError
 
 if TYPE_CHECKING:
-    from .trainer import EpochRecord
+    from gripkit.train.trainer import EpochRecord
 
 
 def plot_history(history: Sequence[EpochRecord], out: Path, *, title: str) -> Path:
     """Write the figure (format by extension: .png, .pdf, .svg) atomically; a write that fails is a DataError."""
-    from ..figures import save_figure
-    from ..figures.loss import loss_figure
+    from gripkit.figures import save_figure
+    from gripkit.figures.loss import loss_figure
 
     try:
         return save_figure(loss_figure(history, title=title), out, dpi=120)

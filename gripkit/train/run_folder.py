@@ -22,8 +22,8 @@ from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
 
-from ..atomic import is_temporary
-from ..errors import DataError, UsageError
+from gripkit.errors import DataError, UsageError
+from gripkit.files.atomic import is_temporary
 
 WEIGHTS = "weights.npz"
 CONFIG = "config.toml"
@@ -81,7 +81,8 @@ class RunFolder:
 
 
 def _temporary(name: str) -> bool:
-    """A run's own temporary files (`.weights.npz.tmp`, `.loss.png.tmp`, `gripkit.atomic`): renamed, or removed."""
+    """A run's own temporary files (`.weights.npz.tmp`, `.loss.png.tmp`: `gripkit.files.atomic`): renamed, or
+    removed."""
     return is_temporary(name)
 
 

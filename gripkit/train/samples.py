@@ -17,10 +17,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..control.encoder import Preprocessing
-from ..errors import DataError
-from .data import SubTrialData
-from .features import image_key
+from gripkit.control.encoder import Preprocessing
+from gripkit.errors import DataError
+from gripkit.train.data import SubTrialData
+from gripkit.train.features import image_key
 
 FeatureFn = Callable[[list[np.ndarray], list[bytes], np.ndarray | None], np.ndarray]
 """(resized frames, their content keys, each frame's reference offsets or None) → (n, F) features; see

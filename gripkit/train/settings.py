@@ -12,12 +12,12 @@ from dataclasses import asdict, dataclass, fields
 from enum import StrEnum
 from typing import Any
 
-from ..collect.target_rule import DEFAULT_MARGIN_COUNTS, MAX_MARGIN_COUNTS, TargetRule
-from ..control.defaults import LEARNED
-from ..control.encoder_input import EncoderInput
-from ..control.paper import PAPER_CONSTANTS
-from ..params import Param, check_group, param, spec_of, specs
-from ..params import flag as flag
+from gripkit.control.defaults import LEARNED
+from gripkit.control.encoder_input import EncoderInput
+from gripkit.control.paper import PAPER_CONSTANTS
+from gripkit.dataset.target_rule import DEFAULT_MARGIN_COUNTS, MAX_MARGIN_COUNTS, TargetRule
+from gripkit.params import Param, check_group, param, spec_of, specs
+from gripkit.params import flag as flag
 
 KINDS = tuple(kind.value for kind in LEARNED)
 """The learned controllers a run trains (`gripkit.control.defaults.LEARNED`)."""
@@ -131,8 +131,8 @@ class TrainConfig:
 
     @property
     def targets(self):  # noqa: ANN201 - collect.labels.TargetSettings, imported here: it needs numpy
-        """The rule the targets are computed with (`gripkit.collect.labels`)."""
-        from ..collect.labels import TargetSettings
+        """The rule the targets are computed with (`gripkit.dataset.labels`)."""
+        from gripkit.dataset.labels import TargetSettings
 
         return TargetSettings.parse(self.target_rule, self.target_margin_counts)
 

@@ -19,20 +19,20 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..collect.dataset.split import Split, split_by_trial
-from ..control.defaults import ControllerKind
-from ..control.encoder import Preprocessing
-from ..errors import TrainingError, UsageError
-from . import backbones, checkpoint
-from .batches import Batcher, Draws, batches
-from .data import Source, open_sources
-from .device import describe_device, deterministic, resolve_device
-from .features import FeatureCache, default_cache_dir, file_digest
-from .layer import MPCConstants, MPCLayer
-from .metrics import baselines, report
-from .model import Head, TactileModel, paper_loss
-from .samples import SampleSet, build_samples
-from .settings import Augment, TrainConfig
+from gripkit.control.defaults import ControllerKind
+from gripkit.control.encoder import Preprocessing
+from gripkit.dataset.split import Split, split_by_trial
+from gripkit.errors import TrainingError, UsageError
+from gripkit.train import backbones, checkpoint
+from gripkit.train.batches import Batcher, Draws, batches
+from gripkit.train.data import Source, open_sources
+from gripkit.train.device import describe_device, deterministic, resolve_device
+from gripkit.train.features import FeatureCache, default_cache_dir, file_digest
+from gripkit.train.layer import MPCConstants, MPCLayer
+from gripkit.train.metrics import baselines, report
+from gripkit.train.model import Head, TactileModel, paper_loss
+from gripkit.train.samples import SampleSet, build_samples
+from gripkit.train.settings import Augment, TrainConfig
 
 NORM_MEAN = (0.0,)
 NORM_STD = (0.2,)

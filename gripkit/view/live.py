@@ -10,10 +10,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..drivers.base import Rig, TactileFrame
-from ..errors import SensorError
-from .frame import ViewFrame
-from .sink import ViewSink
+from gripkit.drivers.base import Rig, TactileFrame
+from gripkit.errors import SensorError
+from gripkit.view.frame import ViewFrame
+from gripkit.view.sink import ViewSink
 
 FRAME_TIMEOUT_S = 1.0
 """A Mini delivers a frame every 40 ms; a second without one is a dead sensor."""

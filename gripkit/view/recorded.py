@@ -8,10 +8,10 @@ import math
 
 import numpy as np
 
-from ..collect.dataset.reader import Dataset, Trial
-from ..errors import DataError
-from .frame import ViewFrame
-from .sink import FrameWriter
+from gripkit.dataset.reader import Dataset, Trial
+from gripkit.errors import DataError
+from gripkit.view.frame import ViewFrame
+from gripkit.view.sink import FrameWriter
 
 
 def sensor_serials(dataset: Dataset) -> list[str]:

@@ -12,9 +12,9 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
-from ..errors import DataError, DeviceError, UsageError
-from .frame import FrameRate, ViewFrame, difference_image
-from .target import DEFAULT_VIEWER_URL, ViewTarget, viewer_program
+from gripkit.errors import DataError, DeviceError, UsageError
+from gripkit.view.frame import FrameRate, ViewFrame, difference_image
+from gripkit.view.target import DEFAULT_VIEWER_URL, ViewTarget, viewer_program
 
 APPLICATION_ID = "gripkit"
 JPEG_QUALITY = 90

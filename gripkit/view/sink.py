@@ -14,8 +14,8 @@ import typing
 from collections import deque
 from dataclasses import dataclass, replace
 
-from ..errors import GripkitError
-from .frame import FrameRate, ViewFrame
+from gripkit.errors import GripkitError
+from gripkit.view.frame import FrameRate, ViewFrame
 
 QUEUE_FRAMES = 4
 """The live lane: a few frames of slack (160 ms at 25 Hz) absorb a viewer's hiccup without showing stale frames."""

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import UsageError
+from gripkit.errors import UsageError
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import UsageError
+from gripkit.errors import UsageError
 
 CONNECT_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
 DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"

@@ -4,14 +4,19 @@ A run goes through the phases start, approach (unless the approach speed is 0), 
 them, each on the one tick skeleton of `schedule.py`. Everything callers use is importable from here.
 """
 
-from .approach import APPROACH_LEAD_PERIODS, APPROACH_RATE_HZ, APPROACH_TIMEOUT_MARGIN_S, ApproachReport
-from .judge import GraspCriteria, TactileContact
-from .moves import clamp_command_mm
-from .phases import ControlLoopError, Ending, Outcome, Phase
-from .result import LatencyStats, LoopResult
-from .run import ClosedLoop, run_closed_loop
-from .schedule import PARTS
-from .settings import (
+from gripkit.control.loop.approach import (
+    APPROACH_LEAD_PERIODS,
+    APPROACH_RATE_HZ,
+    APPROACH_TIMEOUT_MARGIN_S,
+    ApproachReport,
+)
+from gripkit.control.loop.judge import GraspCriteria, TactileContact
+from gripkit.control.loop.moves import clamp_command_mm
+from gripkit.control.loop.phases import ControlLoopError, Ending, Outcome, Phase
+from gripkit.control.loop.result import LatencyStats, LoopResult
+from gripkit.control.loop.run import ClosedLoop, run_closed_loop
+from gripkit.control.loop.schedule import PARTS
+from gripkit.control.loop.settings import (
     BASELINE_RATE_HZ,
     DEFAULT_APPROACH_SPEED_MM_S,
     DEFAULT_GRASP_TIMEOUT_S,
@@ -19,10 +24,10 @@ from .settings import (
     FRAME_TIMEOUT_S,
     LoopSettings,
 )
-from .start import REFERENCE_FRAMES, START_TIMEOUT_MARGIN_S
-from .step import ControllerFactory
-from .ticklog import TickRecord
-from .truth import AgentTruth, GroundTruth, GroundTruthReport, WorldTruth
+from gripkit.control.loop.start import REFERENCE_FRAMES, START_TIMEOUT_MARGIN_S
+from gripkit.control.loop.step import ControllerFactory
+from gripkit.control.loop.ticklog import TickRecord
+from gripkit.control.loop.truth import AgentTruth, GroundTruth, GroundTruthReport, WorldTruth
 
 __all__ = [
     "APPROACH_LEAD_PERIODS",

@@ -10,14 +10,14 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from ...clock import Clock
-from ...drivers.base import Gripper, GripperStatus, ObjectState, TactileFrame
-from .judge import GraspCriteria, TactileContact, reports_contact
-from .moves import Moves, clamp_command_mm, move_call, unfaulted
-from .pair import BothGrippers
-from .phases import Ending, Phase
-from .schedule import TickGrid, TickRunner
-from .ticklog import TickRecord, event_json
+from gripkit.clock import Clock
+from gripkit.control.loop.judge import GraspCriteria, TactileContact, reports_contact
+from gripkit.control.loop.moves import Moves, clamp_command_mm, move_call, unfaulted
+from gripkit.control.loop.pair import BothGrippers
+from gripkit.control.loop.phases import Ending, Phase
+from gripkit.control.loop.schedule import TickGrid, TickRunner
+from gripkit.control.loop.ticklog import TickRecord, event_json
+from gripkit.drivers.base import Gripper, GripperStatus, ObjectState, TactileFrame
 
 APPROACH_RATE_HZ = 25.0
 """The approach ticks at least this fast: the Mini's frame rate, so first touch is seen in the next frame."""

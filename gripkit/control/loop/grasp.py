@@ -15,18 +15,18 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ...clock import Clock
-from ...drivers.base import Gripper, GripperStatus, TactileFrame
-from ...errors import UsageError
-from ..feedback import fed_velocity_mm_s
-from .judge import GraspJudge, TactileContact, reports_contact
-from .moves import Moves, clamp_command_mm, move_call, speed_over_mm_s
-from .pair import BothGrippers
-from .phases import Ending, Phase
-from .result import TickStats
-from .step import ControllerStep, StepOutput
-from .ticklog import TickLog, TickRecord, event_json
-from .truth import TruthObserver
+from gripkit.clock import Clock
+from gripkit.control.feedback import fed_velocity_mm_s
+from gripkit.control.loop.judge import GraspJudge, TactileContact, reports_contact
+from gripkit.control.loop.moves import Moves, clamp_command_mm, move_call, speed_over_mm_s
+from gripkit.control.loop.pair import BothGrippers
+from gripkit.control.loop.phases import Ending, Phase
+from gripkit.control.loop.result import TickStats
+from gripkit.control.loop.step import ControllerStep, StepOutput
+from gripkit.control.loop.ticklog import TickLog, TickRecord, event_json
+from gripkit.control.loop.truth import TruthObserver
+from gripkit.drivers.base import Gripper, GripperStatus, TactileFrame
+from gripkit.errors import UsageError
 
 HYSTERESIS_COUNTS = 0.25
 """A new count is commanded once the target lies 0.5 + this many counts from the one commanded (design choice:

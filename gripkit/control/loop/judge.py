@@ -11,11 +11,11 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from ...drivers.base import GripperStatus, ObjectState
-from ...errors import UsageError
-from ..contact_area import ContactArea
-from .phases import Ending, Outcome, Phase
-from .truth import GroundTruthReport
+from gripkit.control.contact_area import ContactArea
+from gripkit.control.loop.phases import Ending, Outcome, Phase
+from gripkit.control.loop.truth import GroundTruthReport
+from gripkit.drivers.base import GripperStatus, ObjectState
+from gripkit.errors import UsageError
 
 
 @dataclass(frozen=True)

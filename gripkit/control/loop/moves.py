@@ -10,8 +10,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from ...drivers.base import Gripper, GripperStatus
-from ...errors import GripperFault, LimitError
+from gripkit.drivers.base import Gripper, GripperStatus
+from gripkit.errors import GripperFault, LimitError
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
-from ...guard import ActivityStopped
+from gripkit.guard import ActivityStopped
 
 
 class Phase(StrEnum):

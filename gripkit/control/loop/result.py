@@ -8,12 +8,12 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from ...clock import ClockKind
-from .approach import ApproachReport
-from .phases import Outcome
-from .schedule import PARTS
-from .ticklog import TickRecord
-from .truth import GroundTruthReport
+from gripkit.clock import ClockKind
+from gripkit.control.loop.approach import ApproachReport
+from gripkit.control.loop.phases import Outcome
+from gripkit.control.loop.schedule import PARTS
+from gripkit.control.loop.ticklog import TickRecord
+from gripkit.control.loop.truth import GroundTruthReport
 
 
 @dataclass(frozen=True)

@@ -16,20 +16,17 @@ from dataclasses import replace
 from pathlib import Path
 from typing import IO, Any
 
-from ...clock import Clock, ClockKind, PacedClock
-from ...drivers.base import Rig
-from ...guard import guarded
-from ..opening import OpeningController
-from .approach import ApproachReport, ApproachStep, approach_period_s, run_approach
-from .grasp import GraspStep
-from .judge import GraspJudge, TactileContact, verdict
-from .pair import BothGrippers
-from .phases import ControlLoopError, Ending
-from .result import LoopResult, TickStats
-from .schedule import FramesCallback, TickGrid, TickRunner
-from .settings import LoopSettings, check_force, start_widths_mm
-from .start import open_to_start
-from .step import (
+from gripkit.clock import Clock, ClockKind, PacedClock
+from gripkit.control.loop.approach import ApproachReport, ApproachStep, approach_period_s, run_approach
+from gripkit.control.loop.grasp import GraspStep
+from gripkit.control.loop.judge import GraspJudge, TactileContact, verdict
+from gripkit.control.loop.pair import BothGrippers
+from gripkit.control.loop.phases import ControlLoopError, Ending
+from gripkit.control.loop.result import LoopResult, TickStats
+from gripkit.control.loop.schedule import FramesCallback, TickGrid, TickRunner
+from gripkit.control.loop.settings import LoopSettings, check_force, start_widths_mm
+from gripkit.control.loop.start import open_to_start
+from gripkit.control.loop.step import (
     ControllerFactory,
     ControllerStep,
     bound_by_the_rig,
@@ -37,8 +34,11 @@ from .step import (
     build_controller,
     controller_period_s,
 )
-from .ticklog import TickLog, TickRecord, end_json, error_json, event_json, start_json
-from .truth import GroundTruth, TruthObserver
+from gripkit.control.loop.ticklog import TickLog, TickRecord, end_json, error_json, event_json, start_json
+from gripkit.control.loop.truth import GroundTruth, TruthObserver
+from gripkit.control.opening import OpeningController
+from gripkit.drivers.base import Rig
+from gripkit.guard import guarded
 
 
 def run_closed_loop(

@@ -14,12 +14,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ...clock import Clock
-from ...drivers.base import GripperStatus, TactileFrame, TactileSensor
-from .moves import Moves
-from .phases import ControlLoopError, Phase
-from .ticklog import TickLog, TickRecord, event_json, frame_json, plan_json, status_json
-from .truth import TruthObserver
+from gripkit.clock import Clock
+from gripkit.control.loop.moves import Moves
+from gripkit.control.loop.phases import ControlLoopError, Phase
+from gripkit.control.loop.ticklog import TickLog, TickRecord, event_json, frame_json, plan_json, status_json
+from gripkit.control.loop.truth import TruthObserver
+from gripkit.drivers.base import GripperStatus, TactileFrame, TactileSensor
 
 FramesCallback = Callable[[TickRecord, Sequence[TactileFrame]], None]
 """A tick's record with the frames it read: what a live view needs and the JSON record leaves out."""

@@ -5,10 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from ...drivers.base import Rig
-from ...errors import LimitError, UsageError
-from ...params import check_group, field_of, param
-from ..defaults import (
+from gripkit.control.defaults import (
     APPROACH_SPEED,
     BASELINE_RATE_HZ,
     DEFAULT_APPROACH_SPEED_MM_S,
@@ -18,7 +15,10 @@ from ..defaults import (
     HOLD,
     LOOP_RATE,
 )
-from .judge import GraspCriteria
+from gripkit.control.loop.judge import GraspCriteria
+from gripkit.drivers.base import Rig
+from gripkit.errors import LimitError, UsageError
+from gripkit.params import check_group, field_of, param
 
 __all__ = [  # the defaults' home is `gripkit.control.defaults`; the loop's callers find them here too
     "BASELINE_RATE_HZ", "DEFAULT_APPROACH_SPEED_MM_S", "DEFAULT_GRASP_TIMEOUT_S", "DEFAULT_HOLD_S", "FRAME_TIMEOUT_S",

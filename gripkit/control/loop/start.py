@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...drivers.base import GripperStatus, Rig
-from ...errors import UsageError
-from .judge import reports_contact
-from .moves import speed_over_mm_s
+from gripkit.control.loop.judge import reports_contact
+from gripkit.control.loop.moves import speed_over_mm_s
+from gripkit.drivers.base import GripperStatus, Rig
+from gripkit.errors import UsageError
 
 REFERENCE_FRAMES = 10
 START_TIMEOUT_MARGIN_S = 2.0

@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from ...drivers.base import Rig
-from ...errors import UsageError
-from ..opening import OpeningController
+from gripkit.control.opening import OpeningController
+from gripkit.drivers.base import Rig
+from gripkit.errors import UsageError
 
 ControllerFactory = Callable[[Sequence[np.ndarray]], OpeningController]
 """Builds a controller from each sensor's no-contact reference frame (the contact-area baselines need them)."""
@@ -73,7 +73,7 @@ def bound_near_touch(
     mpc = getattr(controller, "mpc", None)
     if mpc is None or not hasattr(mpc, "bounds") or any(t is None for t in touch_mm):
         return False
-    from ..mpc_bounds import MPCBounds
+    from gripkit.control.mpc.bounds import MPCBounds
 
     limits = [gripper.limits for gripper in rig.grippers]
     low = tuple(max(lim.min_opening_mm, float(t) - box_mm[0]) for lim, t in zip(limits, touch_mm, strict=True))

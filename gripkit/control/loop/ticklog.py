@@ -14,11 +14,11 @@ from typing import IO, Any
 
 import numpy as np
 
-from ...drivers.base import GripperStatus, TactileFrame
-from ...errors import DataError, UsageError
-from ...jsonsafe import finite_or_null
-from .phases import Phase
-from .settings import LoopSettings
+from gripkit.control.loop.phases import Phase
+from gripkit.control.loop.settings import LoopSettings
+from gripkit.drivers.base import GripperStatus, TactileFrame
+from gripkit.errors import DataError, UsageError
+from gripkit.files.jsonsafe import finite_or_null
 
 
 class RecordType(StrEnum):

@@ -1,7 +1,7 @@
 """The simulated world's ground truth, observed each tick for the log and the report, never for control.
 
 The simulated rig fills a `WorldTruth` from its world's state (`gripkit.sim.rig.SimulatedRig.ground_truth`), and
-the command layer hands that reader to the loop (`gripkit.rig.ground_truth_of`): control never imports the
+the command layer hands that reader to the loop (`gripkit.rig.assembly.ground_truth_of`): control never imports the
 simulation. On hardware slip, damage and drops are not observable and there is no observer.
 """
 

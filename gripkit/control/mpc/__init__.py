@@ -1,0 +1,1 @@
+"""The MPC: the learned two-agent plan, its QP, its gains and its bounds."""

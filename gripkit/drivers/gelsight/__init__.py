@@ -1,0 +1,1 @@
+"""The GelSight Mini over UVC: decoding, the camera, discovery, the sensor."""

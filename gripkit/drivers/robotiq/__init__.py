@@ -1,0 +1,1 @@
+"""The Robotiq 2F over Modbus RTU: pure codec, link, transport, calibration, driver."""

@@ -1,0 +1,1 @@
+"""The machine a rig is plugged into: the set-up checks and the udev rules."""

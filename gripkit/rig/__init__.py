@@ -1,0 +1,1 @@
+"""The rig: its file, its assembly from the devices, the lift between grasp and sub-trials."""
