@@ -20,4 +20,4 @@ def test_the_demo_weights_are_package_data() -> None:
     data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
     shipped = sorted(p.name for p in (ROOT / "gripkit" / "control" / "bundle" / "demo").glob("*.npz"))
     assert shipped == ["single.npz", "two_agent.npz"]
-    assert all(any(Path("demo", name).match(g) for g in data["gripkit.control"]) for name in shipped)
+    assert all(any(Path("demo", name).match(g) for g in data["gripkit.control.bundle"]) for name in shipped)
