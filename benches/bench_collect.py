@@ -20,9 +20,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gripkit.collect.session import CollectionRequest, run_collection  # noqa: E402
-from gripkit.dataset.protocol import load_materials  # noqa: E402
-from gripkit.sim.rig import build_sim_rig  # noqa: E402
+from gripkit.collect.session import CollectionRequest, run_collection
+from gripkit.dataset.protocol import load_materials
+from gripkit.sim.rig import build_sim_rig
 
 
 def rss_mb() -> float:

@@ -18,13 +18,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gripkit.clock import SimClock  # noqa: E402
-from gripkit.control.contact_area import ContactArea  # noqa: E402
-from gripkit.control.loop import GraspCriteria  # noqa: E402
-from gripkit.sim.catalog import load_catalog  # noqa: E402
-from gripkit.sim.grip import ContactModel  # noqa: E402
-from gripkit.sim.sensor import SimTactileSensor  # noqa: E402
-from gripkit.sim.world import World  # noqa: E402
+from gripkit.clock import SimClock
+from gripkit.control.contact_area import ContactArea
+from gripkit.control.loop import GraspCriteria
+from gripkit.sim.catalog import load_catalog
+from gripkit.sim.grip import ContactModel
+from gripkit.sim.sensor import SimTactileSensor
+from gripkit.sim.world import World
 
 FORCES_N = (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 7.5, 10.0)
 

@@ -21,15 +21,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from benches._timing import p99  # noqa: E402
-from gripkit.clock import SimClock  # noqa: E402
-from gripkit.dataset.frame_check import FrameChecker, FrameFinding, classify_frame  # noqa: E402
-from gripkit.sim.catalog import load_catalog  # noqa: E402
-from gripkit.sim.grip import ContactModel  # noqa: E402
-from gripkit.sim.sensor import SimTactileSensor  # noqa: E402
-from gripkit.sim.world import World  # noqa: E402
+from benches._timing import p99
+from gripkit.clock import SimClock
+from gripkit.dataset.frame_check import FrameChecker, FrameFinding, classify_frame
+from gripkit.sim.catalog import load_catalog
+from gripkit.sim.grip import ContactModel
+from gripkit.sim.sensor import SimTactileSensor
+from gripkit.sim.world import World
 
 FORCES_N = (0.1, 0.25, 0.5, 1.0, 2.0, 5.0)
 
@@ -105,7 +105,7 @@ def main() -> None:
         print(f"{kind:<14} {finding.name:<11} {row[0]}   {row[1]}")
 
 
-def timed_both(call, seconds: float) -> tuple[list[float], list[float]]:  # noqa: ANN001
+def timed_both(call, seconds: float) -> tuple[list[float], list[float]]:
     """`call` back to back for about `seconds`: each call's wall time and this thread's CPU time, in ms."""
     wall: list[float] = []
     cpu: list[float] = []

@@ -28,15 +28,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from gripkit.clock import RealClock  # noqa: E402
-from gripkit.control.bundle.demo_weights import init_weights  # noqa: E402
-from gripkit.control.defaults import ControllerKind  # noqa: E402
-from gripkit.control.factory import make_controller  # noqa: E402
-from gripkit.control.learned import LearnedMPCController  # noqa: E402
-from gripkit.control.loop import LatencyStats, LoopSettings, run_closed_loop  # noqa: E402
-from gripkit.sim.rig import build_sim_rig  # noqa: E402
+from gripkit.clock import RealClock
+from gripkit.control.bundle.demo_weights import init_weights
+from gripkit.control.defaults import ControllerKind
+from gripkit.control.factory import make_controller
+from gripkit.control.learned import LearnedMPCController
+from gripkit.control.loop import LatencyStats, LoopSettings, run_closed_loop
+from gripkit.sim.rig import build_sim_rig
 
 OBJECT = "wood_block"
 START_MM = 42.0

@@ -18,13 +18,13 @@ import time
 if "--blas-threads" in sys.argv:
     os.environ["OPENBLAS_NUM_THREADS"] = sys.argv[sys.argv.index("--blas-threads") + 1]
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from gripkit.control.bundle.demo_weights import init_weights  # noqa: E402
-from gripkit.control.encoder import TactileEncoder  # noqa: E402
-from gripkit.control.mpc.controller import TactileMPC  # noqa: E402
-from gripkit.control.mpc.qp import CLOSED_FORM  # noqa: E402
-from gripkit.drivers.base import GripperLimits  # noqa: E402
+from gripkit.control.bundle.demo_weights import init_weights
+from gripkit.control.encoder import TactileEncoder
+from gripkit.control.mpc.controller import TactileMPC
+from gripkit.control.mpc.qp import CLOSED_FORM
+from gripkit.drivers.base import GripperLimits
 
 BATCHES = (1, 2, 4, 8, 16, 32, 64, 128)
 PAPER_S = {  # Table IV, forward runtime in seconds on their machine (PyTorch)

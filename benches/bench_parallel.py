@@ -25,17 +25,17 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from _timing import p99, timed  # noqa: E402
-from bench_loop import FixedEmbedding  # noqa: E402
+from _timing import p99, timed
+from bench_loop import FixedEmbedding
 
-from gripkit.clock import RealClock  # noqa: E402
-from gripkit.control.bundle.demo_weights import init_weights  # noqa: E402
-from gripkit.control.defaults import ControllerKind  # noqa: E402
-from gripkit.control.factory import make_controller  # noqa: E402
-from gripkit.control.learned import LearnedMPCController  # noqa: E402
-from gripkit.control.loop import LoopSettings, run_closed_loop  # noqa: E402
-from gripkit.control.loop.pair import BothGrippers  # noqa: E402
-from gripkit.sim.rig import build_sim_rig  # noqa: E402
+from gripkit.clock import RealClock
+from gripkit.control.bundle.demo_weights import init_weights
+from gripkit.control.defaults import ControllerKind
+from gripkit.control.factory import make_controller
+from gripkit.control.learned import LearnedMPCController
+from gripkit.control.loop import LoopSettings, run_closed_loop
+from gripkit.control.loop.pair import BothGrippers
+from gripkit.sim.rig import build_sim_rig
 
 WIRE_S = 0.0026
 """An FC23 round trip on RS-485 at 115200 baud 8N1: 30 characters of 86.8 us."""

@@ -24,12 +24,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from _timing import p99, timed  # noqa: E402
+from _timing import p99, timed
 
-from gripkit.clock import Clock, RealClock, SimClock  # noqa: E402
-from gripkit.drivers.robotiq.driver import RobotiqGripper  # noqa: E402
-from gripkit.sim.gripper_model import GripperModel  # noqa: E402
-from gripkit.sim.robotiq_emulator import RobotiqEmulator  # noqa: E402
+from gripkit.clock import Clock, RealClock, SimClock
+from gripkit.drivers.robotiq.driver import RobotiqGripper
+from gripkit.sim.gripper_model import GripperModel
+from gripkit.sim.robotiq_emulator import RobotiqEmulator
 
 
 @contextlib.contextmanager

@@ -18,7 +18,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gripkit.sim.rig import build_sim_rig  # noqa: E402
+from gripkit.sim.rig import build_sim_rig
 
 FRAME_S = 1 / 25
 

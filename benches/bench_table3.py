@@ -19,13 +19,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gripkit.control.loop import DEFAULT_GRASP_TIMEOUT_S, DEFAULT_HOLD_S  # noqa: E402
-from gripkit.evaluate.defaults import DEFAULT_OBJECTS  # noqa: E402
-from gripkit.evaluate.plan import Settings, make_specs  # noqa: E402
-from gripkit.evaluate.pool import run_all  # noqa: E402
-from gripkit.evaluate.runs import CONTROLLERS  # noqa: E402
-from gripkit.evaluate.table import Summary, markdown  # noqa: E402
-from gripkit.sim.variation import parse_vary  # noqa: E402
+from gripkit.control.loop import DEFAULT_GRASP_TIMEOUT_S, DEFAULT_HOLD_S
+from gripkit.evaluate.defaults import DEFAULT_OBJECTS
+from gripkit.evaluate.plan import Settings, make_specs
+from gripkit.evaluate.pool import run_all
+from gripkit.evaluate.runs import CONTROLLERS
+from gripkit.evaluate.table import Summary, markdown
+from gripkit.sim.variation import parse_vary
 
 
 def main() -> None:

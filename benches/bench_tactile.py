@@ -18,14 +18,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import cv2  # noqa: E402
-from _timing import p99, timed  # noqa: E402
+import cv2
+from _timing import p99, timed
 
-from gripkit.clock import SimClock  # noqa: E402
-from gripkit.sim.catalog import ObjectSpec, get_object  # noqa: E402
-from gripkit.sim.sensor import SimTactileSensor  # noqa: E402
-from gripkit.sim.tactile import RenderEffects, TactileRenderer  # noqa: E402
-from gripkit.sim.world import ContactState, World  # noqa: E402
+from gripkit.clock import SimClock
+from gripkit.sim.catalog import ObjectSpec, get_object
+from gripkit.sim.sensor import SimTactileSensor
+from gripkit.sim.tactile import RenderEffects, TactileRenderer
+from gripkit.sim.world import ContactState, World
 
 
 def report(label: str, samples: list[float]) -> None:

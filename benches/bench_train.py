@@ -22,15 +22,15 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import p99  # noqa: E402
+from _timing import p99
 
-from gripkit.control.encoder import Preprocessing  # noqa: E402
-from gripkit.train import backbones  # noqa: E402
-from gripkit.train.batches import Batcher, Draws, batches  # noqa: E402
-from gripkit.train.layer import MPCConstants, MPCLayer  # noqa: E402
-from gripkit.train.model import Head, TactileModel, paper_loss  # noqa: E402
-from gripkit.train.samples import SampleSet  # noqa: E402
-from gripkit.train.settings import Augment  # noqa: E402
+from gripkit.control.encoder import Preprocessing
+from gripkit.train import backbones
+from gripkit.train.batches import Batcher, Draws, batches
+from gripkit.train.layer import MPCConstants, MPCLayer
+from gripkit.train.model import Head, TactileModel, paper_loss
+from gripkit.train.samples import SampleSet
+from gripkit.train.settings import Augment
 
 
 def samples(pairs: int, inputs: np.ndarray) -> SampleSet:

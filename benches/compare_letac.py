@@ -17,14 +17,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
+import cv2
+import numpy as np
 
-from gripkit.clock import SimClock  # noqa: E402
-from gripkit.sim.catalog import get_object  # noqa: E402
-from gripkit.sim.snapshot import SETTLED_FRAME_INDEX  # noqa: E402
-from gripkit.sim.tactile import TactileRenderer  # noqa: E402
-from gripkit.sim.world import World  # noqa: E402
+from gripkit.clock import SimClock
+from gripkit.sim.catalog import get_object
+from gripkit.sim.snapshot import SETTLED_FRAME_INDEX
+from gripkit.sim.tactile import TactileRenderer
+from gripkit.sim.world import World
 
 REPO = Path(__file__).resolve().parents[1]
 REAL = (("empty", "no contact"), ("gel", "gel"), ("hard_rubber", "hard rubber"), ("3D_printing_1", "printed"))

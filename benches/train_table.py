@@ -22,9 +22,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from gripkit.train.metrics import verdict  # noqa: E402
-from gripkit.train.settings import TrainConfig, declared  # noqa: E402
-from gripkit.train.trainer import train  # noqa: E402
+from gripkit.train.metrics import verdict
+from gripkit.train.settings import TrainConfig, declared
+from gripkit.train.trainer import train
 
 
 def parse(spec: str) -> tuple[str, dict]:

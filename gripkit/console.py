@@ -77,7 +77,7 @@ class _Stderr(logging.StreamHandler):
     """Writes to `sys.stderr` as it is when a record comes (tests and pytest swap it), not as it was."""
 
     @property  # type: ignore[override]
-    def stream(self):  # noqa: ANN201
+    def stream(self) -> Any:
         return sys.stderr
 
     @stream.setter

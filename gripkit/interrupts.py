@@ -15,6 +15,7 @@ import signal
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from types import FrameType
 
 
 class StopRequested(KeyboardInterrupt):
@@ -105,7 +106,7 @@ def stop_signals_as_interrupt() -> Iterator[None]:
         yield
         return
 
-    def handler(signum, frame):  # noqa: ARG001
+    def handler(signum: int, frame: FrameType | None) -> None:
         request_stop(signum)
 
     if not _state.scopes:
@@ -130,7 +131,7 @@ def record_stop_signals_early() -> None:
     """For the program's entry point, before the CLI's imports: a stop signal that comes while gripkit starts is
     only recorded (`raise_early_stop` raises it once the CLI can say so in one line), where Python's default
     would end it with no line at all (SIGTERM, SIGHUP) or a traceback (Ctrl-C)."""
-    def handler(signum, frame):  # noqa: ARG001
+    def handler(signum: int, frame: FrameType | None) -> None:
         if _state.early is None:
             _state.early = signum
 

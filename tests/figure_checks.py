@@ -16,23 +16,23 @@ FILE_NAME = re.compile(r"\.(npz|jsonl|h5|png|json)\b")
 UNIT = re.compile(r"\((mm|mm/s|mA|px|N|s|mm², the paper's|MAE, mm)\)|MAE \(mm\)|\(mm\)$")
 
 
-def drawn(figure):  # noqa: ANN001, ANN201 - a matplotlib Figure and its renderer
+def drawn(figure):
     """Lay the figure out as saving would, so that text extents are the final ones."""
     canvas = FigureCanvasAgg(figure)
     canvas.draw()
     return canvas.get_renderer()
 
 
-def legend_texts(figure) -> list[str]:  # noqa: ANN001
+def legend_texts(figure) -> list[str]:
     return [text.get_text() for ax in figure.axes if ax.get_legend() for text in ax.get_legend().get_texts()]
 
 
-def plot_axes(figure) -> list:  # noqa: ANN001
+def plot_axes(figure) -> list:
     """The axes that plot data (not the frame thumbnails)."""
     return [ax for ax in figure.axes if not ax.get_images()]
 
 
-def check_agents_named_and_coloured(figure) -> None:  # noqa: ANN001
+def check_agents_named_and_coloured(figure) -> None:
     """Every line that belongs to an agent says "agent N" and has agent N's colour, in every panel."""
     seen = set()
     for ax in plot_axes(figure):
@@ -52,7 +52,7 @@ def check_agents_named_and_coloured(figure) -> None:  # noqa: ANN001
     assert seen, "no agent's line found"
 
 
-def check_units(figure) -> None:  # noqa: ANN001
+def check_units(figure) -> None:
     """Each plotting axes has a y label with a unit, and the lowest ones an x label with one."""
     for ax in plot_axes(figure):
         if not ax.get_lines():
@@ -66,7 +66,7 @@ def check_units(figure) -> None:  # noqa: ANN001
     assert lowest and all(re.search(r"\((s|frame)\)|\(s\)|frame|epoch", ax.get_xlabel()) for ax in lowest)
 
 
-def check_no_text_overprints(figure) -> None:  # noqa: ANN001
+def check_no_text_overprints(figure) -> None:
     """No two texts drawn on or above an axes (titles, labels over sub-trials, event numbers) overlap."""
     renderer = drawn(figure)
     for ax in figure.axes:
@@ -77,13 +77,13 @@ def check_no_text_overprints(figure) -> None:  # noqa: ANN001
                 assert not box_a.overlaps(box_b), f"{ax.get_label()}: {a!r} prints over {b!r}"
 
 
-def check_title(figure) -> str:  # noqa: ANN001
+def check_title(figure) -> str:
     title = figure._suptitle.get_text() if figure._suptitle else ""
     assert title and not FILE_NAME.search(title), f"title {title!r}"
     return title
 
 
-def check_thumbnails(figure, *, min_width_in: float = 1.5) -> None:  # noqa: ANN001
+def check_thumbnails(figure, *, min_width_in: float = 1.5) -> None:
     drawn(figure)
     for ax in figure.axes:
         if ax.get_images():
@@ -91,7 +91,7 @@ def check_thumbnails(figure, *, min_width_in: float = 1.5) -> None:  # noqa: ANN
             assert width >= min_width_in, f"{ax.get_label()} is {width:.2f} in wide"
 
 
-def check_figure(figure) -> None:  # noqa: ANN001
+def check_figure(figure) -> None:
     check_title(figure)
     check_agents_named_and_coloured(figure)
     check_units(figure)

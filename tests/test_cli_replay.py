@@ -158,7 +158,7 @@ def _set(name: str, value: np.ndarray) -> Callable[[dict[str, np.ndarray]], None
     ],
     ids=["wrong-kind", "wrong-shape", "nan"],
 )
-def test_bad_weights_are_one_line(dataset: Path, weights: Path, tmp_path: Path, change, needle: str) -> None:  # noqa: ANN001
+def test_bad_weights_are_one_line(dataset: Path, weights: Path, tmp_path: Path, change, needle: str) -> None:
     bad = write_weights(weights, tmp_path / "bad.npz", change)
     assert_one_line_error(gripkit("replay", "1", "--dataset", dataset, "--weights", bad), str(bad), needle)
 

@@ -38,7 +38,7 @@ def test_a_group_without_a_command_shows_its_help_and_no_empty_error() -> None:
         assert result.stderr == "", result.stderr
 
 
-def test_control_characters_of_a_path_never_reach_the_terminal(tmp_path) -> None:  # noqa: ANN001
+def test_control_characters_of_a_path_never_reach_the_terminal(tmp_path) -> None:
     """An ESC in a file name (a terminal escape sequence: colours, a moved cursor, a retitled window) is shown as
     its escape in error and warning lines, never written raw."""
     hostile = tmp_path / "w\x1b[2J\x1b]0;owned\x07\u202e.npz"

@@ -308,7 +308,7 @@ def test_a_non_finite_loss_stops_the_run_and_keeps_the_last_checkpoint(
     real_loss = trainer.paper_loss
     out = tmp_path / "w"
 
-    def failing(openings, target):  # noqa: ANN001, ANN202
+    def failing(openings, target):
         loss = real_loss(openings, target)
         return loss * float("nan") if (out / "checkpoints" / "epoch_0001.pt").exists() else loss
 
@@ -329,7 +329,7 @@ def test_a_non_finite_validation_loss_is_divergence_too(
 
     real_loss = trainer.paper_loss
 
-    def failing(openings, target):  # noqa: ANN001, ANN202
+    def failing(openings, target):
         loss = real_loss(openings, target)
         return loss if torch.is_grad_enabled() else loss * float("nan")
 
@@ -354,7 +354,7 @@ def test_absurd_recorded_values_are_refused_naming_the_frame(
     assert code == 5 and "trial_002" in line and "velocity" in line
 
 
-def _cli(*args: str, **kwargs) -> subprocess.Popen:  # noqa: ANN003
+def _cli(*args: str, **kwargs) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-c", "from gripkit.cli import main; main()", *args],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs,

@@ -45,7 +45,7 @@ class Script:
         return self.go.pop(0) if self.go else True
 
 
-def collect(out: Path, trials: int, review: Script | None, *, resume: bool = False):  # noqa: ANN201
+def collect(out: Path, trials: int, review: Script | None, *, resume: bool = False):
     """Trials of the routine with 5 planned pairs a sub-trial (what is judged is the trial, not its length)."""
     protocol = small_protocol(out.parent).source
     rig = build_sim_rig("wood_block", seed=1)

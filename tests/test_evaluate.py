@@ -188,7 +188,7 @@ def test_a_run_whose_process_dies_is_that_runs_failure_and_the_others_go_on() ->
 def test_ctrl_c_keeps_what_finished() -> None:
     seen = []
 
-    def interrupt_after_the_first(result) -> None:  # noqa: ANN001
+    def interrupt_after_the_first(result) -> None:
         seen.append(result)
         if len(seen) == 1:
             os.kill(os.getpid(), signal.SIGINT)

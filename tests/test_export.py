@@ -179,7 +179,7 @@ def test_staging_puts_the_old_export_back_when_the_new_one_cannot_take_its_place
     (out / "old.txt").write_text("weeks of work")
     real_replace, calls = staging.os.replace, []
 
-    def second_rename_fails(src, dst):  # noqa: ANN001, ANN202 - the disk fills between the two renames
+    def second_rename_fails(src, dst):
         calls.append((src, dst))
         if len(calls) == 2:
             raise OSError(28, "No space left on device")
@@ -303,7 +303,7 @@ def test_a_one_sensor_import_exports_one_image_and_one_value_per_agent(tree: Pat
 
 def _robomimic_imports() -> bool:
     try:
-        import robomimic.utils.dataset  # noqa: F401
+        import robomimic.utils.dataset
         import robomimic.utils.obs_utils  # noqa: F401
     except Exception:  # noqa: BLE001 - robomimic is not a dependency of gripkit; it brings torch and more
         return False

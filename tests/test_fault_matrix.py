@@ -108,7 +108,7 @@ class TappedEmulator(RobotiqEmulator):
         """Requests being served: a delayed one lands (and replies) only after its delay."""
         self._stream = b""
 
-    async def _action(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+    async def _action(self, *args, **kwargs):
         self.in_flight += 1
         try:
             return await super()._action(*args, **kwargs)

@@ -11,12 +11,12 @@ import pytest
 
 pytest.importorskip("matplotlib", reason="the plot extra (matplotlib) is not installed")
 
-from matplotlib.colors import to_hex  # noqa: E402
+from matplotlib.colors import to_hex
 
-from gripkit.figures.loss import loss_figure  # noqa: E402
-from gripkit.figures.style import AGENT_COLOURS, event_groups  # noqa: E402
-from gripkit.figures.traces import TracePanel, traces_figure  # noqa: E402
-from tests.figure_checks import check_figure, drawn, legend_texts  # noqa: E402
+from gripkit.figures.loss import loss_figure
+from gripkit.figures.style import AGENT_COLOURS, event_groups
+from gripkit.figures.traces import TracePanel, traces_figure
+from tests.figure_checks import check_figure, drawn, legend_texts
 
 
 @dataclass
@@ -34,7 +34,7 @@ def history(epochs: int, first_loss: float, last_loss: float) -> list[Epoch]:
             for k, v in enumerate(losses)]
 
 
-def axes_of(figure) -> dict:  # noqa: ANN001
+def axes_of(figure) -> dict:
     return {ax.get_label(): ax for ax in figure.axes}
 
 

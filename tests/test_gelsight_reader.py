@@ -323,7 +323,7 @@ class _ThreadUnsafeCapture:
         assert ok
         self.encoded = encoded.reshape(1, -1)
 
-    def isOpened(self) -> bool:  # noqa: N802 - OpenCV's name
+    def isOpened(self) -> bool:
         return True
 
     def set(self, *_args: object) -> bool:

@@ -26,12 +26,12 @@ def rig() -> Iterator:
         rig.close()
 
 
-def sent_safe(rig) -> bool:  # noqa: ANN001
+def sent_safe(rig) -> bool:
     """Both grippers asked to open fully: the 'open' safe state."""
     return all(g.status().requested_opening_mm == pytest.approx(g.limits.max_opening_mm, abs=0.5) for g in rig.grippers)
 
 
-def test_a_fault_sends_both_grippers_safe_and_is_one_line_keeping_its_exit_code(rig) -> None:  # noqa: ANN001
+def test_a_fault_sends_both_grippers_safe_and_is_one_line_keeping_its_exit_code(rig) -> None:
     recorded: list[str] = []
     with pytest.raises(ActivityStopped) as caught:
         with guarded(rig, "rehearsal", where=lambda: "at step 3", on_stop=recorded.append, note="data kept"):
@@ -44,7 +44,7 @@ def test_a_fault_sends_both_grippers_safe_and_is_one_line_keeping_its_exit_code(
 
 
 @pytest.mark.parametrize("failure", [SensorError("sensor SIM2-0002: no frame within 1 s"), ValueError("a bug")])
-def test_a_rig_in_a_with_block_is_made_safe_by_the_guard_then_closed_however_the_block_ends(failure) -> None:  # noqa: ANN001
+def test_a_rig_in_a_with_block_is_made_safe_by_the_guard_then_closed_however_the_block_ends(failure) -> None:
     """`with open_rig(...) as rig:` replaces open/try/finally/close: the guard's safe state first, then every
     device released (a fault and a bug alike)."""
     safe: list[bool] = []
@@ -64,7 +64,7 @@ def test_a_rig_in_a_with_block_is_made_safe_by_the_guard_then_closed_however_the
             gripper.status()
 
 
-def test_ctrl_c_is_an_interruption_with_exit_130(rig) -> None:  # noqa: ANN001
+def test_ctrl_c_is_an_interruption_with_exit_130(rig) -> None:
     with pytest.raises(ActivityInterrupted) as caught:
         with guarded(rig, "rehearsal"):
             raise KeyboardInterrupt
@@ -75,7 +75,7 @@ def test_ctrl_c_is_an_interruption_with_exit_130(rig) -> None:  # noqa: ANN001
 
 @pytest.mark.parametrize(("signum", "cause"), [(signal.SIGTERM, "stopped by SIGTERM"),
                                                (signal.SIGHUP, "stopped by SIGHUP (the terminal closed)")])
-def test_sigterm_and_sighup_stop_the_block_as_ctrl_c_does_and_are_named(rig, signum, cause) -> None:  # noqa: ANN001
+def test_sigterm_and_sighup_stop_the_block_as_ctrl_c_does_and_are_named(rig, signum, cause) -> None:
     with pytest.raises(ActivityInterrupted) as caught:
         with guarded(rig, "rehearsal"):
             os.kill(os.getpid(), signum)
@@ -87,7 +87,7 @@ def test_sigterm_and_sighup_stop_the_block_as_ctrl_c_does_and_are_named(rig, sig
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # and the handler is given back
 
 
-def test_a_stop_error_raised_inside_is_a_cause_like_any_other(rig) -> None:  # noqa: ANN001
+def test_a_stop_error_raised_inside_is_a_cause_like_any_other(rig) -> None:
     """The loop's watchdog raises its own ActivityStopped subclass from inside: it still stops the grippers."""
     with pytest.raises(ActivityStopped) as caught:
         with guarded(rig, "loop"):
@@ -96,7 +96,7 @@ def test_a_stop_error_raised_inside_is_a_cause_like_any_other(rig) -> None:  # n
     assert sent_safe(rig)
 
 
-def test_an_inner_guard_s_error_passes_the_outer_one_unchanged(rig) -> None:  # noqa: ANN001
+def test_an_inner_guard_s_error_passes_the_outer_one_unchanged(rig) -> None:
     outer_stops: list[str] = []
     with pytest.raises(ActivityStopped) as caught:
         with guarded(rig, "outer", on_stop=outer_stops.append), guarded(rig, "inner"):
@@ -105,14 +105,14 @@ def test_an_inner_guard_s_error_passes_the_outer_one_unchanged(rig) -> None:  # 
     assert outer_stops == [] and caught.value.exit_code == GripperFault.exit_code
 
 
-def test_a_bug_leaves_as_itself_after_the_safe_state(rig) -> None:  # noqa: ANN001
+def test_a_bug_leaves_as_itself_after_the_safe_state(rig) -> None:
     with pytest.raises(ZeroDivisionError):
         with guarded(rig, "rehearsal"):
             _ = 1 / 0
     assert sent_safe(rig)
 
 
-def test_safe_at_end_also_after_a_normal_end(rig) -> None:  # noqa: ANN001
+def test_safe_at_end_also_after_a_normal_end(rig) -> None:
     with guarded(rig, "rehearsal"):
         pass
     assert not sent_safe(rig)
@@ -121,7 +121,7 @@ def test_safe_at_end_also_after_a_normal_end(rig) -> None:  # noqa: ANN001
     assert sent_safe(rig)
 
 
-def test_an_activity_runs_in_a_worker_thread(rig) -> None:  # noqa: ANN001
+def test_an_activity_runs_in_a_worker_thread(rig) -> None:
     """Collection, the loop and replay are library calls too (a notebook may run one in a thread): there no stop
     signal can arrive, so the guard installs no handler rather than failing before the activity starts."""
     import threading

@@ -312,7 +312,7 @@ def test_demo_bundle_closes_to_the_contact_target_and_holds() -> None:
 
 
 @pytest.mark.parametrize("change", [{"A_f": np.full(20, 1e200)}, {"dt": 1e300}, {"P": 1e308}], ids=["A_f", "dt", "P"])
-def test_weights_whose_qp_overflows_are_refused_not_planned_with(change) -> None:  # noqa: ANN001
+def test_weights_whose_qp_overflows_are_refused_not_planned_with(change) -> None:
     """Finite but absurd weights would give inf/NaN gains and plans: refused when the MPC is built."""
     bundle = dataclasses.replace(init_weights("two-agent"), source="weights file W.npz", **change)
     with pytest.raises(ConfigError, match=r"^weights file W\.npz: the MPC built from these weights overflows"):

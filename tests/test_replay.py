@@ -333,7 +333,7 @@ def test_a_sensor_fault_mid_replay_puts_the_grippers_in_the_safe_state(dataset: 
     trial = open_dataset(dataset).trial("1")
     rig = build_sim_rig("wood_block", seed=1, safe_state=SafeState.OPEN)
 
-    def unplug(done: int, total: int, frame) -> None:  # noqa: ANN001
+    def unplug(done: int, total: int, frame) -> None:
         if done == 5:
             rig.simulation.sensors[1].stall()
 
@@ -356,7 +356,7 @@ def test_ctrl_c_mid_replay_is_one_line_and_safe(dataset: Path, tmp_path: Path) -
     trial = open_dataset(dataset).trial("1")
     rig = build_sim_rig("wood_block", seed=1, safe_state=SafeState.OPEN)
 
-    def interrupt(done: int, total: int, frame) -> None:  # noqa: ANN001
+    def interrupt(done: int, total: int, frame) -> None:
         if done == 3:
             raise KeyboardInterrupt
 

@@ -561,7 +561,7 @@ def test_the_driver_refuses_an_implausible_calibration_handed_to_it(bench: Bench
 class LyingModel(RecordingModel):
     """A gripper whose status says "at target" at 230 counts (closed) whatever it was asked for."""
 
-    def status(self):  # noqa: ANN201
+    def status(self):
         real = super().status()
         return replace(real, gPO=230) if real.gOBJ == 3 and self.lying else real
 

@@ -47,7 +47,7 @@ def test_a_rehearsal_in_simulation_applies_the_rig_files_limits_and_safe_state(t
         (lambda folder: rig_file(folder, 85.0, model="2F-140"), "2F-140"),
     ],
 )
-def test_a_rig_file_the_simulation_cannot_rehearse_is_one_line(tmp_path: Path, make, needle: str) -> None:  # noqa: ANN001
+def test_a_rig_file_the_simulation_cannot_rehearse_is_one_line(tmp_path: Path, make, needle: str) -> None:
     result = gripkit("collect", "--sim", "--rig", str(make(tmp_path)), "--material", "wood", "--trials", "1",
                      "--out", str(tmp_path / "ds"), "-q")
     assert_one_line_error(result, needle)

@@ -26,47 +26,47 @@ def pack(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def _first_sub(h5) -> tuple[str, object]:  # noqa: ANN001
+def _first_sub(h5) -> tuple[str, object]:
     trial = sorted(h5["trials"])[0]
     sub = sorted(k for k in h5["trials"][trial] if k.startswith("sub_"))[0]
     return f"trials/{trial}/{sub}", h5["trials"][trial][sub]
 
 
-def _replace(group, name: str, **dataset) -> None:  # noqa: ANN001, ANN003
+def _replace(group, name: str, **dataset) -> None:
     del group[name]
     group.create_dataset(name, **dataset)
 
 
-def _no_trials(h5) -> None:  # noqa: ANN001
+def _no_trials(h5) -> None:
     del h5["trials"]
 
 
-def _no_material(h5) -> None:  # noqa: ANN001
+def _no_material(h5) -> None:
     del h5["trials"][sorted(h5["trials"])[0]].attrs["material"]
 
 
-def _garbage_json(h5) -> None:  # noqa: ANN001
+def _garbage_json(h5) -> None:
     h5.attrs["dataset_json"] = "{not json"
 
 
-def _deep_json(h5) -> None:  # noqa: ANN001
+def _deep_json(h5) -> None:
     h5.attrs["dataset_json"] = "[" * 50_000 + "]" * 50_000
 
 
-def _status_a_number(h5) -> None:  # noqa: ANN001
+def _status_a_number(h5) -> None:
     _first_sub(h5)[1].attrs["status"] = 7
 
 
-def _no_images(h5) -> None:  # noqa: ANN001
+def _no_images(h5) -> None:
     del _first_sub(h5)[1]["images_1"]
 
 
-def _targets_of_another_shape(h5) -> None:  # noqa: ANN001
+def _targets_of_another_shape(h5) -> None:
     _, sub = _first_sub(h5)
     _replace(sub, "target_mm", data=np.zeros((3, 2)))
 
 
-def _declared_but_never_written(h5) -> None:  # noqa: ANN001
+def _declared_but_never_written(h5) -> None:
     """A full-size image stack declared, chunked and compressed, with not one chunk stored."""
     _, sub = _first_sub(h5)
     frames = sub["images_1"].shape[0]
@@ -74,7 +74,7 @@ def _declared_but_never_written(h5) -> None:  # noqa: ANN001
              compression="gzip")
 
 
-def _frames_no_sensor_has(h5) -> None:  # noqa: ANN001
+def _frames_no_sensor_has(h5) -> None:
     """40000×40000 frames declared (4.8 GB each): refused from the header, never read."""
     _, sub = _first_sub(h5)
     frames = sub["images_1"].shape[0]
@@ -82,7 +82,7 @@ def _frames_no_sensor_has(h5) -> None:  # noqa: ANN001
              compression="gzip")
 
 
-def _billions_of_frames(h5) -> None:  # noqa: ANN001
+def _billions_of_frames(h5) -> None:
     _, sub = _first_sub(h5)
     _replace(sub, "commanded_opening_mm", shape=(2_000_000_000, 2), dtype=np.float64, chunks=(4096, 2),
              compression="gzip")

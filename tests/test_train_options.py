@@ -118,7 +118,7 @@ def test_training_on_a_difference_needs_every_trials_references(
     assert code == 5 and "trial_002 has no no-contact reference" in one_error_line(err)
 
 
-def _samples(n: int = 6):  # noqa: ANN202
+def _samples(n: int = 6):
     from gripkit.train.samples import SampleSet
 
     rng = np.random.default_rng(1)

@@ -35,16 +35,16 @@ def frames_json(dataset: Path) -> list[dict]:
     return [json.loads(p.read_text()) for p in sorted((dataset / "trial_001").glob("sub_*/frames.json"))]
 
 
-def lines_of(figure, axes_label: str) -> dict:  # noqa: ANN001 - a matplotlib Figure
+def lines_of(figure, axes_label: str) -> dict:
     (ax,) = [ax for ax in figure.axes if ax.get_label() == axes_label]
     return {line.get_label(): line for line in ax.get_lines()}
 
 
-def lines_of_any(figure, axes_label: str) -> bool:  # noqa: ANN001
+def lines_of_any(figure, axes_label: str) -> bool:
     return any(ax.get_label() == axes_label for ax in figure.axes)
 
 
-def finite(values) -> np.ndarray:  # noqa: ANN001
+def finite(values) -> np.ndarray:
     array = np.asarray(values, dtype=float)
     return array[np.isfinite(array)]
 

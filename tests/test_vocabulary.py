@@ -45,7 +45,7 @@ def _options() -> dict[str, list[tuple[str, object, bool, str]]]:
     """Option name: (command, default, hidden, help) for every command and sub-command."""
     found: dict[str, list[tuple[str, object, bool, str]]] = defaultdict(list)
 
-    def walk(command, path: list[str]) -> None:  # noqa: ANN001 - click's command, reached through typer
+    def walk(command, path: list[str]) -> None:
         if hasattr(command, "commands"):
             for name, sub in command.commands.items():
                 walk(sub, [*path, name])

@@ -269,7 +269,7 @@ def test_encoder_input_must_be_what_the_bundle_feeds(tmp_path: Path, valid_array
     assert loaded.image_size == (224, 224)
 
 
-def test_an_encoder_with_external_data_is_refused(tmp_path: Path, valid_arrays, monkeypatch) -> None:  # noqa: ANN001
+def test_an_encoder_with_external_data_is_refused(tmp_path: Path, valid_arrays, monkeypatch) -> None:
     """Weights read from a file in whatever folder gripkit runs in are not the weights in the bundle."""
     monkeypatch.chdir(tmp_path)
     (tmp_path / "encoder.bin").write_bytes(bytes(240))  # present: onnx's checker and onnxruntime would read it

@@ -156,7 +156,7 @@ def test_soft_objects_take_the_squeeze_and_leave_fainter_imprints() -> None:
         assert contact.gel_indentation_mm < 0.1 * closure
         assert contact.object_compression_mm > 0.9 * closure
 
-    def pressed(name: str, force_n: float):  # noqa: ANN202 - a ContactState
+    def pressed(name: str, force_n: float):
         obj = get_object(name)
         closure_mm = ContactModel(obj, default_gel()).closure_mm(force_n)
         world, _ = held_world(obj, obj.width_mm - closure_mm, obj.width_mm - closure_mm)
@@ -164,7 +164,7 @@ def test_soft_objects_take_the_squeeze_and_leave_fainter_imprints() -> None:
         assert contact.normal_force_n == pytest.approx(force_n)
         return contact
 
-    def steepest(contact) -> float:  # noqa: ANN001 - the gel's slope at a line contact's patch edge
+    def steepest(contact) -> float:
         return 2 * contact.gel_indentation_mm * (1 - contact.imprint_edge_fraction) / contact.imprint_half_width_mm
 
     pipe, banana = pressed("pvc_pipe", 1.0), pressed("banana", 1.0)  # R 16.7 and 18 mm, rigid and softer than the gel

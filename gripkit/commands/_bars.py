@@ -17,7 +17,7 @@ DESCRIPTION_MAX = 24
 the bar keeps about 30 of 80 columns."""
 
 
-def bar_progress(*, transient: bool = False) -> Any:  # noqa: ANN401 - rich.progress.Progress, lazily
+def bar_progress(*, transient: bool = False) -> Any:
     """A rich `Progress` on stderr with gripkit's columns (description, bar, n of N, elapsed, ETA), and a status
     line under the bars (`progress.status = "..."`). Anything that changes per frame goes on that line, never in
     a column: a wide column squeezed the bars to four characters on an 80-column terminal."""

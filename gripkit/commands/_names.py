@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import Any
 
 _log = logging.getLogger(__name__)
 
@@ -32,7 +33,7 @@ def object_names(text: str, catalog: Path | None = None) -> str:
     return ",".join(object_name(n.strip(), catalog) if n.strip() else n for n in text.split(","))
 
 
-def renamed(old: str, new: str, old_value, value, why: str):  # noqa: ANN001, ANN201 - any option's type
+def renamed(old: str, new: str, old_value: Any, value: Any, why: str) -> Any:
     """An option's old spelling, kept one release as a hidden alias: its value if given, with a warning."""
     if old_value is None:
         return value

@@ -16,7 +16,7 @@ from gripkit.rig.config import SLAVE_ID as SLAVE_ID
 from gripkit.sim.latency import MAX_LATENCY_S
 
 
-def Span(  # noqa: N802 - a range is a spec without a name: `gripkit.params.Param`
+def Span(
     low: float, high: float, unit: str = "", *, low_open: bool = False, integer: bool = False,
 ) -> Param:
     """An allowed range: `low`..`high`, `low` itself excluded when `low_open`; `integer` refuses fractions."""

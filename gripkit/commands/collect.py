@@ -5,10 +5,15 @@ from __future__ import annotations
 import logging
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from gripkit.commands.view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
+
+if TYPE_CHECKING:
+    from gripkit.collect.session import CollectionRequest, Review
+    from gripkit.dataset.protocol import MaterialPreset
 
 
 def register(app: typer.Typer) -> None:
@@ -139,7 +144,7 @@ class _Operator:
         self.status = status
         self.terminal = TerminalReview(pause=status.paused)
 
-    def verdict(self, trial: str):  # noqa: ANN201 - gripkit.collect.session.Review
+    def verdict(self, trial: str) -> Review:
         from gripkit.collect.session import Verdict
 
         said = self.terminal.verdict(trial)
@@ -159,7 +164,7 @@ def _both(first, second):  # noqa: ANN001, ANN202
     return progress
 
 
-def _ask_measurements(request, preset):
+def _ask_measurements(request: CollectionRequest, preset: MaterialPreset) -> CollectionRequest:
     """On a real rig the two widths are measured by hand for each setup: ask, offering the preset."""
     from dataclasses import replace
 

@@ -176,9 +176,12 @@ def run_controller(
         raise typer.Exit(int(code))
 
 
-def _run_simulated(kind, weights, bundle, sim_object, *, seed, vary, catalog, hold_s, grasp_timeout_s,  # noqa: ANN001, ANN202
-                   start_width_mm, approach_speed_mm_s, frame_latency_ms, plan_box, realtime, log, meta, progress,
-                   view_target, rate_hz):
+def _run_simulated(
+    kind: ControllerKind, weights: Path | None, bundle: Any, sim_object: str, *, seed: int, vary: str,
+    catalog: Path | None, hold_s: float, grasp_timeout_s: float, start_width_mm: float | None,
+    approach_speed_mm_s: float, frame_latency_ms: float, plan_box: bool, realtime: bool, log: Path | None,
+    meta: dict[str, Any], progress: Any, view_target: Any, rate_hz: float | None,
+) -> Any:
     """One evaluation run of the object (the world's verdict), with this command's log, progress and live view."""
     from gripkit.commands.view import work_display
     from gripkit.evaluate.runs import RunHooks, RunSpec, run_judged

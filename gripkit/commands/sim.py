@@ -11,8 +11,13 @@ import signal
 import sys
 import threading
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import typer
+
+if TYPE_CHECKING:
+    from gripkit.clock import Clock
+    from gripkit.sim.gripper_model import GripperModel
 
 sim_app = typer.Typer(help="Run simulated devices that the real drivers can talk to.", no_args_is_help=True)
 
@@ -93,7 +98,7 @@ def sim_gripper(
             signal.signal(sig, handler)
 
 
-def _catalog_jaw(object_name: str, model, clock):
+def _catalog_jaw(object_name: str, model: GripperModel, clock: Clock) -> Any:
     """A catalog object in the world, held at its other end by a partner gripper 1 mm into it, so this
     gripper feels the object's real contact mechanics (gel and object in series)."""
     from gripkit.sim.catalog import get_object

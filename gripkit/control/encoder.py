@@ -147,7 +147,7 @@ class TactileEncoder:
         options.log_severity_level = 3
         try:
             self._session = ort.InferenceSession(onnx_model, options, providers=execution_providers())
-        except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own untyped errors
+        except Exception as exc:
             raise ConfigError(f"{source}: the encoder cannot be loaded by onnxruntime ({one_line(exc)})") from exc
         self.provider: str = self._session.get_providers()[0]
         self._input = self._session.get_inputs()[0].name
@@ -248,7 +248,7 @@ class TactileEncoder:
         try:
             (out,) = self._session.run([self._output], {self._input: batch})
             return np.asarray(out, dtype=np.float64)
-        except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own untyped errors
+        except Exception as exc:
             raise ConfigError(
                 f"{self.source}: the encoder fails on {batch.shape[0]} frame(s) of shape {batch.shape[1:]} "
                 f"({one_line(exc)})"

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from gripkit.dataset.protocol import EMPTY_MATERIAL
-from gripkit.dataset.target_rule import DEFAULT_MARGIN_COUNTS, MAX_MARGIN_COUNTS, TargetRule  # noqa: F401 - read from here too
+from gripkit.dataset.target_rule import DEFAULT_MARGIN_COUNTS, MAX_MARGIN_COUNTS, TargetRule
 from gripkit.errors import UsageError
 
 SLIP_TOLERANCE_MM = 0.05

@@ -41,7 +41,9 @@ from gripkit.errors import DataError, GripkitError
 class SubTrial:
     """One sub-trial folder as read back: its frames.json (or the journal of one a kill left behind)."""
 
-    def __init__(self, trial: Trial, path: Path, recorded: tuple[dict[str, Any], list[FrameRecord]] | None = None):
+    def __init__(
+        self, trial: Trial, path: Path, recorded: tuple[dict[str, Any], list[FrameRecord]] | None = None
+    ) -> None:
         self.trial = trial
         self.path = path
         self.folder = path.name

@@ -118,7 +118,7 @@ DECIDE_EVERY_TICKS = 5
 """How often (in controller ticks) the recorder asks the judge whether the hold has already succeeded."""
 
 
-class _Decided(Exception):  # noqa: N818 - not an error: the run's outcome is settled
+class _Decided(Exception):
     """Raised from the tick hook once nothing later can change the verdict: the world has dropped or damaged the
     object (neither can be undone), or has held it stably for the whole hold. The loop stops there (grippers put
     in the safe state) instead of running out its own hold or grasp time-out."""

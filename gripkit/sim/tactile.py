@@ -115,7 +115,7 @@ class TactileRenderer:
         *,
         frame_size: tuple[int, int] = REFERENCE_SIZE,
         seed: int | None = None,
-        effects: RenderEffects = RenderEffects(),  # noqa: B008 - frozen dataclass, immutable default
+        effects: RenderEffects = RenderEffects(),
         gel: GelSpec | None = None,
     ) -> None:
         width, height = int(frame_size[0]), int(frame_size[1])

@@ -172,7 +172,7 @@ def load_frozen(name: str, path: Path) -> Frozen:
     model = spec(name).build()
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - torch.load raises many types for a bad file
+    except Exception as exc:
         raise ConfigError(f"backbone weights {path}: cannot be read as a torch checkpoint ({one_line(exc)})") from exc
     if isinstance(state, dict) and isinstance(state.get("state_dict"), dict):
         state = state["state_dict"]

@@ -99,7 +99,7 @@ Progress = Callable[[str, dict[str, Any]], None]
 epochs, elapsed_s)."""
 
 
-def _quiet(event: str, fields: dict[str, Any]) -> None:  # noqa: ARG001
+def _quiet(event: str, fields: dict[str, Any]) -> None:
     return None
 
 

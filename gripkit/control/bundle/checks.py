@@ -169,7 +169,7 @@ def parse_encoder(onnx_bytes: bytes, where: str) -> Any:
         external = next((t.name for t in _tensors(model.graph) if t.data_location == onnx.TensorProto.EXTERNAL), None)
         if external is None:
             onnx.checker.check_model(model)
-    except Exception as exc:  # noqa: BLE001 - onnx raises several unrelated types for a bad model
+    except Exception as exc:
         raise ConfigError(f"{where}: array 'encoder_onnx' is not a valid ONNX model ({one_line(exc)[:200]})") from exc
     if external is not None:  # onnxruntime would read it from a file in whatever folder gripkit runs in
         raise ConfigError(

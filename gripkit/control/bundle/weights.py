@@ -81,7 +81,7 @@ def _read_member(archive: np.lib.npyio.NpzFile, name: str, where: str) -> np.nda
         if "pickle" in str(exc):  # numpy refuses object arrays when allow_pickle=False
             raise ConfigError(f"{where}: array '{name}' holds Python objects (pickle is refused)") from exc
         raise ConfigError(f"{where}: array '{name}' cannot be read ({one_line(exc)})") from exc
-    except Exception as exc:  # noqa: BLE001 - zip, zlib and the .npy header parser raise unrelated types
+    except Exception as exc:
         raise ConfigError(f"{where}: array '{name}' cannot be read ({one_line(exc)})") from exc
     if not isinstance(arr, np.ndarray):  # numpy hands back the raw bytes of a member that is not .npy
         raise ConfigError(f"{where}: member '{name}' is not a .npy array")
