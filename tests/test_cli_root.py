@@ -55,3 +55,17 @@ def test_printable_line_keeps_text_and_escapes_the_rest() -> None:
 
     assert printable_line("Grifftest: Öffnung 12,5 mm  \n ok") == "Grifftest: Öffnung 12,5 mm ok"
     assert printable_line("a\x00b\x7fc\x9bd") == "a\\x00b\\x7fc\\x9bd"
+
+
+def test_help_loads_nothing_heavy() -> None:
+    """`gripkit --help` stays light: a package face that loads its whole package (the dataset's did, through the
+    target rule's names the train options read) brings numpy and the writer into every `--help`."""
+    code = (
+        "import atexit, sys\n"
+        "heavy = ('numpy', 'onnxruntime', 'osqp', 'torch', 'h5py', 'cv2', 'gripkit.dataset.writer')\n"
+        "atexit.register(lambda: print('loaded:', sorted(m for m in heavy if m in sys.modules)))\n"
+        "from gripkit.cli import main\n"
+        "main(['--help'])\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.stdout.strip().splitlines()[-1] == "loaded: []", proc.stdout[-500:] + proc.stderr[-500:]

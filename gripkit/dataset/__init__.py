@@ -20,55 +20,44 @@ fields of each JSON file are set by its record in `records`.
     validate/          the dataset checked as a whole
 """
 
-from gripkit.dataset.frame_record import FrameRecord, frame_file_name
-from gripkit.dataset.fsio import fsync_dir, read_json, read_json_object, write_atomic, write_json_atomic
-from gripkit.dataset.journal import read_journal
-from gripkit.dataset.labels import SLIP_TOLERANCE_MM, expected_slip
-from gripkit.dataset.names import (
-    COMPLETE_SUB,
-    DATASET_FILE,
-    DISCARDED,
-    FORMAT,
-    FRAMES_FILE,
-    INTERRUPTED_SUB,
-    JOURNAL_FILE,
-    LOCK_FILE,
-    MAX_PAIRS,
-    MIN_OPENING_STEPS,
-    PARTIAL_SUB,
-    PARTIAL_TRIAL,
-    READABLE_VERSIONS,
-    RECORDED_AGENTS,
-    TRIAL_FILE,
-    TRIAL_NAME,
-    TRIAL_STATUSES,
-    VERSION,
-    SubTrialKind,
-    SubTrialStatus,
-    TrialStatus,
-    complete_folder_name,
-    interrupted_folder_name,
-    partial_folder_name,
-    reference_file_name,
-    trial_folder_name,
-)
-from gripkit.dataset.opening import open_dataset
-from gripkit.dataset.png import encode_png, load_png
-from gripkit.dataset.reader import Dataset, SubTrial, Trial, labels_note
-from gripkit.dataset.records import IndexEntry, SubTrialEntry, SubTrialHeader, SubTrialRecord, Timestamp, TrialRecord
-from gripkit.dataset.rigcheck import rig_difference
-from gripkit.dataset.trial_writer import SubTrialWriter, TrialWriter
-from gripkit.dataset.writer import DatasetWriter, check_destination
+from __future__ import annotations
 
-__all__ = [
-    "COMPLETE_SUB", "DATASET_FILE", "DISCARDED", "FORMAT", "FRAMES_FILE", "INTERRUPTED_SUB", "JOURNAL_FILE",
-    "LOCK_FILE", "MAX_PAIRS", "MIN_OPENING_STEPS", "PARTIAL_SUB", "PARTIAL_TRIAL", "READABLE_VERSIONS",
-    "RECORDED_AGENTS",
-    "SLIP_TOLERANCE_MM", "TRIAL_FILE", "TRIAL_NAME", "TRIAL_STATUSES", "VERSION", "Dataset", "DatasetWriter",
-    "FrameRecord", "IndexEntry", "SubTrial", "SubTrialEntry", "SubTrialHeader", "SubTrialRecord", "SubTrialWriter",
-    "SubTrialKind", "SubTrialStatus", "TrialStatus",
-    "Timestamp", "Trial", "TrialRecord", "TrialWriter", "check_destination", "complete_folder_name", "encode_png",
-    "expected_slip", "frame_file_name", "fsync_dir", "interrupted_folder_name", "labels_note", "load_png",
-    "open_dataset", "partial_folder_name", "read_journal", "read_json", "read_json_object", "reference_file_name",
-    "rig_difference", "trial_folder_name", "write_atomic", "write_json_atomic",
-]
+import importlib
+from typing import Any
+
+_HOMES = {
+    **dict.fromkeys(("FrameRecord", "frame_file_name"), "frame_record"),
+    **dict.fromkeys(("fsync_dir", "read_json", "read_json_object", "write_atomic", "write_json_atomic"), "fsio"),
+    **dict.fromkeys(("read_journal",), "journal"),
+    **dict.fromkeys(("SLIP_TOLERANCE_MM", "expected_slip"), "labels"),
+    **dict.fromkeys((
+        "COMPLETE_SUB", "DATASET_FILE", "DISCARDED", "FORMAT", "FRAMES_FILE", "INTERRUPTED_SUB", "JOURNAL_FILE",
+        "LOCK_FILE", "MAX_PAIRS", "MIN_OPENING_STEPS", "PARTIAL_SUB", "PARTIAL_TRIAL", "READABLE_VERSIONS",
+        "RECORDED_AGENTS", "SubTrialKind", "SubTrialStatus", "TRIAL_FILE", "TRIAL_NAME", "TRIAL_STATUSES",
+        "TrialStatus", "VERSION", "complete_folder_name", "interrupted_folder_name", "partial_folder_name",
+        "reference_file_name", "trial_folder_name",
+    ), "names"),
+    **dict.fromkeys(("open_dataset",), "opening"),
+    **dict.fromkeys(("encode_png", "load_png"), "png"),
+    **dict.fromkeys(("Dataset", "SubTrial", "Trial", "labels_note"), "reader"),
+    **dict.fromkeys((
+        "IndexEntry", "SubTrialEntry", "SubTrialHeader", "SubTrialRecord", "Timestamp", "TrialRecord",
+    ), "records"),
+    **dict.fromkeys(("rig_difference",), "rigcheck"),
+    **dict.fromkeys(("SubTrialWriter", "TrialWriter"), "trial_writer"),
+    **dict.fromkeys(("DatasetWriter", "check_destination"), "writer"),
+}
+"""Each name the package offers, and the module that defines it: they load on first use, so that a light
+module of the format (the target rule's names, which `--help` reads) does not load numpy and the writer."""
+
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'gripkit.dataset' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"gripkit.dataset.{home}"), name)
+    globals()[name] = value
+    return value
+
