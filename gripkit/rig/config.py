@@ -37,7 +37,7 @@ from typing import Any
 from gripkit.drivers.agents import AGENTS, agent_index, rig_file_section
 from gripkit.drivers.base import GripperLimits, SafeState
 from gripkit.drivers.endpoints import Endpoint, serial_endpoint, tcp_endpoints
-from gripkit.drivers.robotiq.codec import DEFAULT_SLAVE_ID, PROFILES, SLAVE_ID_HIGH, SLAVE_ID_LOW
+from gripkit.drivers.robotiq.codec import DEFAULT_SLAVE_ID, PROFILES, SLAVE_ID_HIGH, SLAVE_ID_LOW, default_limits
 from gripkit.errors import ConfigError, LimitError
 from gripkit.files.safe_read import MIB, FileKind, load_toml, read_text
 from gripkit.params import Param, unknown_key
@@ -115,16 +115,6 @@ class RigConfig:
     sensors: tuple[SensorConfig, SensorConfig]
     lift: LiftConfig = field(default_factory=LiftConfig)
     """How this rig lifts the held object before the sub-trials (`gripkit.rig.lift`)."""
-
-
-def default_limits(model: str) -> GripperLimits:
-    """Conservative limits for a model: full stroke, a third of the top speed, half force."""
-    return GripperLimits(
-        min_opening_mm=0.0,
-        max_opening_mm=PROFILES[model].stroke_mm,
-        max_speed_mm_s=PROFILES[model].max_speed_mm_s / 3,
-        max_force_pct=50.0,
-    )
 
 
 RIG_FILE = FileKind("a rig file", MIB, ConfigError)

@@ -15,9 +15,9 @@ from typing import TYPE_CHECKING, Any
 from gripkit.clock import Clock, PacedClock, SimClock
 from gripkit.drivers.agents import AGENTS, agent_index, gripper_name
 from gripkit.drivers.base import GripperLimits, Rig, SafeState
+from gripkit.drivers.robotiq.codec import default_limits
 from gripkit.drivers.robotiq.driver import RobotiqGripper, TcpAddress
 from gripkit.errors import UsageError
-from gripkit.rig.config import default_limits
 from gripkit.sim.catalog import get_object
 from gripkit.sim.gripper_model import GripperModel
 from gripkit.sim.robotiq_emulator import RobotiqEmulator

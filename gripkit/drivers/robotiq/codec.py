@@ -398,3 +398,13 @@ def rfr_to_force_n(rfr: int, profile: ModelProfile) -> float:
 def _check_byte(name: str, value: int) -> None:
     if not 0 <= value <= 255:
         raise ValueError(f"{name} must be a byte 0..255, got {value}")
+
+
+def default_limits(model: str) -> GripperLimits:
+    """Conservative limits for a model: full stroke, a third of the top speed, half force."""
+    return GripperLimits(
+        min_opening_mm=0.0,
+        max_opening_mm=PROFILES[model].stroke_mm,
+        max_speed_mm_s=PROFILES[model].max_speed_mm_s / 3,
+        max_force_pct=50.0,
+    )
