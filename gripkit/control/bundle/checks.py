@@ -151,7 +151,7 @@ def encoder_output_size(onnx_bytes: bytes, where: str, *, image_size: tuple[int,
 
     With `image_size`, a fixed H or W of the model must be that (height, width): the runtime resizes every
     frame to it, so a model made for another size would fail on the first frame. The graph itself must be one
-    the runtime may build (`bundle_graph.check_graph`: operators, tensor data, computed sizes).
+    the runtime may build (`graph.check_graph`: operators, tensor data, computed sizes).
     """
     model = parse_encoder(onnx_bytes, where)
     _check_io(model, where, image_size)

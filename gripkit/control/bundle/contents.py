@@ -1,5 +1,5 @@
 """The weights bundle in memory: its fields, the names of the arrays a weights file holds, and the runtime's size
-limits. Loading and saving are `weights.py`'s, the value checks `bundle_checks.py`'s; both read these names here.
+limits. Loading and saving are `weights.py`'s, the value checks `checks.py`'s; both read these names here.
 """
 
 from __future__ import annotations

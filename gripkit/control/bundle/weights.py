@@ -20,7 +20,7 @@ file and the array. Arrays (M = embedding size, N = horizon):
 | encoder_input | str | () | optional: "difference" when the encoder takes the frame minus the sensor's |
 | | | | no-contact reference; absent (= "frame") otherwise |
 
-The bundle in memory and these names are `bundle.py`'s, the value checks `bundle_checks.py`'s, and the
+The bundle in memory and these names are `contents.py`'s, the value checks `checks.py`'s, and the
 untrained demo bundle `demo_weights.init_weights`.
 """
 

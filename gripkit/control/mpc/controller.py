@@ -10,7 +10,7 @@ Two solve paths that agree:
   weights is computed once in `TactileMPC.__init__`; a plan is then one small product per call. The
   embedding enters the QP only through z = Dᵀ·Q_ff·f (one number per agent, D holding the columns of how
   each agent's velocity moves the embeddings), so the per-call work is `[z, v, p] @ W` with W of shape
-  (3·agents, 3·agents·N) — exact, not an approximation (see `mpc_gains.compact_gains`).
+  (3·agents, 3·agents·N) — exact, not an approximation (see `gains.compact_gains`).
 * **OSQP** — box bounds on acceleration, velocity and opening (the gripper's stroke and the sensor's safe
   minimum), warm-started, updating only q, l and u per tick. `plan(..., bounded=True)` uses it only for
   the samples whose closed-form plan breaks a bound, so the closed form is used whenever no bound is
@@ -18,7 +18,7 @@ Two solve paths that agree:
   job of OSQP's own "polishing", which in OSQP 1.x prints to stdout when it finds no active bound), so
   both paths agree to rounding where they meet.
 
-The formulation is `mpc_gains.py`'s, the bounded solve `mpc_qp.py`'s, the bounds `mpc_bounds.py`'s.
+The formulation is `gains.py`'s, the bounded solve `qp.py`'s, the bounds `bounds.py`'s.
 
 Plans are returned as the N predicted openings p_1..p_N of each agent; the first is the command.
 """

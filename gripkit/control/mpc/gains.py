@@ -1,7 +1,7 @@
 """The MPC's formulation, computed once per weights: the joint model, the condensed QP and the compact gains.
 
 The embedding enters the QP only through z = Dᵀ·Q_ff·f (one number per agent), so a plan is `[z, v, p] @ W`;
-`compact_gains` derives W and everything the bounded solve needs (`mpc_qp.py`) from the weights alone.
+`compact_gains` derives W and everything the bounded solve needs (`qp.py`) from the weights alone.
 """
 
 from __future__ import annotations

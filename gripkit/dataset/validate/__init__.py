@@ -5,8 +5,8 @@ data (a Ctrl-C, a fault, a full disk, a killed run's leftovers) is reported as a
 written by a killed collection validates clean.
 
 This module checks the dataset as a whole (dataset.json, the root's entries, the trial index, the alternation of
-the first active agent); one trial is `validate_trial`'s, one sub-trial `validate_sub_trial`'s, the images
-`validate_images`', the contact check `validate_contact`'s; the findings and shared facts live in `validate_state`.
+the first active agent); one trial is `trial`'s, one sub-trial `sub_trial`'s, the images `images`',
+the contact check `contact`'s; the findings and shared facts live in `state`.
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def _run(ctx: Checking) -> Report:
 
 
 def _check_contact(ctx: Checking) -> None:
-    """What the sensors saw in the complete sub-trials (`validate_contact`): dead, blinded, stalled or moved
+    """What the sensors saw in the complete sub-trials (`contact`): dead, blinded, stalled or moved
     views, and grippers that held nothing. An import has no reference frames to check against."""
     if ctx.imported:
         return

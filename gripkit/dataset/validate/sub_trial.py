@@ -1,5 +1,5 @@
 """One sub-trial folder: its frames.json (or a killed run's journal), each frame's files, slip flags and clocks,
-and its labels by the rule of its format version (`validate_targets`)."""
+and its labels by the rule of its format version (`targets`)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """The GelSight Mini reader: a latest-frame `TactileSensor` on a camera's raw frames.
 
-The reader opens the stream node by its stable /dev/v4l/by-id path (`gelsight_discovery`), keeps only the newest
-frame in a background thread (no backlog, so no lag), decodes it the SDK's way (`gelsight_decode`) and stamps it
+The reader opens the stream node by its stable /dev/v4l/by-id path (`discovery`), keeps only the newest
+frame in a background thread (no backlog, so no lag), decodes it the SDK's way (`decode`) and stamps it
 with an injected clock. A sensor that stops delivering or is unplugged raises `SensorError` naming its serial
 instead of hanging or returning None.
 """

@@ -12,7 +12,7 @@ What it does carefully (after Robotiq's own SDK and the manuals):
   It never opens.
 - Every exchange has a bounded number of attempts; three failed exchanges in a row mark the link faulted
   (`link_state`), and the next exchange reopens the transport. One good exchange makes it operational again
-  (`robotiq_link.py`; the transports and why one failed to open are in `robotiq_transport.py`).
+  (`link.py`; the transports and why one failed to open are in `transport.py`).
 - All waiting goes through the injected clock, so a `SimClock` runs activation and motion faster than
   real time.
 
