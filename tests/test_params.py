@@ -230,3 +230,59 @@ def test_loop_options_are_the_loop_settings_specs(command: str, flags: dict[str,
     assert _numbers.HOLD_S.describe() == loop["duration_s"].describe()
     assert _numbers.LOOP_RATE_HZ.describe() == loop["rate_hz"].describe()
     assert _numbers.WAIT_S.describe() == loop["grasp_timeout_s"].describe()
+
+
+def _spec(where: str) -> Param:
+    """The spec `module:Group:field` names (imported here: the test module stays light to collect)."""
+    import importlib
+
+    from gripkit.params import spec_of
+
+    module, group, name = where.split(":")
+    return spec_of(getattr(importlib.import_module(module), group), name)
+
+
+EVALUATE = "gripkit.evaluate.plan:Settings:"
+BUILT_FROM_SPECS = [
+    # (command, flag, spec, what the command's help puts first, the option's default when not the spec's)
+    ("evaluate", "--runs", EVALUATE + "runs", "", None),
+    ("evaluate", "--seed", EVALUATE + "seed", "", None),
+    ("evaluate", "--jobs", EVALUATE + "jobs", "", None),
+    ("evaluate", "--hold", EVALUATE + "hold_s", "", None),
+    ("evaluate", "--grasp-timeout", EVALUATE + "grasp_timeout_s", "", None),
+    ("evaluate", "--frame-latency-ms", EVALUATE + "frame_latency_ms", "", None),
+    ("run-controller", "--frame-latency-ms", EVALUATE + "frame_latency_ms", "With --sim: ", None),
+]
+
+
+@pytest.mark.parametrize(("command", "flag", "where", "lead", "given"), BUILT_FROM_SPECS,
+                         ids=[f"{c} {f}" for c, f, *_ in BUILT_FROM_SPECS])
+def test_each_converted_option_is_its_spec(command: str, flag: str, where: str, lead: str, given: object) -> None:
+    """The built option's default and help (text, range, unit, shown default) are the spec's, word for word."""
+    from gripkit.cli import app
+
+    spec = _spec(where)
+    built = typer.main.get_command(app).commands[command]  # type: ignore[attr-defined]
+    got = {opt: p for p in _options(built).values() for opt in p.opts}[flag]  # type: ignore[attr-defined]
+    text = spec.option_help()
+    assert got.help == (lead + text[:1].lower() + text[1:] if lead else text)
+    assert got.default == (spec.default if given is None else given)
+    assert f"({spec.describe()})" in got.help or spec.kind in (bool, str)
+
+
+def test_evaluate_settings_are_checked_and_name_their_flags() -> None:
+    """`Settings` takes its defaults from the specs its options are built from, and a refused value names the
+    option (a library caller, like benches/bench_table3.py, is checked as the command line is)."""
+    from gripkit.evaluate.defaults import JOBS, RUNS, SEED
+    from gripkit.evaluate.plan import Settings
+    from gripkit.sim.latency import FRAME_LATENCY_MS
+
+    settings = Settings(objects=("banana",), controllers=(), parts=frozenset(), weights={})
+    assert (settings.runs, settings.seed, settings.jobs, settings.frame_latency_ms) == (
+        RUNS.default, SEED.default, JOBS.default, FRAME_LATENCY_MS.default)
+    for change, words in (({"runs": 0}, "--runs must be a whole number in 1..1000, got 0"),
+                          ({"hold_s": 0.0}, "--hold must be a number > 0 and <= 86400 s, got 0.0"),
+                          ({"frame_latency_ms": 401.0}, "--frame-latency-ms must be a number in 0..400 ms, got 401.0")):
+        with pytest.raises(UsageError) as caught:
+            Settings(objects=("banana",), controllers=(), parts=frozenset(), weights={}, **change)
+        assert str(caught.value) == words

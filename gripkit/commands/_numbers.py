@@ -10,10 +10,13 @@ from __future__ import annotations
 
 from gripkit.control.defaults import HOLD, LOOP_RATE, MAX_WAIT_S
 from gripkit.drivers.robotiq.codec import PROFILES
+from gripkit.evaluate.defaults import JOBS as JOBS
+from gripkit.evaluate.defaults import RUNS as RUNS
+from gripkit.evaluate.defaults import SEED as EVALUATE_SEED
 from gripkit.params import Param, check_flag
 from gripkit.rig.config import BAUD as BAUD
 from gripkit.rig.config import SLAVE_ID as SLAVE_ID
-from gripkit.sim.latency import MAX_LATENCY_S
+from gripkit.sim.latency import FRAME_LATENCY_MS as FRAME_LATENCY_MS
 
 
 def Span(
@@ -31,8 +34,8 @@ def check_range(
     check_flag(Span(low, high, unit, low_open=low_open, integer=integer), value, option)
 
 
-SEED = Span(0, 2**32 - 1, integer=True)
-"""numpy's seeds: non-negative and 32-bit."""
+SEED = Span(EVALUATE_SEED.low, EVALUATE_SEED.high, integer=True)
+"""numpy's seeds: non-negative and 32-bit (declared with evaluate's base seed)."""
 WAIT_S = Span(0, MAX_WAIT_S, "s", low_open=True)
 """A wait for activation, motion or a grasp: a positive time of at most ten minutes."""
 TCP_PORT = Span(0, 65535, integer=True)
@@ -42,13 +45,7 @@ STIFFNESS_N_MM = Span(0, 10_000, "N/mm", low_open=True)
 """From foam (0.1 N/mm) to wood and steel parts (10^4 N/mm is far stiffer than the gel in series with it)."""
 TRIALS = Span(1, 10_000, integer=True)
 LOOP_RATE_HZ = LOOP_RATE
-FRAME_LATENCY_MS = Span(0, MAX_LATENCY_S * 1000.0, "ms")
-"""The simulated sensors' frame latency (`gripkit.sim.latency`)."""
 HOLD_S = HOLD
-RUNS = Span(1, 1000, integer=True)
-"""Evaluation runs per object and controller (the paper: 10); every run's spec is built before the first."""
-JOBS = Span(1, 256, integer=True)
-"""Worker processes of an evaluation."""
 SPEED_MM_S = Span(0, max(profile.max_speed_mm_s for profile in PROFILES.values()), "mm/s")
 """A finger speed any supported model can do (0 where an option means "off"); a rig's own limit follows."""
 

@@ -27,6 +27,7 @@ import typer
 from gripkit import params
 from gripkit.commands.view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
 from gripkit.control.defaults import APPROACH_SPEED, GRASP_TIMEOUT, HOLD, LOOP_RATE, ControllerKind
+from gripkit.sim.latency import FRAME_LATENCY_MS
 
 if TYPE_CHECKING:
 
@@ -78,10 +79,7 @@ def run_controller(
         None, "--realtime/--no-realtime", help="With --sim: pace the simulation to the wall clock (the same run, "
         "watchable). Default: on when a live viewer shows the run (--display, --display-connect).", show_default=False,
     ),
-    frame_latency_ms: float = typer.Option(
-        0.0, "--frame-latency-ms",
-        help="With --sim: each sensor frame reaches the controller this long after exposure (ms).",
-    ),
+    frame_latency_ms: float = params.option(FRAME_LATENCY_MS, lead="With --sim: "),
     grasp_timeout: float = params.option(GRASP_TIMEOUT, "--grasp-timeout"),
     rate: float | None = params.option(LOOP_RATE, "--rate", lead="Baselines only: "),
     display: bool = typer.Option(False, "--display", help=DISPLAY_HELP),
@@ -89,7 +87,7 @@ def run_controller(
     display_connect: str | None = typer.Option(None, "--display-connect", help=DISPLAY_CONNECT_HELP),
 ) -> None:
     """Grasp with a controller, hold for --hold and report success, time to grasp and tick statistics."""
-    from gripkit.commands._numbers import FRAME_LATENCY_MS, HOLD_S, LOOP_RATE_HZ, SEED, WAIT_S, WIDTH_MM, check
+    from gripkit.commands._numbers import HOLD_S, LOOP_RATE_HZ, SEED, WAIT_S, WIDTH_MM, check
     from gripkit.commands._outputs import check_output_file
     from gripkit.commands.view import display_target, work_display
     from gripkit.control.loop import LoopSettings, run_closed_loop

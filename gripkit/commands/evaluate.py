@@ -7,7 +7,6 @@ starts; Ctrl-C keeps and writes what finished, then exits 130.
 from __future__ import annotations
 
 import importlib.util
-import os
 import time
 from pathlib import Path
 
@@ -15,7 +14,8 @@ import typer
 
 from gripkit import params
 from gripkit.control.defaults import CONTROLLERS, GRASP_TIMEOUT, HOLD
-from gripkit.evaluate.defaults import DEFAULT_OBJECTS
+from gripkit.evaluate.defaults import DEFAULT_OBJECTS, JOBS, RUNS, SEED
+from gripkit.sim.latency import FRAME_LATENCY_MS
 
 DEFAULT_OBJECT_LIST = ",".join(DEFAULT_OBJECTS)
 DEFAULT_CONTROLLER_LIST = ",".join(CONTROLLERS)
@@ -32,19 +32,18 @@ def evaluate(
     objects: str = typer.Option(DEFAULT_OBJECT_LIST, "--objects", help="Catalog objects, comma-separated (default: "
                                 "the paper's five test objects)."),
     controllers: str = typer.Option(DEFAULT_CONTROLLER_LIST, "--controllers", help="Controllers, comma-separated."),
-    runs: int = typer.Option(10, "--runs", help="Runs per object and controller."),
+    runs: int = params.option(RUNS),
     weights: Path | None = typer.Option(None, "--weights", "-w", help="Two-agent weights for two-agent (default: "
                                         "the shipped demo weights, trained on simulated frames)."),
     single_weights: Path | None = typer.Option(None, "--single-weights", help="Single-agent weights for single "
                                                "(default: the shipped demo weights)."),
-    seed: int = typer.Option(0, "--seed", help="Base seed: run k of an object draws the same for every controller."),
-    jobs: int = typer.Option(os.cpu_count() or 1, "--jobs", "-j", help="Runs in parallel (worker processes)."),
+    seed: int = params.option(SEED),
+    jobs: int = params.option(JOBS, "--jobs", "-j"),
     vary: str = typer.Option("all", "--vary", help="What each run varies: all, none, or some of object, grasp, "
                              "start, sensors (comma-separated)."),
     hold: float = params.option(HOLD, "--hold"),
     grasp_timeout: float = params.option(GRASP_TIMEOUT, "--grasp-timeout"),
-    frame_latency_ms: float = typer.Option(0.0, "--frame-latency-ms", help="Frames reach the controller this long "
-                                           "after exposure (ms; 0: at once)."),
+    frame_latency_ms: float = params.option(FRAME_LATENCY_MS),
     markdown_file: Path | None = typer.Option(None, "--markdown", help="Also write the tables as markdown here."),
     traces_file: Path | None = typer.Option(None, "--traces", help="Write both grippers' opening traces per object "
                                             "(the paper's Fig. 4) as a PNG here."),
@@ -58,18 +57,23 @@ def evaluate(
     force: bool = typer.Option(False, "--force", help="Overwrite existing --markdown / --traces files."),
 ) -> None:
     """Grasp-and-hold runs of each controller on each object on the simulated rig; success by the world's truth."""
-    from gripkit.commands._numbers import FRAME_LATENCY_MS, HOLD_S, JOBS, RUNS, SEED, WAIT_S, check
     from gripkit.control.bundle.shipped import announce_demo, demo_weights_path
     from gripkit.control.defaults import LEARNED, ControllerKind
     from gripkit.errors import Interrupted
-    from gripkit.evaluate.plan import Settings, check_weights, make_specs, parse_controllers, parse_names
+    from gripkit.evaluate.plan import (
+        SETTING_OPTIONS,
+        Settings,
+        check_weights,
+        make_specs,
+        parse_controllers,
+        parse_names,
+    )
     from gripkit.sim.catalog import catalog_for
     from gripkit.sim.variation import parse_vary
 
-    for option, value, span in (("--runs", runs, RUNS), ("--jobs", jobs, JOBS), ("--seed", seed, SEED),
-                                ("--hold", hold, HOLD_S), ("--grasp-timeout", grasp_timeout, WAIT_S),
-                                ("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)):
-        check(option, value, span)
+    for name, value in (("runs", runs), ("jobs", jobs), ("seed", seed), ("hold_s", hold),
+                        ("grasp_timeout_s", grasp_timeout), ("frame_latency_ms", frame_latency_ms)):
+        params.check_flag(params.spec_of(Settings, name), value, SETTING_OPTIONS.get(name))  # before anything loads
     from gripkit.commands._names import object_names
 
     objects = object_names(objects, catalog)
@@ -82,7 +86,7 @@ def evaluate(
         objects=parse_names(objects, catalog_names, "object"),
         controllers=chosen,
         runs=runs, seed=seed, parts=parse_vary(vary), hold_s=hold, grasp_timeout_s=grasp_timeout, jobs=jobs,
-        weights=check_weights(chosen, given), frame_latency_s=frame_latency_ms / 1000.0,
+        weights=check_weights(chosen, given), frame_latency_ms=frame_latency_ms,
         plan_box=not no_box, catalog_path=None if catalog is None else str(catalog),
         logs_dir=None if logs is None else str(logs),
     )

@@ -15,28 +15,38 @@ from pathlib import Path
 from typing import Any
 
 from gripkit.control.bundle.shipped import weights_label
-from gripkit.control.defaults import CONTROLLERS, LEARNED, ControllerKind
+from gripkit.control.defaults import CONTROLLERS, GRASP_TIMEOUT, HOLD, LEARNED, ControllerKind
 from gripkit.errors import ConfigError, UsageError
+from gripkit.evaluate.defaults import JOBS, RUNS, SEED
 from gripkit.evaluate.runs import RunSpec
+from gripkit.params import check_group, field_of, flag
+from gripkit.sim.latency import FRAME_LATENCY_MS
 from gripkit.sim.variation import VaryPart
 
 WEIGHTS_OPTIONS = {ControllerKind.TWO_AGENT: "--weights", ControllerKind.SINGLE: "--single-weights"}
 
 
-@dataclass(frozen=True)
+SETTING_OPTIONS = {"hold_s": "--hold", "grasp_timeout_s": "--grasp-timeout"}
+"""The options of `gripkit evaluate` whose name is not the setting's (the others are `params.flag(name)`)."""
+
+
+@dataclass(frozen=True, kw_only=True)
 class Settings:
+    """One evaluation, checked on construction; its numbers are declared once (`evaluate.defaults`, the loop's
+    `control.defaults`, `sim.latency`) and `gripkit evaluate`'s options are built from the same specs."""
+
     objects: tuple[str, ...]
     controllers: tuple[ControllerKind, ...]
-    runs: int
-    seed: int
     parts: frozenset[VaryPart]
-    hold_s: float
-    grasp_timeout_s: float
-    jobs: int
     weights: dict[ControllerKind, str | None]
     """Weights file per learned controller asked for; None: the untrained `weights init` bundle, built in the run
     (what the library falls back to; `gripkit evaluate` always names a file, the shipped demo weights by default)."""
-    frame_latency_s: float = 0.0
+    runs: int = field_of(RUNS)
+    seed: int = field_of(SEED)
+    hold_s: float = field_of(HOLD)
+    grasp_timeout_s: float = field_of(GRASP_TIMEOUT)
+    jobs: int = field_of(JOBS)
+    frame_latency_ms: float = field_of(FRAME_LATENCY_MS)
     """How long after exposure the simulated sensors' frames reach the controller."""
     plan_box: bool = True
     """Learned plans stay near first touch (`LoopSettings.plan_box_mm`); False: bounded by the limits alone."""
@@ -45,11 +55,14 @@ class Settings:
     logs_dir: str | None = None
     """Each run's tick log goes into this folder (`RunSpec.log_name`); None: no logs."""
 
+    def __post_init__(self) -> None:
+        check_group(self, lambda name: SETTING_OPTIONS.get(name) or flag(name))
+
     def to_json(self) -> dict[str, Any]:
         return {
             "objects": list(self.objects), "controllers": list(self.controllers), "runs": self.runs,
             "seed": self.seed, "vary": sorted(p.value for p in self.parts), "hold_s": self.hold_s,
-            "grasp_timeout_s": self.grasp_timeout_s, "jobs": self.jobs, "frame_latency_ms": self.frame_latency_s * 1e3,
+            "grasp_timeout_s": self.grasp_timeout_s, "jobs": self.jobs, "frame_latency_ms": self.frame_latency_ms,
             "plan_box": self.plan_box, "catalog": self.catalog_path,
             "weights": {k: v if v is not None else "untrained (gripkit weights init)"
                         for k, v in self.weights.items()},
@@ -65,7 +78,7 @@ class Settings:
             f"grasp, judged by the simulated world's ground truth, held {self.hold_s:g} s without drop, damage or "
             f"slip; no stable grasp by then within {self.grasp_timeout_s:g} s of the hand-over is a failure.",
             f"Seed {self.seed}; varied per run: {vary}; frames reach the controller "
-            + (f"{self.frame_latency_s * 1e3:g} ms after exposure." if self.frame_latency_s else "at exposure.")
+            + (f"{self.frame_latency_ms:g} ms after exposure." if self.frame_latency_ms else "at exposure.")
             + (f" Weights: {weights}." if weights else "")
             + (" Learned plans are bounded by the grippers' limits only (no box around first touch)."
                if not self.plan_box else " Learned plans stay within the box around first touch."),
@@ -124,7 +137,7 @@ def make_specs(settings: Settings) -> list[RunSpec]:
         RunSpec(
             object_name=obj, controller=controller, index=index, seed=run_seed(settings.seed, obj, index),
             parts=settings.parts, hold_s=settings.hold_s, grasp_timeout_s=settings.grasp_timeout_s,
-            weights_path=settings.weights.get(controller), frame_latency_s=settings.frame_latency_s,
+            weights_path=settings.weights.get(controller), frame_latency_s=settings.frame_latency_ms / 1000.0,
             plan_box=settings.plan_box, catalog_path=settings.catalog_path,
         )
         for index in range(settings.runs) for obj in settings.objects for controller in settings.controllers
