@@ -68,9 +68,11 @@ BAD = [
     (["collect", "--sim", "--material", "wood", "--trials", "100000000"],
      "--trials must be a whole number in 1..10000, got 100000000"),
     (["collect", "--sim", "--material", "wood", "--initial-width", "1e300", "--slip-width", "40"],
-     "--initial-width must be a number in 0..300 mm, got 1e+300"),
+     "--initial-width must be a number > 0 and <= 300 mm, got 1e+300"),
     (["collect", "--sim", "--material", "wood", "--initial-width", "38", "--slip-width", "nan"],
-     "--slip-width must be a number in 0..300 mm, got nan"),
+     "--slip-width must be a number > 0 and <= 300 mm, got nan"),
+    (["collect", "--sim", "--material", "wood", "--initial-width", "0", "--slip-width", "40"],
+     "--initial-width must be a number > 0 and <= 300 mm, got 0.0"),
     # weights
     (["weights", "init", "--kind", "single", "--out", "w.npz", "--seed", "99999999999"],
      "--seed must be a whole number in 0..4294967295, got 99999999999"),

@@ -243,15 +243,20 @@ def _spec(where: str) -> Param:
 
 
 EVALUATE = "gripkit.evaluate.plan:Settings:"
+PRESET = "gripkit.dataset.protocol:MaterialPreset:"
+MEASURED = "Measured on this rig (overrides the preset): "
+SPEC = "the spec's default"
 BUILT_FROM_SPECS = [
-    # (command, flag, spec, what the command's help puts first, the option's default when not the spec's)
-    ("evaluate", "--runs", EVALUATE + "runs", "", None),
-    ("evaluate", "--seed", EVALUATE + "seed", "", None),
-    ("evaluate", "--jobs", EVALUATE + "jobs", "", None),
-    ("evaluate", "--hold", EVALUATE + "hold_s", "", None),
-    ("evaluate", "--grasp-timeout", EVALUATE + "grasp_timeout_s", "", None),
-    ("evaluate", "--frame-latency-ms", EVALUATE + "frame_latency_ms", "", None),
-    ("run-controller", "--frame-latency-ms", EVALUATE + "frame_latency_ms", "With --sim: ", None),
+    # (command, flag, spec, what the command's help puts first, the option's default)
+    ("evaluate", "--runs", EVALUATE + "runs", "", SPEC),
+    ("evaluate", "--seed", EVALUATE + "seed", "", SPEC),
+    ("evaluate", "--jobs", EVALUATE + "jobs", "", SPEC),
+    ("evaluate", "--hold", EVALUATE + "hold_s", "", SPEC),
+    ("evaluate", "--grasp-timeout", EVALUATE + "grasp_timeout_s", "", SPEC),
+    ("evaluate", "--frame-latency-ms", EVALUATE + "frame_latency_ms", "", SPEC),
+    ("run-controller", "--frame-latency-ms", EVALUATE + "frame_latency_ms", "With --sim: ", SPEC),
+    ("collect", "--initial-width", PRESET + "initial_width_mm", MEASURED, None),  # None: the preset's width
+    ("collect", "--slip-width", PRESET + "slip_opening_mm", MEASURED, None),
 ]
 
 
@@ -266,7 +271,7 @@ def test_each_converted_option_is_its_spec(command: str, flag: str, where: str, 
     got = {opt: p for p in _options(built).values() for opt in p.opts}[flag]  # type: ignore[attr-defined]
     text = spec.option_help()
     assert got.help == (lead + text[:1].lower() + text[1:] if lead else text)
-    assert got.default == (spec.default if given is None else given)
+    assert got.default == (spec.default if given == SPEC else given)
     assert f"({spec.describe()})" in got.help or spec.kind in (bool, str)
 
 

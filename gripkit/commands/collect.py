@@ -9,11 +9,16 @@ from typing import TYPE_CHECKING
 
 import typer
 
+from gripkit import params
 from gripkit.commands.view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
+from gripkit.dataset.protocol import MaterialPreset
 
 if TYPE_CHECKING:
     from gripkit.collect.session import CollectionRequest, Review
-    from gripkit.dataset.protocol import MaterialPreset
+
+PRESET_WIDTHS = {name: params.spec_of(MaterialPreset, name) for name in ("initial_width_mm", "slip_opening_mm")}
+"""--initial-width and --slip-width override the material preset's widths: the preset's specs check them."""
+MEASURED = "Measured on this rig (overrides the preset): "
 
 
 def register(app: typer.Typer) -> None:
@@ -40,12 +45,10 @@ def collect(
     out: Path = typer.Option(Path("dataset"), "--out", "-o", help="Dataset folder."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the width jitter (default: random, recorded)."),
     resume: bool = typer.Option(False, "--resume", help="Continue an existing dataset (same protocol and rig)."),
-    initial_width: float | None = typer.Option(
-        None, "--initial-width", help="Measured initial contact width in mm (overrides the preset)."
-    ),
-    slip_width: float | None = typer.Option(
-        None, "--slip-width", help="Measured slippage opening in mm (overrides the preset)."
-    ),
+    initial_width: float | None = params.option(PRESET_WIDTHS["initial_width_mm"], "--initial-width",
+                                                given_default=None, lead=MEASURED),
+    slip_width: float | None = params.option(PRESET_WIDTHS["slip_opening_mm"], "--slip-width", given_default=None,
+                                             lead=MEASURED),
     protocol: Path | None = typer.Option(
         None, "--protocol", help="Protocol file (default: the built-in slippage routine)."
     ),
@@ -64,7 +67,7 @@ def collect(
     """Record labelled tactile image pairs with the four-sub-trial slippage routine."""
     from gripkit.collect.session import CollectionRequest, prepare, run_collection
     from gripkit.commands._collect_progress import CollectProgress, print_summary, summarise
-    from gripkit.commands._numbers import SEED, TRIALS, WIDTH_MM, check
+    from gripkit.commands._numbers import SEED, TRIALS, check
     from gripkit.commands.view import display_target, work_display
     from gripkit.errors import UsageError
     from gripkit.interrupts import stop_signals_as_interrupt
@@ -76,8 +79,8 @@ def collect(
         raise UsageError("--catalog needs --sim (it describes the simulated world)")
     check("--trials", trials, TRIALS)
     check("--seed", seed, SEED)
-    check("--initial-width", initial_width, WIDTH_MM)
-    check("--slip-width", slip_width, WIDTH_MM)
+    params.check_flag(PRESET_WIDTHS["initial_width_mm"], initial_width, "--initial-width")
+    params.check_flag(PRESET_WIDTHS["slip_opening_mm"], slip_width, "--slip-width")
     if (initial_width is None) != (slip_width is None):
         raise UsageError("give both --initial-width and --slip-width, or neither")
     request = CollectionRequest(

@@ -158,8 +158,8 @@ class MaterialPreset:
 
     name: str
     description: str = param(help="What the material is.")
-    initial_width_mm: float = _width("Nominal initial width.")
-    slip_opening_mm: float = _width("Nominal slippage opening.")
+    initial_width_mm: float = _width("The initial contact width.")
+    slip_opening_mm: float = _width("The slippage opening.")
     sim_object: str | None = param(None, "The catalog object the simulated rig grasps.", optional=True)
     provisional: bool = param(False, "Widths not yet measured on this rig.")
     grasp_check: bool = param(True, "Confirm contact before a trial records.")
