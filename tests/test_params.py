@@ -233,13 +233,14 @@ def test_loop_options_are_the_loop_settings_specs(command: str, flags: dict[str,
 
 
 def _spec(where: str) -> Param:
-    """The spec `module:Group:field` names (imported here: the test module stays light to collect)."""
+    """The spec `module:Group:field` (or `module:SPEC`) names (imported here: the test module stays light)."""
     import importlib
 
     from gripkit.params import spec_of
 
-    module, group, name = where.split(":")
-    return spec_of(getattr(importlib.import_module(module), group), name)
+    module, name, *group_field = where.split(":")
+    found = getattr(importlib.import_module(module), name)
+    return spec_of(found, group_field[0]) if group_field else found
 
 
 EVALUATE = "gripkit.evaluate.plan:Settings:"
@@ -257,6 +258,7 @@ BUILT_FROM_SPECS = [
     ("run-controller", "--frame-latency-ms", EVALUATE + "frame_latency_ms", "With --sim: ", SPEC),
     ("collect", "--initial-width", PRESET + "initial_width_mm", MEASURED, None),  # None: the preset's width
     ("collect", "--slip-width", PRESET + "slip_opening_mm", MEASURED, None),
+    ("dataset export", "--val-fraction", "gripkit.commands.dataset:EXPORT_VAL_FRACTION", "", SPEC),
 ]
 
 
@@ -267,12 +269,22 @@ def test_each_converted_option_is_its_spec(command: str, flag: str, where: str, 
     from gripkit.cli import app
 
     spec = _spec(where)
-    built = typer.main.get_command(app).commands[command]  # type: ignore[attr-defined]
+    built = typer.main.get_command(app)
+    for word in command.split():
+        built = built.commands[word]  # type: ignore[attr-defined]
     got = {opt: p for p in _options(built).values() for opt in p.opts}[flag]  # type: ignore[attr-defined]
     text = spec.option_help()
     assert got.help == (lead + text[:1].lower() + text[1:] if lead else text)
     assert got.default == (spec.default if given == SPEC else given)
     assert f"({spec.describe()})" in got.help or spec.kind in (bool, str)
+
+
+def test_the_export_split_shares_trainings_default_and_allows_no_validation() -> None:
+    from gripkit.commands.dataset import EXPORT_VAL_FRACTION
+    from gripkit.train.settings import TrainConfig
+
+    assert EXPORT_VAL_FRACTION.default == TrainConfig().val_fraction
+    assert EXPORT_VAL_FRACTION.accepts(0.0) and not EXPORT_VAL_FRACTION.accepts(0.95)
 
 
 def test_evaluate_settings_are_checked_and_name_their_flags() -> None:

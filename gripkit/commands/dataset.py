@@ -8,13 +8,22 @@ import json
 import logging
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 
 import typer
 
+from gripkit import params
 from gripkit.commands._bars import counting_bar
 from gripkit.commands.dataset_view import register as register_view
 from gripkit.export.formats import ExportFormat
+from gripkit.train.settings import TrainConfig
+
+EXPORT_VAL_FRACTION = replace(
+    params.spec_of(TrainConfig, "val_fraction"), low=0.0, high=0.9,
+    help="robomimic: the share of trials in mask/valid (whole trials, at least one of two or more), as in train.",
+)
+"""The split of training, with its default; an export may have no validation trials (0), training may not."""
 
 _DIR = typer.Argument(..., help="The dataset folder (the --out of `gripkit collect`).", show_default=False)
 _JSON = typer.Option(False, "--json", help="Print machine-readable JSON instead of text.")
@@ -173,8 +182,7 @@ def export(
                                      "the export extra); robomimic: one HDF5 file.", show_default=False),
     out: Path = typer.Option(..., "--out", "-o", help="The folder (lerobot) or file (robomimic) to create.",
                              show_default=False),
-    val_fraction: float = typer.Option(0.2, "--val-fraction", help="robomimic: the share of trials in "
-                                       "mask/valid (whole trials, at least one of two or more), as in train."),
+    val_fraction: float = params.option(EXPORT_VAL_FRACTION),
     old_valid_fraction: float | None = typer.Option(None, "--valid-fraction", hidden=True,
                                                     help="Old name of --val-fraction."),
     seed: int = typer.Option(0, "--seed", help="robomimic: the seed that draws the validation trials."),
@@ -182,7 +190,7 @@ def export(
     as_json: bool = _JSON,
 ) -> None:
     """Export the complete sub-trials, one episode each, for LeRobot or robomimic (images lossless)."""
-    from gripkit.commands._numbers import SEED, Span, check
+    from gripkit.commands._numbers import SEED, check
     from gripkit.commands._outputs import check_output_file
     from gripkit.export.staging import check_output_folder
 
@@ -190,7 +198,7 @@ def export(
         logging.getLogger("gripkit.export").warning(
             "--valid-fraction is now --val-fraction (the name train uses); the old name goes in the next release")
         val_fraction = old_valid_fraction
-    check("--val-fraction", val_fraction, Span(0, 0.9))
+    params.check_flag(EXPORT_VAL_FRACTION, val_fraction)
     check("--seed", seed, SEED)
     with _stopped_cleanly(f"export stopped by the user; nothing written at {out}"):
         if fmt is ExportFormat.LEROBOT:
