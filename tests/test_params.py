@@ -259,6 +259,10 @@ BUILT_FROM_SPECS = [
     ("collect", "--initial-width", PRESET + "initial_width_mm", MEASURED, None),  # None: the preset's width
     ("collect", "--slip-width", PRESET + "slip_opening_mm", MEASURED, None),
     ("dataset export", "--val-fraction", "gripkit.commands.dataset:EXPORT_VAL_FRACTION", "", SPEC),
+    *[(f"gripper {verb}", flag, f"gripkit.rig.bus:{name}", "", SPEC)
+      for verb in ("activate", "calibrate", "move", "open", "close", "status")
+      for flag, name in (("--slave-id", "SLAVE_ID"), ("--baud", "BAUD"))],
+    ("sim gripper", "--slave-id", "gripkit.rig.bus:SLAVE_ID", "", SPEC),
 ]
 
 
@@ -285,6 +289,17 @@ def test_the_export_split_shares_trainings_default_and_allows_no_validation() ->
 
     assert EXPORT_VAL_FRACTION.default == TrainConfig().val_fraction
     assert EXPORT_VAL_FRACTION.accepts(0.0) and not EXPORT_VAL_FRACTION.accepts(0.95)
+
+
+def test_the_rig_files_link_settings_are_the_light_specs_the_options_use() -> None:
+    """The rig file's loader checks slave_id and baud with the specs --slave-id and --baud are built from."""
+    from gripkit.drivers.robotiq import codec, transport
+    from gripkit.rig import bus, config
+
+    assert config.SLAVE_ID is bus.SLAVE_ID and config.BAUD is bus.BAUD
+    assert (bus.SLAVE_ID.low, bus.SLAVE_ID.high, bus.SLAVE_ID.default) == (
+        codec.SLAVE_ID_LOW, codec.SLAVE_ID_HIGH, codec.DEFAULT_SLAVE_ID)
+    assert transport.SerialAddress("/dev/ttyUSB0").baud == bus.BAUD.default
 
 
 def test_evaluate_settings_are_checked_and_name_their_flags() -> None:

@@ -14,8 +14,8 @@ from gripkit.evaluate.defaults import JOBS as JOBS
 from gripkit.evaluate.defaults import RUNS as RUNS
 from gripkit.evaluate.defaults import SEED as EVALUATE_SEED
 from gripkit.params import Param, check_flag
-from gripkit.rig.config import BAUD as BAUD
-from gripkit.rig.config import SLAVE_ID as SLAVE_ID
+from gripkit.rig.bus import BAUD as BAUD
+from gripkit.rig.bus import SLAVE_ID as SLAVE_ID
 from gripkit.sim.latency import FRAME_LATENCY_MS as FRAME_LATENCY_MS
 
 

@@ -21,6 +21,9 @@ from typing import TYPE_CHECKING, TypeVar
 
 import typer
 
+from gripkit import params
+from gripkit.rig import bus
+
 if TYPE_CHECKING:
     from gripkit.drivers.base import GripperLimits, GripperStatus
     from gripkit.drivers.robotiq.driver import RobotiqGripper
@@ -65,8 +68,8 @@ PORT = typer.Option(None, "--port", help="Serial port of the RS-485 adapter (see
 TCP = typer.Option(
     None, "--tcp", help="HOST:PORT of RTU-over-TCP instead of --port (UR tool port, emulator)."
 )
-SLAVE_ID = typer.Option(9, "--slave-id", help="Modbus slave id (Robotiq default 9).")
-BAUD = typer.Option(115200, "--baud", help="Baud rate (Robotiq default 115200).")
+SLAVE_ID = params.option(bus.SLAVE_ID)
+BAUD = params.option(bus.BAUD)
 MODEL = typer.Option(
     None, "--model", help="Gripper model: 2F-85 or 2F-140 (default: the rig file's for this gripper, else 2F-85)."
 )
@@ -345,10 +348,8 @@ def _check_timeout(timeout: float) -> None:
 def _check_link(slave_id: int, baud: int) -> None:
     """The rig file's ranges for the link settings, before any port is opened (a baud rate of 0 divided by
     zero in the driver; a negative one read as a missing adapter)."""
-    from gripkit.commands._numbers import BAUD, SLAVE_ID, check
-
-    check("--slave-id", slave_id, SLAVE_ID)
-    check("--baud", baud, BAUD)
+    params.check_flag(bus.SLAVE_ID, slave_id)
+    params.check_flag(bus.BAUD, baud)
 
 
 def _connect(config: GripperConfig, *, recalibrating: bool = False) -> RobotiqGripper:

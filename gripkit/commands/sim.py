@@ -15,6 +15,9 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from gripkit import params
+from gripkit.rig.bus import SLAVE_ID
+
 if TYPE_CHECKING:
     from gripkit.clock import Clock
     from gripkit.sim.gripper_model import GripperModel
@@ -30,7 +33,7 @@ def register(app: typer.Typer) -> None:
 @sim_app.command("gripper")
 def sim_gripper(
     model: str = typer.Option("2F-85", "--model", help="Gripper model: 2F-85 or 2F-140."),
-    slave_id: int = typer.Option(9, "--slave-id", help="Modbus slave id to answer on."),
+    slave_id: int = params.option(SLAVE_ID),
     object_width: float | None = typer.Option(
         None, "--object-width", help="Put an elastic object this wide (mm) between the fingers."
     ),
@@ -47,14 +50,14 @@ def sim_gripper(
 ) -> None:
     """Serve one emulated gripper until Ctrl-C; prints its device path (or HOST:PORT) first."""
     from gripkit.clock import RealClock
-    from gripkit.commands._numbers import SLAVE_ID, STIFFNESS_N_MM, TCP_PORT, Span, check
+    from gripkit.commands._numbers import STIFFNESS_N_MM, TCP_PORT, Span, check
     from gripkit.drivers.robotiq.codec import model_profile
     from gripkit.errors import UsageError
     from gripkit.sim.gripper_model import ElasticObject, GripperModel
     from gripkit.sim.robotiq_emulator import RobotiqEmulator
 
     profile = model_profile(model)
-    check("--slave-id", slave_id, SLAVE_ID)
+    params.check_flag(SLAVE_ID, slave_id)
     check("--object-width", object_width, Span(0, profile.stroke_mm, "mm (the stroke)", low_open=True))
     if object_width is not None and object_width == profile.stroke_mm:
         raise UsageError(f"--object-width {object_width!r}: must be less than the {profile.stroke_mm:g} mm stroke")

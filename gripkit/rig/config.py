@@ -37,10 +37,12 @@ from typing import Any
 from gripkit.drivers.agents import AGENTS, agent_index, rig_file_section
 from gripkit.drivers.base import GripperLimits, SafeState
 from gripkit.drivers.endpoints import Endpoint, serial_endpoint, tcp_endpoints
-from gripkit.drivers.robotiq.codec import DEFAULT_SLAVE_ID, PROFILES, SLAVE_ID_HIGH, SLAVE_ID_LOW, default_limits
+from gripkit.drivers.robotiq.codec import PROFILES, default_limits
 from gripkit.errors import ConfigError, LimitError
 from gripkit.files.safe_read import MIB, FileKind, load_toml, read_text
 from gripkit.params import Param, unknown_key
+from gripkit.rig.bus import BAUD as BAUD
+from gripkit.rig.bus import SLAVE_ID as SLAVE_ID
 from gripkit.rig.lift import LiftConfig, parse_lift
 
 DEFAULT_RIG_FILE = Path("gripkit.toml")
@@ -52,10 +54,6 @@ _GRIPPER_KEYS = {
 }
 _SENSOR_KEYS = {"serial", "path"}
 
-SLAVE_ID = Param(int, "slave_id", DEFAULT_SLAVE_ID, "Modbus slave id of the gripper.", low=SLAVE_ID_LOW,
-                 high=SLAVE_ID_HIGH)
-BAUD = Param(int, "baud", 115200, "RS-485 baud rate.", "baud", low=1200, high=1_000_000)
-"""Below 1200 no RS-485 adapter runs, above 1 Mbaud no Robotiq does."""
 _LIMIT = Param(float)
 
 

@@ -14,12 +14,11 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from gripkit.drivers.base import GripperLimits
+from gripkit.drivers.robotiq.bus import DEFAULT_SLAVE_ID as DEFAULT_SLAVE_ID
+from gripkit.drivers.robotiq.bus import SLAVE_ID_HIGH as SLAVE_ID_HIGH
+from gripkit.drivers.robotiq.bus import SLAVE_ID_LOW as SLAVE_ID_LOW
 from gripkit.errors import LimitError, UsageError
 
-SLAVE_ID_LOW, SLAVE_ID_HIGH = 1, 247
-"""Modbus RTU slave addresses (0 is broadcast, 248..255 reserved): every check of a slave id reads these."""
-DEFAULT_SLAVE_ID = 9
-"""A Robotiq gripper's address out of the box."""
 COMMAND_ADDRESS = 1000
 STATUS_ADDRESS = 2000
 COMMAND_REGISTERS = 3

@@ -30,6 +30,7 @@ from typing import Any
 
 from gripkit.clock import Clock, RealClock
 from gripkit.drivers.base import Gripper, GripperLimits, GripperStatus, ObjectState
+from gripkit.drivers.robotiq.bus import DEFAULT_BAUD
 from gripkit.drivers.robotiq.calibration import CalibrationStore, calibration_key, default_calibration_path
 from gripkit.drivers.robotiq.codec import (
     GOBJ_AT_TARGET,
@@ -169,7 +170,7 @@ class RobotiqGripper(Gripper):
         return gripper
 
     @classmethod
-    def open_serial(cls, port: str, *, baud: int = 115200, **options: Any) -> RobotiqGripper:
+    def open_serial(cls, port: str, *, baud: int = DEFAULT_BAUD, **options: Any) -> RobotiqGripper:
         """`connect` over RS-485 (Robotiq's USB adapter is /dev/ttyUSBn)."""
         return cls.connect(SerialAddress(port, baud), **options)
 

@@ -18,7 +18,7 @@ from pymodbus.client import ModbusSerialClient, ModbusTcpClient
 from pymodbus.exceptions import ConnectionException
 from pymodbus.framer import FramerType
 
-from gripkit.drivers.robotiq.codec import DEFAULT_SLAVE_ID, SLAVE_ID_HIGH, SLAVE_ID_LOW
+from gripkit.drivers.robotiq.bus import DEFAULT_BAUD, DEFAULT_SLAVE_ID, SLAVE_ID_HIGH, SLAVE_ID_LOW
 from gripkit.drivers.serial_ports import ensure_low_latency
 from gripkit.errors import DeviceError, DeviceNotFound, UsageError
 
@@ -43,7 +43,7 @@ class SerialAddress:
     """An RS-485 adapter (Robotiq's USB adapter is /dev/ttyUSBn)."""
 
     port: str
-    baud: int = 115200
+    baud: int = DEFAULT_BAUD
 
     silent_hint = "wrong slave id or baud rate, or no powered gripper on this port"
 
