@@ -263,6 +263,8 @@ BUILT_FROM_SPECS = [
       for verb in ("activate", "calibrate", "move", "open", "close", "status")
       for flag, name in (("--slave-id", "SLAVE_ID"), ("--baud", "BAUD"))],
     ("sim gripper", "--slave-id", "gripkit.rig.bus:SLAVE_ID", "", SPEC),
+    ("plot", "--dpi", "gripkit.figures.output:DPI", "", SPEC),
+    ("replay", "--dpi", "gripkit.figures.output:DPI", "With --plot: ", SPEC),
 ]
 
 

@@ -27,10 +27,10 @@ def check_output_file(path: Path, option: str, *, force: bool, suffix: str | Non
 
 
 def check_dpi(dpi: int, option: str = "--dpi") -> None:
-    from gripkit.commands._numbers import check_range
-    from gripkit.figures import DPI_RANGE
+    from gripkit.figures.output import DPI
+    from gripkit.params import check_flag
 
-    check_range(option, dpi, *DPI_RANGE, "dpi", integer=True)
+    check_flag(DPI, dpi, option)
 
 
 def check_plot_file(path: Path, option: str, *, force: bool) -> None:

@@ -6,6 +6,9 @@ from pathlib import Path
 
 import typer
 
+from gripkit import params
+from gripkit.figures.output import DPI
+
 
 def register(app: typer.Typer) -> None:
     """Add `plot` to the root app."""
@@ -17,7 +20,7 @@ def plot(
                                     show_default=False),
     out: Path = typer.Option(..., "--out", "-o", help="The figure: .png, .pdf or .svg by the extension.",
                              show_default=False),
-    dpi: int = typer.Option(100, "--dpi", help="Resolution of a .png (and of images inside a .pdf/.svg)."),
+    dpi: int = params.option(DPI),
     partial: bool = typer.Option(False, "--partial", help="Plot a log cut short (a killed run) up to its last tick."),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --out."),
 ) -> None:

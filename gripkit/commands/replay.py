@@ -9,6 +9,9 @@ from typing import TYPE_CHECKING
 
 import typer
 
+from gripkit import params
+from gripkit.figures.output import DPI
+
 if TYPE_CHECKING:
     from gripkit.dataset import Trial
     from gripkit.replay import ReplayedFrame, RigReplayResult, SubTrialSummary, TrialPredictions
@@ -28,7 +31,7 @@ def replay(
                                    "(default for a simulated trial: the shipped demo weights)."),
     plot: Path | None = typer.Option(None, "--plot", help="Draw openings, labels, slip, predictions, velocities, "
                                      "currents and frames to FILE (.png, .pdf or .svg)."),
-    dpi: int = typer.Option(100, "--dpi", help="With --plot: resolution of a .png (and of images in .pdf/.svg)."),
+    dpi: int = params.option(DPI, lead="With --plot: "),
     on_rig: bool = typer.Option(False, "--on-rig", help="Replay the recorded openings on the grippers."),
     sim: bool = typer.Option(False, "--sim", help="With --on-rig: the simulated rig."),
     sim_object: str | None = typer.Option(

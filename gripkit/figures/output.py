@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 from gripkit.errors import UsageError
 from gripkit.files.atomic import atomic_path
+from gripkit.params import Param
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -24,6 +25,9 @@ DEFAULT_DPI = 100
 """At 100 dpi a 12-inch-wide figure is 1200 px: the size `gripkit replay --plot` has always written."""
 DPI_RANGE = (20, 1200)
 """Below 20 dpi text is illegible; above 1200 a 12-inch figure is a 14,400 px wide PNG."""
+DPI = Param(int, "dpi", DEFAULT_DPI, "Resolution of a .png (and of images inside a .pdf/.svg).", "dpi",
+            low=DPI_RANGE[0], high=DPI_RANGE[1])
+"""The --dpi of `gripkit plot` and `gripkit replay --plot` (built from it; this module loads no matplotlib)."""
 
 
 def new_figure(width_in: float, height_in: float) -> Figure:
