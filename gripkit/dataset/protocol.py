@@ -7,7 +7,6 @@ is allowed, and unknown keys are errors: a typo in a protocol must never silentl
 
 from __future__ import annotations
 
-import hashlib
 import json
 import re
 import tomllib
@@ -132,6 +131,8 @@ class Protocol:
     @property
     def sha256(self) -> str:
         """Hash of the canonical content (key order, comments and the file's path do not count)."""
+        import hashlib  # here: `collect --help` builds its width options from this module's specs
+
         canonical = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canonical.encode()).hexdigest()
 
