@@ -230,3 +230,93 @@ def test_loop_options_are_the_loop_settings_specs(command: str, flags: dict[str,
     assert _numbers.HOLD_S.describe() == loop["duration_s"].describe()
     assert _numbers.LOOP_RATE_HZ.describe() == loop["rate_hz"].describe()
     assert _numbers.WAIT_S.describe() == loop["grasp_timeout_s"].describe()
+
+
+def _spec(where: str) -> Param:
+    """The spec `module:Group:field` (or `module:SPEC`) names (imported here: the test module stays light)."""
+    import importlib
+
+    from gripkit.params import spec_of
+
+    module, name, *group_field = where.split(":")
+    found = getattr(importlib.import_module(module), name)
+    return spec_of(found, group_field[0]) if group_field else found
+
+
+EVALUATE = "gripkit.evaluate.plan:Settings:"
+PRESET = "gripkit.dataset.protocol:MaterialPreset:"
+MEASURED = "Measured on this rig (overrides the preset): "
+SPEC = "the spec's default"
+BUILT_FROM_SPECS = [
+    # (command, flag, spec, what the command's help puts first, the option's default)
+    ("evaluate", "--runs", EVALUATE + "runs", "", SPEC),
+    ("evaluate", "--seed", EVALUATE + "seed", "", SPEC),
+    ("evaluate", "--jobs", EVALUATE + "jobs", "", SPEC),
+    ("evaluate", "--hold", EVALUATE + "hold_s", "", SPEC),
+    ("evaluate", "--grasp-timeout", EVALUATE + "grasp_timeout_s", "", SPEC),
+    ("evaluate", "--frame-latency-ms", EVALUATE + "frame_latency_ms", "", SPEC),
+    ("run-controller", "--frame-latency-ms", EVALUATE + "frame_latency_ms", "With --sim: ", SPEC),
+    ("collect", "--initial-width", PRESET + "initial_width_mm", MEASURED, None),  # None: the preset's width
+    ("collect", "--slip-width", PRESET + "slip_opening_mm", MEASURED, None),
+    ("dataset export", "--val-fraction", "gripkit.commands.dataset:EXPORT_VAL_FRACTION", "", SPEC),
+    *[(f"gripper {verb}", flag, f"gripkit.rig.bus:{name}", "", SPEC)
+      for verb in ("activate", "calibrate", "move", "open", "close", "status")
+      for flag, name in (("--slave-id", "SLAVE_ID"), ("--baud", "BAUD"))],
+    ("sim gripper", "--slave-id", "gripkit.rig.bus:SLAVE_ID", "", SPEC),
+    ("plot", "--dpi", "gripkit.figures.output:DPI", "", SPEC),
+    ("replay", "--dpi", "gripkit.figures.output:DPI", "With --plot: ", SPEC),
+]
+
+
+@pytest.mark.parametrize(("command", "flag", "where", "lead", "given"), BUILT_FROM_SPECS,
+                         ids=[f"{c} {f}" for c, f, *_ in BUILT_FROM_SPECS])
+def test_each_converted_option_is_its_spec(command: str, flag: str, where: str, lead: str, given: object) -> None:
+    """The built option's default and help (text, range, unit, shown default) are the spec's, word for word."""
+    from gripkit.cli import app
+
+    spec = _spec(where)
+    built = typer.main.get_command(app)
+    for word in command.split():
+        built = built.commands[word]  # type: ignore[attr-defined]
+    got = {opt: p for p in _options(built).values() for opt in p.opts}[flag]  # type: ignore[attr-defined]
+    text = spec.option_help()
+    assert got.help == (lead + text[:1].lower() + text[1:] if lead else text)
+    assert got.default == (spec.default if given == SPEC else given)
+    assert f"({spec.describe()})" in got.help or spec.kind in (bool, str)
+
+
+def test_the_export_split_shares_trainings_default_and_allows_no_validation() -> None:
+    from gripkit.commands.dataset import EXPORT_VAL_FRACTION
+    from gripkit.train.settings import TrainConfig
+
+    assert EXPORT_VAL_FRACTION.default == TrainConfig().val_fraction
+    assert EXPORT_VAL_FRACTION.accepts(0.0) and not EXPORT_VAL_FRACTION.accepts(0.95)
+
+
+def test_the_rig_files_link_settings_are_the_light_specs_the_options_use() -> None:
+    """The rig file's loader checks slave_id and baud with the specs --slave-id and --baud are built from."""
+    from gripkit.drivers.robotiq import codec, transport
+    from gripkit.rig import bus, config
+
+    assert config.SLAVE_ID is bus.SLAVE_ID and config.BAUD is bus.BAUD
+    assert (bus.SLAVE_ID.low, bus.SLAVE_ID.high, bus.SLAVE_ID.default) == (
+        codec.SLAVE_ID_LOW, codec.SLAVE_ID_HIGH, codec.DEFAULT_SLAVE_ID)
+    assert transport.SerialAddress("/dev/ttyUSB0").baud == bus.BAUD.default
+
+
+def test_evaluate_settings_are_checked_and_name_their_flags() -> None:
+    """`Settings` takes its defaults from the specs its options are built from, and a refused value names the
+    option (a library caller, like benches/bench_table3.py, is checked as the command line is)."""
+    from gripkit.evaluate.defaults import JOBS, RUNS, SEED
+    from gripkit.evaluate.plan import Settings
+    from gripkit.sim.latency import FRAME_LATENCY_MS
+
+    settings = Settings(objects=("banana",), controllers=(), parts=frozenset(), weights={})
+    assert (settings.runs, settings.seed, settings.jobs, settings.frame_latency_ms) == (
+        RUNS.default, SEED.default, JOBS.default, FRAME_LATENCY_MS.default)
+    for change, words in (({"runs": 0}, "--runs must be a whole number in 1..1000, got 0"),
+                          ({"hold_s": 0.0}, "--hold must be a number > 0 and <= 86400 s, got 0.0"),
+                          ({"frame_latency_ms": 401.0}, "--frame-latency-ms must be a number in 0..400 ms, got 401.0")):
+        with pytest.raises(UsageError) as caught:
+            Settings(objects=("banana",), controllers=(), parts=frozenset(), weights={}, **change)
+        assert str(caught.value) == words

@@ -7,7 +7,6 @@ is allowed, and unknown keys are errors: a typo in a protocol must never silentl
 
 from __future__ import annotations
 
-import hashlib
 import json
 import re
 import tomllib
@@ -132,6 +131,8 @@ class Protocol:
     @property
     def sha256(self) -> str:
         """Hash of the canonical content (key order, comments and the file's path do not count)."""
+        import hashlib  # here: `collect --help` builds its width options from this module's specs
+
         canonical = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canonical.encode()).hexdigest()
 
@@ -158,8 +159,8 @@ class MaterialPreset:
 
     name: str
     description: str = param(help="What the material is.")
-    initial_width_mm: float = _width("Nominal initial width.")
-    slip_opening_mm: float = _width("Nominal slippage opening.")
+    initial_width_mm: float = _width("The initial contact width.")
+    slip_opening_mm: float = _width("The slippage opening.")
     sim_object: str | None = param(None, "The catalog object the simulated rig grasps.", optional=True)
     provisional: bool = param(False, "Widths not yet measured on this rig.")
     grasp_check: bool = param(True, "Confirm contact before a trial records.")
