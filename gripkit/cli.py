@@ -30,6 +30,7 @@ from gripkit.commands import (
     view,
     weights,
 )
+from gripkit.commands._flags import with_flags
 from gripkit.console import configure_logging, printable_line
 from gripkit.errors import GripkitError, Interrupted
 from gripkit.interrupts import raise_early_stop, stop_cause, stop_signals_as_interrupt
@@ -88,7 +89,7 @@ def main(argv: list[str] | None = None) -> None:
             raise_early_stop()  # a signal that came while gripkit was starting (`gripkit.__main__`)
             result = app(args=argv, standalone_mode=False, prog_name="gripkit")  # completion: _GRIPKIT_COMPLETE
     except GripkitError as exc:
-        fail(str(exc), exc.exit_code)
+        fail(with_flags(exc), exc.exit_code)
     except KeyboardInterrupt as exc:
         fail(f"interrupted: {stop_cause(exc)}", Interrupted.exit_code)
     except typer.Abort:

@@ -2,6 +2,10 @@
 
 Every error a user can cause or a device can produce is a `GripkitError`. The CLI prints its message as
 one line and exits with its `exit_code`; anything else reaching the CLI is a bug in gripkit.
+
+The library words its messages in its own terms: a setting by its field name (``initial_width_mm``), a step by
+what it does (``the dataset's validation``). An error names those in `settings`, and the CLI writes the flag or
+command a user types beside the first mention of each (`gripkit.commands._flags`), so only the CLI speaks of flags.
 """
 
 
@@ -9,6 +13,13 @@ class GripkitError(Exception):
     """Base of every error gripkit reports to a user as one readable line."""
 
     exit_code = 1
+
+    settings: tuple[str, ...] = ()
+    """The settings or steps the message names (each word for word), for the CLI to add their flags to."""
+
+    def __init__(self, *args: object, settings: tuple[str, ...] = ()) -> None:
+        super().__init__(*args)
+        self.settings = settings
 
 
 class UsageError(GripkitError):
@@ -44,8 +55,8 @@ class GripperFault(GripkitError):
 
     exit_code = 4
 
-    def __init__(self, message: str, code: int) -> None:
-        super().__init__(message)
+    def __init__(self, message: str, code: int, *, settings: tuple[str, ...] = ()) -> None:
+        super().__init__(message, settings=settings)
         self.code = code
 
 

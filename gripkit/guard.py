@@ -37,6 +37,7 @@ class ActivityStopped(GripkitError):
         self.cause = cause
         if isinstance(cause, GripkitError):
             self.exit_code = cause.exit_code
+            self.settings = cause.settings
 
 
 class ActivityInterrupted(ActivityStopped, Interrupted):
@@ -55,19 +56,21 @@ def guarded(
     error: Callable[..., ActivityStopped] = ActivityStopped,
     safe_at_end: bool = False,
     note: str = "",
+    note_settings: tuple[str, ...] = (),
 ) -> Iterator[None]:
     """Run the block as `activity` on `rig`. `where()` names the point reached (a tick, a frame) for the stop
     line, `on_stop(line)` records it (a tick log) before it is raised as `error(line, cause=...)`
     (`ActivityInterrupted` for a stop); a bug's line is recorded too, and the bug leaves as itself.
     `safe_at_end`: also go to the safe state when the block ends normally (collection, replay), logging any
-    gripper that could not reach it. `note` ends the stop line (what was kept, how to go on)."""
+    gripper that could not reach it. `note` ends the stop line (what was kept, how to go on), naming
+    `note_settings`."""
     try:
         with stop_signals_as_interrupt():
             yield
     except (GripkitError, KeyboardInterrupt) as exc:
         if isinstance(exc, ActivityStopped) and exc.grippers_sent_safe:
             raise  # an inner guard has already stopped the grippers and said so
-        raise _stopped(rig, activity, exc, where, on_stop, error, note) from (
+        raise _stopped(rig, activity, exc, where, on_stop, error, note, note_settings) from (
             None if isinstance(exc, KeyboardInterrupt) else exc)
     except BaseException as exc:
         # A bug, or a caller's own way out of its callback (evaluation stops a decided run so): not a fault to
@@ -90,6 +93,7 @@ def _stopped(
     on_stop: Callable[[str], None] | None,
     error: Callable[..., ActivityStopped],
     note: str,
+    note_settings: tuple[str, ...],
 ) -> ActivityStopped:
     """Put the grippers in the safe state and say so in the one error the activity ends with."""
     problems = rig.go_safe()
@@ -100,6 +104,7 @@ def _stopped(
         on_stop(line)
     stopped = ActivityInterrupted(line, cause=exc) if interrupted else error(line, cause=exc)
     stopped.grippers_sent_safe = True
+    stopped.settings = (*stopped.settings, *note_settings)
     return stopped
 
 

@@ -403,7 +403,7 @@ def test_sigterm_or_a_closed_terminal_stops_like_ctrl_c(tmp_path: Path, signum: 
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 130, stderr
     cause = {signal.SIGTERM: "stopped by SIGTERM", signal.SIGHUP: "stopped by SIGHUP"}[signum]  # not "Ctrl-C"
-    assert cause in stderr and "is kept (continue with --resume)" in stderr
+    assert cause in stderr and "is kept; continue it by resuming (--resume)" in stderr
     trial = json.loads((out / "trial_001" / "trial.json").read_text())
     assert trial["status"] == "interrupted" and "Ctrl-C" in trial["interruption"]
     assert validate_dataset(out) == []
@@ -422,7 +422,9 @@ def test_resume_refuses_another_protocol(two_wood_trials: Path, tmp_path: Path) 
 
 def test_new_collection_refuses_an_existing_dataset(two_wood_trials: Path) -> None:
     result = gripkit("collect", "--sim", "--material", "wood", "--out", str(two_wood_trials), "-q")
-    assert_one_line_error(result, "already a dataset", "--resume")
+    assert_one_line_error(
+        result, "already a dataset; continue it by resuming (--resume) or choose another output folder (--out)"
+    )
     assert result.returncode == 2  # an existing output is bad input, in every command
 
 
@@ -436,7 +438,7 @@ def test_bad_out_or_rig_file_is_reported_before_the_widths_are_asked_for(two_woo
                           "--out", str(tmp_path / "x"))
     assert_one_line_error(no_rig_file, "nope.toml", "does not exist")
     resumed = gripkit("collect", "--material", "foam", "--rig", str(rig), "--out", str(tmp_path / "x"), "--resume")
-    assert_one_line_error(resumed, "no dataset to resume")
+    assert_one_line_error(resumed, "no dataset to resume (folder missing); start one without resuming (no --resume)")
 
 
 def test_unknown_material_lists_the_valid_ones(tmp_path: Path) -> None:

@@ -141,7 +141,7 @@ def test_a_format_1_folder_is_relabelled_on_load(tmp_path: Path, protocol) -> No
     assert (interrupted.labels_mm, interrupted.targets_mm) == (None, None)
     assert "relabelled on load" in dataset.info()["labels"]
     with pytest.raises(DataError, match=r"the dataset is format 1 \(the old labels\) and this gripkit writes format 3: "
-                                        r"start a new dataset with another --out"):
+                                        r"start a new dataset in another output folder"):
         DatasetWriter.resume(root, rig=RIG, protocol=protocol)
 
 

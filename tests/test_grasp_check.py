@@ -30,7 +30,8 @@ def test_a_grasp_on_nothing_stops_the_trial_before_it_records(tmp_path: Path, ar
     result = gripkit("collect", "--sim", *args, "--trials", "2", "--out", str(out), "-q")
     assert result.returncode == 3, why
     assert_one_line_error(
-        result, "agent 1 gripper", "nothing between agent 1's fingers", "px changed", "--initial-width"
+        result, "agent 1 gripper", "nothing between agent 1's fingers", "px changed",
+        "place the wood object, or check initial_width_mm (--initial-width); nothing of this trial is marked complete",
     )
     trial = json.loads((out / "trial_001" / "trial.json").read_text())
     assert trial["status"] == "interrupted" and trial["sub_trials"] == []

@@ -7,6 +7,7 @@ Every import counts, also one inside a function: it only defers the dependency, 
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -109,3 +110,91 @@ def test_the_dataset_imports_nothing_that_reads_or_writes_it() -> None:
         if _within(module, *above)
     }
     assert not found, sorted(found)
+
+
+FLAG_OR_COMMAND = re.compile(r"(?<![\w-])--[a-z]|`gripkit ")
+"""A `--flag`, or a `gripkit COMMAND` in backquotes: the command line's words."""
+
+UNCONVERTED = {
+    # Each entry: a library module and how many of its string literals still name a flag or command, with why.
+    # It may only shrink: convert a message (name the setting, pass `settings=`, map it in commands/_flags.py)
+    # and lower its count; a count above what the module has left fails too, so the list never goes stale.
+    "collect/letac/importer.py": 5,  # --out/--force refusals of `dataset import-letac`: not converted in time
+    "console.py": 3,  # --log-file refusals, raised while logging is set up: not converted in time
+    "control/bundle/shipped.py": 1,  # "pass --weights W.npz, or rebuild them with `gripkit weights`": not in time
+    "control/defaults.py": 1,  # the "--controller" name in a spec's option list: helper D's parameter specs
+    "control/factory.py": 1,  # "needs a weights file (--weights)": not converted in time
+    "dataset/reader.py": 1,  # `dataset info`'s labels note names `gripkit train --target-rule paper`: info text
+    "dataset/validate/__init__.py": 2,  # validation problems say what --resume does; report lines carry no
+    "dataset/validate/sub_trial.py": 3,  # settings yet (they are text in a report, not errors)
+    "dataset/validate/trial.py": 1,  # likewise
+    "dataset/validate/contact.py": 1,  # a log warning during collection (logs carry no settings)
+    "drivers/base.py": 2,  # "run `gripkit gripper activate` (--reset)": drivers' errors, not converted in time
+    "drivers/robotiq/calibration.py": 2,  # "(`gripkit gripper calibrate`)": likewise
+    "drivers/robotiq/driver.py": 5,  # activate/--reset and `gripkit devices` hints: likewise
+    "drivers/robotiq/transport.py": 2,  # "pick a port from `gripkit devices`": likewise
+    "evaluate/plan.py": 2,  # flags named in a spec (helper D's file this pass)
+    "export/episodes.py": 1,  # "run `gripkit dataset validate`" before exporting: not converted in time
+    "export/lerobot.py": 3,  # --format lerobot/robomimic hints: not converted in time
+    "export/staging.py": 2,  # --force refusals: not converted in time
+    "host/doctor.py": 9,  # doctor's fixes are command lines a user copies (`gripkit devices --write-rig ...`)
+    "host/udev.py": 6,  # udev rules' comments and sudo/udevadm command lines a user copies, written by the CLI
+    "params.py": 1,  # the "/--no-" of a boolean's flag pair: the parameter specs build the options (helper D)
+    "replay/on_rig.py": 2,  # --on-rig/--out/--force hints: not converted in time
+    "rig/assembly.py": 12,  # no-rig, --no-limits and the named gripper's --port/--tcp/--serial refusals: not in time
+    "rig/config.py": 2,  # "draft one with `gripkit devices --write-rig`" and the drafted file's header comment
+    "sim/variation.py": 1,  # --vary refusal: not converted in time
+    "train/backbones.py": 4,  # --backbone/--backbone-weights refusals: not converted in time
+    "train/checkpoint.py": 4,  # --resume refusals: not converted in time
+    "train/config_file.py": 2,  # the saved config's header tells how to repeat the run (a command line)
+    "train/device.py": 2,  # --device cuda/cpu: not converted in time
+    "train/run_folder.py": 19,  # --out/--resume/--force run-folder policy: not converted in time
+    "train/samples.py": 2,  # --image-px/--input hints: not converted in time
+    "train/settings.py": 1,  # a target rule's help text names --target-margin-counts: not converted in time
+    "train/trainer.py": 5,  # --kind/--augment/--lr/--backbone-weights refusals: not converted in time
+    "view/snapshot.py": 4,  # --snapshot refusals: not converted in time
+}
+
+
+def _docstrings(tree: ast.AST) -> set[int]:
+    """A module's, class's or function's docstring, and every other string standing alone as a statement."""
+    return {id(node.value) for node in ast.walk(tree)
+            if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant)
+            and isinstance(node.value.value, str)}
+
+
+def _flag_literals(path: Path) -> list[str]:
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    skip = _docstrings(tree)
+    return [f"{path.relative_to(PACKAGE).as_posix()}:{node.lineno}: {node.value!r}" for node in ast.walk(tree)
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in skip
+            and FLAG_OR_COMMAND.search(node.value)]
+
+
+def test_library_messages_name_settings_not_flags() -> None:
+    """design.md: only cli.py and commands/ word messages in flags. The library names the setting (and lists it in
+    the error's `settings`); `commands/_flags.py` adds the flag on the command line."""
+    found: dict[str, list[str]] = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if _within(module_name(path), *CLI):
+            continue
+        literals = _flag_literals(path)
+        if literals:
+            found[path.relative_to(PACKAGE).as_posix()] = literals
+    over = [line for module, lines in found.items() if len(lines) > UNCONVERTED.get(module, 0) for line in lines]
+    assert not over, over
+    stale = {module: (allowed, len(found.get(module, []))) for module, allowed in UNCONVERTED.items()
+             if len(found.get(module, [])) < allowed}
+    assert not stale, f"lower these allowances to what is left (allowed, found): {stale}"
+
+
+def test_the_cli_adds_the_flag_of_each_setting_an_error_names() -> None:
+    from gripkit.commands._flags import FLAGS, with_flags
+    from gripkit.errors import UsageError
+
+    error = UsageError("out: already a dataset; continue it by resuming or choose another output folder",
+                       settings=("resuming", "another output folder"))
+    assert with_flags(error) == ("out: already a dataset; continue it by resuming (--resume) or choose another "
+                                 "output folder (--out)")
+    assert with_flags(UsageError("a setting no flag sets", settings=("no such setting",))) == "a setting no flag sets"
+    assert all(flag.startswith(("--", "no --", "`gripkit ")) for flag in FLAGS.values())

@@ -41,8 +41,8 @@ def confirm_grasp(
             raise DeviceError(
                 f"{gripper.name}: nothing between agent {agent}'s fingers after the grasp at {width_mm:.2f} mm "
                 f"(gripper: {status.object.value}; sensor: {check.changed_px} px changed against its reference, "
-                f"{CONTACT_MIN_PX} needed): place the {material} object, or check --initial-width; nothing of "
-                "this trial is marked complete"
+                f"{CONTACT_MIN_PX} needed): place the {material} object, or check initial_width_mm; nothing of "
+                "this trial is marked complete", settings=("initial_width_mm",)
             )
     return checks
 

@@ -234,8 +234,8 @@ class SlippageRunner:
         if held_mm is None:
             raise DeviceError(f"{gripper.name}: nothing held at the first opening step "
                               f"({self._last_status[active - 1].opening_mm:.2f} mm): the object is not between the "
-                              "fingers, or the grasp is too light (--initial-width); the sub-trial is kept as "
-                              "interrupted")
+                              "fingers, or the grasp is too light (check initial_width_mm); the sub-trial is "
+                              "kept as interrupted", settings=("initial_width_mm",))
         self._past_slip(plan, trial_name, index, active, sub, held_mm, already=1 if slid else 0)
         return SlipSource.ROUTINE if probe is None else SlipSource.WORLD
 

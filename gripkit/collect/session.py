@@ -117,9 +117,10 @@ def run_collection(
                             slip_probe=slip_probe)
     written: list[str] = []
     kept, stopped, again = 0, False, None
-    on_disk = f"everything written in {request.out} is kept (continue with --resume)"
+    on_disk = f"everything written in {request.out} is kept; continue it by resuming"
     # The grippers go safe first, then the writer gives the dataset's lock back, however the session ends.
-    with writer, guarded(rig, "collection", where=lambda: runner.position, safe_at_end=True, note=on_disk):
+    with writer, guarded(rig, "collection", where=lambda: runner.position, safe_at_end=True, note=on_disk,
+                         note_settings=("resuming",)):
         while kept < request.trials and not stopped:
             number = writer.next_trial_number
             plan = _plan(number, writer.next_first_active_agent, seed, request, preset, protocol) if again is None \

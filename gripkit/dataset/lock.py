@@ -122,7 +122,7 @@ class OutputLock:
                 pid = _pid_in(fd)
                 os.close(fd)
                 raise DataError(f"{self.out}: another gripkit run{_by(pid)} is writing this output; wait for it to "
-                                "finish or choose another --out") from None
+                                "finish or choose another output folder", settings=("another output folder",)) from None
             try:  # the file may have been removed by a holder releasing it between our open and our flock
                 same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
             except FileNotFoundError:

@@ -20,5 +20,6 @@ def open_dataset(root: Path) -> Dataset:
         raise DataError(f"{root}: no such dataset folder or pack")
     leaving = first_link_leaving(root)  # pack, train, replay and info read through the reader: none follows one
     if leaving is not None:
-        raise DataError(f"{leaving}; not followed (run `gripkit dataset validate`)")
+        raise DataError(f"{leaving}; not followed (run the dataset's validation)",
+                        settings=("the dataset's validation",))
     return Dataset(root, read_dataset_meta(root))

@@ -89,7 +89,7 @@ def _pack(
     if report.problems:
         raise DataError(
             f"{root}: {len(report.problems)} validation problem(s), first: {report.problems[0]}; "
-            "run `gripkit dataset validate` and fix them before packing"
+            "run the dataset's validation and fix them before packing", settings=("the dataset's validation",)
         )
     dataset = open_dataset(root)
     index = _Index(dataset.agents)

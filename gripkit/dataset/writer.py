@@ -265,11 +265,14 @@ def check_destination(root: Path, *, resume: bool, protocol: Protocol) -> dict[s
             raise UsageError(f"{root}: exists and is not a folder")
         if root.is_dir() and not _only_creation_leftovers(root):
             if (root / DATASET_FILE).exists():
-                raise UsageError(f"{root}: already a dataset; continue it with --resume or choose another --out")
-            raise UsageError(f"{root}: exists and is not empty; choose another --out")
+                raise UsageError(f"{root}: already a dataset; continue it by resuming or choose another output folder",
+                                 settings=("resuming", "another output folder"))
+            raise UsageError(f"{root}: exists and is not empty; choose another output folder",
+                             settings=("another output folder",))
         return None
     if not root.is_dir():
-        raise UsageError(f"{root}: no dataset to resume (folder missing); start one without --resume")
+        raise UsageError(f"{root}: no dataset to resume (folder missing); start one without resuming",
+                         settings=("without resuming",))
     if _only_creation_leftovers(root) and not (root / DATASET_FILE).exists():
         return None  # killed while it was created: `DatasetWriter.resume` starts it fresh, and says so
     meta = read_dataset_meta(root)
@@ -278,7 +281,8 @@ def check_destination(root: Path, *, resume: bool, protocol: Protocol) -> dict[s
     if meta.get("version") != VERSION:
         raise DataError(
             f"{root}: the dataset is format {meta.get('version')} (the old labels) and this gripkit writes format "
-            f"{VERSION}: start a new dataset with another --out (versions are not mixed in one folder)"
+            f"{VERSION}: start a new dataset in another output folder (versions are not mixed in one folder)",
+            settings=("another output folder",),
         )
     if meta.get("protocol_sha256") != protocol.sha256:
         recorded = meta.get("protocol") or {}

@@ -58,7 +58,7 @@ def read_run_log(path: Path, *, partial: bool = False) -> RunLog:
     if not isinstance(start, dict) or start.get("type") != RecordType.START:
         raise UsageError(
             f"{path} is not a gripkit tick log (its first line is not a \"start\" record; "
-            "`gripkit run-controller --log FILE` writes one)"
+            "a controller run writes one as a tick log)", settings=("a tick log",)
         )
     log = RunLog(path, start)
     for number in range(1, len(lines)):
@@ -83,7 +83,7 @@ def read_run_log(path: Path, *, partial: bool = False) -> RunLog:
     if log.last is None and not partial:
         raise UsageError(
             f"{path} is truncated: it stops after tick {log.ticks[-1]['tick']} without an \"end\" or \"error\" "
-            "record (the run was killed?); pass --partial to plot what is there"
+            "record (the run was killed?); ask for a partial plot to plot what is there", settings=("a partial plot",)
         )
     return log
 
@@ -117,7 +117,7 @@ def _record(path: Path, lines: list[str], number: int, *, partial: bool = False)
         if last:
             raise UsageError(
                 f"{path} is truncated: its last line ({number + 1}) is cut off (the run was killed while writing?); "
-                "pass --partial to plot what is there"
+                "ask for a partial plot to plot what is there", settings=("a partial plot",)
             ) from None
         raise UsageError(f"{path} line {number + 1} is not JSON: not a gripkit tick log") from None
     if not isinstance(record, dict):

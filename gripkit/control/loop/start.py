@@ -31,7 +31,7 @@ def open_to_start(
         if reports_contact(status):
             raise UsageError(
                 f"{gripper.name} touches something at the start width {width:g} mm "
-                f"(stopped at {status.opening_mm:.1f} mm); start wider (--start-width)"
+                f"(stopped at {status.opening_mm:.1f} mm); start wider (start_width_mm)", settings=("start_width_mm",)
             )
         statuses.append(status)
     return statuses, [sensor.capture_reference(REFERENCE_FRAMES) for sensor in rig.sensors]
