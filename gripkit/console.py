@@ -112,13 +112,14 @@ def configure_logging(*, verbose: int = 0, quiet: bool = False, log_file: Path |
         from gripkit.errors import UsageError
 
         if log_file.is_dir():
-            raise UsageError(f"--log-file {log_file} is a folder, not a file")
+            raise UsageError(f"the log file {log_file} is a folder, not a file", settings=("the log file",))
         if not log_file.parent.is_dir():
-            raise UsageError(f"--log-file {log_file}: folder {log_file.parent} does not exist")
+            raise UsageError(f"the log file {log_file}: folder {log_file.parent} does not exist",
+                             settings=("the log file",))
         try:
             file_handler: logging.Handler = logging.FileHandler(log_file, mode="a", encoding="utf-8")
         except OSError as exc:
-            raise UsageError(f"--log-file {log_file}: {exc.strerror or exc}") from None
+            raise UsageError(f"the log file {log_file}: {exc.strerror or exc}", settings=("the log file",)) from None
         file_handler.setFormatter(logging.Formatter(LOG_FILE_FORMAT))
         file_handler.setLevel(logging.DEBUG)
         handlers.append(file_handler)

@@ -265,7 +265,8 @@ def test_a_gripper_not_named_is_the_only_line(command: tuple[str, ...]) -> None:
     result = gripkit("gripper", *command)
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert result.stderr.splitlines() == [
-        "gripkit: error: name the gripper with either --port PORT or --tcp HOST:PORT (see `gripkit devices`)"
+        "gripkit: error: name the gripper with either a serial port (--port PORT) or a TCP address (--tcp HOST:PORT); "
+        "the device listing (`gripkit devices`) shows the ports"
     ]
 
 def test_unknown_model_and_bad_sim_options() -> None:

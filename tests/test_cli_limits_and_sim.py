@@ -67,7 +67,7 @@ def test_rig_file_limits_protect_the_sensors(tmp_path: Path) -> None:
         assert gripkit("gripper", "--rig", str(rig), "open", "--speed", "150", "--port", sim.address).returncode == 0
         # a 2F-140's counts would put the 2F-85's fingers millimetres inside the limits: refused, nothing sent
         wrong_model = gripkit("gripper", "--rig", str(rig), "close", "--model", "2F-140", "--port", sim.address)
-        assert_one_line_failure(wrong_model, 2, "--model 2F-140 contradicts rig file", "a 2F-85")
+        assert_one_line_failure(wrong_model, 2, "the given model (--model) 2F-140 contradicts rig file", "a 2F-85")
         assert abs(json.loads(gripkit("gripper", "status", "--json", "--port", sim.address).stdout)["width_mm"]
                    - 70.0) < 0.4
     finally:

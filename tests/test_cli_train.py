@@ -239,7 +239,8 @@ def test_bad_inputs_end_in_one_line(
         (["--out", out], [], 2, "no dataset given"),
         ([wood, "--out", out], ["--backbone", "resnet18", "--backbone-weights", str(tmp_path / "x.pth")],
          2, "no such file"),
-        ([wood, "--out", out], ["--backbone", "resnet18", "--augment", "photometric"], 2, "--augment is for backbones"),
+        ([wood, "--out", out], ["--backbone", "resnet18", "--augment", "photometric"], 2,
+         "augmentation (--augment) is for backbones trained end to end; resnet18's features are cached"),
         ([wood, "--out", out], ["--augment", "rotate"], 2, "--augment"),
     ]
     for args, extra, code, words in cases:
@@ -255,7 +256,9 @@ def test_device_cuda_without_a_gpu_is_refused_before_anything_is_written(
     if torch.cuda.is_available():
         pytest.skip("this machine has CUDA: the refusal cannot happen here")
     code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(tmp_path / "w"), *FAST, "--device", "cuda")
-    assert code == 2 and "--device cuda" in one_error_line(err) and "sees no CUDA device" in err
+    line = one_error_line(err)
+    assert code == 2 and line.startswith("gripkit: error: the device cuda (--device cuda): torch ") and \
+        line.endswith("sees no CUDA device here; use the device cpu (--device cpu)")
     assert not (tmp_path / "w").exists()
 
 
@@ -316,6 +319,7 @@ def test_a_non_finite_loss_stops_the_run_and_keeps_the_last_checkpoint(
     code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(out), *FAST)
     line = one_error_line(err)
     assert code == 6 and "diverged at epoch 2" in line and "nan" in line and f"--resume {out}" in line
+    assert "(try a smaller learning rate (--lr) than " in line
     assert not (out / "weights.npz").exists()
     assert [p.name for p in (out / "checkpoints").iterdir()] == ["epoch_0001.pt"]
 

@@ -162,7 +162,7 @@ def test_a_gripper_no_rig_file_names_moves_only_with_no_limits(named_rig: Path) 
     for tcp in ("127.0.0.1:5021", "127.0.0.2:5020"):  # another port, another host
         named = name_gripper(port=None, tcp=tcp, slave_id=9, baud=115200, cwd=named_rig)
         assert named.agent is None and named.config.limits.min_opening_mm == 0.0
-        with pytest.raises(LimitError, match=f"no rig file names the gripper at tcp://{tcp} .*add --no-limits"):
+        with pytest.raises(LimitError, match=f"no rig file names the gripper at tcp://{tcp} .*lift the limits"):
             named.check_may_move(no_limits=False)
         named.check_may_move(no_limits=True)
     other_slave = name_gripper(port=None, tcp="localhost:5020", slave_id=5, baud=115200, cwd=named_rig)
@@ -176,9 +176,9 @@ def test_what_contradicts_the_matching_entry_is_refused(named_rig: Path) -> None
     from gripkit.rig.assembly import name_gripper
 
     rig = named_rig / "gripkit.toml"
-    with pytest.raises(UsageError, match="--model 2F-140 contradicts rig file .* a 2F-85"):
+    with pytest.raises(UsageError, match="the given model 2F-140 contradicts rig file .* a 2F-85"):
         name_gripper(port=None, tcp="localhost:5020", slave_id=9, baud=115200, model="2F-140", cwd=named_rig)
-    with pytest.raises(UsageError, match="--serial GR-9 contradicts rig file .* serial GR-0002"):
+    with pytest.raises(UsageError, match="the given serial GR-9 contradicts rig file .* serial GR-0002"):
         name_gripper(port=str(named_rig / "ttyUSB3"), tcp=None, slave_id=9, baud=115200, serial="GR-9",
                      cwd=named_rig)
     with pytest.raises(UsageError, match="matches both grippers"):

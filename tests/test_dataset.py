@@ -218,7 +218,7 @@ def test_open_dataset_refuses_missing_or_foreign_folders(tmp_path: Path) -> None
 
 def test_create_refuses_an_existing_dataset_or_a_busy_folder(tmp_path: Path, protocol) -> None:
     write_trial(new_writer(tmp_path, protocol))
-    with pytest.raises(UsageError, match="already a dataset; continue it with --resume"):
+    with pytest.raises(UsageError, match="already a dataset; continue it by resuming or choose another output folder"):
         DatasetWriter.create(tmp_path / "ds", rig=RIG, protocol=protocol)
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("x")

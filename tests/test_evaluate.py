@@ -116,7 +116,7 @@ def test_the_table_in_the_terminal_and_the_demo_weights_note(capsys: pytest.Capt
         (("--controllers", "two-agents,pd"), ("unknown controller 'two-agents'", "two-agent")),
         (("--runs", "0"), ("--runs must be a whole number in 1..1000, got 0",)),
         (("--jobs", "0"), ("--jobs must be a whole number in 1..256, got 0",)),
-        (("--vary", "colour"), ("--vary 'colour'",)),
+        (("--vary", "colour"), ("the varied parts (--vary) 'colour' are not all, none or a list of",)),
         (("--hold", "0"), ("--hold",)),
     ],
 )

@@ -209,7 +209,7 @@ def test_output_folder_rules(tmp_path: Path) -> None:
     (tmp_path / "folder").mkdir()
     with pytest.raises(UsageError, match="is a file, not a folder"):
         check_output_folder(tmp_path / "file", "--out", force=True)
-    with pytest.raises(UsageError, match="already exists; pass --force to replace it"):
+    with pytest.raises(UsageError, match="already exists; choose to replace it"):
         check_output_folder(tmp_path / "folder", "--out", force=False)
     with pytest.raises(UsageError, match=r"folder .*/no does not exist \(gripkit does not create it\)"):
         check_output_folder(tmp_path / "no" / "x", "--out", force=False)

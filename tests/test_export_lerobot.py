@@ -106,7 +106,7 @@ def test_a_one_sensor_import_exports_one_image_feature_or_is_refused(tree: Path,
 def test_without_a_working_lerobot_the_export_is_one_line_and_writes_nothing(root: Path, tmp_path: Path) -> None:
     from gripkit.export.lerobot import export_lerobot
 
-    with pytest.raises(UsageError, match=r"^--format lerobot( needs LeRobot|: LeRobot's dataset API cannot be "
+    with pytest.raises(UsageError, match=r"^the LeRobot format( needs LeRobot|: LeRobot's dataset API cannot be "
                                          r"imported here: )"):
         export_lerobot(root, tmp_path / "lr")
     result = subprocess.run(
@@ -114,6 +114,6 @@ def test_without_a_working_lerobot_the_export_is_one_line_and_writes_nothing(roo
          str(tmp_path / "lr")], capture_output=True, text=True, timeout=120,
     )
     assert result.returncode == 2 and result.stdout == "" and result.stderr.count("\n") == 1
-    assert result.stderr.startswith("gripkit: error: --format lerobot")
+    assert result.stderr.startswith("gripkit: error: the LeRobot format (--format lerobot)")
     assert "pip install" in result.stderr or "torchvision" in result.stderr
     assert not (tmp_path / "lr").exists() and not (tmp_path / ".lr.partial").exists()

@@ -119,40 +119,29 @@ UNCONVERTED = {
     # Each entry: a library module and how many of its string literals still name a flag or command, with why.
     # It may only shrink: convert a message (name the setting, pass `settings=`, map it in commands/_flags.py)
     # and lower its count; a count above what the module has left fails too, so the list never goes stale.
-    "collect/letac/importer.py": 5,  # --out/--force refusals of `dataset import-letac`: not converted in time
-    "console.py": 3,  # --log-file refusals, raised while logging is set up: not converted in time
-    "control/bundle/shipped.py": 1,  # "pass --weights W.npz, or rebuild them with `gripkit weights`": not in time
-    "control/defaults.py": 1,  # the "--controller" name in a spec's option list: helper D's parameter specs
-    "control/factory.py": 1,  # "needs a weights file (--weights)": not converted in time
-    "dataset/reader.py": 1,  # `dataset info`'s labels note names `gripkit train --target-rule paper`: info text
-    "dataset/validate/__init__.py": 2,  # validation problems say what --resume does; report lines carry no
-    "dataset/validate/sub_trial.py": 3,  # settings yet (they are text in a report, not errors)
-    "dataset/validate/trial.py": 1,  # likewise
-    "dataset/validate/contact.py": 1,  # a log warning during collection (logs carry no settings)
-    "drivers/base.py": 2,  # "run `gripkit gripper activate` (--reset)": drivers' errors, not converted in time
-    "drivers/robotiq/calibration.py": 2,  # "(`gripkit gripper calibrate`)": likewise
-    "drivers/robotiq/driver.py": 5,  # activate/--reset and `gripkit devices` hints: likewise
-    "drivers/robotiq/transport.py": 2,  # "pick a port from `gripkit devices`": likewise
-    "evaluate/plan.py": 2,  # flags named in a spec (helper D's file this pass)
-    "export/episodes.py": 1,  # "run `gripkit dataset validate`" before exporting: not converted in time
-    "export/lerobot.py": 3,  # --format lerobot/robomimic hints: not converted in time
-    "export/staging.py": 2,  # --force refusals: not converted in time
-    "host/doctor.py": 9,  # doctor's fixes are command lines a user copies (`gripkit devices --write-rig ...`)
-    "host/udev.py": 6,  # udev rules' comments and sudo/udevadm command lines a user copies, written by the CLI
-    "params.py": 1,  # the "/--no-" of a boolean's flag pair: the parameter specs build the options (helper D)
-    "replay/on_rig.py": 2,  # --on-rig/--out/--force hints: not converted in time
-    "rig/assembly.py": 12,  # no-rig, --no-limits and the named gripper's --port/--tcp/--serial refusals: not in time
-    "rig/config.py": 2,  # "draft one with `gripkit devices --write-rig`" and the drafted file's header comment
-    "sim/variation.py": 1,  # --vary refusal: not converted in time
-    "train/backbones.py": 4,  # --backbone/--backbone-weights refusals: not converted in time
-    "train/checkpoint.py": 4,  # --resume refusals: not converted in time
-    "train/config_file.py": 2,  # the saved config's header tells how to repeat the run (a command line)
-    "train/device.py": 2,  # --device cuda/cpu: not converted in time
-    "train/run_folder.py": 19,  # --out/--resume/--force run-folder policy: not converted in time
-    "train/samples.py": 2,  # --image-px/--input hints: not converted in time
-    "train/settings.py": 1,  # a target rule's help text names --target-margin-counts: not converted in time
-    "train/trainer.py": 5,  # --kind/--augment/--lr/--backbone-weights refusals: not converted in time
-    "view/snapshot.py": 4,  # --snapshot refusals: not converted in time
+    "control/defaults.py": 1,  # "--controller": the default label of `ControllerKind.parse`, which commands call
+    "dataset/reader.py": 1,  # `dataset info`'s labels note names `gripkit train --target-rule paper`: a note the
+    # command prints as text, not an error, so nothing adds the command to it yet
+    "dataset/validate/__init__.py": 2,  # validation notes say what --resume does to a killed collection's leftovers;
+    "dataset/validate/sub_trial.py": 3,  # they are report lines (printed by `dataset validate`, quoted by pack and
+    "dataset/validate/trial.py": 1,  # export as "first: ..."), which carry no settings yet
+    "dataset/validate/contact.py": 1,  # a log warning during collection: log records carry no settings
+    "drivers/base.py": 2,  # the drivers' activate/--reset/calibrate/`gripkit devices` hints also reach users
+    "drivers/robotiq/calibration.py": 2,  # through doctor's check lines and tick logs, which print the message
+    "drivers/robotiq/driver.py": 5,  # without the CLI's printer: converting them needs those paths to add the
+    "drivers/robotiq/transport.py": 2,  # flags too (not done in time)
+    "evaluate/plan.py": 2,  # flags named in a spec: helper D's file this pass
+    "host/doctor.py": 9,  # doctor's fixes are whole command lines a user copies (`gripkit devices --write-rig ...`)
+    "host/udev.py": 6,  # the udev rules' comments and the sudo/udevadm command lines a user copies
+    "params.py": 1,  # the "/--no-" of a boolean's flag pair: the specs build the typer options (helper D's file)
+    "rig/assembly.py": 5,  # three log warnings (--no-limits, `gripkit gripper calibrate`): log records carry no
+    # settings; and the "--port"/"--tcp" labels handed to rig/config.py's path checks, whose errors name them
+    "rig/config.py": 1,  # the drafted rig file's header comment: file text a user reads, naming how it was made
+    "train/config_file.py": 2,  # the saved config's header (how to repeat the run: a command line) and the
+    # "--config PATH" label its reader's refusals name
+    "train/run_folder.py": 1,  # the stopped run's note "continue with --resume DIR": commands/train.py appends it
+    # to the error's line as text, so the flag is still written here
+    "train/settings.py": 1,  # a spec's help text, shown by `train --help`, names --target-margin-counts
 }
 
 
@@ -197,4 +186,51 @@ def test_the_cli_adds_the_flag_of_each_setting_an_error_names() -> None:
     assert with_flags(error) == ("out: already a dataset; continue it by resuming (--resume) or choose another "
                                  "output folder (--out)")
     assert with_flags(UsageError("a setting no flag sets", settings=("no such setting",))) == "a setting no flag sets"
-    assert all(flag.startswith(("--", "no --", "`gripkit ")) for flag in FLAGS.values())
+    assert all(flag.startswith(("--", "no --", "without --", "`gripkit ")) for flag in FLAGS.values())
+
+
+def _named_settings(path: Path) -> set[str]:
+    """The settings a module's errors name: `settings=(...)` and `..._SETTINGS = (...)`, as string constants."""
+    tuples = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.keyword) and node.arg in ("settings", "note_settings"):
+            tuples.append(node.value)
+        elif isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id.endswith("_SETTINGS")
+                                                  for t in node.targets):
+            tuples.append(node.value)
+    return {item.value for value in tuples if isinstance(value, ast.Tuple)
+            for item in value.elts if isinstance(item, ast.Constant) and isinstance(item.value, str)}
+
+
+def _text(node: ast.expr) -> str | None:
+    """A message's literal text, each f-string placeholder as "{}"."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        return node.value
+    if isinstance(node, ast.JoinedStr):
+        return "".join(part.value if isinstance(part, ast.Constant) else "{}" for part in node.values)
+    return None
+
+
+def test_each_error_names_its_settings_word_for_word() -> None:
+    """The CLI adds a flag beside the setting's mention: an error naming a setting its message lacks gets none."""
+    unmentioned = []
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, ast.Call) or not node.args:
+                continue
+            for keyword in node.keywords:
+                text = _text(node.args[0])
+                if keyword.arg == "settings" and isinstance(keyword.value, ast.Tuple) and text is not None:
+                    unmentioned += [f"{module_name(path)}:{node.lineno}: {item.value!r}" for item in keyword.value.elts
+                                    if isinstance(item, ast.Constant) and item.value not in text]
+    assert not unmentioned, unmentioned
+
+
+def test_every_setting_a_library_error_names_has_its_flag() -> None:
+    """A setting with no flag in commands/_flags.py would leave the user's line without what to type."""
+    from gripkit.commands._flags import FLAGS
+
+    named = {setting for path in PACKAGE.rglob("*.py") if not _within(module_name(path), *CLI)
+             for setting in _named_settings(path)}
+    assert len(named) > 20, "the scan found the settings the library names"
+    assert named <= FLAGS.keys(), sorted(named - FLAGS.keys())

@@ -382,18 +382,19 @@ def test_an_existing_out_is_refused_unless_forced_and_only_a_dataset_is_replaced
     out = tmp_path / "ds"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
-    assert refused(capsys, tree, out) == f"{out}: already exists; choose another --out, or pass --force to replace it"
+    assert refused(capsys, tree, out) == f"{out}: already exists; choose another output folder (--out), or " \
+        "replace it (--force)"
     assert refused(capsys, tree, out, "--force") == f"{out}: exists and is not a gripkit dataset; not replaced, " \
-        "even with --force"
+        "even when replacing (--force)"
     assert (out / "notes.txt").read_text() == "mine"
     (tmp_path / "file").write_text("x")
     assert refused(capsys, tree, tmp_path / "file", "--force") == f"{tmp_path / 'file'}: exists and is not a " \
-        "folder; not replaced, even with --force"
+        "folder; not replaced, even when replacing (--force)"
     other = tmp_path / "other"
     import_letac(tree, other)
     (tree / "labels.json").write_text(json.dumps({"gel": {"1": 9.6, "2": 9.7, "3": 9.8}}))
-    assert refused(capsys, tree, other) == f"{other}: already exists; choose another --out, or pass --force to " \
-        "replace it"
+    assert refused(capsys, tree, other) == f"{other}: already exists; choose another output folder (--out), or " \
+        "replace it (--force)"
     assert open_dataset(other).trial(2).meta["slip_opening_mm"] == 9.45  # untouched
     code, _, err = run_cli(capsys, "dataset", "import-letac", tree, "--out", other, "--force")
     assert code == 0, err
@@ -402,8 +403,8 @@ def test_an_existing_out_is_refused_unless_forced_and_only_a_dataset_is_replaced
 
 
 def test_an_out_inside_the_source_or_in_a_missing_folder(tree: Path, tmp_path: Path, capsys) -> None:
-    assert refused(capsys, tree, tree / "ds") == f"{tree / 'ds'}: --out must lie outside the source {tree} (and " \
-        "not contain it)"
+    assert refused(capsys, tree, tree / "ds") == f"{tree / 'ds'}: the output folder (--out) must lie outside " \
+        f"the source {tree} (and not contain it)"
     assert refused(capsys, tree, tmp_path / "no" / "ds") == f"{tmp_path / 'no' / 'ds'}: folder {tmp_path / 'no'} " \
         "does not exist"
 

@@ -84,7 +84,9 @@ def _train(
         where = claim.abandon()
         if isinstance(exc, UsageError) and not claim.replacing:
             where = None  # refused input: nothing of the folder was touched, so nothing to say about it
-        raise type(exc)(f"{exc}; {where}" if where else str(exc)) from None
+        reworded = type(exc)(f"{exc}; {where}" if where else str(exc))
+        reworded.settings = exc.settings  # the flags the CLI adds to the line
+        raise reworded from None
     except BaseException:
         claim.abandon()
         raise

@@ -43,7 +43,7 @@ def make_controller(
     `references` frame per sensor and runs at `dt_s` (default: the weights' dt, else `UNSPECIFIED_DT_S`)."""
     if kind.learned:
         if weights is None:
-            raise ConfigError(f"controller {kind.value!r} needs a weights file (--weights)")
+            raise ConfigError(f"controller {kind.value!r} needs a weights file", settings=("a weights file",))
         if weights.kind != kind:
             raise ConfigError(f"controller {kind.value!r} needs {kind} weights, but {weights.source} holds "
                               f"{weights.kind}")

@@ -72,7 +72,7 @@ def open_checked(root: Path) -> Dataset:
     if report.problems:
         raise DataError(
             f"{root}: {len(report.problems)} validation problem(s), first: {report.problems[0]}; "
-            "run `gripkit dataset validate` and fix them before exporting"
+            "run the dataset's validation and fix them before exporting", settings=("the dataset's validation",)
         )
     return dataset
 

@@ -40,13 +40,15 @@ def load_lerobot() -> Any:
     try:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
     except ModuleNotFoundError as exc:
-        raise UsageError(f"--format lerobot needs LeRobot ({exc.name} is not installed): {INSTALL_HINT}") from None
+        raise UsageError(f"the LeRobot format needs LeRobot ({exc.name} is not installed): {INSTALL_HINT}",
+                         settings=("the LeRobot format",)) from None
     except Exception as exc:  # noqa: BLE001 - a broken third-party stack must still be one line
         why = one_line(exc)
         if "torchvision::" in why:
             why += (" (torchvision was built for another torch: PyPI's torchvision is a CUDA build that does not "
                     "load beside a CPU torch; install the torchvision made for your torch)")
-        raise UsageError(f"--format lerobot: LeRobot's dataset API cannot be imported here: {why}") from None
+        raise UsageError(f"the LeRobot format: LeRobot's dataset API cannot be imported here: {why}",
+                         settings=("the LeRobot format",)) from None
     import datasets
 
     datasets.disable_progress_bars()
@@ -100,7 +102,8 @@ def _export(root: Path, out: Path, repo_id: str | None, force: bool) -> Written:
     if len(sizes) == 1 and not _one_element_arrays_are_scalars():
         raise UsageError(
             f"{root}: a one-sensor dataset has one opening per frame, and LeRobot {LEROBOT_VERSION} saves a "
-            f"one-value feature with float(array), which numpy {np.__version__} refuses; use --format robomimic"
+            f"one-value feature with float(array), which numpy {np.__version__} refuses; use the robomimic format",
+            settings=("the robomimic format",),
         )
     repo_id = repo_id or f"gripkit/{root.resolve().name}"
     count = frames = 0

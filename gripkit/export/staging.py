@@ -24,7 +24,7 @@ def check_output_folder(path: Path, option: str, *, force: bool) -> None:
     if not path.parent.is_dir():
         raise UsageError(f"{option} {path}: folder {path.parent} does not exist (gripkit does not create it)")
     if (path.exists() or path.is_symlink()) and not force:
-        raise UsageError(f"{option} {path} already exists; pass --force to replace it")
+        raise UsageError(f"{option} {path} already exists; choose to replace it", settings=("replace it",))
 
 
 def check_outside(out: Path, root: Path) -> None:
@@ -61,8 +61,8 @@ def _staged(out: Path, force: bool) -> Iterator[Path]:
         _fsync(tmp)
         aside = out.exists() or out.is_symlink()
         if aside and not force:
-            raise DataError(f"{out}: appeared while this export was written; not replaced (pass --force to "
-                            "replace it)")
+            raise DataError(f"{out}: appeared while this export was written; not replaced (choose to replace it)",
+                            settings=("replace it",))
         if aside:
             os.replace(out, old)  # only now, with the new export complete
         try:

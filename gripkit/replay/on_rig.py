@@ -99,7 +99,7 @@ def check_replayable_on_rig(trial: Trial) -> None:
     if dataset.source is not None:
         raise UsageError(
             f"{dataset.root} was imported ({dataset.source}): it has no recorded commands or protocol to replay on "
-            "a rig (replay without --on-rig summarises and plots it)"
+            "a rig; replaying it off the rig summarises and plots it", settings=("replaying it off the rig",)
         )
     if dataset.agents != len(AGENTS):
         raise UsageError(f"{dataset.root} records {dataset.agents} agent(s); the rig has {len(AGENTS)}")
@@ -117,8 +117,8 @@ def check_replay_out_dir(trial: Trial, out_dir: Path, *, force: bool = False) ->
         raise UsageError(f"replay output {out_dir} exists and is not a folder")
     earlier = _earlier_replay(out_dir)
     if earlier is not None and not force:
-        raise UsageError(f"replay output {out_dir} already holds a replay ({earlier}): choose another --out, or "
-                         "pass --force to overwrite it")
+        raise UsageError(f"replay output {out_dir} already holds a replay ({earlier}): choose another output "
+                         "folder, or overwrite it", settings=("another output folder", "overwrite it"))
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

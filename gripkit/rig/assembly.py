@@ -26,9 +26,10 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 NO_RIG_MESSAGE = (
-    "no rig to run on: pass --rig RIG.toml, put a gripkit.toml in this folder "
-    "(draft one with `gripkit devices --write-rig`), or add --sim for the simulated rig"
+    "no rig to run on: give a rig file, or use the simulated rig, or put a gripkit.toml in this folder: a rig "
+    "draft writes one"
 )
+NO_RIG_SETTINGS = ("a rig file", "the simulated rig", "a rig draft")
 
 
 def resolve_rig_file(rig_file: Path | None, *, cwd: Path | None = None) -> Path:
@@ -38,7 +39,7 @@ def resolve_rig_file(rig_file: Path | None, *, cwd: Path | None = None) -> Path:
     candidate = (cwd or Path.cwd()) / DEFAULT_RIG_FILE
     if candidate.is_file():
         return candidate
-    raise UsageError(NO_RIG_MESSAGE)
+    raise UsageError(NO_RIG_MESSAGE, settings=NO_RIG_SETTINGS)
 
 
 def rig_file_if_any(rig_file: Path | None, *, cwd: Path | None = None) -> Path | None:
@@ -217,9 +218,9 @@ class NamedGripper:
         if not no_limits:
             raise LimitError(
                 f"no rig file names the gripper at {self.where} (slave id {self.config.slave_id}), so no opening "
-                f"limit keeps its fingers off the sensors: {activity} refused; add it to ./gripkit.toml "
-                "(`gripkit devices --write-rig gripkit.toml`) or pass --rig FILE, or add --no-limits to drive it "
-                f"over its whole {stroke} stroke"
+                f"limit keeps its fingers off the sensors: {activity} refused; add it to ./gripkit.toml, which a rig "
+                f"draft writes, or give a rig file, or lift the limits to drive it over its whole {stroke} stroke",
+                settings=("a rig draft", "a rig file", "lift the limits"),
             )
         log.warning("--no-limits: no rig file names the gripper at %s, so nothing limits its fingers (%s of a "
                     "%s); keep the sensors and hands clear", self.where, stroke, self.config.model)
@@ -251,7 +252,8 @@ def name_gripper(
     from gripkit.rig.config import check_device_path, parse_host_port
 
     if (port is None) == (tcp is None):
-        raise UsageError("name the gripper with either --port PORT or --tcp HOST:PORT (see `gripkit devices`)")
+        raise UsageError("name the gripper with either a serial port or a TCP address; the device listing shows the "
+                         "ports", settings=("a serial port", "a TCP address", "the device listing"))
     if port is not None:
         check_device_path(port, "--port")
     address = parse_host_port(tcp, "--tcp") if tcp is not None else None
@@ -270,17 +272,18 @@ def name_gripper(
         return NamedGripper(named, None, None)
     if len(matches) > 1:
         raise UsageError(f"the gripper at {named.where} with serial {serial} matches both grippers of rig file "
-                         f"{path} (one by its address, one by its serial); check --serial")
+                         f"{path} (one by its address, one by its serial); check the given serial",
+                         settings=("the given serial",))
     agent, cfg = matches[0]
     if model is not None and profile.model != cfg.model:
-        raise UsageError(f"--model {model} contradicts rig file {path}, which names the gripper at {cfg.where} "
-                         f"a {cfg.model}")
+        raise UsageError(f"the given model {model} contradicts rig file {path}, which names the gripper at "
+                         f"{cfg.where} a {cfg.model}", settings=("the given model",))
     if serial and cfg.serial and serial != cfg.serial:
-        raise UsageError(f"--serial {serial} contradicts rig file {path}, which names the gripper at {cfg.where} "
-                         f"serial {cfg.serial}")
+        raise UsageError(f"the given serial {serial} contradicts rig file {path}, which names the gripper at "
+                         f"{cfg.where} serial {cfg.serial}", settings=("the given serial",))
     if cfg.slave_id != slave_id:
-        raise UsageError(f"--slave-id {slave_id} contradicts rig file {path}, which gives the gripper with serial "
-                         f"{cfg.serial} slave id {cfg.slave_id}")
+        raise UsageError(f"the given slave id {slave_id} contradicts rig file {path}, which gives the gripper with "
+                         f"serial {cfg.serial} slave id {cfg.slave_id}", settings=("the given slave id",))
     return NamedGripper(replace(named, model=cfg.model, serial=cfg.serial, limits=cfg.limits), path, agent)
 
 

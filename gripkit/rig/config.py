@@ -126,7 +126,8 @@ def load_rig_file(path: Path) -> RigConfig:
     try:
         text = read_text(path, RIG_FILE)  # bounded (a FIFO, /dev/zero, a deep nest refused); TOML is UTF-8
     except FileNotFoundError:
-        raise ConfigError(f"rig file {path} does not exist (draft one with `gripkit devices --write-rig`)") from None
+        raise ConfigError(f"rig file {path} does not exist; a rig draft writes one",
+                          settings=("a rig draft",)) from None
     except OSError as exc:
         raise ConfigError(f"rig file {path} cannot be read: {exc.strerror}") from None
     except UnicodeDecodeError as exc:

@@ -92,7 +92,8 @@ def parse_vary(text: str) -> frozenset[VaryPart]:
     unknown = [w for w in words if w not in known]
     if not words or unknown:
         what = repr(unknown[0]) if unknown else "nothing"
-        raise UsageError(f"--vary {what} is not all, none or a list of {', '.join(known)}")
+        raise UsageError(f"the varied parts {what} are not all, none or a list of {', '.join(known)}",
+                         settings=("the varied parts",))
     return frozenset(known[w] for w in words)
 
 

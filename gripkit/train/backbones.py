@@ -144,7 +144,7 @@ def torch_cache_dir() -> Path:
 
 def spec(name: str) -> BackboneSpec:
     if name not in SPECS:
-        raise UsageError(f"--backbone {name!r} is not one of {', '.join(BACKBONES)}")
+        raise UsageError(f"the backbone {name!r} is not one of {', '.join(BACKBONES)}", settings=("the backbone",))
     return SPECS[name]
 
 
@@ -152,16 +152,16 @@ def find_checkpoint(name: str, given: Path | None) -> Path:
     """The ImageNet weights of a frozen backbone: the file given, else torch's local cache; never a download."""
     if given is not None:
         if not given.is_file():
-            raise ConfigError(f"--backbone-weights {given}: no such file")
+            raise ConfigError(f"the backbone weights {given}: no such file", settings=("backbone weights",))
         return given
     wanted = spec(name)
     cache = torch_cache_dir()
     found = sorted(cache.glob(f"{wanted.checkpoint_prefix}*.pth")) if cache.is_dir() else []
     if not found:
         raise ConfigError(
-            f"--backbone {name} needs its ImageNet weights, torchvision's {wanted.imagenet_file} "
-            f"({TORCHVISION_URL}{wanted.imagenet_file}): put it in {cache} or pass --backbone-weights PATH; "
-            "nothing is downloaded"
+            f"the backbone {name} needs its ImageNet weights, torchvision's {wanted.imagenet_file} "
+            f"({TORCHVISION_URL}{wanted.imagenet_file}): put it in {cache} or give its path as the backbone weights; "
+            "nothing is downloaded", settings=("the backbone", "backbone weights"),
         )
     exact = [p for p in found if p.name == wanted.imagenet_file]
     return (exact or found)[-1]

@@ -42,9 +42,9 @@ def save(folder: Path, epoch: int, state: dict[str, Any]) -> Path:
                 (folder / f"epoch_{older:04d}.pt").unlink(missing_ok=True)
     except (OSError, DataError) as exc:
         kept = saved_epochs(folder)
-        last = f"; epoch {kept[-1]}'s checkpoint is intact (--resume continues from it)" if kept else ""
+        last = f"; epoch {kept[-1]}'s checkpoint is intact (resuming continues from it)" if kept else ""
         failed = exc if isinstance(exc, DataError) else write_failed(final, exc)
-        raise DataError(f"{failed}{last}") from None
+        raise DataError(f"{failed}{last}", settings=("resuming",) if kept else ()) from None
     return final
 
 
@@ -52,15 +52,18 @@ def load_latest(folder: Path, fingerprint: dict[str, Any]) -> dict[str, Any]:
     """The newest readable checkpoint of this run; `UsageError` if there is none or it is another run's."""
     epochs = saved_epochs(folder)
     if not epochs:
-        raise UsageError(f"--resume: no checkpoint in {folder} (no epoch had finished: nothing to continue)")
+        raise UsageError(f"the run to resume: no checkpoint in {folder} (no epoch had finished: nothing to continue)",
+                         settings=("the run to resume",))
     path = folder / f"epoch_{epochs[-1]:04d}.pt"
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - torch.load raises many types for a damaged file
-        raise DataError(f"--resume: checkpoint {path} cannot be read ({one_line(exc)})") from None
+        raise DataError(f"the run to resume: checkpoint {path} cannot be read ({one_line(exc)})",
+                        settings=("the run to resume",)) from None
     theirs = state.get("fingerprint") if isinstance(state, dict) else None
     if theirs != fingerprint:
         key = next((k for k in fingerprint if not isinstance(theirs, dict) or theirs.get(k) != fingerprint[k]), "?")
         what = {"data_hash": "training data", "split": "split", "config": "settings"}.get(key, key)
-        raise UsageError(f"--resume: {path} belongs to another run (its {what} differs): nothing was changed")
+        raise UsageError(f"the run to resume: {path} belongs to another run (its {what} differs): nothing was changed",
+                         settings=("the run to resume",))
     return state

@@ -16,7 +16,8 @@ def resolve_device(asked: str) -> torch.device:
     if asked == "cuda" and not available:
         build = "a CPU-only build" if torch.version.cuda is None else f"built for CUDA {torch.version.cuda}"
         raise UsageError(
-            f"--device cuda: torch {torch.__version__} ({build}) sees no CUDA device here; use --device cpu"
+            f"the device cuda: torch {torch.__version__} ({build}) sees no CUDA device here; use the device cpu",
+            settings=("the device cuda", "the device cpu"),
         )
     return torch.device("cuda") if available else torch.device("cpu")
 

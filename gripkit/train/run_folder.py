@@ -98,7 +98,8 @@ class _Lock:
             fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(self._fd)
-            raise UsageError(f"{what} {folder}: another gripkit train is running in this folder") from None
+            raise UsageError(f"{what} {folder}: another gripkit train is running in this folder",
+                                 settings=(what,)) from None
 
     def release(self) -> None:
         if self._fd is not None:
@@ -178,35 +179,39 @@ def claim_new(out: Path, *, force: bool) -> RunClaim:
     """The folder a new run trains in: OUT itself, or with `force` over an existing run a staging folder."""
     if out.suffix.lower() == ".npz":
         raise UsageError(
-            f"--out {out}: a run writes a folder (its bundle is {out.with_suffix('')}/{WEIGHTS}): give --out "
-            f"{out.with_suffix('')}"
+            f"the output folder {out} names a file: a run writes a folder (its bundle is "
+            f"{out.with_suffix('')}/{WEIGHTS}); give {out.with_suffix('')}", settings=("the output folder",)
         )
     if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} exists and is not a folder")
+        raise UsageError(f"the output folder {out} exists and is not a folder", settings=("the output folder",))
     if not out.parent.is_dir():
-        raise UsageError(f"--out {out}: folder {out.parent} does not exist (gripkit does not create it)")
+        raise UsageError(f"the output folder {out}: folder {out.parent} does not exist (gripkit does not create it)",
+                         settings=("the output folder",))
     target = RunFolder(out)
     state = target.state()
     if state is RunState.FOREIGN:
-        raise UsageError(f"--out {out} holds files that are not a training run's; not used, even with --force")
+        raise UsageError(f"the output folder {out} holds files that are not a training run's; not used, even when "
+                         "replacing", settings=("the output folder", "when replacing"))
     if state is RunState.NEW:
         created = not out.exists()
         try:
             out.mkdir(exist_ok=True)
         except OSError as exc:
-            raise DataError(f"--out {out}: cannot create the folder ({exc.strerror or exc})") from None
-        return RunClaim(target, target, [_Lock(out, "--out")], created=created)
+            raise DataError(f"the output folder {out}: cannot create the folder ({exc.strerror or exc})",
+                            settings=("the output folder",)) from None
+        return RunClaim(target, target, [_Lock(out, "the output folder")], created=created)
     if not force:
         what = "a finished run" if state is RunState.FINISHED else "an unfinished run"
         raise UsageError(
-            f"--out {out} already holds {what} (--resume {out} continues it; --force replaces it once the new "
-            "run has finished)"
+            f"the output folder {out} already holds {what} (continue it by resuming, or start over by replacing "
+            "it: the new run takes its place once it has finished)",
+            settings=("the output folder", "resuming", "replacing it"),
         )
-    old = _Lock(out, "--out")  # nobody may resume the old run while the new one is training to replace it
+    old = _Lock(out, "the output folder")  # nobody may resume the old run while the new one is training to replace it
     staging = out.with_name(f".{out.name}.replacing")
     try:
         if staging.exists():
-            _Lock(staging, "--out").release()  # refused if a --force run is still writing there
+            _Lock(staging, "the output folder").release()  # refused if a --force run is still writing there
             shutil.rmtree(staging)  # left by a killed --force run: it never replaced anything
         staging.mkdir()
     except UsageError:
@@ -214,16 +219,18 @@ def claim_new(out: Path, *, force: bool) -> RunClaim:
         raise
     except OSError as exc:
         old.release()
-        raise DataError(f"--out {out}: cannot create {staging} ({exc.strerror or exc})") from None
-    return RunClaim(target, RunFolder(staging), [old, _Lock(staging, "--out")], created=True)
+        raise DataError(f"the output folder {out}: cannot create {staging} ({exc.strerror or exc})",
+                        settings=("the output folder",)) from None
+    return RunClaim(target, RunFolder(staging), [old, _Lock(staging, "the output folder")], created=True)
 
 
 def claim_resume(folder: Path) -> RunClaim:
     """The folder of the run to continue: it must be a run's, with its configuration."""
     run = RunFolder(folder)
     if not folder.is_dir():
-        raise UsageError(f"--resume {folder}: no such run folder")
+        raise UsageError(f"the run to resume {folder}: no such run folder", settings=("the run to resume",))
     state = run.state()
     if state is RunState.FOREIGN or not run.config.is_file():
-        raise UsageError(f"--resume {folder}: not a training run's folder (no {CONFIG})")
-    return RunClaim(run, run, [_Lock(folder, "--resume")], created=False, new=False)
+        raise UsageError(f"the run to resume {folder}: not a training run's folder (no {CONFIG})",
+                         settings=("the run to resume",))
+    return RunClaim(run, run, [_Lock(folder, "the run to resume")], created=False, new=False)

@@ -189,7 +189,8 @@ def _check_sizes(sub: SubTrialData, images: list[np.ndarray], preprocessing: Pre
         if shape[0] < height or shape[1] < width:
             raise DataError(
                 f"{sub.trial_key} sub-trial {sub.sub_trial}: frames are {shape[1]}x{shape[0]} px, smaller than the "
-                f"network's {width}x{height} input (give a smaller --image-px, or record at the sensor's size)"
+                f"network's {width}x{height} input (give a smaller image size, or record at the sensor's size)",
+                settings=("a smaller image size",),
             )
 
 
@@ -206,8 +207,9 @@ class _References:
         if sub.trial_key not in self._of_trial:
             if sub.load_references is None:
                 raise DataError(
-                    f"{sub.trial_key} has no no-contact reference frames: --input difference needs every trial's "
-                    "(a LeTac import has them only where its source has empty trials)"
+                    f"{sub.trial_key} has no no-contact reference frames: the encoder input difference needs every "
+                    "trial's (a LeTac import has them only where its source has empty trials)",
+                    settings=("the encoder input difference",),
                 )
             images = list(sub.load_references())
             _check_sizes(sub, images, self.preprocessing)

@@ -143,11 +143,13 @@ def train(
     sources, subs = open_sources(paths, config.targets)
     agents = sources[0].agents
     if config.kind == ControllerKind.TWO_AGENT and agents != 2:
-        raise UsageError(f"--kind two-agent needs two-agent data; {sources[0].path} has {agents} agent(s)")
+        raise UsageError(f"the controller kind two-agent needs two-agent data; {sources[0].path} has {agents} agent(s)",
+                         settings=("the controller kind",))
     preprocessing = Preprocessing(config.image_size, NORM_MEAN, NORM_STD, config.encoder_input)
     spec = backbones.spec(config.backbone)
     if config.augmentation is not Augment.NONE and spec.frozen:
-        raise UsageError(f"--augment is for backbones trained end to end; {config.backbone}'s features are cached")
+        raise UsageError(f"augmentation is for backbones trained end to end; {config.backbone}'s features are cached",
+                         settings=("augmentation",))
     backbone, features_fn, cache, backbone_file = _backbone(config, preprocessing, cache_dir, device)
     samples = build_samples(
         subs,
@@ -207,7 +209,7 @@ def train(
         val_loss, terminal = evaluate(model, val_batcher, len(val_set))
         if not np.isfinite(val_loss):
             raise TrainingError(f"training diverged at epoch {epoch}: the validation loss is {val_loss} "
-                                f"(try a smaller --lr than {config.lr:g})")
+                                f"(try a smaller learning rate than {config.lr:g})", settings=("learning rate",))
         mae = [float(x) for x in np.mean(np.abs(terminal - val_set.target_mm), axis=0)]
         scheduler.step(val_loss)
         improved = best.update(epoch, float(np.mean(mae)), model)
@@ -259,7 +261,8 @@ def _backbone(
     spec = backbones.spec(config.backbone)
     if not spec.frozen:
         if config.backbone_weights is not None:
-            raise UsageError(f"--backbone-weights is for the frozen ResNets; {config.backbone!r} trains from scratch")
+            raise UsageError(f"backbone weights are for the frozen ResNets; {config.backbone!r} trains from scratch",
+                             settings=("backbone weights",))
         return spec.build(), None, None, None
     given = None if config.backbone_weights is None else Path(config.backbone_weights)
     weights_path = backbones.find_checkpoint(config.backbone, given)
@@ -298,7 +301,7 @@ def _train_epoch(
         if not torch.isfinite(loss):
             raise TrainingError(
                 f"training diverged at epoch {epoch}, batch {number}: the loss is {loss.item()} "
-                f"(try a smaller --lr than {config.lr:g})"
+                f"(try a smaller learning rate than {config.lr:g})", settings=("learning rate",)
             )
         optimiser.zero_grad(set_to_none=True)
         loss.backward()

@@ -28,11 +28,13 @@ def snapshot_path(folder: Path, serial: str) -> Path:
 def check_snapshot_folder(folder: Path, serials: Sequence[str]) -> None:
     """Before any sensor is read: the folder exists and none of the files would replace one already there."""
     if not folder.is_dir():
-        raise UsageError(f"--snapshot {folder}: no such folder (gripkit does not create it)")
+        raise UsageError(f"the snapshot folder {folder}: no such folder (gripkit does not create it)",
+                         settings=("the snapshot folder",))
     for serial in serials:
         path = snapshot_path(folder, serial)
         if path.exists() or path.is_symlink():
-            raise UsageError(f"--snapshot: {path} already exists; remove it or choose another folder")
+            raise UsageError(f"the snapshot folder: {path} already exists; remove it or choose another folder",
+                             settings=("the snapshot folder",))
 
 
 def label_text(snapshot: Snapshot) -> str:
@@ -61,10 +63,12 @@ def save_snapshot(folder: Path, snapshot: Snapshot) -> Path:
     path = snapshot_path(folder, snapshot.serial)
     ok, encoded = cv2.imencode(".png", cv2.cvtColor(labelled(snapshot), cv2.COLOR_RGB2BGR))
     if not ok:
-        raise UsageError(f"--snapshot: cannot encode the frame of sensor {snapshot.serial}")
+        raise UsageError(f"the snapshot folder: cannot encode the frame of sensor {snapshot.serial}",
+                         settings=("the snapshot folder",))
     try:
         with open(path, "xb") as handle:
             handle.write(encoded.tobytes())
     except FileExistsError:
-        raise UsageError(f"--snapshot: {path} already exists; remove it or choose another folder") from None
+        raise UsageError(f"the snapshot folder: {path} already exists; remove it or choose another folder",
+                         settings=("the snapshot folder",)) from None
     return path

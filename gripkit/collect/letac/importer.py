@@ -154,17 +154,21 @@ def check_import_destination(src: Path, out: Path, *, force: bool) -> None:
         raise DataError(f"{src}: no such folder (expected the LeTac-MPC dataset folder)")
     source, target = src.resolve(), out.resolve()
     if target == source or source in target.parents or target in source.parents:
-        raise DataError(f"{out}: --out must lie outside the source {src} (and not contain it)")
+        raise DataError(f"{out}: the output folder must lie outside the source {src} (and not contain it)",
+                        settings=("the output folder",))
     if not out.parent.is_dir():
         raise DataError(f"{out}: folder {out.parent} does not exist")
     if not (out.exists() or out.is_symlink()):
         return
     if not force:
-        raise DataError(f"{out}: already exists; choose another --out, or pass --force to replace it")
+        raise DataError(f"{out}: already exists; choose another output folder, or replace it",
+                        settings=("another output folder", "replace it"))
     if out.is_symlink() or not out.is_dir():
-        raise DataError(f"{out}: exists and is not a folder; not replaced, even with --force")
+        raise DataError(f"{out}: exists and is not a folder; not replaced, even when replacing",
+                        settings=("when replacing",))
     if any(out.iterdir()) and not (out / DATASET_FILE).is_file():
-        raise DataError(f"{out}: exists and is not a gripkit dataset; not replaced, even with --force")
+        raise DataError(f"{out}: exists and is not a gripkit dataset; not replaced, even when replacing",
+                        settings=("when replacing",))
 
 
 class _WriteFailed(Exception):
@@ -352,7 +356,8 @@ def _move_into_place(tmp: Path, out: Path, force: bool) -> None:
     try:
         if out.exists():
             if not force:
-                raise DataError(f"{out}: appeared during the import; choose another --out")
+                raise DataError(f"{out}: appeared during the import; choose another output folder",
+                                settings=("another output folder",))
             aside = out.with_name(f".{out.name}.replaced-{os.getpid()}")
             os.rename(out, aside)
         os.rename(tmp, out)

@@ -27,8 +27,8 @@ def demo_weights_path(kind: ControllerKind) -> Path:
         raise ConfigError(f"no demo weights of kind {kind!r} ship with gripkit (kinds: {', '.join(DEMO_FILES)})")
     path = DEMO_DIR / DEMO_FILES[kind]
     if not path.is_file():
-        raise ConfigError(f"the shipped {kind} demo weights are missing from this install ({path}): pass "
-                          f"--weights W.npz, or rebuild them with `{REBUILD}`")
+        raise ConfigError(f"the shipped {kind} demo weights are missing from this install ({path}): give a weights "
+                          f"file, or rebuild them with `{REBUILD}`", settings=("a weights file",))
     return path
 
 
