@@ -214,7 +214,7 @@ def test_misbehaving_weights_through_the_cli_stay_inside_the_limits(
         (("--controller", "pd", "--realtime"), ("--realtime needs --sim",)),
         (("--controller", "pd"), ("no rig to run on: give a rig file (--rig RIG.toml), or use the simulated rig "
                                   "(--sim), or put a gripkit.toml in this folder: a rig draft (`gripkit devices "
-                                  "--write-rig gripkit.toml`) writes one",)),
+                                  "--write-rig FILE`) writes one",)),
         (("--controller", "pd", "--sim", "--object", "wood_block", "--start-width", "120"),
          ("start width 120 mm is outside its limits",)),
         (("--controller", "pd", "--sim", "--object", "wood_block", "--hold", "0"), ("--hold", "> 0")),

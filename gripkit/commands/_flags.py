@@ -30,7 +30,7 @@ FLAGS: dict[str, str] = {
     "the target rule paper": "`gripkit train --target-rule paper`",
     "a rig file": "--rig RIG.toml",
     "the simulated rig": "--sim",
-    "a rig draft": "`gripkit devices --write-rig gripkit.toml`",
+    "a rig draft": "`gripkit devices --write-rig FILE`",
     "lift the limits": "--no-limits",
     "a serial port": "--port PORT",
     "a TCP address": "--tcp HOST:PORT",
