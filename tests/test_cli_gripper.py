@@ -251,7 +251,9 @@ def test_a_timeout_that_is_not_positive_moves_nothing(sim: SimGripper, timeout: 
 
 
 def test_the_gripper_must_be_named_once() -> None:
-    assert_one_line_failure(gripkit("gripper", "status"), 2, "--port PORT or --tcp HOST:PORT")
+    assert_one_line_failure(
+        gripkit("gripper", "status"), 2, "a serial port (--port PORT) or a TCP address (--tcp HOST:PORT)"
+    )
     assert_one_line_failure(
         gripkit("gripper", "status", "--port", "/dev/ttyUSB97", "--tcp", "localhost:5020"), 2, "either"
     )

@@ -193,7 +193,7 @@ def test_missing_rig_file(tmp_path: Path) -> None:
 
 
 def test_no_rig_file_never_falls_back_to_simulation(tmp_path: Path) -> None:
-    with pytest.raises(UsageError, match="--sim"):
+    with pytest.raises(UsageError, match="no rig to run on: give a rig file, or use the simulated rig"):
         resolve_rig_file(None, cwd=tmp_path)
     (tmp_path / "gripkit.toml").write_text(GOOD)
     assert resolve_rig_file(None, cwd=tmp_path) == tmp_path / "gripkit.toml"
