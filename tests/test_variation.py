@@ -74,8 +74,9 @@ def test_parse_vary() -> None:
     assert parse_vary("all") == ALL_PARTS and parse_vary("none") == frozenset()
     assert parse_vary("object, sensors") == {VaryPart.OBJECT, VaryPart.SENSORS}
     for bad in ("", "everything", "object,colour"):
-        with pytest.raises(UsageError, match="--vary"):
+        with pytest.raises(UsageError, match="the varied parts .* are not all, none or a list of ") as caught:
             parse_vary(bad)
+        assert caught.value.settings == ("the varied parts",)  # the CLI adds --vary
 
 
 def test_the_rig_builds_the_drawn_run() -> None:
