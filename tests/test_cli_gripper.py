@@ -251,7 +251,9 @@ def test_a_timeout_that_is_not_positive_moves_nothing(sim: SimGripper, timeout: 
 
 
 def test_the_gripper_must_be_named_once() -> None:
-    assert_one_line_failure(gripkit("gripper", "status"), 2, "--port PORT or --tcp HOST:PORT")
+    assert_one_line_failure(
+        gripkit("gripper", "status"), 2, "a serial port (--port PORT) or a TCP address (--tcp HOST:PORT)"
+    )
     assert_one_line_failure(
         gripkit("gripper", "status", "--port", "/dev/ttyUSB97", "--tcp", "localhost:5020"), 2, "either"
     )
@@ -265,7 +267,8 @@ def test_a_gripper_not_named_is_the_only_line(command: tuple[str, ...]) -> None:
     result = gripkit("gripper", *command)
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert result.stderr.splitlines() == [
-        "gripkit: error: name the gripper with either --port PORT or --tcp HOST:PORT (see `gripkit devices`)"
+        "gripkit: error: name the gripper with either a serial port (--port PORT) or a TCP address (--tcp HOST:PORT); "
+        "the device listing (`gripkit devices`) shows the ports"
     ]
 
 def test_unknown_model_and_bad_sim_options() -> None:

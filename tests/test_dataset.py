@@ -141,7 +141,7 @@ def test_a_format_1_folder_is_relabelled_on_load(tmp_path: Path, protocol) -> No
     assert (interrupted.labels_mm, interrupted.targets_mm) == (None, None)
     assert "relabelled on load" in dataset.info()["labels"]
     with pytest.raises(DataError, match=r"the dataset is format 1 \(the old labels\) and this gripkit writes format 3: "
-                                        r"start a new dataset with another --out"):
+                                        r"start a new dataset in another output folder"):
         DatasetWriter.resume(root, rig=RIG, protocol=protocol)
 
 
@@ -218,7 +218,7 @@ def test_open_dataset_refuses_missing_or_foreign_folders(tmp_path: Path) -> None
 
 def test_create_refuses_an_existing_dataset_or_a_busy_folder(tmp_path: Path, protocol) -> None:
     write_trial(new_writer(tmp_path, protocol))
-    with pytest.raises(UsageError, match="already a dataset; continue it with --resume"):
+    with pytest.raises(UsageError, match="already a dataset; continue it by resuming or choose another output folder"):
         DatasetWriter.create(tmp_path / "ds", rig=RIG, protocol=protocol)
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("x")

@@ -7,6 +7,7 @@ Every import counts, also one inside a function: it only defers the dependency, 
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -109,3 +110,127 @@ def test_the_dataset_imports_nothing_that_reads_or_writes_it() -> None:
         if _within(module, *above)
     }
     assert not found, sorted(found)
+
+
+FLAG_OR_COMMAND = re.compile(r"(?<![\w-])--[a-z]|`gripkit ")
+"""A `--flag`, or a `gripkit COMMAND` in backquotes: the command line's words."""
+
+UNCONVERTED = {
+    # Each entry: a library module and how many of its string literals still name a flag or command, with why.
+    # It may only shrink: convert a message (name the setting, pass `settings=`, map it in commands/_flags.py)
+    # and lower its count; a count above what the module has left fails too, so the list never goes stale.
+    "control/defaults.py": 1,  # "--controller": the default label of `ControllerKind.parse`, which commands call
+    "dataset/reader.py": 1,  # `dataset info`'s labels note names `gripkit train --target-rule paper`: a note the
+    # command prints as text, not an error, so nothing adds the command to it yet
+    "dataset/validate/__init__.py": 2,  # validation notes say what --resume does to a killed collection's leftovers;
+    "dataset/validate/sub_trial.py": 3,  # they are report lines (printed by `dataset validate`, quoted by pack and
+    "dataset/validate/trial.py": 1,  # export as "first: ..."), which carry no settings yet
+    "dataset/validate/contact.py": 1,  # a log warning during collection: log records carry no settings
+    "drivers/base.py": 2,  # the drivers' activate/--reset/calibrate/`gripkit devices` hints also reach users
+    "drivers/robotiq/calibration.py": 2,  # through doctor's check lines and tick logs, which print the message
+    "drivers/robotiq/driver.py": 5,  # without the CLI's printer: converting them needs those paths to add the
+    "drivers/robotiq/transport.py": 2,  # flags too (not done in time)
+    "evaluate/plan.py": 2,  # flags named in a spec: helper D's file this pass
+    "host/doctor.py": 9,  # doctor's fixes are whole command lines a user copies (`gripkit devices --write-rig ...`)
+    "host/udev.py": 6,  # the udev rules' comments and the sudo/udevadm command lines a user copies
+    "params.py": 1,  # the "/--no-" of a boolean's flag pair: the specs build the typer options (helper D's file)
+    "rig/assembly.py": 5,  # three log warnings (--no-limits, `gripkit gripper calibrate`): log records carry no
+    # settings; and the "--port"/"--tcp" labels handed to rig/config.py's path checks, whose errors name them
+    "rig/config.py": 1,  # the drafted rig file's header comment: file text a user reads, naming how it was made
+    "train/config_file.py": 2,  # the saved config's header (how to repeat the run: a command line) and the
+    # "--config PATH" label its reader's refusals name
+    "train/run_folder.py": 1,  # the stopped run's note "continue with --resume DIR": commands/train.py appends it
+    # to the error's line as text, so the flag is still written here
+    "train/settings.py": 1,  # a spec's help text, shown by `train --help`, names --target-margin-counts
+}
+
+
+def _docstrings(tree: ast.AST) -> set[int]:
+    """A module's, class's or function's docstring, and every other string standing alone as a statement."""
+    return {id(node.value) for node in ast.walk(tree)
+            if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant)
+            and isinstance(node.value.value, str)}
+
+
+def _flag_literals(path: Path) -> list[str]:
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    skip = _docstrings(tree)
+    return [f"{path.relative_to(PACKAGE).as_posix()}:{node.lineno}: {node.value!r}" for node in ast.walk(tree)
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in skip
+            and FLAG_OR_COMMAND.search(node.value)]
+
+
+def test_library_messages_name_settings_not_flags() -> None:
+    """design.md: only cli.py and commands/ word messages in flags. The library names the setting (and lists it in
+    the error's `settings`); `commands/_flags.py` adds the flag on the command line."""
+    found: dict[str, list[str]] = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if _within(module_name(path), *CLI):
+            continue
+        literals = _flag_literals(path)
+        if literals:
+            found[path.relative_to(PACKAGE).as_posix()] = literals
+    over = [line for module, lines in found.items() if len(lines) > UNCONVERTED.get(module, 0) for line in lines]
+    assert not over, over
+    stale = {module: (allowed, len(found.get(module, []))) for module, allowed in UNCONVERTED.items()
+             if len(found.get(module, [])) < allowed}
+    assert not stale, f"lower these allowances to what is left (allowed, found): {stale}"
+
+
+def test_the_cli_adds_the_flag_of_each_setting_an_error_names() -> None:
+    from gripkit.commands._flags import FLAGS, with_flags
+    from gripkit.errors import UsageError
+
+    error = UsageError("out: already a dataset; continue it by resuming or choose another output folder",
+                       settings=("resuming", "another output folder"))
+    assert with_flags(error) == ("out: already a dataset; continue it by resuming (--resume) or choose another "
+                                 "output folder (--out)")
+    assert with_flags(UsageError("a setting no flag sets", settings=("no such setting",))) == "a setting no flag sets"
+    assert all(flag.startswith(("--", "no --", "without --", "`gripkit ")) for flag in FLAGS.values())
+
+
+def _named_settings(path: Path) -> set[str]:
+    """The settings a module's errors name: `settings=(...)` and `..._SETTINGS = (...)`, as string constants."""
+    tuples = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.keyword) and node.arg in ("settings", "note_settings"):
+            tuples.append(node.value)
+        elif isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id.endswith("_SETTINGS")
+                                                  for t in node.targets):
+            tuples.append(node.value)
+    return {item.value for value in tuples if isinstance(value, ast.Tuple)
+            for item in value.elts if isinstance(item, ast.Constant) and isinstance(item.value, str)}
+
+
+def _text(node: ast.expr) -> str | None:
+    """A message's literal text, each f-string placeholder as "{}"."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        return node.value
+    if isinstance(node, ast.JoinedStr):
+        return "".join(part.value if isinstance(part, ast.Constant) else "{}" for part in node.values)
+    return None
+
+
+def test_each_error_names_its_settings_word_for_word() -> None:
+    """The CLI adds a flag beside the setting's mention: an error naming a setting its message lacks gets none."""
+    unmentioned = []
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, ast.Call) or not node.args:
+                continue
+            for keyword in node.keywords:
+                text = _text(node.args[0])
+                if keyword.arg == "settings" and isinstance(keyword.value, ast.Tuple) and text is not None:
+                    unmentioned += [f"{module_name(path)}:{node.lineno}: {item.value!r}" for item in keyword.value.elts
+                                    if isinstance(item, ast.Constant) and item.value not in text]
+    assert not unmentioned, unmentioned
+
+
+def test_every_setting_a_library_error_names_has_its_flag() -> None:
+    """A setting with no flag in commands/_flags.py would leave the user's line without what to type."""
+    from gripkit.commands._flags import FLAGS
+
+    named = {setting for path in PACKAGE.rglob("*.py") if not _within(module_name(path), *CLI)
+             for setting in _named_settings(path)}
+    assert len(named) > 20, "the scan found the settings the library names"
+    assert named <= FLAGS.keys(), sorted(named - FLAGS.keys())
