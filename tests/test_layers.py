@@ -130,7 +130,9 @@ UNCONVERTED = {
     "drivers/robotiq/calibration.py": 2,  # through doctor's check lines and tick logs, which print the message
     "drivers/robotiq/driver.py": 5,  # without the CLI's printer: converting them needs those paths to add the
     "drivers/robotiq/transport.py": 2,  # flags too (not done in time)
-    "evaluate/plan.py": 2,  # flags named in a spec: helper D's file this pass
+    "evaluate/plan.py": 4,  # evaluate's Settings check themselves on construction naming the command's flags
+    # (--weights, --single-weights; --hold and --grasp-timeout, whose names are not the settings'): the mapping
+    # belongs in commands/evaluate.py, the settings' errors carrying their names (not done in this pass)
     "host/doctor.py": 9,  # doctor's fixes are whole command lines a user copies (`gripkit devices --write-rig ...`)
     "host/udev.py": 6,  # the udev rules' comments and the sudo/udevadm command lines a user copies
     "params.py": 1,  # the "/--no-" of a boolean's flag pair: the specs build the typer options (helper D's file)
