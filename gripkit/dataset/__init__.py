@@ -27,7 +27,7 @@ from typing import Any
 
 _HOMES = {
     **dict.fromkeys(("FrameRecord", "frame_file_name"), "frame_record"),
-    **dict.fromkeys(("fsync_dir", "read_json", "read_json_object", "write_atomic", "write_json_atomic"), "fsio"),
+    **dict.fromkeys(("read_json", "read_json_object", "write_atomic", "write_json_atomic"), "fsio"),
     **dict.fromkeys(("read_journal",), "journal"),
     **dict.fromkeys(("SLIP_TOLERANCE_MM", "expected_slip"), "labels"),
     **dict.fromkeys((

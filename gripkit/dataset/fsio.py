@@ -12,7 +12,7 @@ from typing import Any, cast
 
 from gripkit.dataset.names import DATASET_FILE, FRAMES_FILE, TRIAL_FILE
 from gripkit.errors import DataError
-from gripkit.files.atomic import fsync_folder, write_bytes, write_failed
+from gripkit.files.atomic import write_bytes, write_failed
 from gripkit.files.safe_read import MIB, FileKind, load_json, read_bytes
 
 MAX_FRAME_RECORDS = 1000
@@ -34,13 +34,8 @@ def io_error(path: Path, exc: OSError) -> DataError:
     return cast(DataError, write_failed(path, exc))
 
 
-def fsync_dir(folder: Path) -> None:
-    """Make a rename or a new file inside `folder` durable (the writer and the LeTac importer use it)."""
-    fsync_folder(folder)
-
-
 def write_fsynced(path: Path, data: bytes) -> None:
-    """Write a new file and fsync it (the folder entry is made durable by the caller's `fsync_dir`)."""
+    """Write a new file and fsync it (the folder entry is made durable by the caller's `fsync_folder`)."""
     with open(path, "wb") as handle:
         handle.write(data)
         handle.flush()

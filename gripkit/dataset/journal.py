@@ -9,10 +9,11 @@ from pathlib import Path
 from typing import Any
 
 from gripkit.dataset.frame_record import FrameRecord
-from gripkit.dataset.fsio import JOURNAL, MAX_FRAME_RECORDS, fsync_dir, io_error
+from gripkit.dataset.fsio import JOURNAL, MAX_FRAME_RECORDS, io_error
 from gripkit.dataset.names import JOURNAL_FILE
 from gripkit.dataset.records import SubTrialHeader
 from gripkit.errors import DataError
+from gripkit.files.atomic import fsync_folder
 from gripkit.files.safe_read import load_json, read_bytes
 
 
@@ -27,7 +28,7 @@ def start_journal(folder: Path, header: SubTrialHeader) -> int:
         raise io_error(journal, exc) from None
     try:
         os.write(fd, (json.dumps(header.to_json()) + "\n").encode())
-        fsync_dir(folder.parent)
+        fsync_folder(folder.parent)
     except OSError as exc:
         os.close(fd)
         raise io_error(journal, exc) from None

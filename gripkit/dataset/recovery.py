@@ -19,7 +19,7 @@ from gripkit.dataset.folders import (
     unfinished_sub_trials,
 )
 from gripkit.dataset.frame_record import FrameRecord
-from gripkit.dataset.fsio import fsync_dir, read_json_object, write_json_atomic
+from gripkit.dataset.fsio import read_json_object, write_json_atomic
 from gripkit.dataset.journal import read_journal
 from gripkit.dataset.names import (
     COMPLETE_SUB,
@@ -42,7 +42,7 @@ from gripkit.dataset.records import (
     with_index_entry,
 )
 from gripkit.errors import DataError
-from gripkit.files.atomic import TEMPORARY_SUFFIX, is_temporary
+from gripkit.files.atomic import TEMPORARY_SUFFIX, fsync_folder, is_temporary
 
 KILLED_TRIAL = "the collection was killed while this trial was in progress"
 KILLED_SUB_TRIAL = "the collection was killed during this sub-trial"
@@ -60,7 +60,7 @@ def finalise_leftovers(root: Path, trials_index: list[Any]) -> tuple[list[Any], 
                 os.rename(staging, target)
             else:
                 shutil.rmtree(staging)
-            fsync_dir(root)
+            fsync_folder(root)
     last_complete_first_agent = None
     for number in sorted(trial_numbers_on_disk(root)):
         path = root / trial_folder_name(number)
@@ -132,17 +132,17 @@ def finalise_sub_trial(trial_path: Path, folder: Path) -> None:
         reason = written.interruption or reason
     if header is None:
         shutil.rmtree(folder)  # killed before the header line: nothing was recorded
-        fsync_dir(trial_path)
+        fsync_folder(trial_path)
         return
     _drop_unjournalled_images(folder, records)
     # an interrupted sub-trial never reached a measured slippage opening: no labels
     write_json_atomic(folder / FRAMES_FILE, SubTrialRecord.interrupted(header, records, reason).to_json())
     with contextlib.suppress(FileNotFoundError):
         (folder / JOURNAL_FILE).unlink()
-    fsync_dir(folder)
+    fsync_folder(folder)
     if PARTIAL_SUB.match(folder.name):
         os.rename(folder, free_interrupted_name(trial_path, header.sub_trial))
-    fsync_dir(trial_path)
+    fsync_folder(trial_path)
 
 
 def _drop_unjournalled_images(folder: Path, records: list[FrameRecord]) -> None:

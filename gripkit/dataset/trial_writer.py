@@ -18,7 +18,7 @@ from gripkit.clock import Clock
 from gripkit.dataset import labels as _labels
 from gripkit.dataset.folders import free_interrupted_name
 from gripkit.dataset.frame_record import FrameRecord
-from gripkit.dataset.fsio import fsync_dir, io_error, write_atomic, write_json_atomic
+from gripkit.dataset.fsio import io_error, write_atomic, write_json_atomic
 from gripkit.dataset.journal import start_journal
 from gripkit.dataset.names import (
     FRAMES_FILE,
@@ -38,6 +38,7 @@ from gripkit.dataset.records import SubTrialEntry, SubTrialHeader, SubTrialRecor
 from gripkit.dataset.recovery import finalise_sub_trials
 from gripkit.dataset.sink import PairSink
 from gripkit.errors import DataError
+from gripkit.files.atomic import fsync_folder
 
 
 class TrialOwner(typing.Protocol):
@@ -130,11 +131,11 @@ class SubTrialWriter:
         write_json_atomic(self.path / FRAMES_FILE, frames.to_json())
         try:
             (self.path / JOURNAL_FILE).unlink()
-            fsync_dir(self.path)
+            fsync_folder(self.path)
             if final.exists():
                 raise FileExistsError(0, "already exists", str(final))
             os.rename(self.path, final)
-            fsync_dir(self.trial.path)
+            fsync_folder(self.trial.path)
         except OSError as exc:
             raise io_error(final, exc) from None
         self._done = True
@@ -161,7 +162,7 @@ class SubTrialWriter:
         with contextlib.suppress(OSError):
             target = free_interrupted_name(self.trial.path, self.index)
             os.rename(self.path, target)
-            fsync_dir(self.trial.path)
+            fsync_folder(self.trial.path)
             folder = target
         self.trial._closed_sub_trial(self, folder.name, SubTrialStatus.INTERRUPTED)
         return folder if folder.exists() else None

@@ -20,7 +20,7 @@ from typing import Any
 from gripkit.clock import Clock, RealClock
 from gripkit.console import note
 from gripkit.dataset.folders import trial_numbers_on_disk
-from gripkit.dataset.fsio import fsync_dir, io_error, write_json_atomic
+from gripkit.dataset.fsio import io_error, write_json_atomic
 from gripkit.dataset.lock import DatasetLock
 from gripkit.dataset.names import DATASET_FILE, LOCK_FILE, TRIAL_FILE, VERSION, TrialStatus, partial_trial_folder_name
 from gripkit.dataset.protocol import Protocol
@@ -30,7 +30,7 @@ from gripkit.dataset.recovery import finalise_leftovers
 from gripkit.dataset.rigcheck import check_rig, rig_difference
 from gripkit.dataset.trial_writer import TrialWriter
 from gripkit.errors import DataError, UsageError
-from gripkit.files.atomic import temporary_path
+from gripkit.files.atomic import fsync_folder, temporary_path
 
 log = logging.getLogger(__name__)
 
@@ -191,7 +191,7 @@ class DatasetWriter:
         write_json_atomic(staging / TRIAL_FILE, record.to_json())
         try:
             os.rename(staging, self.root / record.name)
-            fsync_dir(self.root)
+            fsync_folder(self.root)
         except OSError as exc:
             raise io_error(self.root / record.name, exc) from None
         self._next_number = number + 1

@@ -55,7 +55,6 @@ from gripkit.dataset import (
     TrialStatus,
     complete_folder_name,
     encode_png,
-    fsync_dir,
     reference_file_name,
     trial_folder_name,
 )
@@ -64,6 +63,7 @@ from gripkit.dataset.frame_record import FrameRecord
 from gripkit.dataset.fsio import write_fsynced
 from gripkit.dataset.protocol import EMPTY_MATERIAL
 from gripkit.errors import DataError
+from gripkit.files.atomic import fsync_folder
 from gripkit.interrupts import check_stop, deferred_stop
 
 SOURCE = "letac-mpc import"
@@ -130,7 +130,7 @@ def import_letac(src: Path, out: Path, *, force: bool = False, progress: Progres
                            for number, trial in enumerate(kept, start=1)]
                 dataset = _dataset_json(source.root, source.labels_from, writer, entries, skipped, bool(references))
                 writer.write_json(tmp / DATASET_FILE, dataset)
-            fsync_dir(tmp)
+            fsync_folder(tmp)
             check_stop()
             _move_into_place(tmp, out, force)
         except _WriteFailed as exc:
@@ -361,7 +361,7 @@ def _move_into_place(tmp: Path, out: Path, force: bool) -> None:
             aside = out.with_name(f".{out.name}.replaced-{os.getpid()}")
             os.rename(out, aside)
         os.rename(tmp, out)
-        fsync_dir(out.parent)
+        fsync_folder(out.parent)
     except OSError as exc:
         if aside is not None and not out.exists():
             os.rename(aside, out)  # the old dataset goes back where it was
