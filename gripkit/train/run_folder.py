@@ -72,18 +72,13 @@ class RunFolder:
     def state(self) -> RunState:
         if not self.path.is_dir():
             return RunState.NEW
-        names = {p.name for p in self.path.iterdir() if not _temporary(p.name)}
+        # a write in flight, or a killed one's leftover, is not part of the run
+        names = {p.name for p in self.path.iterdir() if not is_temporary(p.name)}
         if names - set(OURS):
             return RunState.FOREIGN
         if self.weights.is_file():
             return RunState.FINISHED
         return RunState.UNFINISHED if names - {LOCK} else RunState.NEW
-
-
-def _temporary(name: str) -> bool:
-    """A run's own temporary files (`.weights.npz.tmp`, `.loss.png.tmp`: `gripkit.files.atomic`): renamed, or
-    removed."""
-    return is_temporary(name)
 
 
 class _Lock:
