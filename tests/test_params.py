@@ -295,12 +295,13 @@ def test_the_export_split_shares_trainings_default_and_allows_no_validation() ->
 
 def test_the_rig_files_link_settings_are_the_light_specs_the_options_use() -> None:
     """The rig file's loader checks slave_id and baud with the specs --slave-id and --baud are built from."""
-    from gripkit.drivers.robotiq import codec, transport
+    from gripkit.drivers.robotiq import bus as robotiq_bus
+    from gripkit.drivers.robotiq import transport
     from gripkit.rig import bus, config
 
     assert config.SLAVE_ID is bus.SLAVE_ID and config.BAUD is bus.BAUD
     assert (bus.SLAVE_ID.low, bus.SLAVE_ID.high, bus.SLAVE_ID.default) == (
-        codec.SLAVE_ID_LOW, codec.SLAVE_ID_HIGH, codec.DEFAULT_SLAVE_ID)
+        robotiq_bus.SLAVE_ID_LOW, robotiq_bus.SLAVE_ID_HIGH, robotiq_bus.DEFAULT_SLAVE_ID)
     assert transport.SerialAddress("/dev/ttyUSB0").baud == bus.BAUD.default
 
 

@@ -22,12 +22,10 @@ from collections.abc import Coroutine
 from types import TracebackType
 from typing import Any
 
+from gripkit.drivers.robotiq.bus import DEFAULT_SLAVE_ID, SLAVE_ID_HIGH, SLAVE_ID_LOW
 from gripkit.drivers.robotiq.codec import (
     COMMAND_ADDRESS,
-    DEFAULT_SLAVE_ID,
     FC_READ_WRITE,
-    SLAVE_ID_HIGH,
-    SLAVE_ID_LOW,
     STATUS_ADDRESS,
     STATUS_REGISTERS,
     append_crc,

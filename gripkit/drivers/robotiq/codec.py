@@ -14,9 +14,6 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from gripkit.drivers.base import GripperLimits
-from gripkit.drivers.robotiq.bus import DEFAULT_SLAVE_ID as DEFAULT_SLAVE_ID
-from gripkit.drivers.robotiq.bus import SLAVE_ID_HIGH as SLAVE_ID_HIGH
-from gripkit.drivers.robotiq.bus import SLAVE_ID_LOW as SLAVE_ID_LOW
 from gripkit.errors import LimitError, UsageError
 
 COMMAND_ADDRESS = 1000
