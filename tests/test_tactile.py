@@ -275,8 +275,20 @@ def test_snapshot_bad_input_is_one_line(tmp_path: Path) -> None:
         render_snapshot("pvc_pipe", -1.0)
     folder = tmp_path / "taken.png"
     folder.mkdir()
-    with pytest.raises(DataError, match="cannot write snapshot"):
-        write_snapshot("pvc_pipe", 32.0, folder)
+    with pytest.raises(DataError, match="cannot write .*taken.png"):
+        write_snapshot("pvc_pipe", 32.0, folder, overwrite=True)
+
+
+def test_a_snapshot_replaces_a_file_only_when_asked(tmp_path: Path) -> None:
+    out = tmp_path / "pvc.png"
+    out.write_bytes(b"the user's own file")
+    with pytest.raises(DataError, match="already exists") as excinfo:
+        write_snapshot("pvc_pipe", 32.0, out)
+    assert "\n" not in str(excinfo.value)
+    assert out.read_bytes() == b"the user's own file"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pvc.png"]  # no staged leftover
+    write_snapshot("pvc_pipe", 32.0, out, overwrite=True)
+    assert cv2.imread(str(out)).shape == (240, 640, 3)
 
 
 def test_the_slip_annulus_lags_the_stick_zone_in_the_markers() -> None:

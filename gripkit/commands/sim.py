@@ -133,5 +133,5 @@ def sim_snapshot(
     check("--width", width, Span(0, sim_limits().max_opening_mm, "mm (the simulated 2F-85's stroke)"))
     check("--seed", seed, SEED)
     check_output_file(out, "--out", force=force, suffix=".png")
-    path = write_snapshot(object_name, width, out, seed=seed)
+    path = write_snapshot(object_name, width, out, seed=seed, overwrite=force)
     typer.echo(str(path))

@@ -11,6 +11,7 @@ import numpy as np
 from gripkit.clock import SimClock
 from gripkit.drivers.agents import AGENTS
 from gripkit.errors import DataError, UsageError
+from gripkit.files.atomic import write_bytes
 from gripkit.sim.catalog import get_object
 from gripkit.sim.rig import SIM_SENSOR_SERIALS, sim_limits
 from gripkit.sim.tactile import TactileRenderer
@@ -42,8 +43,11 @@ def render_snapshot(object_name: str, opening_mm: float, *, seed: int = 0) -> np
     return np.hstack(frames)
 
 
-def write_snapshot(object_name: str, opening_mm: float, out: Path, *, seed: int = 0) -> Path:
-    """Write `render_snapshot` as a PNG at `out` and return the path."""
+def write_snapshot(
+    object_name: str, opening_mm: float, out: Path, *, seed: int = 0, overwrite: bool = False
+) -> Path:
+    """Write `render_snapshot` as a PNG at `out` (atomically: a stopped write leaves no half PNG; an existing
+    file is replaced only with `overwrite`) and return the path."""
     out = Path(out)
     if out.suffix.lower() != ".png":
         raise UsageError(f"snapshot file must end in .png, got {out}")
@@ -53,8 +57,4 @@ def write_snapshot(object_name: str, opening_mm: float, out: Path, *, seed: int 
     ok, encoded = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
     if not ok:
         raise DataError(f"cannot encode snapshot {out} as PNG")
-    try:
-        out.write_bytes(encoded.tobytes())
-    except OSError as exc:
-        raise DataError(f"cannot write snapshot {out}: {exc.strerror or exc}") from None
-    return out
+    return write_bytes(out, encoded.tobytes(), overwrite=overwrite)
