@@ -3,6 +3,7 @@ authors' pickled `.npy` dicts made with numpy, or labels.json), and on the share
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import pickle
@@ -19,6 +20,7 @@ from gripkit.dataset.pack import pack_dataset, read_packed
 from gripkit.dataset.validate import check_dataset
 from gripkit.errors import UsageError
 from gripkit.figures.trial import plot_trial
+from gripkit.files.swap import replaced_path
 from gripkit.replay import predict_over_trial, replay_summary
 
 GEL = "tr_{t}_dp_{k}_gel_x_0.22041096300963026_y_-9.2218_gp_{gp}"
@@ -400,6 +402,34 @@ def test_an_existing_out_is_refused_unless_forced_and_only_a_dataset_is_replaced
     assert code == 0, err
     assert open_dataset(other).trial(2).meta["slip_opening_mm"] == 9.6 and len(open_dataset(other).trials()) == 4
     assert leftovers(tmp_path) == []
+
+
+def test_a_forced_import_killed_between_its_renames_gets_the_old_dataset_back(
+    tree: Path, tmp_path: Path, capsys
+) -> None:
+    """kill -9 after the old dataset was moved aside and before the new one took its name: the next import puts
+    the old one back first, so without --force it is refused and the dataset is whole."""
+    out = tmp_path / "ds"
+    import_letac(tree, out)
+    trials = len(open_dataset(out).trials())
+    os.replace(out, replaced_path(out))
+    assert refused(capsys, tree, out) == f"{out}: already exists; choose another output folder (--out), or " \
+        "replace it (--force)"
+    assert len(open_dataset(out).trials()) == trials and leftovers(tmp_path) == []
+
+
+def test_a_second_import_into_the_same_out_is_refused_while_one_runs(tree: Path, tmp_path: Path, capsys) -> None:
+    """Another run's claim on --out (its flocked `.ds.lock`, taken here on a descriptor of our own as that run's
+    would be): the import is refused in one line and writes nothing."""
+    out = tmp_path / "ds"
+    fd = os.open(out.with_name(".ds.lock"), os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        code, _, err = run_cli(capsys, "dataset", "import-letac", tree, "--out", out)
+    finally:
+        os.close(fd)
+    assert code != 0 and len(err.strip().splitlines()) == 1 and str(out) in err, err
+    assert not out.exists()
 
 
 def test_an_out_inside_the_source_or_in_a_missing_folder(tree: Path, tmp_path: Path, capsys) -> None:

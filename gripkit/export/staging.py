@@ -6,14 +6,14 @@ so that a failure, a full disk or Ctrl-C leaves nothing half-written and an exis
 from __future__ import annotations
 
 import os
-import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 from gripkit.dataset.lock import OutputLock
 from gripkit.errors import DataError, UsageError
-from gripkit.files.atomic import fsync_folder, write_failed
+from gripkit.files.atomic import write_failed
+from gripkit.files.swap import remove, restore_replaced, swap_into_place
 from gripkit.interrupts import check_stop
 
 
@@ -48,42 +48,22 @@ def staged(out: Path, *, force: bool = False) -> Iterator[Path]:
 
 def _staged(out: Path, force: bool) -> Iterator[Path]:
     tmp = out.with_name(f".{out.name}.partial")
-    old = out.with_name(f".{out.name}.replaced")
-    if old.exists() and not (out.exists() or out.is_symlink()):
-        os.replace(old, out)  # an earlier run was killed between its two renames: its old export goes back
-    for leftover in (tmp, old):  # what an earlier killed run left: ours by its name, and ours by the claim
-        _remove(leftover)
+    restore_replaced(out)  # an earlier run was killed between its two renames: its old export goes back
+    remove(tmp)  # what an earlier killed run left: ours by its name, and ours by the claim
     try:
         yield tmp
         check_stop()
         if not tmp.exists():
             raise DataError(f"{out}: the export wrote nothing")
         _fsync(tmp)
-        aside = out.exists() or out.is_symlink()
-        if aside and not force:
+        if (out.exists() or out.is_symlink()) and not force:
             raise DataError(f"{out}: appeared while this export was written; not replaced (choose to replace it)",
                             settings=("replace it",))
-        if aside:
-            os.replace(out, old)  # only now, with the new export complete
-        try:
-            os.replace(tmp, out)
-        except OSError:
-            if aside:
-                os.replace(old, out)  # the new export could not take its place: the old one keeps it
-            raise
-        fsync_folder(out.parent)  # the rename survives a power loss
+        swap_into_place(tmp, out)  # only now, with the new export complete
     except OSError as exc:
         raise write_failed(out, exc) from None
     finally:
-        _remove(tmp)
-        _remove(old)
-
-
-def _remove(path: Path) -> None:
-    if path.is_dir() and not path.is_symlink():
-        shutil.rmtree(path, ignore_errors=True)
-    else:
-        path.unlink(missing_ok=True)
+        remove(tmp)
 
 
 def _fsync(path: Path) -> None:

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
 import tempfile
 import time
@@ -61,9 +60,11 @@ from gripkit.dataset import (
 from gripkit.dataset import labels as rule
 from gripkit.dataset.frame_record import FrameRecord
 from gripkit.dataset.fsio import write_fsynced
+from gripkit.dataset.lock import OutputLock
 from gripkit.dataset.protocol import EMPTY_MATERIAL
 from gripkit.errors import DataError
 from gripkit.files.atomic import fsync_folder
+from gripkit.files.swap import restore_replaced, swap_into_place
 from gripkit.interrupts import check_stop, deferred_stop
 
 SOURCE = "letac-mpc import"
@@ -108,7 +109,14 @@ def import_letac(src: Path, out: Path, *, force: bool = False, progress: Progres
     """Convert the LeTac-MPC dataset at `src` into a gripkit dataset at `out`; see the module docstring."""
     started = time.perf_counter()
     src, out = Path(src), Path(out)
-    check_import_destination(src, out, force=force)
+    check_import_destination(src, out, force=force)  # before the claim: a missing folder is named as such
+    with OutputLock(out):  # a second import into the same --out is refused before it touches anything
+        if restore_replaced(out):  # a forced import killed between its renames: the old dataset is back
+            check_import_destination(src, out, force=force)
+        return _import_claimed(src, out, force, progress, started)
+
+
+def _import_claimed(src: Path, out: Path, force: bool, progress: Progress | None, started: float) -> ImportSummary:
     source = scan_letac(src)
     kept = [t for t in source.trials if t.material == EMPTY_MATERIAL or t.label_mm is not None]
     skipped = tuple(f"{t.material} tr_{t.trial}" for t in source.trials if t not in kept)
@@ -351,21 +359,11 @@ def _dataset_json(
 
 def _move_into_place(tmp: Path, out: Path, force: bool) -> None:
     """Rename the finished dataset to --out; a dataset it replaces (with `force`) is moved aside first and
-    deleted only once the new one is in place."""
-    aside = None
+    deleted only once the new one is in place (`files.swap`)."""
+    if (out.exists() or out.is_symlink()) and not force:
+        raise DataError(f"{out}: appeared during the import; choose another output folder",
+                        settings=("another output folder",))
     try:
-        if out.exists():
-            if not force:
-                raise DataError(f"{out}: appeared during the import; choose another output folder",
-                                settings=("another output folder",))
-            aside = out.with_name(f".{out.name}.replaced-{os.getpid()}")
-            os.rename(out, aside)
-        os.rename(tmp, out)
-        fsync_folder(out.parent)
+        swap_into_place(tmp, out)
     except OSError as exc:
-        if aside is not None and not out.exists():
-            os.rename(aside, out)  # the old dataset goes back where it was
-            aside = None
         raise _WriteFailed(tmp, exc.strerror or str(exc), "moving the finished import into place") from None
-    if aside is not None:
-        shutil.rmtree(aside)

@@ -1,0 +1,52 @@
+"""files/swap.py: the place holds the old folder or the whole new one, whatever stops a swap."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from gripkit.files.swap import replaced_path, restore_replaced, swap_into_place
+
+
+def folder(path: Path, text: str) -> Path:
+    path.mkdir()
+    (path / "data.txt").write_text(text)
+    return path
+
+
+def test_a_new_folder_takes_an_empty_place_and_replaces_an_old_one(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    swap_into_place(folder(tmp_path / "new1", "first"), out)
+    assert (out / "data.txt").read_text() == "first"
+    swap_into_place(folder(tmp_path / "new2", "second"), out)
+    assert (out / "data.txt").read_text() == "second"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # nothing aside, nothing staged
+
+
+def test_a_failed_rename_puts_the_old_folder_back(tmp_path: Path) -> None:
+    out = folder(tmp_path / "out", "weeks of work")
+    with pytest.raises(OSError):
+        swap_into_place(tmp_path / "never-written", out)
+    assert (out / "data.txt").read_text() == "weeks of work"
+    assert not replaced_path(out).exists()
+
+
+def test_a_swap_killed_between_its_renames_is_undone_by_the_next_run(tmp_path: Path) -> None:
+    out = folder(tmp_path / "out", "weeks of work")
+    os.replace(out, replaced_path(out))  # what a kill -9 after the first rename leaves
+    assert not out.exists()
+    assert restore_replaced(out) is True
+    assert (out / "data.txt").read_text() == "weeks of work"
+    assert restore_replaced(out) is False  # nothing aside: nothing to do
+
+
+def test_an_old_folder_aside_is_never_restored_over_a_new_one(tmp_path: Path) -> None:
+    """The kill came after both renames: the new folder is in place and the aside one is only a leftover."""
+    out = folder(tmp_path / "out", "new")
+    folder(replaced_path(out), "old")
+    assert restore_replaced(out) is False
+    assert (out / "data.txt").read_text() == "new"
+    swap_into_place(folder(tmp_path / "newer", "newer"), out)  # the next swap clears the leftover
+    assert (out / "data.txt").read_text() == "newer" and not replaced_path(out).exists()
