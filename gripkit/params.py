@@ -128,6 +128,15 @@ def param(default: Any = REQUIRED, help: str = "", **rule: Any) -> Any:  # noqa:
     return field(default=default, metadata={"param": spec, **extra})
 
 
+SEED_HIGH = 2**32 - 1
+"""numpy's seeds are 32-bit: every seed is a whole number in 0..SEED_HIGH."""
+
+
+def seed(help: str, default: int | None = 0) -> Param:  # noqa: A002 - the declaration's word
+    """A seed's spec: its help and default (None: drawn at random, then recorded), numpy's range."""
+    return Param(int, "seed", default, help, low=0, high=SEED_HIGH, optional=default is None)
+
+
 def field_of(spec: Param) -> Any:
     """A group's field declared by a spec written elsewhere (in a light module the CLI builds its options from)."""
     if spec.required:

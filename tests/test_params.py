@@ -265,6 +265,22 @@ BUILT_FROM_SPECS = [
     ("sim gripper", "--slave-id", "gripkit.rig.bus:SLAVE_ID", "", SPEC),
     ("plot", "--dpi", "gripkit.figures.output:DPI", "", SPEC),
     ("replay", "--dpi", "gripkit.figures.output:DPI", "With --plot: ", SPEC),
+    ("run-controller", "--seed", "gripkit.evaluate.defaults:RUN_SEED", "With --sim: ", SPEC),
+    ("run-controller", "--vary", "gripkit.evaluate.defaults:RUN_VARY", "With --sim: ", SPEC),
+    ("evaluate", "--vary", "gripkit.evaluate.defaults:VARY", "", SPEC),
+    ("collect", "--trials", "gripkit.collect.settings:TRIALS", "", SPEC),
+    ("collect", "--seed", "gripkit.collect.settings:SEED", "", SPEC),  # None: drawn at random, then recorded
+    *[(f"gripper {verb}", "--timeout", "gripkit.rig.motion:TIMEOUT", "", SPEC)
+      for verb in ("activate", "calibrate", "move", "open", "close")],
+    *[(f"gripper {verb}", flag, f"gripkit.rig.motion:{name}", "", given)
+      for verb in ("move", "open", "close")
+      for flag, name, given in (("--speed", "SPEED", SPEC), ("--force-pct", "FORCE", None))],  # None: the driver's
+    ("sim gripper", "--model", "gripkit.sim.settings:MODEL", "", SPEC),
+    ("sim gripper", "--stiffness", "gripkit.sim.settings:STIFFNESS", "", SPEC),
+    ("sim snapshot", "--seed", "gripkit.sim.settings:SENSOR_SEED", "", SPEC),
+    ("weights init", "--seed", "gripkit.control.defaults:DEMO_SEED", "", SPEC),
+    ("dataset export", "--seed", "gripkit.commands.dataset:EXPORT_SEED", "", SPEC),
+    ("view", "--duration", "gripkit.view.settings:WATCH_DURATION", "", SPEC),  # None: until stopped
 ]
 
 
@@ -283,6 +299,41 @@ def test_each_converted_option_is_its_spec(command: str, flag: str, where: str, 
     assert got.help == (lead + text[:1].lower() + text[1:] if lead else text)
     assert got.default == (spec.default if given == SPEC else given)
     assert f"({spec.describe()})" in got.help or spec.kind in (bool, str)
+
+
+def test_the_library_defaults_are_the_specs_the_options_are_built_from() -> None:
+    """Where a library call has the default a converted option shows, it is the spec's own value: the driver's
+    force, the emulator's model and object, the collection's request, the demo weights' and snapshot's seeds."""
+    import inspect
+
+    from gripkit.collect import settings as collect_settings
+    from gripkit.collect.session import CollectionRequest
+    from gripkit.control.bundle.demo_weights import init_weights
+    from gripkit.control.defaults import DEMO_SEED
+    from gripkit.drivers.robotiq import bus, codec, driver
+    from gripkit.rig import motion
+    from gripkit.sim import settings as sim_settings
+    from gripkit.sim.gripper_model import ElasticObject, GripperModel
+    from gripkit.sim.snapshot import write_snapshot
+
+    request = CollectionRequest(material="wood", out=Path("dataset"))
+    assert (request.trials, request.seed) == (collect_settings.TRIALS.default, collect_settings.SEED.default)
+    assert motion.FORCE.default == driver.DEFAULT_FORCE_PCT == bus.DEFAULT_FORCE_PCT
+    assert tuple(codec.PROFILES) == bus.MODELS == sim_settings.MODEL.choices
+    assert all(name == profile.model for name, profile in codec.PROFILES.items())
+    assert inspect.signature(GripperModel).parameters["model"].default == sim_settings.MODEL.default
+    assert ElasticObject(30.0).stiffness_n_per_mm == sim_settings.STIFFNESS.default
+    assert inspect.signature(write_snapshot).parameters["seed"].default == sim_settings.SENSOR_SEED.default
+    assert inspect.signature(init_weights).parameters["seed"].default == DEMO_SEED.default
+
+
+def test_the_varied_parts_named_in_the_vary_help_are_the_variations() -> None:
+    from gripkit.evaluate.defaults import RUN_VARY, VARY, VARY_PARTS
+    from gripkit.sim.variation import VaryPart, parse_vary
+
+    assert VARY_PARTS == tuple(part.value for part in VaryPart)
+    assert parse_vary(VARY.default) == frozenset(VaryPart) and parse_vary(RUN_VARY.default) == frozenset()
+    assert all(", ".join(VARY_PARTS) in spec.help for spec in (VARY, RUN_VARY))
 
 
 def test_the_export_split_shares_trainings_default_and_allows_no_validation() -> None:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from gripkit.collect.plan import TrialPlan, check_plan, plan_trial
 from gripkit.collect.runner import Lift, ProgressCallback, SlippageRunner, SlipProbe
+from gripkit.collect.settings import SEED, TRIALS
 from gripkit.dataset import DatasetWriter, check_destination, trial_folder_name
 from gripkit.dataset.protocol import MaterialPreset, Protocol, get_material, load_materials, load_protocol
 from gripkit.dataset.validate.contact import warn_about_sensors
@@ -59,8 +60,8 @@ class CollectionRequest:
 
     material: str
     out: Path
-    trials: int = 1
-    seed: int | None = None
+    trials: int = TRIALS.default
+    seed: int | None = SEED.default
     resume: bool = False
     initial_width_mm: float | None = None
     slip_opening_mm: float | None = None

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import typer
 
 from gripkit import params
+from gripkit.collect import settings
 from gripkit.commands.view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
 from gripkit.dataset.protocol import MaterialPreset
 
@@ -36,14 +37,9 @@ def collect(
     catalog: Path | None = typer.Option(None, "--catalog", help="With --sim: a TOML file of your own objects "
                                         "([objects.NAME] as in the packaged catalog), beside the packaged ones."),
     rig_file: Path | None = typer.Option(None, "--rig", help="Rig file (default: ./gripkit.toml)."),
-    trials: int = typer.Option(
-        1, "--trials", "-n", min=1,
-        help="Trials to record and keep in this run; with --resume, this many more. On a real rig at a terminal you "
-             "keep, discard (marked so, never deleted) or redo each one, and q stops between trials: a discarded "
-             "or redone trial does not count.",
-    ),
+    trials: int = params.option(settings.TRIALS, "--trials", "-n"),
     out: Path = typer.Option(Path("dataset"), "--out", "-o", help="Dataset folder."),
-    seed: int | None = typer.Option(None, "--seed", help="Seed of the width jitter (default: random, recorded)."),
+    seed: int | None = params.option(settings.SEED),
     resume: bool = typer.Option(False, "--resume", help="Continue an existing dataset (same protocol and rig)."),
     initial_width: float | None = params.option(PRESET_WIDTHS["initial_width_mm"], "--initial-width",
                                                 given_default=None, lead=MEASURED),
@@ -67,7 +63,6 @@ def collect(
     """Record labelled tactile image pairs with the four-sub-trial slippage routine."""
     from gripkit.collect.session import CollectionRequest, prepare, run_collection
     from gripkit.commands._collect_progress import CollectProgress, print_summary, summarise
-    from gripkit.commands._numbers import SEED, TRIALS, check
     from gripkit.commands.view import display_target, work_display
     from gripkit.errors import UsageError
     from gripkit.interrupts import stop_signals_as_interrupt
@@ -77,8 +72,8 @@ def collect(
 
     if catalog is not None and not sim:
         raise UsageError("--catalog needs --sim (it describes the simulated world)")
-    check("--trials", trials, TRIALS)
-    check("--seed", seed, SEED)
+    params.check_flag(settings.TRIALS, trials)
+    params.check_flag(settings.SEED, seed)
     params.check_flag(PRESET_WIDTHS["initial_width_mm"], initial_width, "--initial-width")
     params.check_flag(PRESET_WIDTHS["slip_opening_mm"], slip_width, "--slip-width")
     if (initial_width is None) != (slip_width is None):

@@ -27,6 +27,7 @@ import typer
 from gripkit import params
 from gripkit.commands.view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
 from gripkit.control.defaults import APPROACH_SPEED, GRASP_TIMEOUT, HOLD, LOOP_RATE, ControllerKind
+from gripkit.evaluate.defaults import RUN_SEED, RUN_VARY
 from gripkit.sim.latency import FRAME_LATENCY_MS
 
 if TYPE_CHECKING:
@@ -54,10 +55,8 @@ def run_controller(
     sim: bool = typer.Option(False, "--sim", help="Run on the simulated rig instead of hardware."),
     sim_object: str | None = typer.Option(None, "--object", help="With --sim (required there): the catalog object "
                                           "to grasp."),
-    seed: int = typer.Option(0, "--seed", help="With --sim: the run's seed (evaluate's run of this seed draws the "
-                             "same object, grasp, start and sensors)."),
-    vary: str = typer.Option("none", "--vary", help="With --sim: what the seed varies: none (the catalog's values), "
-                             "all (as evaluate's runs), or some of object, grasp, start, sensors."),
+    seed: int = params.option(RUN_SEED, lead="With --sim: "),
+    vary: str = params.option(RUN_VARY, lead="With --sim: "),
     catalog: Path | None = typer.Option(None, "--catalog", help="With --sim: a TOML file of your own objects "
                                         "([objects.NAME] as in the packaged catalog), beside the packaged ones."),
     no_box: bool = typer.Option(False, "--no-box", help="Learned controllers: no plan box around first touch "
@@ -87,7 +86,7 @@ def run_controller(
     display_connect: str | None = typer.Option(None, "--display-connect", help=DISPLAY_CONNECT_HELP),
 ) -> None:
     """Grasp with a controller, hold for --hold and report success, time to grasp and tick statistics."""
-    from gripkit.commands._numbers import HOLD_S, LOOP_RATE_HZ, SEED, WAIT_S, WIDTH_MM, check
+    from gripkit.commands._numbers import HOLD_S, LOOP_RATE_HZ, WAIT_S, WIDTH_MM, check
     from gripkit.commands._outputs import check_output_file
     from gripkit.commands.view import display_target, work_display
     from gripkit.control.loop import LoopSettings, run_closed_loop
@@ -108,7 +107,8 @@ def run_controller(
         raise UsageError("--object needs --sim (a real rig holds whatever you put in it)")
     if sim and sim_object is None:
         raise UsageError("--sim needs --object NAME: the catalog object to grasp (gripkit evaluate lists them)")
-    for option, given in (("--catalog", catalog is not None), ("--vary", vary != "none"), ("--seed", seed != 0)):
+    for option, given in (("--catalog", catalog is not None), ("--vary", vary != RUN_VARY.default),
+                          ("--seed", seed != RUN_SEED.default)):
         if given and not sim:
             raise UsageError(f"{option} needs --sim (it describes the simulated world)")
     if realtime is not None and not sim:
@@ -121,8 +121,9 @@ def run_controller(
         raise UsageError(f"--rate is for the baselines; a {kind} controller runs at its weights' 1/dt")
     check("--rate", rate, LOOP_RATE_HZ)
     for option, value, span in (("--hold", duration, HOLD_S), ("--grasp-timeout", grasp_timeout, WAIT_S),
-                                ("--start-width", start_width, WIDTH_MM), ("--seed", seed, SEED)):
+                                ("--start-width", start_width, WIDTH_MM)):
         check(option, value, span)
+    params.check_flag(RUN_SEED, seed)
     if not approach_speed >= 0:
         raise UsageError(f"--approach-speed must be >= 0 mm/s (0: no approach), got {approach_speed:g}")
     if weights is None and kind.learned and sim:

@@ -24,6 +24,9 @@ EXPORT_VAL_FRACTION = replace(
     help="robomimic: the share of trials in mask/valid (whole trials, at least one of two or more), as in train.",
 )
 """The split of training, with its default; an export may have no validation trials (0), training may not."""
+EXPORT_SEED = replace(params.spec_of(TrainConfig, "seed"),
+                      help="robomimic: the seed that draws the validation trials.")
+"""Training's seed, its default and range (both draw the validation trials with `dataset.split.split_by_trial`)."""
 
 _DIR = typer.Argument(..., help="The dataset folder (the --out of `gripkit collect`).", show_default=False)
 _JSON = typer.Option(False, "--json", help="Print machine-readable JSON instead of text.")
@@ -185,12 +188,11 @@ def export(
     val_fraction: float = params.option(EXPORT_VAL_FRACTION),
     old_valid_fraction: float | None = typer.Option(None, "--valid-fraction", hidden=True,
                                                     help="Old name of --val-fraction."),
-    seed: int = typer.Option(0, "--seed", help="robomimic: the seed that draws the validation trials."),
+    seed: int = params.option(EXPORT_SEED),
     force: bool = typer.Option(False, "--force", help="Replace an existing --out (only once the export is complete)."),
     as_json: bool = _JSON,
 ) -> None:
     """Export the complete sub-trials, one episode each, for LeRobot or robomimic (images lossless)."""
-    from gripkit.commands._numbers import SEED, check
     from gripkit.commands._outputs import check_output_file
     from gripkit.export.staging import check_output_folder
 
@@ -199,7 +201,7 @@ def export(
             "--valid-fraction is now --val-fraction (the name train uses); the old name goes in the next release")
         val_fraction = old_valid_fraction
     params.check_flag(EXPORT_VAL_FRACTION, val_fraction)
-    check("--seed", seed, SEED)
+    params.check_flag(EXPORT_SEED, seed)
     with _stopped_cleanly(f"export stopped by the user; nothing written at {out}"):
         if fmt is ExportFormat.LEROBOT:
             from gripkit.export.lerobot import export_lerobot

@@ -14,7 +14,7 @@ import typer
 
 from gripkit import params
 from gripkit.control.defaults import CONTROLLERS, GRASP_TIMEOUT, HOLD
-from gripkit.evaluate.defaults import DEFAULT_OBJECTS, JOBS, RUNS, SEED
+from gripkit.evaluate.defaults import DEFAULT_OBJECTS, JOBS, RUNS, SEED, VARY
 from gripkit.sim.latency import FRAME_LATENCY_MS
 
 DEFAULT_OBJECT_LIST = ",".join(DEFAULT_OBJECTS)
@@ -39,8 +39,7 @@ def evaluate(
                                                "(default: the shipped demo weights)."),
     seed: int = params.option(SEED),
     jobs: int = params.option(JOBS, "--jobs", "-j"),
-    vary: str = typer.Option("all", "--vary", help="What each run varies: all, none, or some of object, grasp, "
-                             "start, sensors (comma-separated)."),
+    vary: str = params.option(VARY),
     hold: float = params.option(HOLD, "--hold"),
     grasp_timeout: float = params.option(GRASP_TIMEOUT, "--grasp-timeout"),
     frame_latency_ms: float = params.option(FRAME_LATENCY_MS),

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, TypeVar
 import typer
 
 from gripkit import params
-from gripkit.rig import bus
+from gripkit.rig import bus, motion
 
 if TYPE_CHECKING:
     from gripkit.drivers.base import GripperLimits, GripperStatus
@@ -77,9 +77,10 @@ SERIAL = typer.Option(
     None, "--serial", help="The gripper's serial (as the rig file's `serial`): finds its rig file entry and "
     "calibration wherever it is plugged in."
 )
-TIMEOUT = typer.Option(10.0, "--timeout", help="Seconds to wait for activation or motion.")
-SPEED = typer.Option(None, "--speed", help="Finger speed in mm/s (default: half the model's top speed).")
-FORCE = typer.Option(None, "--force-pct", help="Force setting in percent 0..100 (default 25), as max_force_pct.")
+TIMEOUT = params.option(motion.TIMEOUT, "--timeout")
+SPEED = params.option(motion.SPEED, "--speed")
+FORCE = params.option(motion.FORCE, "--force-pct", given_default=None)
+"""None: the driver asks for its default force, capped by the gripper's limit."""
 OLD_FORCE = typer.Option(None, "--force", hidden=True, help="Old name of --force-pct.")
 """Elsewhere --force means overwrite; a gripper's force has the rig file's name."""
 NO_WAIT = typer.Option(False, "--no-wait", help="Send the command and return without waiting for the motion.")
@@ -324,6 +325,8 @@ def _check_request(
     """Refuse an out-of-range request before connecting, so nothing at all is sent."""
     from gripkit.drivers.robotiq.codec import force_pct_to_rfr, model_profile, speed_mm_s_to_rsp
 
+    params.check_flag(motion.SPEED, speed, "--speed")
+    params.check_flag(motion.FORCE, force, "--force-pct")
     profile = model_profile(model)
     limits.check(width, limits.max_speed_mm_s if speed is None else speed, 0.0 if force is None else force)
     if speed is not None:
@@ -340,9 +343,7 @@ def _force(old: float | None, force: float | None) -> float | None:
 
 def _check_timeout(timeout: float) -> None:
     """A wait needs a positive, finite time-out: checked before anything is sent, so a bad one moves nothing."""
-    from gripkit.commands._numbers import WAIT_S, check
-
-    check("--timeout", timeout, WAIT_S)
+    params.check_flag(motion.TIMEOUT, timeout, "--timeout")
 
 
 def _check_link(slave_id: int, baud: int) -> None:

@@ -17,6 +17,7 @@ import typer
 
 from gripkit import params
 from gripkit.rig.bus import SLAVE_ID
+from gripkit.sim import settings
 
 if TYPE_CHECKING:
     from gripkit.clock import Clock
@@ -32,12 +33,12 @@ def register(app: typer.Typer) -> None:
 
 @sim_app.command("gripper")
 def sim_gripper(
-    model: str = typer.Option("2F-85", "--model", help="Gripper model: 2F-85 or 2F-140."),
+    model: str = params.option(settings.MODEL),
     slave_id: int = params.option(SLAVE_ID),
     object_width: float | None = typer.Option(
         None, "--object-width", help="Put an elastic object this wide (mm) between the fingers."
     ),
-    stiffness: float = typer.Option(20.0, "--stiffness", help="Stiffness of that object in N/mm."),
+    stiffness: float = params.option(settings.STIFFNESS, "--stiffness"),
     object_name: str | None = typer.Option(
         None, "--object", help="Put a catalog object (e.g. wood_block, banana) between the fingers instead."
     ),
@@ -50,18 +51,20 @@ def sim_gripper(
 ) -> None:
     """Serve one emulated gripper until Ctrl-C; prints its device path (or HOST:PORT) first."""
     from gripkit.clock import RealClock
-    from gripkit.commands._numbers import STIFFNESS_N_MM, TCP_PORT, Span, check
+    from gripkit.commands._numbers import TCP_PORT, Span, check
     from gripkit.drivers.robotiq.codec import model_profile
     from gripkit.errors import UsageError
     from gripkit.sim.gripper_model import ElasticObject, GripperModel
     from gripkit.sim.robotiq_emulator import RobotiqEmulator
 
+    if not settings.MODEL.accepts(model.upper()):  # any case: the codec's `model_profile` reads it so
+        raise UsageError(settings.MODEL.refusal("--model", model))
     profile = model_profile(model)
     params.check_flag(SLAVE_ID, slave_id)
     check("--object-width", object_width, Span(0, profile.stroke_mm, "mm (the stroke)", low_open=True))
     if object_width is not None and object_width == profile.stroke_mm:
         raise UsageError(f"--object-width {object_width!r}: must be less than the {profile.stroke_mm:g} mm stroke")
-    check("--stiffness", stiffness, STIFFNESS_N_MM)
+    params.check_flag(settings.STIFFNESS, stiffness, "--stiffness")
     check("--tcp", tcp, TCP_PORT)
     if object_name is not None and object_width is not None:
         raise UsageError("give --object or --object-width, not both")
@@ -121,17 +124,17 @@ def sim_snapshot(
     object_name: str = typer.Option(..., "--object", help="Catalog object, e.g. wood_block, banana, pvc_pipe."),
     width: float = typer.Option(..., "--width", help="Both grippers' opening in mm."),
     out: Path = typer.Option(..., "--out", help="PNG file to write (both sensors side by side)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the sensors' noise."),
+    seed: int = params.option(settings.SENSOR_SEED),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --out file."),
 ) -> None:
     """Write both simulated sensors' frames side by side, with both grippers at one opening around an object."""
-    from gripkit.commands._numbers import SEED, Span, check
+    from gripkit.commands._numbers import Span, check
     from gripkit.commands._outputs import check_output_file
     from gripkit.sim.rig import sim_limits
     from gripkit.sim.snapshot import write_snapshot
 
     check("--width", width, Span(0, sim_limits().max_opening_mm, "mm (the simulated 2F-85's stroke)"))
-    check("--seed", seed, SEED)
+    params.check_flag(settings.SENSOR_SEED, seed)
     check_output_file(out, "--out", force=force, suffix=".png")
     path = write_snapshot(object_name, width, out, seed=seed)
     typer.echo(str(path))

@@ -13,7 +13,9 @@ from typing import TYPE_CHECKING, TypeVar
 
 import typer
 
+from gripkit import params
 from gripkit.console import note
+from gripkit.view.settings import WATCH_DURATION
 
 if TYPE_CHECKING:
     from gripkit.drivers.base import Rig
@@ -45,9 +47,7 @@ def view(
     connect: str | None = typer.Option(None, "--display-connect", help=CONNECT_HELP),
     old_save: Path | None = typer.Option(None, "--save", hidden=True, help="Old name of --display-save."),
     old_connect: str | None = typer.Option(None, "--connect", hidden=True, help="Old name of --display-connect."),
-    duration: float | None = typer.Option(
-        None, "--duration", help="Stop after this many seconds of the rig's clock (default: Ctrl-C)."
-    ),
+    duration: float | None = params.option(WATCH_DURATION, "--duration"),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --display-save file."),
     realtime: bool = typer.Option(
         True, "--realtime/--no-realtime",
@@ -57,13 +57,12 @@ def view(
 ) -> None:
     """Show both sensors side by side with their difference from the no-contact reference (taken at the start:
     nothing may touch the gels then), each gripper's opening and the frame rate. Never moves a gripper."""
-    from gripkit.commands._numbers import Span, check
     from gripkit.errors import Interrupted, UsageError
     from gripkit.interrupts import stop_signals_as_interrupt
     from gripkit.rig.assembly import open_rig
     from gripkit.view.live import watch_rig
 
-    check("--duration", duration, Span(0, 24 * 3600, "s", low_open=True))  # up to a day, like a hold
+    params.check_flag(WATCH_DURATION, duration, "--duration")
     if sim_object is not None and not sim:
         raise UsageError("--object needs --sim (a real rig holds whatever you put in it)")
     if not realtime and not sim:

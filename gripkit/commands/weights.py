@@ -12,6 +12,9 @@ from pathlib import Path
 
 import typer
 
+from gripkit import params
+from gripkit.control.defaults import DEMO_SEED
+
 weights_app = typer.Typer(help="Create and inspect controller weights files (.npz).", no_args_is_help=True)
 
 
@@ -34,18 +37,17 @@ def register(app: typer.Typer) -> None:
 def weights_init(
     kind: str = typer.Option(..., "--kind", help="two-agent or single."),
     out: Path = typer.Option(..., "--out", help="Weights file to write (.npz)."),
-    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the encoder's random (unused by the cost) features."),
+    seed: int = params.option(DEMO_SEED),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --out."),
 ) -> None:
     """Write a demo weights bundle: the paper's MPC constants and a contact encoder; not trained."""
-    from gripkit.commands._numbers import SEED, check
     from gripkit.commands._outputs import check_output_file
     from gripkit.control.bundle.contents import KINDS
     from gripkit.control.bundle.demo_weights import init_weights
     from gripkit.control.bundle.weights import save_weights
     from gripkit.errors import UsageError
 
-    check("--seed", seed, SEED)
+    params.check_flag(DEMO_SEED, seed)
     if kind not in KINDS:
         raise UsageError(f"--kind {kind!r} is not one of {', '.join(KINDS)}")
     check_output_file(out, "--out", force=force, suffix=".npz")

@@ -6,7 +6,7 @@ from __future__ import annotations
 from enum import StrEnum
 
 from gripkit.errors import UsageError
-from gripkit.params import Param
+from gripkit.params import Param, seed
 
 
 class ControllerKind(StrEnum):
@@ -64,3 +64,7 @@ APPROACH_SPEED = Param(float, "approach_speed_mm_s", DEFAULT_APPROACH_SPEED_MM_S
 LOOP_RATE = Param(float, "rate_hz", None, "Loop rate (default: the controller's own, 1/dt; the baselines' 25 Hz).",
                   "Hz", low=1, high=60, optional=True)
 """A loop reading GelSight frames (25 fps on a Mini): LeTac-MPC ran its camera-bound loops at 25-60 Hz."""
+
+DEMO_SEED = seed("Seed of the encoder's random (unused by the cost) features.")
+"""The demo weights' seed (`gripkit.control.bundle.demo_weights.init_weights`): `weights init` builds its option
+from it without loading the bundle (numpy, onnx)."""

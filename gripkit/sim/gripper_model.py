@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from gripkit.clock import Clock, RealClock
+from gripkit.drivers.robotiq.bus import DEFAULT_MODEL
 from gripkit.drivers.robotiq.codec import (
     GOBJ_AT_TARGET,
     GOBJ_CONTACT_CLOSING,
@@ -45,6 +46,7 @@ from gripkit.drivers.robotiq.codec import (
     rfr_to_force_n,
     rsp_to_speed_mm_s,
 )
+from gripkit.sim.settings import STIFFNESS
 
 MAX_STEP_S = 0.002
 """Longest integration step while the fingers move (0.3 mm at full 2F-85 speed)."""
@@ -74,7 +76,7 @@ class ElasticObject:
     """An object of a given width that pushes back linearly once the fingers close past it."""
 
     width_mm: float
-    stiffness_n_per_mm: float = 20.0
+    stiffness_n_per_mm: float = STIFFNESS.default
 
     def force_n(self, opening_mm: float) -> float:
         return max(0.0, (self.width_mm - opening_mm) * self.stiffness_n_per_mm)
@@ -85,7 +87,7 @@ class GripperModel:
 
     def __init__(
         self,
-        model: str = "2F-85",
+        model: str = DEFAULT_MODEL,
         clock: Clock | None = None,
         load: JawLoad | None = None,
         activation_s: float = 1.0,

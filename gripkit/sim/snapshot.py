@@ -13,6 +13,7 @@ from gripkit.drivers.agents import AGENTS
 from gripkit.errors import DataError, UsageError
 from gripkit.sim.catalog import get_object
 from gripkit.sim.rig import SIM_SENSOR_SERIALS, sim_limits
+from gripkit.sim.settings import SENSOR_SEED
 from gripkit.sim.tactile import TactileRenderer
 from gripkit.sim.world import World
 
@@ -22,7 +23,7 @@ SETTLED_FRAME_INDEX = 1000
 """Frames are taken long after start: past the dark warm-up."""
 
 
-def render_snapshot(object_name: str, opening_mm: float, *, seed: int = 0) -> np.ndarray:
+def render_snapshot(object_name: str, opening_mm: float, *, seed: int = SENSOR_SEED.default) -> np.ndarray:
     """Agent 1's and agent 2's frames side by side (H×2W×3 uint8 RGB) after the world settles with both
     grippers at `opening_mm` around the named catalog object."""
     obj = get_object(object_name)
@@ -42,7 +43,7 @@ def render_snapshot(object_name: str, opening_mm: float, *, seed: int = 0) -> np
     return np.hstack(frames)
 
 
-def write_snapshot(object_name: str, opening_mm: float, out: Path, *, seed: int = 0) -> Path:
+def write_snapshot(object_name: str, opening_mm: float, out: Path, *, seed: int = SENSOR_SEED.default) -> Path:
     """Write `render_snapshot` as a PNG at `out` and return the path."""
     out = Path(out)
     if out.suffix.lower() != ".png":

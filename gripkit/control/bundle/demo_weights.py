@@ -12,7 +12,7 @@ import numpy as np
 
 from gripkit.control.bundle.contents import KINDS, PAPER_CONSTANTS, WeightsBundle
 from gripkit.control.bundle.demo_encoder import demo_encoder_onnx
-from gripkit.control.defaults import ControllerKind
+from gripkit.control.defaults import DEMO_SEED, ControllerKind
 from gripkit.errors import ConfigError, UsageError
 
 DEMO_CONTACT_TARGET = 0.8
@@ -26,7 +26,7 @@ DEMO_BOUNDS = {"a_max": 100.0, "v_max": 20.0}
 
 
 def init_weights(
-    kind: str, *, seed: int = 0, contact_target: float = DEMO_CONTACT_TARGET
+    kind: str, *, seed: int = DEMO_SEED.default, contact_target: float = DEMO_CONTACT_TARGET
 ) -> WeightsBundle:
     """A complete, valid bundle with the paper's constants and a hand-built demo encoder — NOT trained.
 

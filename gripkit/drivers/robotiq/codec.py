@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from gripkit.drivers.base import GripperLimits
+from gripkit.drivers.robotiq.bus import MODELS
 from gripkit.errors import LimitError, UsageError
 
 COMMAND_ADDRESS = 1000
@@ -261,10 +262,11 @@ class ModelProfile:
                 min(255, self.counts_closed + self.counts_tolerance))
 
 
+_2F_85, _2F_140 = MODELS
 PROFILES: dict[str, ModelProfile] = {
     # counts measured on 2F-85 units (Robotiq knowledge base); the 2F-140 band is uncertain: a wider tolerance.
-    "2F-85": ModelProfile("2F-85", 85.0, 20.0, 150.0, 20.0, 235.0, 3, 230, 15),
-    "2F-140": ModelProfile("2F-140", 140.0, 30.0, 250.0, 10.0, 125.0, 3, 230, 25),
+    _2F_85: ModelProfile(_2F_85, 85.0, 20.0, 150.0, 20.0, 235.0, 3, 230, 15),
+    _2F_140: ModelProfile(_2F_140, 140.0, 30.0, 250.0, 10.0, 125.0, 3, 230, 25),
 }
 
 

@@ -30,7 +30,7 @@ from typing import Any
 
 from gripkit.clock import Clock, RealClock
 from gripkit.drivers.base import Gripper, GripperLimits, GripperStatus, ObjectState
-from gripkit.drivers.robotiq.bus import DEFAULT_BAUD
+from gripkit.drivers.robotiq.bus import DEFAULT_BAUD, DEFAULT_FORCE_PCT
 from gripkit.drivers.robotiq.calibration import CalibrationStore, calibration_key, default_calibration_path
 from gripkit.drivers.robotiq.codec import (
     GOBJ_AT_TARGET,
@@ -80,7 +80,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-DEFAULT_FORCE_PCT = 25.0
 POLL_S = 0.005
 """Status polling period while waiting: 200 Hz, the manuals' usual rate (>= 5 ms between commands)."""
 END_TOLERANCE_COUNTS = 4
