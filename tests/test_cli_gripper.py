@@ -220,7 +220,8 @@ def test_out_of_range_speed_and_force() -> None:
         "speed 10.0 mm/s",
     )
     assert_one_line_failure(
-        gripkit("gripper", "close", "--force-pct", "101", "--port", "/dev/ttyUSB97"), 2, "force 101.0 %"
+        gripkit("gripper", "close", "--force-pct", "101", "--port", "/dev/ttyUSB97"), 2,
+        "--force-pct must be a number in 0..100 %, got 101.0",
     )
 
 

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from gripkit.cli import main
-from gripkit.commands._numbers import LOOP_RATE_HZ, Span, check, check_range
+from gripkit.commands._numbers import Span, check, check_range
+from gripkit.control.defaults import LOOP_RATE
 from gripkit.dataset.protocol import load_materials, load_protocol
 from gripkit.errors import ConfigError, UsageError
 from gripkit.rig.config import load_rig_file
@@ -127,7 +128,7 @@ def test_the_range_check_refuses_what_click_lets_through() -> None:
     check_range("--rate", None, 1, 60, "Hz")
     for bad in (0.0, -1.0, 1e6, float("nan"), float("inf"), True):
         with pytest.raises(UsageError, match=r"^--rate must be a number in 1\.\.60 Hz, got .*$"):
-            check("--rate", bad, LOOP_RATE_HZ)
+            check("--rate", bad, LOOP_RATE)
     with pytest.raises(UsageError, match="must be a whole number in 1..3"):
         check("--n", 1.5, Span(1, 3, integer=True))
     with pytest.raises(UsageError, match=r"must be a number > 0 and <= 0\.5 s, got 0$"):

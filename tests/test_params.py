@@ -213,10 +213,9 @@ def test_train_options_are_their_specs() -> None:
     ],
 )
 def test_loop_options_are_the_loop_settings_specs(command: str, flags: dict[str, str]) -> None:
-    """The loop's options of run-controller and evaluate show `LoopSettings`' default and range, and the
-    command's own check of the value is the same spec."""
+    """The loop's options of run-controller and evaluate show `LoopSettings`' default and range (both commands
+    check the value with that spec: tests/test_cli_numbers.py and tests/test_cli_control.py refuse bad ones)."""
     from gripkit.cli import app
-    from gripkit.commands import _numbers
     from gripkit.control.loop.settings import LoopSettings
 
     built = typer.main.get_command(app).commands[command]  # type: ignore[attr-defined]
@@ -227,9 +226,6 @@ def test_loop_options_are_the_loop_settings_specs(command: str, flags: dict[str,
         assert got.default == spec.default == getattr(LoopSettings(), name), flag
         assert f"({spec.describe()})" in got.help, flag
         assert spec.show_default() == "" or got.help.endswith(f"Default: {spec.show_default()}."), flag
-    assert _numbers.HOLD_S.describe() == loop["duration_s"].describe()
-    assert _numbers.LOOP_RATE_HZ.describe() == loop["rate_hz"].describe()
-    assert _numbers.WAIT_S.describe() == loop["grasp_timeout_s"].describe()
 
 
 def _spec(where: str) -> Param:

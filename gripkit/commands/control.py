@@ -86,7 +86,7 @@ def run_controller(
     display_connect: str | None = typer.Option(None, "--display-connect", help=DISPLAY_CONNECT_HELP),
 ) -> None:
     """Grasp with a controller, hold for --hold and report success, time to grasp and tick statistics."""
-    from gripkit.commands._numbers import HOLD_S, LOOP_RATE_HZ, WAIT_S, WIDTH_MM, check
+    from gripkit.commands._numbers import WIDTH_MM, check
     from gripkit.commands._outputs import check_output_file
     from gripkit.commands.view import display_target, work_display
     from gripkit.control.loop import LoopSettings, run_closed_loop
@@ -119,11 +119,10 @@ def run_controller(
     check("--frame-latency-ms", frame_latency_ms, FRAME_LATENCY_MS)
     if rate is not None and kind.learned:
         raise UsageError(f"--rate is for the baselines; a {kind} controller runs at its weights' 1/dt")
-    check("--rate", rate, LOOP_RATE_HZ)
-    for option, value, span in (("--hold", duration, HOLD_S), ("--grasp-timeout", grasp_timeout, WAIT_S),
-                                ("--start-width", start_width, WIDTH_MM)):
-        check(option, value, span)
-    params.check_flag(RUN_SEED, seed)
+    for spec, value, option in ((LOOP_RATE, rate, "--rate"), (HOLD, duration, "--hold"),
+                                (GRASP_TIMEOUT, grasp_timeout, "--grasp-timeout"), (RUN_SEED, seed, "--seed")):
+        params.check_flag(spec, value, option)
+    check("--start-width", start_width, WIDTH_MM)
     if not approach_speed >= 0:
         raise UsageError(f"--approach-speed must be >= 0 mm/s (0: no approach), got {approach_speed:g}")
     if weights is None and kind.learned and sim:
