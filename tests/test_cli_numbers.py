@@ -58,6 +58,7 @@ BAD = [
      "--force-pct must be a number in 0..100 %, got 101.0"),
     (["gripper", "open", *NOWHERE, "--slave-id", "0"], "--slave-id must be a whole number in 1..247, got 0"),
     (["gripper", "close", *NOWHERE, "--baud", "0"], "--baud must be a whole number in 1200..1000000 baud, got 0"),
+    (["gripper", "status", *NOWHERE, "--model", "2F-58"], "--model must be one of 2F-85, 2F-140, got '2F-58'"),
     (["gripper", "status", "--port", "/dev/tty\x00USB0"], "--port '/dev/tty\\x00USB0' contains the control character"),
     # sim
     (["sim", "gripper", "--stiffness", "nan"], "--stiffness must be a number > 0 and <= 10000 N/mm, got nan"),
@@ -88,6 +89,8 @@ BAD = [
      "--seed must be a whole number in 0..4294967295, got 99999999999"),
     (["weights", "init", "--kind", "single", "--out", "w.npz", "--seed", "-1"],
      "--seed must be a whole number in 0..4294967295, got -1"),
+    (["weights", "init", "--kind", "triple", "--out", "w.npz"],
+     "--kind must be one of two-agent, single, got 'triple'"),
     # dataset export, view
     (["dataset", "export", "ds", "--format", "robomimic", "--out", "x.hdf5", "--seed", "-3"],
      "--seed must be a whole number in 0..4294967295, got -3"),

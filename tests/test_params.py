@@ -271,10 +271,14 @@ BUILT_FROM_SPECS = [
     *[(f"gripper {verb}", flag, f"gripkit.rig.motion:{name}", "", given)
       for verb in ("move", "open", "close")
       for flag, name, given in (("--speed", "SPEED", SPEC), ("--force-pct", "FORCE", None))],  # None: the driver's
-    ("sim gripper", "--model", "gripkit.sim.settings:MODEL", "", SPEC),
+    *[(f"gripper {verb}", "--model", "gripkit.rig.bus:MODEL", "Unless the rig file names this gripper's: ", None)
+      for verb in ("activate", "calibrate", "move", "open", "close", "status")],  # None: the rig file's, else 2F-85
+    ("sim gripper", "--model", "gripkit.rig.bus:MODEL", "", SPEC),
     ("sim gripper", "--stiffness", "gripkit.sim.settings:STIFFNESS", "", SPEC),
     ("sim snapshot", "--seed", "gripkit.sim.settings:SENSOR_SEED", "", SPEC),
     ("weights init", "--seed", "gripkit.control.defaults:DEMO_SEED", "", SPEC),
+    ("weights init", "--kind", "gripkit.control.defaults:WEIGHTS_KIND", "", None),  # required: no default
+    ("run-controller", "--controller", "gripkit.control.defaults:CONTROLLER", "", SPEC),
     ("dataset export", "--seed", "gripkit.commands.dataset:EXPORT_SEED", "", SPEC),
     ("view", "--duration", "gripkit.view.settings:WATCH_DURATION", "", SPEC),  # None: until stopped
 ]
@@ -299,14 +303,17 @@ def test_each_converted_option_is_its_spec(command: str, flag: str, where: str, 
 
 def test_the_library_defaults_are_the_specs_the_options_are_built_from() -> None:
     """Where a library call has the default a converted option shows, it is the spec's own value: the driver's
-    force, the emulator's model and object, the collection's request, the demo weights' and snapshot's seeds."""
+    force, the codec's and the emulator's model, the emulator's object, the collection's request, the demo weights'
+    and snapshot's seeds."""
     import inspect
 
     from gripkit.collect import settings as collect_settings
     from gripkit.collect.session import CollectionRequest
+    from gripkit.control.bundle.contents import KINDS
     from gripkit.control.bundle.demo_weights import init_weights
-    from gripkit.control.defaults import DEMO_SEED
+    from gripkit.control.defaults import CONTROLLER, DEMO_SEED, WEIGHTS_KIND, ControllerKind
     from gripkit.drivers.robotiq import bus, codec, driver
+    from gripkit.rig import bus as rig_bus
     from gripkit.rig import motion
     from gripkit.sim import settings as sim_settings
     from gripkit.sim.gripper_model import ElasticObject, GripperModel
@@ -315,12 +322,13 @@ def test_the_library_defaults_are_the_specs_the_options_are_built_from() -> None
     request = CollectionRequest(material="wood", out=Path("dataset"))
     assert (request.trials, request.seed) == (collect_settings.TRIALS.default, collect_settings.SEED.default)
     assert motion.FORCE.default == driver.DEFAULT_FORCE_PCT == bus.DEFAULT_FORCE_PCT
-    assert tuple(codec.PROFILES) == bus.MODELS == sim_settings.MODEL.choices
+    assert tuple(codec.PROFILES) == bus.MODELS == rig_bus.MODEL.choices
     assert all(name == profile.model for name, profile in codec.PROFILES.items())
-    assert inspect.signature(GripperModel).parameters["model"].default == sim_settings.MODEL.default
+    assert inspect.signature(GripperModel).parameters["model"].default == rig_bus.MODEL.default == bus.DEFAULT_MODEL
     assert ElasticObject(30.0).stiffness_n_per_mm == sim_settings.STIFFNESS.default
     assert inspect.signature(write_snapshot).parameters["seed"].default == sim_settings.SENSOR_SEED.default
     assert inspect.signature(init_weights).parameters["seed"].default == DEMO_SEED.default
+    assert set(WEIGHTS_KIND.choices) == set(KINDS) and CONTROLLER.choices == tuple(ControllerKind)
 
 
 def test_the_varied_parts_named_in_the_vary_help_are_the_variations() -> None:

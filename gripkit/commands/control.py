@@ -26,7 +26,7 @@ import typer
 
 from gripkit import params
 from gripkit.commands.view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
-from gripkit.control.defaults import APPROACH_SPEED, GRASP_TIMEOUT, HOLD, LOOP_RATE, ControllerKind
+from gripkit.control.defaults import APPROACH_SPEED, CONTROLLER, GRASP_TIMEOUT, HOLD, LOOP_RATE, ControllerKind
 from gripkit.evaluate.defaults import RUN_SEED, RUN_VARY
 from gripkit.sim.latency import FRAME_LATENCY_MS
 
@@ -49,9 +49,7 @@ def run_controller(
         None, "--weights", "-w", help="Weights file (.npz) of two-agent and single (with --sim: the shipped demo "
         "weights unless given; a real rig needs one)."
     ),
-    controller: str = typer.Option(
-        "two-agent", "--controller", "-c", help="two-agent, single (learned MPC), pd or model-mpc (baselines)."
-    ),
+    controller: str = params.option(CONTROLLER, "--controller", "-c"),
     sim: bool = typer.Option(False, "--sim", help="Run on the simulated rig instead of hardware."),
     sim_object: str | None = typer.Option(None, "--object", help="With --sim (required there): the catalog object "
                                           "to grasp."),

@@ -70,9 +70,8 @@ TCP = typer.Option(
 )
 SLAVE_ID = params.option(bus.SLAVE_ID)
 BAUD = params.option(bus.BAUD)
-MODEL = typer.Option(
-    None, "--model", help="Gripper model: 2F-85 or 2F-140 (default: the rig file's for this gripper, else 2F-85)."
-)
+MODEL = params.option(bus.MODEL, given_default=None, lead="Unless the rig file names this gripper's: ")
+"""None: the rig file's model for this gripper, else the spec's."""
 SERIAL = typer.Option(
     None, "--serial", help="The gripper's serial (as the rig file's `serial`): finds its rig file entry and "
     "calibration wherever it is plugged in."
@@ -311,9 +310,12 @@ def _named(
 ) -> NamedGripper:
     """The gripper the flags name, matched against the rig file (the group's `--rig`, else ./gripkit.toml) by the
     library (`gripkit.rig.assembly.name_gripper`); the link settings are checked first, before any port is opened."""
+    from gripkit.errors import UsageError
     from gripkit.rig.assembly import name_gripper
 
     _check_link(slave_id, baud)
+    if model is not None and not bus.MODEL.accepts(model.upper()):  # any case: the codec's `model_profile` reads it so
+        raise UsageError(bus.MODEL.refusal("--model", model))
     group = ctx.find_object(_Group)
     return name_gripper(port=port, tcp=tcp, slave_id=slave_id, baud=baud, model=model, serial=serial,
                         rig_file=None if group is None else group.rig_file)

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import typer
 
 from gripkit import params
-from gripkit.rig.bus import SLAVE_ID
+from gripkit.rig.bus import MODEL, SLAVE_ID
 from gripkit.sim import settings
 
 if TYPE_CHECKING:
@@ -33,7 +33,7 @@ def register(app: typer.Typer) -> None:
 
 @sim_app.command("gripper")
 def sim_gripper(
-    model: str = params.option(settings.MODEL),
+    model: str = params.option(MODEL),
     slave_id: int = params.option(SLAVE_ID),
     object_width: float | None = typer.Option(
         None, "--object-width", help="Put an elastic object this wide (mm) between the fingers."
@@ -57,8 +57,8 @@ def sim_gripper(
     from gripkit.sim.gripper_model import ElasticObject, GripperModel
     from gripkit.sim.robotiq_emulator import RobotiqEmulator
 
-    if not settings.MODEL.accepts(model.upper()):  # any case: the codec's `model_profile` reads it so
-        raise UsageError(settings.MODEL.refusal("--model", model))
+    if not MODEL.accepts(model.upper()):  # any case: the codec's `model_profile` reads it so
+        raise UsageError(MODEL.refusal("--model", model))
     profile = model_profile(model)
     params.check_flag(SLAVE_ID, slave_id)
     check("--object-width", object_width, Span(0, profile.stroke_mm, "mm (the stroke)", low_open=True))

@@ -13,7 +13,7 @@ from pathlib import Path
 import typer
 
 from gripkit import params
-from gripkit.control.defaults import DEMO_SEED
+from gripkit.control.defaults import DEMO_SEED, WEIGHTS_KIND
 
 weights_app = typer.Typer(help="Create and inspect controller weights files (.npz).", no_args_is_help=True)
 
@@ -35,21 +35,18 @@ def register(app: typer.Typer) -> None:
 
 @weights_app.command("init")
 def weights_init(
-    kind: str = typer.Option(..., "--kind", help="two-agent or single."),
+    kind: str = params.option(WEIGHTS_KIND, "--kind", given_default=...),
     out: Path = typer.Option(..., "--out", help="Weights file to write (.npz)."),
     seed: int = params.option(DEMO_SEED),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing --out."),
 ) -> None:
     """Write a demo weights bundle: the paper's MPC constants and a contact encoder; not trained."""
     from gripkit.commands._outputs import check_output_file
-    from gripkit.control.bundle.contents import KINDS
     from gripkit.control.bundle.demo_weights import init_weights
     from gripkit.control.bundle.weights import save_weights
-    from gripkit.errors import UsageError
 
     params.check_flag(DEMO_SEED, seed)
-    if kind not in KINDS:
-        raise UsageError(f"--kind {kind!r} is not one of {', '.join(KINDS)}")
+    params.check_flag(WEIGHTS_KIND, kind, "--kind")
     check_output_file(out, "--out", force=force, suffix=".npz")
     path = save_weights(out, init_weights(kind, seed=seed))
     typer.echo(f"wrote {kind} weights to {path}")

@@ -41,6 +41,13 @@ BASELINES = (ControllerKind.PD, ControllerKind.MODEL_MPC)
 """The contact-area baselines (`gripkit.control.baselines`)."""
 CONTROLLERS = (*LEARNED, *BASELINES)
 
+CONTROLLER = Param(str, "controller", ControllerKind.TWO_AGENT.value, "Which controller grasps: two-agent and single "
+                   "are the learned MPCs (they run weights), pd and model-mpc the contact-area baselines.",
+                   choices=tuple(kind.value for kind in CONTROLLERS))
+"""The paper's controller unless told; `ControllerKind.parse` reads the word (and refuses another)."""
+WEIGHTS_KIND = Param(str, "kind", help="The learned controller the weights are for.",
+                     choices=tuple(kind.value for kind in LEARNED))
+
 DEFAULT_HOLD_S = 15.0
 """The paper's success criterion holds the grasp for 15 s."""
 DEFAULT_GRASP_TIMEOUT_S = 30.0

@@ -42,6 +42,7 @@ from gripkit.errors import ConfigError, LimitError
 from gripkit.files.safe_read import MIB, FileKind, load_toml, read_text
 from gripkit.params import Param, unknown_key
 from gripkit.rig.bus import BAUD as BAUD
+from gripkit.rig.bus import MODEL
 from gripkit.rig.bus import SLAVE_ID as SLAVE_ID
 from gripkit.rig.lift import LiftConfig, parse_lift
 
@@ -198,9 +199,7 @@ def _number(table: dict[str, Any], key: str, where: str, source: Path, default: 
 
 def _gripper(table: dict[str, Any], where: str, source: Path) -> GripperConfig:
     _no_unknown(table, _GRIPPER_KEYS, where, source)
-    model = table.get("model", "2F-85")
-    if not isinstance(model, str) or model not in PROFILES:
-        raise ConfigError(f"{source}: {where}.model must be one of {', '.join(PROFILES)}, got {model!r}")
+    model = MODEL.check(table.get("model", MODEL.default), f"{source}: {where}.model", ConfigError)
     port = table.get("port")
     tcp_text = table.get("tcp")
     if (port is None) == (tcp_text is None):
