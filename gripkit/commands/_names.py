@@ -1,4 +1,5 @@
-"""The names a user types for a simulated object: a catalog object, or a material whose preset names one."""
+"""The names a user types: a simulated object (a catalog object, or a material whose preset names one), a gripper
+model."""
 
 from __future__ import annotations
 
@@ -31,6 +32,15 @@ def object_name(name: str, catalog: Path | None = None) -> str:
 def object_names(text: str, catalog: Path | None = None) -> str:
     """A comma-separated list, each through `object_name`."""
     return ",".join(object_name(n.strip(), catalog) if n.strip() else n for n in text.split(","))
+
+
+def check_model(model: str | None) -> None:
+    """`--model` (None: not given) against the rig file's spec, in any case, as the codec's `model_profile` reads it."""
+    from gripkit.errors import UsageError
+    from gripkit.rig.bus import MODEL
+
+    if model is not None and not MODEL.accepts(model.upper()):
+        raise UsageError(MODEL.refusal("--model", model))
 
 
 def renamed(old: str, new: str, old_value: Any, value: Any, why: str) -> Any:

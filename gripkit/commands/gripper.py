@@ -310,12 +310,11 @@ def _named(
 ) -> NamedGripper:
     """The gripper the flags name, matched against the rig file (the group's `--rig`, else ./gripkit.toml) by the
     library (`gripkit.rig.assembly.name_gripper`); the link settings are checked first, before any port is opened."""
-    from gripkit.errors import UsageError
+    from gripkit.commands._names import check_model
     from gripkit.rig.assembly import name_gripper
 
     _check_link(slave_id, baud)
-    if model is not None and not bus.MODEL.accepts(model.upper()):  # any case: the codec's `model_profile` reads it so
-        raise UsageError(bus.MODEL.refusal("--model", model))
+    check_model(model)
     group = ctx.find_object(_Group)
     return name_gripper(port=port, tcp=tcp, slave_id=slave_id, baud=baud, model=model, serial=serial,
                         rig_file=None if group is None else group.rig_file)

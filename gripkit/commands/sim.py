@@ -51,14 +51,14 @@ def sim_gripper(
 ) -> None:
     """Serve one emulated gripper until Ctrl-C; prints its device path (or HOST:PORT) first."""
     from gripkit.clock import RealClock
+    from gripkit.commands._names import check_model
     from gripkit.commands._numbers import TCP_PORT, Span, check
     from gripkit.drivers.robotiq.codec import model_profile
     from gripkit.errors import UsageError
     from gripkit.sim.gripper_model import ElasticObject, GripperModel
     from gripkit.sim.robotiq_emulator import RobotiqEmulator
 
-    if not MODEL.accepts(model.upper()):  # any case: the codec's `model_profile` reads it so
-        raise UsageError(MODEL.refusal("--model", model))
+    check_model(model)
     profile = model_profile(model)
     params.check_flag(SLAVE_ID, slave_id)
     check("--object-width", object_width, Span(0, profile.stroke_mm, "mm (the stroke)", low_open=True))
