@@ -1,6 +1,6 @@
 """How one gripper is driven by hand (`gripkit.rig.assembly.open_gripper`, then the driver's activate, calibrate
 and move): the wait, the finger speed and the force setting, as specs in a module that imports only the spec
-module and stdlib-only constants, so the CLI builds `gripkit gripper`'s options from them without loading the
+module and light constants, so the CLI builds `gripkit gripper`'s options from them without loading the
 driver (numpy)."""
 
 from gripkit.control.defaults import MAX_WAIT_S
@@ -8,7 +8,8 @@ from gripkit.drivers.robotiq.bus import DEFAULT_FORCE_PCT
 from gripkit.params import Param
 
 HAND_WAIT_S = 10.0
-"""A command's wait for activation or a motion (a reset, then activation's full sweep, fits in it)."""
+"""A command's wait for activation or a motion. The driver's own calls wait 5 s unless told (docs/parameters.md:
+two callers, two numbers, for now)."""
 
 TIMEOUT = Param(float, "timeout_s", HAND_WAIT_S, "How long to wait for activation or motion.", "s", low=0,
                 high=MAX_WAIT_S, low_open=True)
