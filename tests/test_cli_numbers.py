@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from gripkit.cli import main
-from gripkit.commands._numbers import LOOP_RATE_HZ, Span, check, check_range
+from gripkit.commands._numbers import Span, check, check_range
+from gripkit.control.defaults import LOOP_RATE
 from gripkit.dataset.protocol import load_materials, load_protocol
 from gripkit.errors import ConfigError, UsageError
 from gripkit.rig.config import load_rig_file
@@ -46,10 +47,18 @@ BAD = [
     (["gripper", "move", "--width", "30", *NOWHERE, "--baud", "0"],
      "--baud must be a whole number in 1200..1000000 baud, got 0"),
     (["gripper", "move", "--width", "nan", *NOWHERE], "opening nan mm is outside the limits 0..85 mm"),
-    (["gripper", "move", "--width", "30", "--speed", "inf", *NOWHERE], "speed inf mm/s is outside the limit"),
-    (["gripper", "move", "--width", "30", "--force-pct", "-1", *NOWHERE], "force -1.0 % is outside the limit"),
+    (["gripper", "move", "--width", "30", "--speed", "inf", *NOWHERE], "--speed must be a number > 0 mm/s, got inf"),
+    (["gripper", "move", "--width", "30", "--speed", "1e9", *NOWHERE],
+     "speed 1000000000.0 mm/s is outside the limit 0..150 mm/s"),  # finite: the model's limit then refuses it
+    (["gripper", "open", "--speed", "0", *NOWHERE], "--speed must be a number > 0 mm/s, got 0.0"),
+    (["gripper", "move", "--width", "30", "--force-pct", "-1", *NOWHERE],
+     "--force-pct must be a number in 0..100 %, got -1.0"),
+    (["gripper", "close", "--force-pct", "nan", *NOWHERE], "--force-pct must be a number in 0..100 %, got nan"),
+    (["gripper", "move", "--width", "30", "--force-pct", "101", *NOWHERE],
+     "--force-pct must be a number in 0..100 %, got 101.0"),
     (["gripper", "open", *NOWHERE, "--slave-id", "0"], "--slave-id must be a whole number in 1..247, got 0"),
     (["gripper", "close", *NOWHERE, "--baud", "0"], "--baud must be a whole number in 1200..1000000 baud, got 0"),
+    (["gripper", "status", *NOWHERE, "--model", "2F-58"], "--model must be one of 2F-85, 2F-140, got '2F-58'"),
     (["gripper", "status", "--port", "/dev/tty\x00USB0"], "--port '/dev/tty\\x00USB0' contains the control character"),
     # sim
     (["sim", "gripper", "--stiffness", "nan"], "--stiffness must be a number > 0 and <= 10000 N/mm, got nan"),
@@ -58,6 +67,7 @@ BAD = [
      "--object-width must be a number > 0 and <= 85 mm (the stroke), got inf"),
     (["sim", "gripper", "--slave-id", "248"], "--slave-id must be a whole number in 1..247, got 248"),
     (["sim", "gripper", "--tcp", "70000"], "--tcp must be a whole number in 0..65535, got 70000"),
+    (["sim", "gripper", "--model", "2F-58"], "--model must be one of 2F-85, 2F-140, got '2F-58'"),
     (["sim", "snapshot", "--object", "wood_block", "--width", "38", "--out", "s.png", "--seed", "-1"],
      "--seed must be a whole number in 0..4294967295, got -1"),
     (["sim", "snapshot", "--object", "wood_block", "--width", "nan", "--out", "s.png"],
@@ -73,9 +83,19 @@ BAD = [
      "--slip-width must be a number > 0 and <= 300 mm, got nan"),
     (["collect", "--sim", "--material", "wood", "--initial-width", "0", "--slip-width", "40"],
      "--initial-width must be a number > 0 and <= 300 mm, got 0.0"),
+    (["collect", "--sim", "--material", "wood", "--trials", "0"], "--trials must be a whole number in 1..10000, got 0"),
     # weights
     (["weights", "init", "--kind", "single", "--out", "w.npz", "--seed", "99999999999"],
      "--seed must be a whole number in 0..4294967295, got 99999999999"),
+    (["weights", "init", "--kind", "single", "--out", "w.npz", "--seed", "-1"],
+     "--seed must be a whole number in 0..4294967295, got -1"),
+    (["weights", "init", "--kind", "triple", "--out", "w.npz"],
+     "--kind must be one of two-agent, single, got 'triple'"),
+    # dataset export, view
+    (["dataset", "export", "ds", "--format", "robomimic", "--out", "x.hdf5", "--seed", "-3"],
+     "--seed must be a whole number in 0..4294967295, got -3"),
+    (["view", "--sim", "--duration", "0"], "--duration must be a number > 0 and <= 86400 s, got 0.0"),
+    (["view", "--sim", "--duration", "inf"], "--duration must be a number > 0 and <= 86400 s, got inf"),
     # evaluate: checked before a spec is built or a worker started
     (["evaluate", "--sim", "--hold", "inf"], "--hold must be a number > 0 and <= 86400 s, got inf"),
     (["evaluate", "--sim", "--grasp-timeout", "inf"], "--grasp-timeout must be a number > 0 and <= 600 s, got inf"),
@@ -85,6 +105,8 @@ BAD = [
     (["evaluate", "--sim", "--seed", "-1"], "--seed must be a whole number in 0..4294967295, got -1"),
     (["evaluate", "--sim", "--jobs", "100000"], "--jobs must be a whole number in 1..256, got 100000"),
     # run-controller: an approach speed above the limit is refused, not clamped
+    (["run-controller", "--sim", "--object", "banana", "--controller", "pd", "--seed", "-1"],
+     "--seed must be a whole number in 0..4294967295, got -1"),
     (["run-controller", "--sim", "--object", "banana", "--controller", "pd", "--approach-speed", "1e9"],
      "--approach-speed 1e+09 mm/s is above agent 1 gripper's limit of"),
     (["run-controller", "--sim", "--object", "banana", "--controller", "pd", "--approach-speed", "5"],
@@ -109,7 +131,7 @@ def test_the_range_check_refuses_what_click_lets_through() -> None:
     check_range("--rate", None, 1, 60, "Hz")
     for bad in (0.0, -1.0, 1e6, float("nan"), float("inf"), True):
         with pytest.raises(UsageError, match=r"^--rate must be a number in 1\.\.60 Hz, got .*$"):
-            check("--rate", bad, LOOP_RATE_HZ)
+            check("--rate", bad, LOOP_RATE)
     with pytest.raises(UsageError, match="must be a whole number in 1..3"):
         check("--n", 1.5, Span(1, 3, integer=True))
     with pytest.raises(UsageError, match=r"must be a number > 0 and <= 0\.5 s, got 0$"):

@@ -213,10 +213,9 @@ def test_train_options_are_their_specs() -> None:
     ],
 )
 def test_loop_options_are_the_loop_settings_specs(command: str, flags: dict[str, str]) -> None:
-    """The loop's options of run-controller and evaluate show `LoopSettings`' default and range, and the
-    command's own check of the value is the same spec."""
+    """The loop's options of run-controller and evaluate show `LoopSettings`' default and range (both commands
+    check the value with that spec: tests/test_cli_numbers.py and tests/test_cli_control.py refuse bad ones)."""
     from gripkit.cli import app
-    from gripkit.commands import _numbers
     from gripkit.control.loop.settings import LoopSettings
 
     built = typer.main.get_command(app).commands[command]  # type: ignore[attr-defined]
@@ -227,9 +226,6 @@ def test_loop_options_are_the_loop_settings_specs(command: str, flags: dict[str,
         assert got.default == spec.default == getattr(LoopSettings(), name), flag
         assert f"({spec.describe()})" in got.help, flag
         assert spec.show_default() == "" or got.help.endswith(f"Default: {spec.show_default()}."), flag
-    assert _numbers.HOLD_S.describe() == loop["duration_s"].describe()
-    assert _numbers.LOOP_RATE_HZ.describe() == loop["rate_hz"].describe()
-    assert _numbers.WAIT_S.describe() == loop["grasp_timeout_s"].describe()
 
 
 def _spec(where: str) -> Param:
@@ -265,6 +261,26 @@ BUILT_FROM_SPECS = [
     ("sim gripper", "--slave-id", "gripkit.rig.bus:SLAVE_ID", "", SPEC),
     ("plot", "--dpi", "gripkit.figures.output:DPI", "", SPEC),
     ("replay", "--dpi", "gripkit.figures.output:DPI", "With --plot: ", SPEC),
+    ("run-controller", "--seed", "gripkit.evaluate.defaults:RUN_SEED", "With --sim: ", SPEC),
+    ("run-controller", "--vary", "gripkit.evaluate.defaults:RUN_VARY", "With --sim: ", SPEC),
+    ("evaluate", "--vary", "gripkit.evaluate.defaults:VARY", "", SPEC),
+    ("collect", "--trials", "gripkit.collect.settings:TRIALS", "", SPEC),
+    ("collect", "--seed", "gripkit.collect.settings:SEED", "", SPEC),  # None: drawn at random, then recorded
+    *[(f"gripper {verb}", "--timeout", "gripkit.rig.motion:TIMEOUT", "", SPEC)
+      for verb in ("activate", "calibrate", "move", "open", "close")],
+    *[(f"gripper {verb}", flag, f"gripkit.rig.motion:{name}", "", given)
+      for verb in ("move", "open", "close")
+      for flag, name, given in (("--speed", "SPEED", SPEC), ("--force-pct", "FORCE", None))],  # None: the driver's
+    *[(f"gripper {verb}", "--model", "gripkit.rig.bus:MODEL", "Unless the rig file names this gripper's: ", None)
+      for verb in ("activate", "calibrate", "move", "open", "close", "status")],  # None: the rig file's, else 2F-85
+    ("sim gripper", "--model", "gripkit.rig.bus:MODEL", "", SPEC),
+    ("sim gripper", "--stiffness", "gripkit.sim.settings:STIFFNESS", "", SPEC),
+    ("sim snapshot", "--seed", "gripkit.sim.settings:SENSOR_SEED", "", SPEC),
+    ("weights init", "--seed", "gripkit.control.defaults:DEMO_SEED", "", SPEC),
+    ("weights init", "--kind", "gripkit.control.defaults:WEIGHTS_KIND", "", None),  # required: no default
+    ("run-controller", "--controller", "gripkit.control.defaults:CONTROLLER", "", SPEC),
+    ("dataset export", "--seed", "gripkit.commands.dataset:EXPORT_SEED", "", SPEC),
+    ("view", "--duration", "gripkit.view.settings:WATCH_DURATION", "", SPEC),  # None: until stopped
 ]
 
 
@@ -283,6 +299,45 @@ def test_each_converted_option_is_its_spec(command: str, flag: str, where: str, 
     assert got.help == (lead + text[:1].lower() + text[1:] if lead else text)
     assert got.default == (spec.default if given == SPEC else given)
     assert f"({spec.describe()})" in got.help or spec.kind in (bool, str)
+
+
+def test_the_library_defaults_are_the_specs_the_options_are_built_from() -> None:
+    """Where a library call has the default a converted option shows, it is the spec's own value: the driver's
+    force, the codec's and the emulator's model, the emulator's object, the collection's request, the demo weights'
+    and snapshot's seeds."""
+    import inspect
+
+    from gripkit.collect import settings as collect_settings
+    from gripkit.collect.session import CollectionRequest
+    from gripkit.control.bundle.contents import KINDS
+    from gripkit.control.bundle.demo_weights import init_weights
+    from gripkit.control.defaults import CONTROLLER, DEMO_SEED, WEIGHTS_KIND, ControllerKind
+    from gripkit.drivers.robotiq import bus, codec, driver
+    from gripkit.rig import bus as rig_bus
+    from gripkit.rig import motion
+    from gripkit.sim import settings as sim_settings
+    from gripkit.sim.gripper_model import ElasticObject, GripperModel
+    from gripkit.sim.snapshot import write_snapshot
+
+    request = CollectionRequest(material="wood", out=Path("dataset"))
+    assert (request.trials, request.seed) == (collect_settings.TRIALS.default, collect_settings.SEED.default)
+    assert motion.FORCE.default == driver.DEFAULT_FORCE_PCT == bus.DEFAULT_FORCE_PCT
+    assert tuple(codec.PROFILES) == bus.MODELS == rig_bus.MODEL.choices
+    assert all(name == profile.model for name, profile in codec.PROFILES.items())
+    assert inspect.signature(GripperModel).parameters["model"].default == rig_bus.MODEL.default == bus.DEFAULT_MODEL
+    assert ElasticObject(30.0).stiffness_n_per_mm == sim_settings.STIFFNESS.default
+    assert inspect.signature(write_snapshot).parameters["seed"].default == sim_settings.SENSOR_SEED.default
+    assert inspect.signature(init_weights).parameters["seed"].default == DEMO_SEED.default
+    assert set(WEIGHTS_KIND.choices) == set(KINDS) and CONTROLLER.choices == tuple(ControllerKind)
+
+
+def test_the_varied_parts_named_in_the_vary_help_are_the_variations() -> None:
+    from gripkit.evaluate.defaults import RUN_VARY, VARY, VARY_PARTS
+    from gripkit.sim.variation import VaryPart, parse_vary
+
+    assert VARY_PARTS == tuple(part.value for part in VaryPart)
+    assert parse_vary(VARY.default) == frozenset(VaryPart) and parse_vary(RUN_VARY.default) == frozenset()
+    assert all(", ".join(VARY_PARTS) in spec.help for spec in (VARY, RUN_VARY))
 
 
 def test_the_export_split_shares_trainings_default_and_allows_no_validation() -> None:

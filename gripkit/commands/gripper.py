@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, TypeVar
 import typer
 
 from gripkit import params
-from gripkit.rig import bus
+from gripkit.rig import bus, motion
 
 if TYPE_CHECKING:
     from gripkit.drivers.base import GripperLimits, GripperStatus
@@ -70,16 +70,16 @@ TCP = typer.Option(
 )
 SLAVE_ID = params.option(bus.SLAVE_ID)
 BAUD = params.option(bus.BAUD)
-MODEL = typer.Option(
-    None, "--model", help="Gripper model: 2F-85 or 2F-140 (default: the rig file's for this gripper, else 2F-85)."
-)
+MODEL = params.option(bus.MODEL, given_default=None, lead="Unless the rig file names this gripper's: ")
+"""None: the rig file's model for this gripper, else the spec's."""
 SERIAL = typer.Option(
     None, "--serial", help="The gripper's serial (as the rig file's `serial`): finds its rig file entry and "
     "calibration wherever it is plugged in."
 )
-TIMEOUT = typer.Option(10.0, "--timeout", help="Seconds to wait for activation or motion.")
-SPEED = typer.Option(None, "--speed", help="Finger speed in mm/s (default: half the model's top speed).")
-FORCE = typer.Option(None, "--force-pct", help="Force setting in percent 0..100 (default 25), as max_force_pct.")
+TIMEOUT = params.option(motion.TIMEOUT, "--timeout")
+SPEED = params.option(motion.SPEED, "--speed")
+FORCE = params.option(motion.FORCE, "--force-pct", given_default=None)
+"""None: the driver asks for its default force, capped by the gripper's limit."""
 OLD_FORCE = typer.Option(None, "--force", hidden=True, help="Old name of --force-pct.")
 """Elsewhere --force means overwrite; a gripper's force has the rig file's name."""
 NO_WAIT = typer.Option(False, "--no-wait", help="Send the command and return without waiting for the motion.")
@@ -310,9 +310,11 @@ def _named(
 ) -> NamedGripper:
     """The gripper the flags name, matched against the rig file (the group's `--rig`, else ./gripkit.toml) by the
     library (`gripkit.rig.assembly.name_gripper`); the link settings are checked first, before any port is opened."""
+    from gripkit.commands._names import check_model
     from gripkit.rig.assembly import name_gripper
 
     _check_link(slave_id, baud)
+    check_model(model)
     group = ctx.find_object(_Group)
     return name_gripper(port=port, tcp=tcp, slave_id=slave_id, baud=baud, model=model, serial=serial,
                         rig_file=None if group is None else group.rig_file)
@@ -324,6 +326,8 @@ def _check_request(
     """Refuse an out-of-range request before connecting, so nothing at all is sent."""
     from gripkit.drivers.robotiq.codec import force_pct_to_rfr, model_profile, speed_mm_s_to_rsp
 
+    params.check_flag(motion.SPEED, speed, "--speed")
+    params.check_flag(motion.FORCE, force, "--force-pct")
     profile = model_profile(model)
     limits.check(width, limits.max_speed_mm_s if speed is None else speed, 0.0 if force is None else force)
     if speed is not None:
@@ -340,9 +344,7 @@ def _force(old: float | None, force: float | None) -> float | None:
 
 def _check_timeout(timeout: float) -> None:
     """A wait needs a positive, finite time-out: checked before anything is sent, so a bad one moves nothing."""
-    from gripkit.commands._numbers import WAIT_S, check
-
-    check("--timeout", timeout, WAIT_S)
+    params.check_flag(motion.TIMEOUT, timeout, "--timeout")
 
 
 def _check_link(slave_id: int, baud: int) -> None:

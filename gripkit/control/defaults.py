@@ -6,7 +6,7 @@ from __future__ import annotations
 from enum import StrEnum
 
 from gripkit.errors import UsageError
-from gripkit.params import Param
+from gripkit.params import Param, seed
 
 
 class ControllerKind(StrEnum):
@@ -41,6 +41,13 @@ BASELINES = (ControllerKind.PD, ControllerKind.MODEL_MPC)
 """The contact-area baselines (`gripkit.control.baselines`)."""
 CONTROLLERS = (*LEARNED, *BASELINES)
 
+CONTROLLER = Param(str, "controller", ControllerKind.TWO_AGENT.value, "Which controller grasps: two-agent and single "
+                   "are the learned MPCs (they run weights), pd and model-mpc the contact-area baselines.",
+                   choices=tuple(kind.value for kind in CONTROLLERS))
+"""The paper's controller unless told; `ControllerKind.parse` reads the word (and refuses another)."""
+WEIGHTS_KIND = Param(str, "kind", help="The learned controller the weights are for.",
+                     choices=tuple(kind.value for kind in LEARNED))
+
 DEFAULT_HOLD_S = 15.0
 """The paper's success criterion holds the grasp for 15 s."""
 DEFAULT_GRASP_TIMEOUT_S = 30.0
@@ -64,3 +71,7 @@ APPROACH_SPEED = Param(float, "approach_speed_mm_s", DEFAULT_APPROACH_SPEED_MM_S
 LOOP_RATE = Param(float, "rate_hz", None, "Loop rate (default: the controller's own, 1/dt; the baselines' 25 Hz).",
                   "Hz", low=1, high=60, optional=True)
 """A loop reading GelSight frames (25 fps on a Mini): LeTac-MPC ran its camera-bound loops at 25-60 Hz."""
+
+DEMO_SEED = seed("Seed of the encoder's random (unused by the cost) features.")
+"""The demo weights' seed (`gripkit.control.bundle.demo_weights.init_weights`): `weights init` builds its option
+from it without loading the bundle (numpy, onnx)."""

@@ -14,6 +14,7 @@ from gripkit.errors import DataError, UsageError
 from gripkit.files.atomic import write_bytes
 from gripkit.sim.catalog import get_object
 from gripkit.sim.rig import SIM_SENSOR_SERIALS, sim_limits
+from gripkit.sim.settings import SENSOR_SEED
 from gripkit.sim.tactile import TactileRenderer
 from gripkit.sim.world import World
 
@@ -23,7 +24,7 @@ SETTLED_FRAME_INDEX = 1000
 """Frames are taken long after start: past the dark warm-up."""
 
 
-def render_snapshot(object_name: str, opening_mm: float, *, seed: int = 0) -> np.ndarray:
+def render_snapshot(object_name: str, opening_mm: float, *, seed: int = SENSOR_SEED.default) -> np.ndarray:
     """Agent 1's and agent 2's frames side by side (H×2W×3 uint8 RGB) after the world settles with both
     grippers at `opening_mm` around the named catalog object."""
     obj = get_object(object_name)
@@ -44,7 +45,7 @@ def render_snapshot(object_name: str, opening_mm: float, *, seed: int = 0) -> np
 
 
 def write_snapshot(
-    object_name: str, opening_mm: float, out: Path, *, seed: int = 0, overwrite: bool = False
+    object_name: str, opening_mm: float, out: Path, *, seed: int = SENSOR_SEED.default, overwrite: bool = False
 ) -> Path:
     """Write `render_snapshot` as a PNG at `out` (atomically: a stopped write leaves no half PNG; an existing
     file is replaced only with `overwrite`) and return the path."""
