@@ -117,6 +117,10 @@ class _ContactAreaBase:
         self.constants = constants or rescaled_constants(1.0 / self.dt)
         self.last_plan_mm: np.ndarray | None = None
         self.last_contact_px: np.ndarray | None = None
+        self._prepare()
+
+    def _prepare(self) -> None:
+        """What a controller sets up once its settings are known (the model MPC: its solvers); none here."""
 
     def contact_areas(self, frames: Sequence[np.ndarray]) -> np.ndarray:
         """c per gripper, in Mini pixels."""
@@ -166,18 +170,11 @@ class ContactAreaMPC(_ContactAreaBase):
 
     name = ControllerKind.MODEL_MPC
 
-    def __init__(
-        self,
-        references: Sequence[np.ndarray],
-        *,
-        dt_s: float,
-        limits: Sequence[GripperLimits] | None = None,
-        constants: ContactAreaConstants | None = None,
-    ) -> None:
+    def _prepare(self) -> None:
+        """One OSQP problem per gripper, condensed over the horizon and warm-started from step to step."""
         import osqp
         from scipy import sparse
 
-        super().__init__(references, dt_s=dt_s, limits=limits, constants=constants)
         k, dt, N = self.constants, self.dt, self.constants.horizon
         A = np.array([[1.0, 0.0, -k.k_c_px_per_mm * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
         B = np.array([[0.0], [0.5 * dt * dt], [dt]])

@@ -19,6 +19,7 @@ import os
 import threading
 from pathlib import Path
 from types import TracebackType
+from typing import Self
 
 from gripkit.dataset.names import LOCK_FILE
 from gripkit.errors import DataError
@@ -30,17 +31,17 @@ _CLAIMED: dict[Path, tuple[int, int]] = {}
 """Outputs this process has claimed: lock file path -> (lock file descriptor, holds)."""
 
 
-class DatasetLock:
-    """One hold on a dataset's lock: taken on construction (a `DataError` if another process holds it), given
-    back by `release` (idempotent)."""
+class _Hold:
+    """One hold on a lock that claims of one path within a process share (flock belongs to an open file): the
+    first hold takes the lock (`_take`), the last gives it back (`_give_back`); `release` is idempotent."""
 
-    def __init__(self, root: Path) -> None:
-        self.root = root
-        self._key = root.resolve()
+    def __init__(self, key: Path, holds: dict[Path, tuple[int, int]]) -> None:
+        self._key = key
+        self._holds = holds
         self._held = False
         with _GUARD:
-            fd, holds = _HELD.get(self._key) or (self._take(), 0)
-            _HELD[self._key] = (fd, holds + 1)
+            fd, count = holds.get(key) or (self._take(), 0)
+            holds[key] = (fd, count + 1)
         self._held = True
 
     @property
@@ -52,11 +53,35 @@ class DatasetLock:
             return
         self._held = False
         with _GUARD:
-            fd, holds = _HELD.pop(self._key)
-            if holds > 1:
-                _HELD[self._key] = (fd, holds - 1)
+            fd, count = self._holds.pop(self._key)
+            if count > 1:
+                self._holds[self._key] = (fd, count - 1)
             else:
-                os.close(fd)  # closing the file releases the flock
+                self._give_back(fd)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, error: BaseException | None, traceback: TracebackType | None
+    ) -> None:
+        self.release()
+
+    def _take(self) -> int:
+        """The locked file's descriptor, or the `DataError` naming who holds it."""
+        raise NotImplementedError
+
+    def _give_back(self, fd: int) -> None:
+        os.close(fd)  # closing the file releases the flock
+
+
+class DatasetLock(_Hold):
+    """One hold on a dataset's lock: taken on construction (a `DataError` if another process holds it), given
+    back by `release` (idempotent)."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        super().__init__(root.resolve(), _HELD)
 
     def _take(self) -> int:
         fd = os.open(self.root / LOCK_FILE, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
@@ -95,7 +120,7 @@ def refuse_while_written(root: Path, doing: str) -> None:
         raise DataError(f"{root}: a collection is writing this dataset{_by(pid)}; {doing} it once it has finished")
 
 
-class OutputLock:
+class OutputLock(_Hold):
     """The claim on an output path while it is written: `.NAME.lock` beside it, flocked, removed on release. A
     claim of a path another process holds is a `DataError` naming the holder; within one process claims of a
     path nest (an exporter claims its output before validating, its staging again around the writing)."""
@@ -103,14 +128,9 @@ class OutputLock:
     def __init__(self, out: Path) -> None:
         self.out = Path(out)
         self.path = self.out.with_name(f".{self.out.name}.lock")
-        self._key = self.path.parent.resolve() / self.path.name
-        self._held = False
-        with _GUARD:
-            fd, holds = _CLAIMED.get(self._key) or (self._claim(), 0)
-            _CLAIMED[self._key] = (fd, holds + 1)
-        self._held = True
+        super().__init__(self.path.parent.resolve() / self.path.name, _CLAIMED)
 
-    def _claim(self) -> int:
+    def _take(self) -> int:
         while True:
             try:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
@@ -132,28 +152,12 @@ class OutputLock:
                 return fd
             os.close(fd)
 
-    def release(self) -> None:
+    def _give_back(self, fd: int) -> None:
         """The last hold removes the lock file (still holding it, so no other claim takes a file about to
         vanish), then lets go."""
-        if not self._held:
-            return
-        self._held = False
-        with _GUARD:
-            fd, holds = _CLAIMED.pop(self._key)
-            if holds > 1:
-                _CLAIMED[self._key] = (fd, holds - 1)
-                return
-            with contextlib.suppress(OSError):
-                self.path.unlink()
-            os.close(fd)
-
-    def __enter__(self) -> OutputLock:
-        return self
-
-    def __exit__(
-        self, kind: type[BaseException] | None, error: BaseException | None, traceback: TracebackType | None
-    ) -> None:
-        self.release()
+        with contextlib.suppress(OSError):
+            self.path.unlink()
+        os.close(fd)
 
 
 def _write_pid(fd: int) -> None:
