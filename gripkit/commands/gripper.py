@@ -13,11 +13,14 @@ commands and by the rig.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import inspect
 import json
 import logging
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar, get_type_hints
 
 import typer
 
@@ -92,15 +95,95 @@ _SWEEP_WARNING = ("activation sweeps the fingers fully open and fully closed ({s
                   "keep hands, objects and the sensors' gels clear")
 
 
+# ------------------------------------------------------------------------------------ option groups
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class _Address:
+    """The options that name the gripper, the same in every command (each field's default is its option)."""
+
+    port: str | None = PORT
+    tcp: str | None = TCP
+    slave_id: int = SLAVE_ID
+    baud: int = BAUD
+    model: str | None = MODEL
+    serial: str | None = SERIAL
+
+    def named(self, ctx: typer.Context) -> NamedGripper:
+        """The gripper these options name, matched against the rig file (the group's `--rig`, else ./gripkit.toml)
+        by the library (`gripkit.rig.assembly.name_gripper`); the link settings are checked first, before any port
+        is opened."""
+        from gripkit.rig.assembly import name_gripper
+
+        _check_link(self.slave_id, self.baud)
+        group = ctx.find_object(_Group)
+        return name_gripper(port=self.port, tcp=self.tcp, slave_id=self.slave_id, baud=self.baud, model=self.model,
+                            serial=self.serial, rig_file=None if group is None else group.rig_file)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class _Motion:
+    """The options of the motion commands (move, open, close), in the order they list them."""
+
+    speed: float | None = SPEED
+    force: float | None = FORCE
+    old_force: float | None = OLD_FORCE
+    address: _Address
+    no_wait: bool = NO_WAIT
+    timeout: float = TIMEOUT
+    no_limits: bool = NO_LIMITS
+
+
+def _with_option_groups(command: Callable[..., None]) -> Callable[..., None]:
+    """`command` as typer reads it: a parameter typed with an option group (`_Address`, `_Motion`) stands for
+    the group's options, in their place, and the command is called with the group built from them; so a group's
+    options are declared once (the way `gripkit train` builds its signature from the settings)."""
+    hints = get_type_hints(command)
+    groups: dict[str, type] = {}
+    parameters: list[inspect.Parameter] = []
+    for name, parameter in inspect.signature(command).parameters.items():
+        if _is_group(hints[name]):
+            groups[name] = hints[name]
+            parameters += _options(hints[name])
+        else:
+            parameters.append(parameter.replace(kind=inspect.Parameter.KEYWORD_ONLY, annotation=hints[name]))
+
+    @functools.wraps(command)
+    def with_groups(**given: Any) -> None:
+        for name, group in groups.items():
+            given[name] = _gathered(group, given)
+        command(**given)
+
+    with_groups.__signature__ = inspect.Signature(parameters)  # type: ignore[attr-defined]
+    with_groups.__annotations__ = {parameter.name: parameter.annotation for parameter in parameters}
+    return with_groups
+
+
+def _is_group(kind: object) -> bool:
+    return kind in (_Address, _Motion)
+
+
+def _options(group: type) -> list[inspect.Parameter]:
+    """The group's options in order, a group inside it standing for its own."""
+    hints = get_type_hints(group)
+    options = []
+    for field in dataclasses.fields(group):
+        kind = hints[field.name]
+        options += _options(kind) if _is_group(kind) else [
+            inspect.Parameter(field.name, inspect.Parameter.KEYWORD_ONLY, default=field.default, annotation=kind)]
+    return options
+
+
+def _gathered(group: type, given: dict[str, Any]) -> Any:
+    """The group built from the options given (each taken out of `given`)."""
+    hints = get_type_hints(group)
+    return group(**{field.name: _gathered(hints[field.name], given) if _is_group(hints[field.name])
+                    else given.pop(field.name) for field in dataclasses.fields(group)})
+
+
 @gripper_app.command("activate")
+@_with_option_groups
 def activate(
     ctx: typer.Context,
-    port: str | None = PORT,
-    tcp: str | None = TCP,
-    slave_id: int = SLAVE_ID,
-    baud: int = BAUD,
-    model: str | None = MODEL,
-    serial: str | None = SERIAL,
+    address: _Address,
     reset: bool = typer.Option(
         False, "--reset", help="Reset first (clears a latched fault; re-activates even an active gripper)."
     ),
@@ -108,7 +191,7 @@ def activate(
 ) -> None:
     """Activate the gripper (left alone if it is already active)."""
     _check_timeout(timeout)
-    named = _named(ctx, port, tcp, slave_id, baud, model, serial)
+    named = address.named(ctx)
     with _connect(named.config) as gripper:
         before = gripper.status()
         if before.activated and not reset and not before.fault_major:
@@ -121,14 +204,10 @@ def activate(
 
 
 @gripper_app.command("calibrate")
+@_with_option_groups
 def calibrate(
     ctx: typer.Context,
-    port: str | None = PORT,
-    tcp: str | None = TCP,
-    slave_id: int = SLAVE_ID,
-    baud: int = BAUD,
-    model: str | None = MODEL,
-    serial: str | None = SERIAL,
+    address: _Address,
     timeout: float = TIMEOUT,
     full_stroke: bool = typer.Option(
         False, "--full-stroke",
@@ -143,7 +222,7 @@ def calibrate(
     from gripkit.errors import LimitError
 
     _check_timeout(timeout)
-    named = _named(ctx, port, tcp, slave_id, baud, model, serial)
+    named = address.named(ctx)
     named.check_may_move(no_limits=no_limits, activity="calibration")
     limits = named.config.limits
     if (limits.min_opening_mm > 0 or limits.max_opening_mm < model_profile(named.config.model).stroke_mm) and (
@@ -165,91 +244,49 @@ def calibrate(
 
 
 @gripper_app.command("move")
+@_with_option_groups
 def move(
     ctx: typer.Context,
     width: float = typer.Option(..., "--width", help="Finger opening to go to, in mm."),
-    speed: float | None = SPEED,
-    force: float | None = FORCE,
-    old_force: float | None = OLD_FORCE,
-    port: str | None = PORT,
-    tcp: str | None = TCP,
-    slave_id: int = SLAVE_ID,
-    baud: int = BAUD,
-    model: str | None = MODEL,
-    serial: str | None = SERIAL,
-    no_wait: bool = NO_WAIT,
-    timeout: float = TIMEOUT,
-    no_limits: bool = NO_LIMITS,
+    *,
+    motion: _Motion,
 ) -> None:
     """Move the fingers to an opening (checked against the limits before anything is sent)."""
-    named = _named(ctx, port, tcp, slave_id, baud, model, serial)
-    _move(named, "move", width, speed, _force(old_force, force), no_wait, timeout, no_limits)
+    _move(motion.address.named(ctx), "move", width, motion)
 
 
 @gripper_app.command("open")
-def open_(
-    ctx: typer.Context,
-    speed: float | None = SPEED,
-    force: float | None = FORCE,
-    old_force: float | None = OLD_FORCE,
-    port: str | None = PORT,
-    tcp: str | None = TCP,
-    slave_id: int = SLAVE_ID,
-    baud: int = BAUD,
-    model: str | None = MODEL,
-    serial: str | None = SERIAL,
-    no_wait: bool = NO_WAIT,
-    timeout: float = TIMEOUT,
-    no_limits: bool = NO_LIMITS,
-) -> None:
+@_with_option_groups
+def open_(ctx: typer.Context, motion: _Motion) -> None:
     """Open the fingers fully."""
-    named = _named(ctx, port, tcp, slave_id, baud, model, serial)
-    limit = named.config.limits.max_opening_mm
-    _move(named, "open", limit, speed, _force(old_force, force), no_wait, timeout, no_limits)
+    named = motion.address.named(ctx)
+    _move(named, "open", named.config.limits.max_opening_mm, motion)
 
 
 @gripper_app.command("close")
-def close(
-    ctx: typer.Context,
-    speed: float | None = SPEED,
-    force: float | None = FORCE,
-    old_force: float | None = OLD_FORCE,
-    port: str | None = PORT,
-    tcp: str | None = TCP,
-    slave_id: int = SLAVE_ID,
-    baud: int = BAUD,
-    model: str | None = MODEL,
-    serial: str | None = SERIAL,
-    no_wait: bool = NO_WAIT,
-    timeout: float = TIMEOUT,
-    no_limits: bool = NO_LIMITS,
-) -> None:
+@_with_option_groups
+def close(ctx: typer.Context, motion: _Motion) -> None:
     """Close the fingers (they stop on an object at the force setting)."""
-    named = _named(ctx, port, tcp, slave_id, baud, model, serial)
-    limit = named.config.limits.min_opening_mm
-    _move(named, "close", limit, speed, _force(old_force, force), no_wait, timeout, no_limits)
+    named = motion.address.named(ctx)
+    _move(named, "close", named.config.limits.min_opening_mm, motion)
 
 
 @gripper_app.command("status")
+@_with_option_groups
 def status(
     ctx: typer.Context,
-    port: str | None = PORT,
-    tcp: str | None = TCP,
-    slave_id: int = SLAVE_ID,
-    baud: int = BAUD,
-    model: str | None = MODEL,
-    serial: str | None = SERIAL,
+    address: _Address,
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Read and print the gripper status."""
-    with _connect(_named(ctx, port, tcp, slave_id, baud, model, serial).config) as gripper:
+    with _connect(address.named(ctx).config) as gripper:
         current = gripper.status()
         if as_json:
             data = current.to_json()
             data.update(
                 model=gripper.model,
-                slave_id=slave_id,
-                connection=tcp if tcp else port,
+                slave_id=address.slave_id,
+                connection=address.tcp if address.tcp else address.port,
                 link=gripper.link_state.value,
             )
             typer.echo(json.dumps(data))
@@ -264,29 +301,21 @@ def status(
 
 
 # ------------------------------------------------------------------------------------ helpers
-def _move(
-    named: NamedGripper,
-    command: str,
-    width: float,
-    speed: float | None,
-    force: float | None,
-    no_wait: bool,
-    timeout: float,
-    no_limits: bool,
-) -> None:
+def _move(named: NamedGripper, command: str, width: float, motion: _Motion) -> None:
     """Check everything before connecting (a refused request sends nothing), then move inside the guarded path:
     a stop signal or a fault mid-motion stops the fingers where they are."""
-    if not no_wait:
-        _check_timeout(timeout)
+    speed, force = motion.speed, _force(motion.old_force, motion.force)
+    if not motion.no_wait:
+        _check_timeout(motion.timeout)
     _check_request(width, speed, force, named.config.model, named.config.limits)
-    named.check_may_move(no_limits=no_limits)
+    named.check_may_move(no_limits=motion.no_limits)
     with _connect(named.config) as gripper:
 
-        def motion() -> GripperStatus:
+        def moved() -> GripperStatus:
             current = gripper.move(width, speed_mm_s=speed, force_pct=force)
-            return current if no_wait else gripper.wait_motion(timeout)
+            return current if motion.no_wait else gripper.wait_motion(motion.timeout)
 
-        typer.echo(_summary(_guarded(gripper, f"gripper {command} at {named.where}", motion)))
+        typer.echo(_summary(_guarded(gripper, f"gripper {command} at {named.where}", moved)))
 
 
 def _guarded(gripper: RobotiqGripper, activity: str, action: Callable[[], T]) -> T:
@@ -297,25 +326,6 @@ def _guarded(gripper: RobotiqGripper, activity: str, action: Callable[[], T]) ->
 
     with guarded(SingleGripper(gripper), activity):
         return action()
-
-
-def _named(
-    ctx: typer.Context,
-    port: str | None,
-    tcp: str | None,
-    slave_id: int,
-    baud: int,
-    model: str | None,
-    serial: str | None,
-) -> NamedGripper:
-    """The gripper the flags name, matched against the rig file (the group's `--rig`, else ./gripkit.toml) by the
-    library (`gripkit.rig.assembly.name_gripper`); the link settings are checked first, before any port is opened."""
-    from gripkit.rig.assembly import name_gripper
-
-    _check_link(slave_id, baud)
-    group = ctx.find_object(_Group)
-    return name_gripper(port=port, tcp=tcp, slave_id=slave_id, baud=baud, model=model, serial=serial,
-                        rig_file=None if group is None else group.rig_file)
 
 
 def _check_request(
