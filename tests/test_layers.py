@@ -24,7 +24,8 @@ def _within(module: str, *roots: str) -> bool:
 
 
 def test_the_drivers_import_nothing_above_them() -> None:
-    allowed = ("gripkit.drivers", "gripkit.clock", "gripkit.errors", "gripkit.files.safe_read", "gripkit.files.atomic")
+    allowed = ("gripkit.drivers", "gripkit.clock", "gripkit.closing", "gripkit.errors", "gripkit.files.safe_read",
+               "gripkit.files.atomic")
     above = {
         f"{module_name(path)} imports {module}"
         for path in _sources("drivers")
@@ -86,10 +87,10 @@ def test_no_library_module_imports_the_cli() -> None:
     assert not upward, sorted(upward)
 
 
-KERNEL = {"gripkit", "gripkit.__main__", "gripkit.cli", "gripkit.errors", "gripkit.clock", "gripkit.interrupts",
-          "gripkit.console", "gripkit.guard", "gripkit.params"}
-"""design.md's layout: the package root keeps the kernel (errors, clock, interrupts, console, guard, the parameter
-specs everything declares its settings with) and the CLI entry; everything else lives in a room."""
+KERNEL = {"gripkit", "gripkit.__main__", "gripkit.cli", "gripkit.errors", "gripkit.clock", "gripkit.closing",
+          "gripkit.interrupts", "gripkit.console", "gripkit.guard", "gripkit.params"}
+"""design.md's layout: the package root keeps the kernel (errors, clock, `with` closing, interrupts, console, guard,
+the parameter specs everything declares its settings with) and the CLI entry; everything else lives in a room."""
 CLI = ("gripkit.cli", "gripkit.__main__", "gripkit.commands")
 """The command line: the top floor."""
 

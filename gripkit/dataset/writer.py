@@ -14,10 +14,10 @@ import math
 import os
 from dataclasses import replace
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 from gripkit.clock import Clock, RealClock
+from gripkit.closing import ClosedOnExit
 from gripkit.console import note
 from gripkit.dataset.folders import trial_numbers_on_disk
 from gripkit.dataset.fsio import io_error, write_json_atomic
@@ -35,7 +35,7 @@ from gripkit.files.atomic import fsync_folder, temporary_path
 log = logging.getLogger(__name__)
 
 
-class DatasetWriter:
+class DatasetWriter(ClosedOnExit):
     """The dataset folder's only writer: trials are numbered across the dataset and finished in order.
 
     Until `close` (or the end of its `with` block, or of the process) it holds the dataset's lock; `close`
@@ -110,14 +110,6 @@ class DatasetWriter:
             writer.close()
             raise
         return writer
-
-    def __enter__(self) -> DatasetWriter:
-        return self
-
-    def __exit__(
-        self, kind: type[BaseException] | None, error: BaseException | None, traceback: TracebackType | None
-    ) -> None:
-        self.close()
 
     def close(self) -> None:
         """Stop writing and give back the dataset's lock (idempotent; never raises). An unfinished trial stays

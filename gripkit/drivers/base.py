@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from gripkit.clock import Clock
+from gripkit.closing import ClosedOnExit
 from gripkit.errors import GripperFault, LimitError
 
 
@@ -290,8 +291,11 @@ class SingleGripper:
 
 
 @dataclass
-class Rig:
-    """Two grippers and two sensors in a fixed agent order: index 0 is agent 1, index 1 is agent 2."""
+class Rig(ClosedOnExit):
+    """Two grippers and two sensors in a fixed agent order: index 0 is agent 1, index 1 is agent 2.
+
+    `with rig:` closes it however the block ends; an activity inside has already made the grippers safe
+    (`gripkit.guard.guarded`), so closing never moves them."""
 
     grippers: tuple[Gripper, Gripper]
     sensors: tuple[TactileSensor, TactileSensor]
@@ -357,14 +361,6 @@ class Rig:
                     "and closed: empty the jaws first)",
                     0x07,
                 )
-
-    def __enter__(self) -> Rig:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        """`with rig:` closes it however the block ends; an activity inside has already made the grippers safe
-        (`gripkit.guard.guarded`), so closing never moves them."""
-        self.close()
 
     def close(self) -> None:
         """Release every device, sensors first (they hold threads), grippers last."""

@@ -18,13 +18,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor, wait
-from types import TracebackType
 from typing import TypeVar
+
+from gripkit.closing import ClosedOnExit
 
 T = TypeVar("T")
 
 
-class BothGrippers:
+class BothGrippers(ClosedOnExit):
     """Runs one call per gripper, in parallel (the default) or in series (agent 1, then agent 2)."""
 
     def __init__(self, parallel: bool = True) -> None:
@@ -53,14 +54,6 @@ class BothGrippers:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
-
-    def __enter__(self) -> BothGrippers:
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
 
 
 def _mention(first: BaseException, second: BaseException) -> None:

@@ -25,10 +25,10 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import replace
-from types import TracebackType
 from typing import Any
 
 from gripkit.clock import Clock, RealClock
+from gripkit.closing import ClosedOnExit
 from gripkit.drivers.base import Gripper, GripperLimits, GripperStatus, ObjectState
 from gripkit.drivers.robotiq.bus import DEFAULT_BAUD
 from gripkit.drivers.robotiq.calibration import CalibrationStore, calibration_key, default_calibration_path
@@ -94,7 +94,7 @@ _OBJECT_STATES = {
 }
 
 
-class RobotiqGripper(Gripper):
+class RobotiqGripper(Gripper, ClosedOnExit):
     """A Robotiq 2F gripper, commanded in millimetres of opening; open one with `connect` (or `open_serial`/
     `open_tcp`, which name the address for it)."""
 
@@ -393,14 +393,6 @@ class RobotiqGripper(Gripper):
             "counts_closed": self.calibration.counts_closed,
         }
         return data
-
-    def __enter__(self) -> RobotiqGripper:
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
 
     # ------------------------------------------------------------------ internals
     def _check_limits_fit_model(self) -> None:
