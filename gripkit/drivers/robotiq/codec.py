@@ -89,8 +89,7 @@ class Command:
             if getattr(self, name) not in (0, 1):
                 raise ValueError(f"{name} must be 0 or 1, got {getattr(self, name)}")
         for name in ("rPR", "rSP", "rFR"):
-            if not 0 <= getattr(self, name) <= 255:
-                raise ValueError(f"{name} must be a byte 0..255, got {getattr(self, name)}")
+            _check_byte(name, getattr(self, name))
 
 
 def encode_command(command: Command) -> list[int]:
@@ -134,8 +133,7 @@ class Status:
             if not 0 <= getattr(self, name) <= top:
                 raise ValueError(f"{name} must be 0..{top}, got {getattr(self, name)}")
         for name in ("gPR", "gPO", "gCU"):
-            if not 0 <= getattr(self, name) <= 255:
-                raise ValueError(f"{name} must be a byte 0..255, got {getattr(self, name)}")
+            _check_byte(name, getattr(self, name))
 
     @property
     def current_ma(self) -> float:

@@ -56,10 +56,7 @@ class SerialAddress:
         return f"gripper {name!r} on {self.port} ({self.baud} baud, slave id {slave_id})"
 
     def client(self, name: str, timeout_s: float) -> Any:
-        return _PromptSerialClient(
-            self.port, framer=FramerType.RTU, baudrate=self.baud, timeout=timeout_s, retries=0, reconnect_delay=0,
-            name=name,
-        )
+        return _PromptSerialClient(self.port, baudrate=self.baud, **_client_settings(name, timeout_s))
 
     def open_error(self, where: str, timeout_s: float) -> DeviceError:
         """Why pymodbus could not open the port, as one line with the fix."""
@@ -114,10 +111,7 @@ class TcpAddress:
 
     def client(self, name: str, timeout_s: float) -> Any:
         """`timeout_s` also bounds the TCP connect."""
-        return _NoDelayTcpClient(
-            self.host, port=self.port, framer=FramerType.RTU, timeout=timeout_s, retries=0, reconnect_delay=0,
-            name=name,
-        )
+        return _NoDelayTcpClient(self.host, port=self.port, **_client_settings(name, timeout_s))
 
     def open_error(self, where: str, timeout_s: float) -> DeviceError:
         try:
@@ -135,6 +129,12 @@ class TcpAddress:
 
 
 GripperAddress = SerialAddress | TcpAddress
+
+
+def _client_settings(name: str, timeout_s: float) -> dict[str, Any]:
+    """What either client is opened with: RTU frames, one try per exchange (the link does the retrying,
+    `ModbusLink.retries`), no reconnect delay."""
+    return {"framer": FramerType.RTU, "timeout": timeout_s, "retries": 0, "reconnect_delay": 0, "name": name}
 
 
 class _PromptSerialClient(ModbusSerialClient):
