@@ -163,20 +163,24 @@ def _is_group(kind: object) -> bool:
 
 def _options(group: type) -> list[inspect.Parameter]:
     """The group's options in order, a group inside it standing for its own."""
-    hints = get_type_hints(group)
     options = []
-    for field in dataclasses.fields(group):
-        kind = hints[field.name]
+    for name, kind, option in _fields(group):
         options += _options(kind) if _is_group(kind) else [
-            inspect.Parameter(field.name, inspect.Parameter.KEYWORD_ONLY, default=field.default, annotation=kind)]
+            inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=option, annotation=kind)]
     return options
 
 
 def _gathered(group: type, given: dict[str, Any]) -> Any:
     """The group built from the options given (each taken out of `given`)."""
+    return group(**{name: _gathered(kind, given) if _is_group(kind) else given.pop(name)
+                    for name, kind, _ in _fields(group)})
+
+
+@functools.cache
+def _fields(group: type) -> list[tuple[str, Any, Any]]:
+    """Each field of the group: its name, its type and its default (the option)."""
     hints = get_type_hints(group)
-    return group(**{field.name: _gathered(hints[field.name], given) if _is_group(hints[field.name])
-                    else given.pop(field.name) for field in dataclasses.fields(group)})
+    return [(field.name, hints[field.name], field.default) for field in dataclasses.fields(group)]
 
 
 @gripper_app.command("activate")
