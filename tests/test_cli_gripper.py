@@ -341,3 +341,24 @@ def test_a_stop_signal_stops_the_fingers_short_of_the_target(signum: int, comman
         assert 30.0 < stopped_at < 70.0, f"stopped short of the target, at {stopped_at:.1f} mm"
         time.sleep(0.3)
         assert abs(model.opening_mm() - stopped_at) < 0.5, "and stays there"
+
+
+def test_every_gripper_command_takes_the_same_options_in_the_same_order() -> None:
+    """The options naming the gripper, and those of the three motion commands, are declared once as groups
+    (`gripkit.commands.gripper`): each command lists them whole, in the groups' order, around its own."""
+    import typer.main
+
+    from gripkit.cli import app
+
+    group = typer.main.get_command(app).commands["gripper"]
+    listed = {name: [param.opts[0] for param in command.params] for name, command in group.commands.items()}
+    address = ["--port", "--tcp", "--slave-id", "--baud", "--model", "--serial"]
+    motion = ["--speed", "--force-pct", "--force", *address, "--no-wait", "--timeout", "--no-limits"]
+    assert listed == {
+        "activate": [*address, "--reset", "--timeout"],
+        "calibrate": [*address, "--timeout", "--full-stroke", "--no-limits"],
+        "move": ["--width", *motion],
+        "open": motion,
+        "close": motion,
+        "status": [*address, "--json"],
+    }
