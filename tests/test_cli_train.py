@@ -409,6 +409,21 @@ def test_a_killed_forced_run_leaves_the_old_run_whole(data: dict[str, Path], tmp
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
+def test_a_forced_run_killed_between_its_renames_gets_the_old_run_back(
+    trained: Path, data: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """kill -9 after the old run was moved aside and before the new one took its name: the next command puts the
+    old run back before it looks, so without --force it is refused and the old run is whole."""
+    out = tmp_path / "run"
+    shutil.copytree(trained, out)
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    os.replace(out, tmp_path / ".run.replaced")
+    code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(out), *FAST)
+    assert code == 2 and "already holds a finished run" in one_error_line(err)
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
 def test_two_runs_in_one_folder_are_refused(data: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "w"
     proc = _cli("train", str(data["wood"]), "--out", str(out), "--batch-size", "32", "--image-px", "48",

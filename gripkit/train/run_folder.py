@@ -24,6 +24,7 @@ from pathlib import Path
 
 from gripkit.errors import DataError, UsageError
 from gripkit.files.atomic import is_temporary
+from gripkit.files.swap import restore_replaced, swap_into_place
 
 WEIGHTS = "weights.npz"
 CONFIG = "config.toml"
@@ -123,20 +124,13 @@ class RunClaim:
         """The finished run in its place. With --force: the old run moved aside, the new one renamed in, the
         old one deleted; if the rename fails the old one goes back."""
         if self.replacing:
-            aside = self.target.path.with_name(f".{self.target.path.name}.replaced-{os.getpid()}")
             try:
-                os.rename(self.target.path, aside)
-                try:
-                    os.rename(self.work.path, self.target.path)
-                except OSError:
-                    os.rename(aside, self.target.path)
-                    raise
+                swap_into_place(self.work.path, self.target.path)
             except OSError as exc:
                 raise DataError(
                     f"cannot put the new run in place of {self.target.path}: {exc.strerror or exc}; the old run is "
                     f"untouched and the new one is in {self.work.path}"
                 ) from None
-            shutil.rmtree(aside, ignore_errors=True)
         self._release()
         return self.target
 
@@ -172,6 +166,7 @@ def _has_checkpoint(folder: RunFolder) -> bool:
 
 def claim_new(out: Path, *, force: bool) -> RunClaim:
     """The folder a new run trains in: OUT itself, or with `force` over an existing run a staging folder."""
+    restore_replaced(out)  # a --force run killed between its two renames: the run it replaced comes back
     if out.suffix.lower() == ".npz":
         raise UsageError(
             f"the output folder {out} names a file: a run writes a folder (its bundle is "
@@ -222,6 +217,7 @@ def claim_new(out: Path, *, force: bool) -> RunClaim:
 def claim_resume(folder: Path) -> RunClaim:
     """The folder of the run to continue: it must be a run's, with its configuration."""
     run = RunFolder(folder)
+    restore_replaced(folder)
     if not folder.is_dir():
         raise UsageError(f"the run to resume {folder}: no such run folder", settings=("the run to resume",))
     state = run.state()
