@@ -19,6 +19,7 @@ import cv2
 import pytest
 
 from gripkit.collect.session import CollectionRequest, run_collection
+from gripkit.commands._flags import with_flags
 from gripkit.control.contact_area import contact_area_px
 from gripkit.dataset import open_dataset
 from gripkit.dataset.protocol import load_materials, load_protocol
@@ -332,7 +333,7 @@ def test_a_gripper_that_cannot_move_is_refused_before_the_dataset(tmp_path: Path
         requests = emulator.requests
         with pytest.raises(GripperFault, match=f"agent 2 gripper.*{trouble}") as info:
             run_collection(rig, CollectionRequest(material="wood", out=out, seed=3))
-        assert "gripkit gripper activate" in str(info.value)
+        assert "gripkit gripper activate" in with_flags(info.value)
         assert emulator.requests == requests + 1, "one status read, no command"
     finally:
         rig.close()

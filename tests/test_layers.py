@@ -126,14 +126,9 @@ UNCONVERTED = {
     "dataset/validate/sub_trial.py": 3,  # they are report lines (printed by `dataset validate`, quoted by pack and
     "dataset/validate/trial.py": 1,  # export as "first: ..."), which carry no settings yet
     "dataset/validate/contact.py": 1,  # a log warning during collection: log records carry no settings
-    "drivers/base.py": 2,  # the drivers' activate/--reset/calibrate/`gripkit devices` hints also reach users
-    "drivers/robotiq/calibration.py": 2,  # through doctor's check lines and tick logs, which print the message
-    "drivers/robotiq/driver.py": 5,  # without the CLI's printer: converting them needs those paths to add the
-    "drivers/robotiq/transport.py": 2,  # flags too (not done in time)
     "evaluate/plan.py": 4,  # evaluate's Settings check themselves on construction naming the command's flags
     # (--weights, --single-weights; --hold and --grasp-timeout, whose names are not the settings'): the mapping
     # belongs in commands/evaluate.py, the settings' errors carrying their names (not done in this pass)
-    "host/doctor.py": 9,  # doctor's fixes are whole command lines a user copies (`gripkit devices --write-rig ...`)
     "host/udev.py": 6,  # the udev rules' comments and the sudo/udevadm command lines a user copies
     "params.py": 1,  # the "/--no-" of a boolean's flag pair: the specs build the typer options (helper D's file)
     "rig/assembly.py": 5,  # three log warnings (--no-limits, `gripkit gripper calibrate`): log records carry no
@@ -214,14 +209,16 @@ def _text(node: ast.expr) -> str | None:
 
 
 def test_each_error_names_its_settings_word_for_word() -> None:
-    """The CLI adds a flag beside the setting's mention: an error naming a setting its message lacks gets none."""
+    """The CLI adds a flag beside the setting's mention: an error naming a setting its message lacks gets none.
+    An error's message is its first argument; a report line (a doctor `Check`) names them in any of its texts."""
     unmentioned = []
     for path in PACKAGE.rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if not isinstance(node, ast.Call) or not node.args:
                 continue
+            texts = [_text(arg) for arg in node.args]
+            text = "\n".join(t for t in texts if t is not None) if texts[0] is not None else None
             for keyword in node.keywords:
-                text = _text(node.args[0])
                 if keyword.arg == "settings" and isinstance(keyword.value, ast.Tuple) and text is not None:
                     unmentioned += [f"{module_name(path)}:{node.lineno}: {item.value!r}" for item in keyword.value.elts
                                     if isinstance(item, ast.Constant) and item.value not in text]

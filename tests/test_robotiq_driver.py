@@ -18,6 +18,7 @@ import pytest
 import serial
 
 from gripkit.clock import SimClock
+from gripkit.commands._flags import with_flags
 from gripkit.drivers.base import GripperLimits, ObjectState
 from gripkit.drivers.robotiq.codec import Command, decode_command, rfr_to_force_pct, rsp_to_speed_mm_s
 from gripkit.drivers.robotiq.driver import Calibration, CalibrationStore, LinkState, RobotiqGripper, calibration_key
@@ -128,9 +129,10 @@ def test_an_active_gripper_is_left_alone_by_activate_and_by_a_new_connection(ben
 def test_moving_before_activation_is_refused_without_sending(bench: Bench) -> None:
     gripper = bench.open()
     before = bench.emulator.requests
-    with pytest.raises(GripperFault, match="not activated.*gripkit gripper activate"):
+    with pytest.raises(GripperFault, match="not activated; activate it first") as refused:
         gripper.move(40.0)
     assert bench.emulator.requests == before
+    assert "activate it (`gripkit gripper activate`) first" in with_flags(refused.value), "the CLI names the command"
 
 
 # --------------------------------------------------------------------------------------- moves
@@ -258,9 +260,10 @@ def test_defaults_are_half_speed_and_a_modest_force(bench: Bench) -> None:
 def test_a_latched_fault_is_refused_then_recovered_by_reset(bench: Bench) -> None:
     gripper = bench.active()
     bench.emulator.raise_fault(0x0E)
-    with pytest.raises(GripperFault, match=r"0x0E \(overcurrent\).*activate --reset") as refused:
+    with pytest.raises(GripperFault, match=r"0x0E \(overcurrent\).*recover by activating it with a reset") as refused:
         gripper.activate()
     assert refused.value.code == 0x0E
+    assert "with a reset (`gripkit gripper activate --reset`)" in with_flags(refused.value)
     with pytest.raises(GripperFault, match="0x0E"):
         gripper.move(30.0)
     status = gripper.activate(reset=True)
@@ -298,7 +301,8 @@ def test_wrong_slave_id_times_out_naming_port_baud_and_id(bench: Bench) -> None:
     with pytest.raises(DeviceTimeout) as raised:
         bench.open(slave_id=7)
     message = str(raised.value)
-    assert "slave id 7" in message and "gripkit devices" in message
+    assert "slave id 7" in message and "see the device listing" in message
+    assert with_flags(raised.value).endswith("see the device listing (`gripkit devices`)")
     if bench.transport == "pty":
         assert str(bench.address) in message and "115200 baud" in message
     else:

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from gripkit.commands.completion import materials, object_list, objects, ports_under, trials
+from gripkit.commands.doctor import written
 from gripkit.errors import UsageError
 from gripkit.host.doctor import Host, run_checks
 from gripkit.host.udev import LATENCY_RULE, udev_rules, write_rules
@@ -105,10 +106,15 @@ def test_doctor_names_each_problem_with_its_fix(tmp_path: Path) -> None:
     fake_machine(tmp_path / "root", latency="16", minis=(MINI,))
     host = Host(root=tmp_path / "root", groups=frozenset({"dialout"}), root_user=False,
                 calibration_file=tmp_path / "none.json")
-    lines = {c.name: c.line() for c in run_checks(host, rig_file(tmp_path / "rig.toml")) if not c.ok}
+    checks = {c.name: c for c in run_checks(host, rig_file(tmp_path / "rig.toml")) if not c.ok}
+    lines = {name: check.line(*written(check)) for name, check in checks.items()}
     assert "sudo usermod -aG video $USER" in lines["group video"]
     assert "16 ms" in lines["ttyUSB0 latency timer"] and "echo 1 | sudo tee" in lines["ttyUSB0 latency timer"]
-    assert "gripkit gripper calibrate --port /dev/serial/by-id/" in lines["agent 1 gripper calibration"]
+    assert lines["ttyUSB0 latency timer"].endswith("; for good: sudo gripkit setup udev")
+    assert lines["agent 1 gripper calibration"].endswith(
+        f"fix: gripkit gripper calibrate --port /dev/serial/by-id/{BY_ID} with empty jaws"), "a command line to copy"
+    assert checks["agent 1 gripper calibration"].line().endswith(
+        f"fix: calibrate the gripper (a serial port /dev/serial/by-id/{BY_ID}) with empty jaws"), "the library's words"
     assert "28J3-ABCD not found" in lines["agent 2 sensor"]
     assert set(lines) == {"group video", "ttyUSB0 latency timer", "agent 1 gripper calibration",
                           "agent 2 gripper calibration", "agent 2 sensor"}
@@ -126,7 +132,31 @@ def test_doctor_exits_1_with_a_problem_and_prints_one_line_per_check(tmp_path: P
     assert code == 1 and err == ""
     lines = out.splitlines()
     assert all(line.startswith(("ok ", "problem ")) for line in lines[:-1]) and "problem(s)" in lines[-1]
-    assert any("gripkit devices --write-rig" in line for line in lines)
+    assert any(f"fix: check the path, or draft one: gripkit devices --write-rig {tmp_path / 'missing.toml'}" in line
+               for line in lines)
+
+
+def test_doctor_prints_the_flags_and_commands_a_check_names(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """A check's detail may be a library error's line: the doctor's printer adds its settings' flags as the CLI's
+    error line does; the library's line names them in words."""
+    calibration = tmp_path / "calibration.json"
+    calibration.write_text(json.dumps({"version": 1, "grippers": {
+        "GR-1": {"counts_open": 0, "counts_closed": 255, "model": "2F-85"}}}))
+    monkeypatch.setenv("GRIPKIT_CALIBRATION", str(calibration))
+    code, out, _ = run(capsys, "doctor", "--rig", rig_file(tmp_path / "rig.toml"))
+    (line,) = [line for line in out.splitlines() if line.startswith("problem  agent 1 gripper calibration")]
+    assert code == 1 and "outside what a 2F-85 reads" in line
+    assert "; calibrate it again with empty jaws (`gripkit gripper calibrate`); fix: gripkit gripper calibrate " in line
+    host = Host(root=tmp_path, groups=frozenset(), root_user=False, calibration_file=calibration)
+    (check,) = [c for c in run_checks(host, rig_file(tmp_path / "rig.toml")) if c.name == "agent 1 gripper calibration"]
+    words = check.line()
+    assert "calibrate it again with empty jaws; fix: calibrate the gripper (a serial" in words and "`" not in words
+    monkeypatch.chdir(tmp_path)
+    code, out, _ = run(capsys, "doctor", "--json")
+    (rig,) = [c for c in json.loads(out) if c["check"] == "rig file"]
+    assert rig == {"check": "rig file", "ok": False, "detail": "not given a rig file (--rig RIG.toml) and no "
+                   "./gripkit.toml", "fix": "gripkit devices --write-rig gripkit.toml, then edit it"}
 
 
 def test_completers(tmp_path: Path) -> None:

@@ -47,17 +47,39 @@ FLAGS: dict[str, str] = {
     "the LeRobot format": "--format lerobot",
     "the robomimic format": "--format robomimic",
     "a tick log": "`gripkit run-controller --log FILE`",
+    "activate it": "`gripkit gripper activate`",
+    "activating it with a reset": "`gripkit gripper activate --reset`",
+    "calibrate it again": "`gripkit gripper calibrate`",
+    "calibrate it again with empty jaws": "`gripkit gripper calibrate`",
+    "calibrate the gripper": "`gripkit gripper calibrate`",
+    "list the devices": "`gripkit devices`",
+    "write the udev rules": "`gripkit setup udev`",
+    "the rig draft's file": "--write-rig FILE",
 }
 """Setting or step, word for word as a library message names it -> the flag or command that sets or runs it."""
 
 
 def with_flags(error: GripkitError) -> str:
     """The error's line with each named setting's flag beside its first mention: "... (--flag) ..."."""
-    line = str(error)
-    for setting in error.settings:
+    return add_flags(str(error), error.settings)
+
+
+def add_flags(line: str, settings: tuple[str, ...]) -> str:
+    """Any library line (an error's, a doctor check's, a validation report's) with each setting it names
+    followed by its flag at its first mention; a setting with no flag, or not in the line, adds nothing."""
+    for setting in settings:
         flag = FLAGS.get(setting)
         at = line.find(setting)
         if flag is not None and at >= 0:
             end = at + len(setting)
             line = f"{line[:end]} ({flag}){line[end:]}"
     return line
+
+
+def command_line(step: str, given: tuple[tuple[str, str], ...] = ()) -> str:
+    """A step the library names (a key of `FLAGS` whose value is a `gripkit ...` command) given settings with
+    their values, as the command line a user copies: ("calibrate the gripper", (("a serial port", "/dev/x"),))
+    -> "gripkit gripper calibrate --port /dev/x". Each setting's flag is the first word of its `FLAGS` value."""
+    words = [FLAGS[step].strip("`")]
+    words += [f"{FLAGS[setting].split()[0]} {value}" for setting, value in given]
+    return " ".join(words)

@@ -4,8 +4,14 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
+
+from gripkit.commands._flags import add_flags, command_line
+
+if TYPE_CHECKING:
+    from gripkit.host.doctor import Check
 
 
 def register(app: typer.Typer) -> None:
@@ -23,11 +29,25 @@ def doctor(
 
     checks = run_checks(rig_file=rig_file)
     if as_json:
-        typer.echo(json.dumps([c.to_json() for c in checks], indent=2))
+        typer.echo(json.dumps([check.to_json(*written(check)) for check in checks], indent=2))
     else:
         for check in checks:
-            typer.echo(check.line())
+            typer.echo(check.line(*written(check)))
         problems = sum(not c.ok for c in checks)
         typer.echo("all ok" if not problems else f"{problems} problem(s)")
     if any(not c.ok for c in checks):
         raise typer.Exit(1)
+
+
+def written(check: Check) -> tuple[str, str]:
+    """A check's detail and fix as the command line speaks: each setting it names with its flag, and a fix that is
+    one of gripkit's steps as the command line to copy."""
+    from gripkit.host.doctor import Step
+
+    fix = check.fix
+    if isinstance(fix, Step):
+        root = "sudo " if fix.as_root else ""
+        fix = f"{fix.before}{root}{command_line(fix.step, fix.given)}{fix.after}"
+    else:
+        fix = add_flags(fix, check.settings)
+    return add_flags(check.detail, check.settings), fix

@@ -347,15 +347,15 @@ class Rig:
             where = gripper.where
             if status.fault_major:
                 raise GripperFault(
-                    f"{where}: latched fault 0x{status.fault:02X} ({status.fault_text}); recover with "
-                    "`gripkit gripper activate --reset` (the fingers sweep: empty the jaws first)",
-                    status.fault,
+                    f"{where}: latched fault 0x{status.fault:02X} ({status.fault_text}); recover by activating it "
+                    "with a reset; the fingers sweep: empty the jaws first",
+                    status.fault, settings=("activating it with a reset",),
                 )
             if not status.activated:
                 raise GripperFault(
-                    f"{where}: not activated; run `gripkit gripper activate` first (the fingers sweep fully open "
-                    "and closed: empty the jaws first)",
-                    0x07,
+                    f"{where}: not activated; activate it first; the fingers sweep fully open and closed: empty "
+                    "the jaws first",
+                    0x07, settings=("activate it",),
                 )
 
     def __enter__(self) -> Rig:

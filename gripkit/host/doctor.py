@@ -18,21 +18,46 @@ GROUPS = {"dialout": "the grippers' serial ports", "video": "the GelSight Minis'
 
 
 @dataclass(frozen=True)
+class Step:
+    """A fix that is one of gripkit's own steps, as data: the step and the settings it is given, with their
+    values, in the library's words, between what to do before and after it. The CLI writes it as the command line
+    a user copies (`gripkit.commands.doctor`); `words` reads it without one."""
+
+    step: str
+    given: tuple[tuple[str, str], ...] = ()
+    before: str = ""
+    after: str = ""
+    as_root: bool = False
+
+    def words(self) -> str:
+        given = ", ".join(f"{setting} {value}" for setting, value in self.given)
+        root = " as root" if self.as_root else ""
+        return f"{self.before}{self.step}{root}" + (f" ({given})" if given else "") + self.after
+
+
+@dataclass(frozen=True)
 class Check:
-    """One line of the report: what was checked, whether it is right, and how to fix it if not."""
+    """One line of the report: what was checked, whether it is right, and how to fix it if not. `settings` are
+    the settings and steps its detail or fix names (an error's own, or the fix's), for the CLI to add flags to."""
 
     name: str
     ok: bool
     detail: str
-    fix: str = ""
+    fix: str | Step = ""
+    settings: tuple[str, ...] = ()
 
-    def line(self) -> str:
+    def line(self, detail: str | None = None, fix: str | None = None) -> str:
+        """The report's line; the CLI passes the detail and fix it has written its flags and commands into."""
+        detail = self.detail if detail is None else detail
+        fix = (self.fix.words() if isinstance(self.fix, Step) else self.fix) if fix is None else fix
         if self.ok:
-            return f"ok       {self.name}: {self.detail}"
-        return f"problem  {self.name}: {self.detail}" + (f"; fix: {self.fix}" if self.fix else "")
+            return f"ok       {self.name}: {detail}"
+        return f"problem  {self.name}: {detail}" + (f"; fix: {fix}" if fix else "")
 
-    def to_json(self) -> dict[str, object]:
-        return {"check": self.name, "ok": self.ok, "detail": self.detail, "fix": self.fix or None}
+    def to_json(self, detail: str | None = None, fix: str | None = None) -> dict[str, object]:
+        detail = self.detail if detail is None else detail
+        fix = (self.fix.words() if isinstance(self.fix, Step) else self.fix) if fix is None else fix
+        return {"check": self.name, "ok": self.ok, "detail": detail, "fix": fix or None}
 
 
 def _session_groups() -> frozenset[str]:
@@ -79,7 +104,8 @@ def check_latency_timers(host: Host) -> list[Check]:
     timers = sorted(devices.glob("*/latency_timer")) if devices.is_dir() else []
     if not timers:
         return [Check("FTDI adapters", False, f"none found under {devices}",
-                      "plug in the RS-485 adapters (`gripkit devices` lists what is there)")]
+                      "plug in the RS-485 adapters (the device listing shows what is there)",
+                      settings=("the device listing",))]
     checks = []
     for timer in timers:
         tty = timer.parent.name
@@ -92,8 +118,8 @@ def check_latency_timers(host: Host) -> list[Check]:
             checks.append(Check(f"{tty} latency timer", True, f"{value} ms"))
         else:
             checks.append(Check(f"{tty} latency timer", False, f"{value} ms, every exchange ~3x slower",
-                                f"echo 1 | sudo tee /sys/bus/usb-serial/devices/{tty}/latency_timer; for good: "
-                                "sudo gripkit setup udev"))
+                                Step("write the udev rules", before=f"echo 1 | sudo tee /sys/bus/usb-serial/devices/"
+                                     f"{tty}/latency_timer; for good: ", as_root=True)))
     return checks
 
 
@@ -109,14 +135,16 @@ def check_rig_and_calibrations(host: Host, rig_file: Path | None) -> list[Check]
     store = CalibrationStore(host.calibration_file)
     path = rig_file or Path("gripkit.toml")
     if rig_file is None and not path.exists():
-        checks = [Check("rig file", False, "no --rig given and no ./gripkit.toml",
-                        "gripkit devices --write-rig gripkit.toml, then edit it")]
+        checks = [Check("rig file", False, "not given a rig file and no ./gripkit.toml",
+                        Step("list the devices", (("the rig draft's file", "gripkit.toml"),), after=", then edit it"),
+                        settings=("a rig file",))]
         return checks + [_any_calibration(store)]
     try:
         rig = load_rig_file(path)
     except GripkitError as exc:
-        fix = f"edit {path}" if path.exists() else f"check the path, or draft one: gripkit devices --write-rig {path}"
-        return [Check("rig file", False, str(exc), fix), _any_calibration(store)]
+        fix = f"edit {path}" if path.exists() else Step("list the devices", (("the rig draft's file", str(path)),),
+                                                          before="check the path, or draft one: ")
+        return [Check("rig file", False, str(exc), fix, exc.settings), _any_calibration(store)]
     checks = [Check("rig file", True, f"{path} parses (agent order, limits, safe state {rig.safe_state.value})")]
     for agent, (gripper, sensor) in enumerate(zip(rig.grippers, rig.sensors, strict=True), 1):
         name = f"agent {agent} gripper"
@@ -126,17 +154,20 @@ def check_rig_and_calibrations(host: Host, rig_file: Path | None) -> list[Check]
             checks.append(Check(name, True, f"{gripper.port} is present"))
         else:
             checks.append(Check(name, False, f"{gripper.port} is not present",
-                                "plug it in, or correct the port (`gripkit devices` lists the adapters)"))
+                                "plug it in, or correct the port (the device listing shows the adapters)",
+                                settings=("the device listing",)))
+        where = (("a TCP address", f"{gripper.tcp[0]}:{gripper.tcp[1]}") if gripper.tcp else
+                 ("a serial port", str(gripper.port)))
+        calibrate = Step("calibrate the gripper", (where,), after=" with empty jaws")
         try:
             calibration = stored_calibration(gripper, store)
         except GripkitError as exc:
-            checks.append(Check(f"{name} calibration", False, str(exc), "gripkit gripper calibrate --rig ..."))
+            checks.append(Check(f"{name} calibration", False, str(exc), calibrate, exc.settings))
         else:
-            where = f"--tcp {gripper.tcp[0]}:{gripper.tcp[1]}" if gripper.tcp else f"--port {gripper.port}"
             checks.append(
                 Check(f"{name} calibration", True, f"stored in {store.path}") if calibration else
                 Check(f"{name} calibration", False, f"none stored in {store.path} (limits use nominal counts)",
-                      f"gripkit gripper calibrate {where} with empty jaws")
+                      calibrate)
             )
         if sensor.path is not None:
             present = os.path.exists(host.under_root(sensor.path))
@@ -148,7 +179,8 @@ def check_rig_and_calibrations(host: Host, rig_file: Path | None) -> list[Check]
                                sysfs_dir=host.under_root("/sys/class/video4linux"))
             checks.append(Check(f"agent {agent} sensor", True, f"GelSight Mini {sensor.serial} at {info.path}"))
         except GripkitError as exc:
-            checks.append(Check(f"agent {agent} sensor", False, str(exc), "plug it in, or correct its serial"))
+            checks.append(Check(f"agent {agent} sensor", False, str(exc), "plug it in, or correct its serial",
+                                exc.settings))
     return checks
 
 
@@ -160,16 +192,17 @@ def _any_calibration(store: object) -> Check:
     from gripkit.files.safe_read import read_json
 
     path = Path(store.path)  # type: ignore[attr-defined]
-    fix = "gripkit gripper calibrate --port PORT with empty jaws"
+    fix = Step("calibrate the gripper", (("a serial port", "PORT"),), after=" with empty jaws")
+    removing = Step(fix.step, fix.given, before="remove it, then ", after=fix.after)
     try:
         data = read_json(path, CALIBRATION_FILE)
     except FileNotFoundError:
         return Check("calibrations", False, f"none stored ({path} does not exist)", fix)
     except (OSError, ValueError, GripkitError) as exc:
-        return Check("calibrations", False, f"{path} cannot be read ({exc})", f"remove it, then {fix}")
+        return Check("calibrations", False, f"{path} cannot be read ({exc})", removing)
     grippers = data.get("grippers") if isinstance(data, dict) else None
     if not isinstance(grippers, dict):
-        return Check("calibrations", False, f"{path} is not a gripkit calibration file", f"remove it, then {fix}")
+        return Check("calibrations", False, f"{path} is not a gripkit calibration file", removing)
     if not grippers:
         return Check("calibrations", False, f"none stored in {path}", fix)
     return Check("calibrations", True, f"{len(grippers)} gripper(s) stored in {path}")

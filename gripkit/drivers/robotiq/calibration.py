@@ -55,15 +55,15 @@ class CalibrationStore:
         if model is not None and recorded is not None and str(recorded).upper() != model.upper():
             raise ConfigError(
                 f"calibration file {self.path}: entry {key!r} was measured on a {recorded}, this gripper is a "
-                f"{model}; calibrate it again (`gripkit gripper calibrate`)"
+                f"{model}; calibrate it again", settings=("calibrate it again",)
             )
         checked = model if model is not None else recorded
         if checked is not None:
             problem = implausible_calibration(calibration, model_profile(str(checked)))
             if problem is not None:
                 raise ConfigError(
-                    f"calibration file {self.path}: entry {key!r}: {problem}; calibrate it again with empty "
-                    "jaws (`gripkit gripper calibrate`)"
+                    f"calibration file {self.path}: entry {key!r}: {problem}; calibrate it again with empty jaws",
+                    settings=("calibrate it again with empty jaws",),
                 )
         return calibration
 

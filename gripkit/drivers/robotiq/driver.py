@@ -189,9 +189,10 @@ class RobotiqGripper(Gripper):
                 raise DeviceTimeout(
                     f"{self._where}: bytes came back but never a valid reply (bad CRC or garbled frames: check "
                     "the RS-485 wiring and termination, the baud rate, and that no other device shares the bus); "
-                    "run `gripkit devices`"
+                    "see the device listing", settings=("the device listing",),
                 ) from None
-            raise DeviceTimeout(f"{self._where}: nothing answered ({hint}); run `gripkit devices`") from None
+            raise DeviceTimeout(f"{self._where}: nothing answered ({hint}); see the device listing",
+                                settings=("the device listing",)) from None
         except BaseException:
             self._link.close()
             raise
@@ -232,8 +233,8 @@ class RobotiqGripper(Gripper):
         if is_major_fault(raw.gFLT) and not reset:
             raise GripperFault(
                 f"{self._where}: latched fault 0x{raw.gFLT:02X} ({fault_text(raw.gFLT)}); clearing it resets "
-                f"the gripper and sweeps the fingers: run `gripkit gripper activate --reset`",
-                raw.gFLT,
+                "the gripper and sweeps the fingers: recover by activating it with a reset",
+                raw.gFLT, settings=("activating it with a reset",),
             )
         if not reset and raw.gACT and raw.gSTA == GSTA_ACTIVE:
             return self._to_status(raw)
@@ -430,15 +431,15 @@ class RobotiqGripper(Gripper):
         raw = self._last
         if raw is None or not raw.gACT or raw.gSTA != GSTA_ACTIVE:
             raise GripperFault(
-                f"{self._where}: the gripper is not activated; run `gripkit gripper activate` first", 0x07
+                f"{self._where}: the gripper is not activated; activate it first", 0x07, settings=("activate it",)
             )
 
     def _raise_on_major_fault(self, raw: Status, action: str) -> None:
         if is_major_fault(raw.gFLT):
             raise GripperFault(
                 f"{self._where}: {action} stopped by fault 0x{raw.gFLT:02X} ({fault_text(raw.gFLT)}); "
-                f"recover with `gripkit gripper activate --reset`",
-                raw.gFLT,
+                "recover by activating it with a reset",
+                raw.gFLT, settings=("activating it with a reset",),
             )
 
     def _wait_until(

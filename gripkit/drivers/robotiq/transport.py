@@ -68,7 +68,8 @@ class SerialAddress:
         port = self.port
         if "://" not in port and not os.path.exists(port):
             return DeviceNotFound(
-                f"{where}: no such serial port; plug in the adapter or pick a port from `gripkit devices`"
+                f"{where}: no such serial port; plug in the adapter or pick a port from the device listing",
+                settings=("the device listing",),
             )
         try:
             serial.serial_for_url(port, baudrate=115200, exclusive=True).close()
@@ -84,7 +85,8 @@ class SerialAddress:
                     f"{where}: the port is busy; another program holds it (find it with `fuser {port}`)"
                 )
             if code == errno.ENOENT:
-                return DeviceNotFound(f"{where}: no such serial port; pick a port from `gripkit devices`")
+                return DeviceNotFound(f"{where}: no such serial port; pick a port from the device listing",
+                                      settings=("the device listing",))
             return DeviceError(f"{where}: cannot open the port ({exc})")
         return DeviceError(f"{where}: the port could not be opened (it opened on a second try: flaky adapter?)")
 
