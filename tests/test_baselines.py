@@ -227,5 +227,7 @@ def test_make_controller_builds_every_kind_behind_one_interface(reference: np.nd
         make_controller(kinds.PD)
     with pytest.raises(ConfigError, match="run the loop at 10 Hz"):
         make_controller(kinds.TWO_AGENT, weights=two, dt_s=0.04)
-    with pytest.raises(UsageError, match="--controller 'bang-bang' is not one of two-agent, single, pd, model-mpc"):
+    with pytest.raises(UsageError, match="controller kind 'bang-bang' is not one of two-agent, single, pd, model-mpc"):
         ControllerKind.parse("bang-bang")
+    with pytest.raises(UsageError, match="^--controller 'bang-bang' is not one of"):
+        ControllerKind.parse("bang-bang", "--controller")  # as the command names it

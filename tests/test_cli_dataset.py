@@ -48,7 +48,9 @@ def test_info_says_the_format_and_that_format_1_is_relabelled(root: Path) -> Non
     lines = gripkit("dataset", "info", root).stdout.splitlines()
     assert "format    gripkit-slippage version 3" in lines
     assert any(line.startswith("labels    as stored: every agent's target is the sub-trial's observed slippage "
-                               "opening S minus a margin of gripper counts (default 2;") for line in lines)
+                               "opening S minus a margin of gripper counts (default 2; training with the target "
+                               "rule paper (`gripkit train --target-rule paper`) trains on S itself)")
+               for line in lines)
     downgrade_to_v1(root)
     result = gripkit("dataset", "info", root)
     assert result.returncode == 0, result.stderr
@@ -67,6 +69,22 @@ def test_validate_passes_a_clean_dataset_with_notes(root: Path) -> None:
     verbose = gripkit("dataset", "validate", root, "-v").stdout.splitlines()
     assert verbose[0] == f"note: {root}/trial_003: interrupted: interrupted by the user (Ctrl-C)"
     assert len(verbose) == 3
+
+
+def test_validate_adds_the_flag_a_note_names(root: Path) -> None:
+    """A killed collection's leftover is a note saying what resuming does: the library says "resuming", the command
+    that prints the note adds --resume (also in --json)."""
+    (root / ".trial_004.partial").mkdir()
+    from gripkit.dataset.validate import check_dataset
+
+    (note,) = [n for n in check_dataset(root).notes if n.path == ".trial_004.partial"]
+    assert note.what == "a trial being created when the collection was killed; resuming finalises it"
+    verbose = gripkit("dataset", "validate", root, "-v").stdout.splitlines()
+    assert f"note: {root}/.trial_004.partial: a trial being created when the collection was killed; resuming " \
+        "(--resume) finalises it" in verbose
+    notes = json.loads(gripkit("dataset", "validate", root, "--json").stdout)["notes"]
+    assert {"path": ".trial_004.partial", "what": "a trial being created when the collection was killed; resuming "
+            "(--resume) finalises it"} in notes
 
 
 def test_validate_names_each_problem_and_exits_nonzero(root: Path) -> None:

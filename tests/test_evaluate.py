@@ -114,6 +114,8 @@ def test_the_table_in_the_terminal_and_the_demo_weights_note(capsys: pytest.Capt
         (("--objects", "anvil"), ("unknown object 'anvil' in objects.toml (valid objects: banana,",)),
         (("--controllers", "pid"), ("unknown controller 'pid'", "did you mean pd")),
         (("--controllers", "two-agents,pd"), ("unknown controller 'two-agents'", "two-agent")),
+        (("--controllers", ","), ("no controllers given (--controllers); valid controllers: two-agent, single,",)),
+        (("--controllers", "pd,pd"), ("the controllers given (--controllers) name one controller twice: pd,pd",)),
         (("--runs", "0"), ("--runs must be a whole number in 1..1000, got 0",)),
         (("--jobs", "0"), ("--jobs must be a whole number in 1..256, got 0",)),
         (("--vary", "colour"), ("the varied parts (--vary) 'colour' are not all, none or a list of",)),

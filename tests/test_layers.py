@@ -119,16 +119,6 @@ UNCONVERTED = {
     # Each entry: a library module and how many of its string literals still name a flag or command, with why.
     # It may only shrink: convert a message (name the setting, pass `settings=`, map it in commands/_flags.py)
     # and lower its count; a count above what the module has left fails too, so the list never goes stale.
-    "control/defaults.py": 1,  # "--controller": the default label of `ControllerKind.parse`, which commands call
-    "dataset/reader.py": 1,  # `dataset info`'s labels note names `gripkit train --target-rule paper`: a note the
-    # command prints as text, not an error, so nothing adds the command to it yet
-    "dataset/validate/__init__.py": 2,  # validation notes say what --resume does to a killed collection's leftovers;
-    "dataset/validate/sub_trial.py": 3,  # they are report lines (printed by `dataset validate`, quoted by pack and
-    "dataset/validate/trial.py": 1,  # export as "first: ..."), which carry no settings yet
-    "dataset/validate/contact.py": 1,  # a log warning during collection: log records carry no settings
-    "evaluate/plan.py": 4,  # evaluate's Settings check themselves on construction naming the command's flags
-    # (--weights, --single-weights; --hold and --grasp-timeout, whose names are not the settings'): the mapping
-    # belongs in commands/evaluate.py, the settings' errors carrying their names (not done in this pass)
     "host/udev.py": 6,  # the udev rules' comments and the sudo/udevadm command lines a user copies
     "params.py": 1,  # the "/--no-" of a boolean's flag pair: the specs build the typer options (helper D's file)
     "rig/assembly.py": 5,  # three log warnings (--no-limits, `gripkit gripper calibrate`): log records carry no

@@ -108,7 +108,7 @@ def test_a_slip_trial_recorded_with_nothing_held_is_a_problem_whatever_the_prese
     assert trial["status"] == "complete" and [s["status"] for s in trial["sub_trials"]] == ["complete"] * 4
     warned = [r.getMessage() for r in caplog.records if "no sensor shows contact in any of its" in r.getMessage()]
     assert len(warned) == 4 and all(m.startswith("trial_001/sub_") and "foam preset's grasp check is off" in m
-                                    and m.endswith("`gripkit dataset validate` reports it as a problem")
+                                    and m.endswith("the dataset's validation reports it as a problem")
                                     for m in warned), warned
     result = gripkit("dataset", "validate", str(out))
     assert result.returncode == 1

@@ -55,6 +55,10 @@ FLAGS: dict[str, str] = {
     "list the devices": "`gripkit devices`",
     "write the udev rules": "`gripkit setup udev`",
     "the rig draft's file": "--write-rig FILE",
+    "the two-agent weights file": "--weights",
+    "the single weights file": "--single-weights",
+    "objects given": "--objects",
+    "controllers given": "--controllers",
 }
 """Setting or step, word for word as a library message names it -> the flag or command that sets or runs it."""
 

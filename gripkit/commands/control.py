@@ -99,7 +99,7 @@ def run_controller(
     if old_duration is not None:
         _log.warning("--duration is now --hold (the name evaluate uses); the old name goes in the next release")
         duration = old_duration
-    kind = ControllerKind.parse(controller)
+    kind = ControllerKind.parse(controller, "--controller")
     if sim_object is not None and sim:
         from gripkit.commands._names import object_name
 

@@ -15,6 +15,7 @@ import typer
 
 from gripkit import params
 from gripkit.commands._bars import counting_bar
+from gripkit.commands._flags import add_flags
 from gripkit.commands.dataset_view import register as register_view
 from gripkit.export.formats import ExportFormat
 from gripkit.train.settings import TrainConfig
@@ -63,9 +64,11 @@ def info(folder: Path = _DIR, as_json: bool = _JSON) -> None:
     from rich.table import Table
 
     from gripkit.dataset import open_dataset
+    from gripkit.dataset.reader import LABELS_NOTE_SETTINGS
 
     with _stopped_cleanly(f"reading {folder} stopped by the user"):
         summary = open_dataset(folder).info()
+    summary["labels"] = add_flags(summary["labels"], LABELS_NOTE_SETTINGS)
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
         return
@@ -121,8 +124,8 @@ def validate(
             json.dumps(
                 {
                     "ok": report.ok,
-                    "problems": [{"path": p.path, "what": p.what} for p in report.problems],
-                    "notes": [{"path": n.path, "what": n.what} for n in report.notes],
+                    "problems": [{"path": p.path, "what": add_flags(p.what, p.settings)} for p in report.problems],
+                    "notes": [{"path": n.path, "what": add_flags(n.what, n.settings)} for n in report.notes],
                     "trials": report.trials,
                     "sub_trials": report.sub_trials,
                     "pairs": report.pairs,
@@ -133,10 +136,10 @@ def validate(
         )
     else:
         for problem in report.problems:
-            typer.echo(f"{folder / problem.path}: {problem.what}")
+            typer.echo(f"{folder / problem.path}: {add_flags(problem.what, problem.settings)}")
         if verbose:
             for note in report.notes:
-                typer.echo(f"note: {folder / note.path}: {note.what}")
+                typer.echo(f"note: {folder / note.path}: {add_flags(note.what, note.settings)}")
         notes = f"; {len(report.notes)} note(s)" if report.notes else ""
         hint = " (-v lists them)" if report.notes and not verbose else ""
         verdict = "ok" if report.ok else f"{len(report.problems)} problem(s)"

@@ -19,6 +19,8 @@ from gripkit.sim.latency import FRAME_LATENCY_MS
 
 DEFAULT_OBJECT_LIST = ",".join(DEFAULT_OBJECTS)
 DEFAULT_CONTROLLER_LIST = ",".join(CONTROLLERS)
+SETTING_OPTIONS = {"hold_s": "--hold", "grasp_timeout_s": "--grasp-timeout"}
+"""The options whose name is not the evaluation setting's (the others are `params.flag(name)`)."""
 
 
 def register(app: typer.Typer) -> None:
@@ -61,7 +63,6 @@ def evaluate(
     from gripkit.control.defaults import LEARNED, ControllerKind
     from gripkit.errors import Interrupted
     from gripkit.evaluate.plan import (
-        SETTING_OPTIONS,
         Settings,
         check_weights,
         make_specs,

@@ -27,8 +27,9 @@ class ControllerKind(StrEnum):
         return self in LEARNED
 
     @classmethod
-    def parse(cls, text: str, what: str = "--controller") -> ControllerKind:
-        """The kind a command-line word names; anything else is refused in one line naming `what`."""
+    def parse(cls, text: str, what: str = "controller kind") -> ControllerKind:
+        """The kind a word names (the value the command line and the logs use); anything else is refused in one
+        line naming `what` (the command passes its flag)."""
         try:
             return cls(text.strip())
         except ValueError:

@@ -252,12 +252,16 @@ class Dataset:
         }
 
 
+LABELS_NOTE_SETTINGS = ("the target rule paper",)
+"""What `labels_note` names, for `dataset info` to add the command line's words to."""
+
+
 def labels_note(version: Any) -> str:
-    """How the labels a reader returns relate to the files, for `dataset info`."""
+    """How the labels a reader returns relate to the files, for `dataset info`; it names `LABELS_NOTE_SETTINGS`."""
     default = _labels.TargetSettings()
     rule = (
         "every agent's target is the sub-trial's observed slippage opening S minus a margin of gripper counts "
-        f"(default {default.margin_counts:g}; `gripkit train --target-rule paper` trains on S itself); empty: each "
+        f"(default {default.margin_counts:g}; training with the target rule paper trains on S itself); empty: each "
         f"frame's opening {_labels.EMPTY_TARGET_DISPLACEMENT_MM:+g} mm"
     )
     if version == 1:

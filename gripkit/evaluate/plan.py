@@ -19,15 +19,12 @@ from gripkit.control.defaults import CONTROLLERS, GRASP_TIMEOUT, HOLD, LEARNED, 
 from gripkit.errors import ConfigError, UsageError
 from gripkit.evaluate.defaults import JOBS, RUNS, SEED
 from gripkit.evaluate.runs import RunSpec
-from gripkit.params import check_group, field_of, flag
+from gripkit.params import check_group, field_of
 from gripkit.sim.latency import FRAME_LATENCY_MS
 from gripkit.sim.variation import VaryPart
 
-WEIGHTS_OPTIONS = {ControllerKind.TWO_AGENT: "--weights", ControllerKind.SINGLE: "--single-weights"}
-
-
-SETTING_OPTIONS = {"hold_s": "--hold", "grasp_timeout_s": "--grasp-timeout"}
-"""The options of `gripkit evaluate` whose name is not the setting's (the others are `params.flag(name)`)."""
+WEIGHTS_FILES = {kind: f"the {kind} weights file" for kind in LEARNED}
+"""How an error names the weights file of each learned controller (`commands/_flags.py` has their flags)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -56,7 +53,7 @@ class Settings:
     """Each run's tick log goes into this folder (`RunSpec.log_name`); None: no logs."""
 
     def __post_init__(self) -> None:
-        check_group(self, lambda name: SETTING_OPTIONS.get(name) or flag(name))
+        check_group(self, lambda name: f"evaluation setting {name}")  # the command checks its flags before
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -89,14 +86,14 @@ def parse_names(text: str, valid: Sequence[str], what: str) -> tuple[str, ...]:
     """A comma-separated list of names, each one of `valid`; an unknown one is named with its near matches."""
     names = tuple(n.strip() for n in text.split(",") if n.strip())
     if not names:
-        raise UsageError(f"--{what}s is empty; valid {what}s: {', '.join(valid)}")
+        raise UsageError(f"no {what}s given; valid {what}s: {', '.join(valid)}", settings=(f"{what}s given",))
     for name in names:
         if name not in valid:
             near = difflib.get_close_matches(name, valid, n=3, cutoff=0.5)
             hint = f"; did you mean {' or '.join(near)}?" if near else ""
             raise UsageError(f"unknown {what} {name!r}{hint} (valid {what}s: {', '.join(valid)})")
     if len(set(names)) != len(names):
-        raise UsageError(f"--{what}s names one {what} twice: {text}")
+        raise UsageError(f"the {what}s given name one {what} twice: {text}", settings=(f"{what}s given",))
     return names
 
 
@@ -117,10 +114,11 @@ def check_weights(
         if path is not None:
             bundle = load_weights(path)
             if bundle.kind != kind:
+                other = WEIGHTS_FILES.get(bundle.kind)
                 raise ConfigError(
-                    f"{WEIGHTS_OPTIONS[kind]} {path} holds {bundle.kind} weights; the {kind} controller needs "
-                    f"{kind} weights" + (f" (give them with {WEIGHTS_OPTIONS[bundle.kind]})" if bundle.kind in
-                                         WEIGHTS_OPTIONS else "")
+                    f"{WEIGHTS_FILES[kind]} {path} holds {bundle.kind} weights; the {kind} controller needs "
+                    f"{kind} weights" + (f"; give them as {other}" if other else ""),
+                    settings=(WEIGHTS_FILES[kind], *([other] if other else [])),
                 )
         if kind in controllers:
             chosen[kind] = None if path is None else str(path)

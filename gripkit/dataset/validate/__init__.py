@@ -150,7 +150,8 @@ def _check_root_entries(ctx: Checking) -> dict[str, TrialSummary]:
             if summary is not None:
                 summaries[name] = summary
         elif PARTIAL_TRIAL.match(name) and entry.is_dir():
-            ctx.note(entry, "a trial being created when the collection was killed (--resume finalises it)")
+            ctx.note(entry, "a trial being created when the collection was killed; resuming finalises it",
+                     settings=("resuming",))
         elif is_temporary(name):
             ctx.note(entry, "leftover of an interrupted atomic write (the real file is intact)")
         else:
@@ -185,7 +186,8 @@ def _check_index(ctx: Checking, meta: dict[str, Any], summaries: dict[str, Trial
             if entry.get(key) != value:
                 ctx.problem(path, f"index entry {name}: {key} is {entry.get(key)!r}, {TRIAL_FILE} says {value!r}")
     for name in sorted(set(summaries) - seen):
-        ctx.note(ctx.root / name, "not in the trial index yet: the collection was killed (--resume adds it)")
+        ctx.note(ctx.root / name, "not in the trial index yet: the collection was killed; resuming adds it",
+                 settings=("resuming",))
 
 
 def _check_alternation(ctx: Checking, summaries: dict[str, TrialSummary]) -> None:

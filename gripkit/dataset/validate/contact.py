@@ -57,7 +57,7 @@ def warn_about_sensors(trial_dir: Path, material: str) -> None:
         return
     for finding in sensor_findings([(trial_dir, trial)], unconfirmed={material}):
         if finding.problem:
-            log.warning("%s: %s; `gripkit dataset validate` reports it as a problem",
+            log.warning("%s: %s; the dataset's validation reports it as a problem",
                         finding.path.relative_to(trial_dir.parent), finding.what)
 
 

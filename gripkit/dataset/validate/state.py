@@ -18,10 +18,12 @@ from gripkit.errors import DataError
 
 @dataclass(frozen=True)
 class Problem:
-    """One finding: where (relative to the dataset root) and what."""
+    """One finding: where (relative to the dataset root) and what, with the settings or steps `what` names, for the
+    commands that print it to add their flags (as the CLI does to an error's line)."""
 
     path: str
     what: str
+    settings: tuple[str, ...] = field(default=(), compare=False)
 
     def __str__(self) -> str:
         return f"{self.path}: {self.what}"
@@ -67,11 +69,11 @@ class Checking:
     def rel(self, path: Path) -> str:
         return path.relative_to(self.root).as_posix() if path != self.root else "."
 
-    def problem(self, path: Path, what: str) -> None:
-        self.report.problems.append(Problem(self.rel(path), what))
+    def problem(self, path: Path, what: str, *, settings: tuple[str, ...] = ()) -> None:
+        self.report.problems.append(Problem(self.rel(path), what, settings))
 
-    def note(self, path: Path, what: str) -> None:
-        self.report.notes.append(Problem(self.rel(path), what))
+    def note(self, path: Path, what: str, *, settings: tuple[str, ...] = ()) -> None:
+        self.report.notes.append(Problem(self.rel(path), what, settings))
 
     def load(self, path: Path, what: str) -> dict[str, Any] | None:
         """A JSON object, or None with the problem recorded."""

@@ -59,7 +59,7 @@ def check_sub_trial(ctx: Checking, path: Path, trial: dict[str, Any]) -> Folder 
             ctx.problem(path / JOURNAL_FILE, str(exc).removeprefix(f"{path / JOURNAL_FILE}: "))
             return index, kind, None
         if header is None:
-            ctx.note(path, "empty sub-trial folder of a killed collection (--resume removes it)")
+            ctx.note(path, "empty sub-trial folder of a killed collection; resuming removes it", settings=("resuming",))
             return None
         meta = {**header, "status": SubTrialStatus.INTERRUPTED.value, "labels_mm": None}
         raw_frames = [r.to_json() for r in records]
@@ -72,10 +72,11 @@ def check_sub_trial(ctx: Checking, path: Path, trial: dict[str, Any]) -> Folder 
     elif kind == SubTrialKind.INTERRUPTED and status != SubTrialStatus.INTERRUPTED:
         ctx.problem(frames_path, f"status is {status!r} in a folder named as interrupted")
     if kind == SubTrialKind.PARTIAL and has_frames_json:
-        ctx.note(path, "sub-trial killed while it was committed, frames.json written but not renamed into place "
-                 "(--resume keeps it as interrupted, without labels)")
+        ctx.note(path, "sub-trial killed while it was committed, frames.json written but not renamed into place; "
+                 "resuming keeps it as interrupted, without labels", settings=("resuming",))
     elif kind == SubTrialKind.PARTIAL:
-        ctx.note(path, "sub-trial in flight when the collection was killed (--resume keeps it as interrupted)")
+        ctx.note(path, "sub-trial in flight when the collection was killed; resuming keeps it as interrupted",
+                 settings=("resuming",))
     elif kind == SubTrialKind.INTERRUPTED:
         ctx.note(path, f"interrupted sub-trial: {meta.get('interruption') or 'no reason recorded'}")
 

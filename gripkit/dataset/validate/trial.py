@@ -69,7 +69,8 @@ def check_trial(ctx: Checking, path: Path) -> TrialSummary | None:
         _check_times(ctx, json_path, meta)
         _check_jitter(ctx, json_path, meta)
     if status == TrialStatus.IN_PROGRESS:
-        ctx.note(path, "still in progress: the collection was killed or is running (--resume finalises it)")
+        ctx.note(path, "still in progress: the collection was killed or is running; resuming finalises it",
+                 settings=("resuming",))
     elif status == TrialStatus.INTERRUPTED:
         ctx.note(path, f"interrupted: {meta.get('interruption') or 'no reason recorded'}")
     _check_trial_entries(ctx, path, meta)
