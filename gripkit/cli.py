@@ -30,7 +30,7 @@ from gripkit.commands import (
     view,
     weights,
 )
-from gripkit.commands._flags import with_flags
+from gripkit.commands._flags import add_flags, with_flags
 from gripkit.console import configure_logging, printable_line
 from gripkit.errors import GripkitError, Interrupted
 from gripkit.interrupts import raise_early_stop, stop_cause, stop_signals_as_interrupt
@@ -63,7 +63,7 @@ def _root(
     log_file: Path | None = typer.Option(None, "--log-file", help="Also append every message, timestamped, here."),
 ) -> None:
     """Drive, simulate, record and control a bi-manual tactile grasping rig."""
-    configure_logging(verbose=verbose, quiet=quiet, log_file=log_file)
+    configure_logging(verbose=verbose, quiet=quiet, log_file=log_file, words=add_flags)
 
 
 for _module in (devices, gripper, sim, collect, dataset, train, weights, control, replay, evaluate, plot, setup,
@@ -83,7 +83,7 @@ def fail(message: str, exit_code: int) -> None:
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, never show a traceback. Stop signals (Ctrl-C, SIGTERM, SIGHUP) are taken from
     the start, so one that comes before a command has set up its own clean-up still ends in one line, exit 130."""
-    configure_logging()
+    configure_logging(words=add_flags)
     try:
         with stop_signals_as_interrupt():
             raise_early_stop()  # a signal that came while gripkit was starting (`gripkit.__main__`)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +74,24 @@ class OneLine(logging.Formatter):
         return f"gripkit: {record.levelname.lower()}: {printable_line(record.getMessage())}"
 
 
+class _WithSettings(logging.Formatter):
+    """A record may name settings (`log.warning(..., extra={"settings": (...)})`, each word for word, as an error's
+    `settings`): `words` writes them into the line this handler prints, as the caller of `configure_logging`
+    spells them (the CLI adds each one's flag), so the library's log lines, like its errors, speak of settings
+    only. The record itself is left as the library wrote it (other handlers and tests read it)."""
+
+    def __init__(self, inner: logging.Formatter, words: Callable[[str, tuple[str, ...]], str]) -> None:
+        super().__init__()
+        self.inner, self.words = inner, words
+
+    def format(self, record: logging.LogRecord) -> str:
+        settings = getattr(record, "settings", ())
+        if settings:
+            line = self.words(record.getMessage(), tuple(settings))
+            record = logging.makeLogRecord({**record.__dict__, "msg": line, "args": ()})
+        return self.inner.format(record)
+
+
 class _Stderr(logging.StreamHandler):
     """Writes to `sys.stderr` as it is when a record comes (tests and pytest swap it), not as it was."""
 
@@ -93,10 +112,12 @@ def _terminal_handler() -> logging.Handler:
                        rich_tracebacks=False, highlighter=None)
 
 
-def configure_logging(*, verbose: int = 0, quiet: bool = False, log_file: Path | None = None) -> None:
+def configure_logging(*, verbose: int = 0, quiet: bool = False, log_file: Path | None = None,
+                      words: Callable[[str, tuple[str, ...]], str] | None = None) -> None:
     """gripkit's logger: NOTE and up on stderr by default, INFO with -v, DEBUG with -vv, warnings only with
     --quiet (a safety warning is never hidden; no progress bar either); `log_file` gets everything from DEBUG
-    up with timestamps, appended (never overwritten)."""
+    up with timestamps, appended (never overwritten). `words(line, settings)` writes the settings a record names
+    into the lines printed (`_WithSettings`); None leaves them as the library wrote them."""
     global _quiet
     _quiet = quiet
     logger = logging.getLogger(LOGGER)
@@ -105,7 +126,7 @@ def configure_logging(*, verbose: int = 0, quiet: bool = False, log_file: Path |
         handler.close()
     level = logging.WARNING if quiet else {0: NOTE, 1: logging.INFO}.get(verbose, logging.DEBUG)
     stderr = _terminal_handler() if sys.stderr.isatty() else _Stderr()
-    stderr.setFormatter(OneLine())
+    stderr.setFormatter(OneLine() if words is None else _WithSettings(OneLine(), words))
     stderr.setLevel(level)
     handlers = [stderr]
     if log_file is not None:
@@ -120,7 +141,8 @@ def configure_logging(*, verbose: int = 0, quiet: bool = False, log_file: Path |
             file_handler: logging.Handler = logging.FileHandler(log_file, mode="a", encoding="utf-8")
         except OSError as exc:
             raise UsageError(f"the log file {log_file}: {exc.strerror or exc}", settings=("the log file",)) from None
-        file_handler.setFormatter(logging.Formatter(LOG_FILE_FORMAT))
+        file_format = logging.Formatter(LOG_FILE_FORMAT)
+        file_handler.setFormatter(file_format if words is None else _WithSettings(file_format, words))
         file_handler.setLevel(logging.DEBUG)
         handlers.append(file_handler)
     for handler in handlers:

@@ -119,7 +119,7 @@ def test_activate_move_open_close_and_status(sim: SimGripper) -> None:
     closed = gripkit("gripper", "close", "--speed", "150", "--no-limits", *sim.connection())
     assert closed.returncode == 0 and closed.stdout.startswith("width 0.0 mm, at_target")
     # --no-limits said so: one warning line, before it moves, that nothing limits it
-    assert closed.stderr.startswith("gripkit: warning: --no-limits: no rig file names the gripper at ")
+    assert closed.stderr.startswith("gripkit: warning: limits lifted (--no-limits): no rig file names the gripper at ")
     assert len(closed.stderr.strip().splitlines()) == 1
     assert "0..85 mm of a 2F-85" in activated.stderr  # activation says what it will sweep
     opened = gripkit("gripper", "open", "--speed", "150", "--no-limits", *sim.connection())

@@ -113,7 +113,7 @@ def test_no_spelling_of_an_address_skips_the_rig_files_limits(tmp_path: Path) ->
         assert closed.returncode == 0 and 15.0 <= width_of(closed.stdout) <= 15.4, closed.stdout
         calibrate = gripkit("gripper", "calibrate", "--port", pty.address, "--no-limits", cwd=tmp_path)
         assert_one_line_failure(calibrate, 2, "to 15..85 mm", "--full-stroke")
-        assert "--no-limits is not needed" in calibrate.stderr, "the rig's limits still apply"
+        assert "warning: lifting the limits (--no-limits) is not needed" in calibrate.stderr, "the rig's limits apply"
         elsewhere = gripkit("gripper", "close", "--tcp", f"127.0.0.2:{port}", cwd=tmp_path)
         assert_one_line_failure(elsewhere, 2, f"no rig file names the gripper at tcp://127.0.0.2:{port}",
                                 "motion refused", "--no-limits")

@@ -50,7 +50,8 @@ BAD = [
     (["gripper", "move", "--width", "30", "--force-pct", "-1", *NOWHERE], "force -1.0 % is outside the limit"),
     (["gripper", "open", *NOWHERE, "--slave-id", "0"], "--slave-id must be a whole number in 1..247, got 0"),
     (["gripper", "close", *NOWHERE, "--baud", "0"], "--baud must be a whole number in 1200..1000000 baud, got 0"),
-    (["gripper", "status", "--port", "/dev/tty\x00USB0"], "--port '/dev/tty\\x00USB0' contains the control character"),
+    (["gripper", "status", "--port", "/dev/tty\x00USB0"],
+     "the given serial port (--port) '/dev/tty\\x00USB0' contains the control character"),
     # sim
     (["sim", "gripper", "--stiffness", "nan"], "--stiffness must be a number > 0 and <= 10000 N/mm, got nan"),
     (["sim", "gripper", "--stiffness", "0"], "--stiffness must be a number > 0 and <= 10000 N/mm, got 0.0"),

@@ -121,8 +121,6 @@ UNCONVERTED = {
     # and lower its count; a count above what the module has left fails too, so the list never goes stale.
     "host/udev.py": 6,  # the udev rules' comments and the sudo/udevadm command lines a user copies
     "params.py": 1,  # the "/--no-" of a boolean's flag pair: the specs build the typer options (helper D's file)
-    "rig/assembly.py": 5,  # three log warnings (--no-limits, `gripkit gripper calibrate`): log records carry no
-    # settings; and the "--port"/"--tcp" labels handed to rig/config.py's path checks, whose errors name them
     "rig/config.py": 1,  # the drafted rig file's header comment: file text a user reads, naming how it was made
     "train/config_file.py": 2,  # the saved config's header (how to repeat the run: a command line) and the
     # "--config PATH" label its reader's refusals name
@@ -177,11 +175,15 @@ def test_the_cli_adds_the_flag_of_each_setting_an_error_names() -> None:
 
 
 def _named_settings(path: Path) -> set[str]:
-    """The settings a module's errors name: `settings=(...)` and `..._SETTINGS = (...)`, as string constants."""
+    """The settings a module's errors and log lines name: `settings=(...)`, `..._SETTINGS = (...)` and a log
+    record's `extra={"settings": (...)}`, as string constants."""
     tuples = []
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.keyword) and node.arg in ("settings", "note_settings"):
             tuples.append(node.value)
+        elif isinstance(node, ast.Dict):
+            tuples += [value for key, value in zip(node.keys, node.values, strict=True)
+                       if isinstance(key, ast.Constant) and key.value == "settings"]
         elif isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id.endswith("_SETTINGS")
                                                   for t in node.targets):
             tuples.append(node.value)
@@ -200,7 +202,8 @@ def _text(node: ast.expr) -> str | None:
 
 def test_each_error_names_its_settings_word_for_word() -> None:
     """The CLI adds a flag beside the setting's mention: an error naming a setting its message lacks gets none.
-    An error's message is its first argument; a report line (a doctor `Check`) names them in any of its texts."""
+    An error's message (or a log line's) is its first argument; a report line (a doctor `Check`) names them in any
+    of its texts."""
     unmentioned = []
     for path in PACKAGE.rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
@@ -209,8 +212,12 @@ def test_each_error_names_its_settings_word_for_word() -> None:
             texts = [_text(arg) for arg in node.args]
             text = "\n".join(t for t in texts if t is not None) if texts[0] is not None else None
             for keyword in node.keywords:
-                if keyword.arg == "settings" and isinstance(keyword.value, ast.Tuple) and text is not None:
-                    unmentioned += [f"{module_name(path)}:{node.lineno}: {item.value!r}" for item in keyword.value.elts
+                named = keyword.value if keyword.arg == "settings" else None
+                if keyword.arg == "extra" and isinstance(keyword.value, ast.Dict):  # a log record's
+                    named = next((value for key, value in zip(keyword.value.keys, keyword.value.values, strict=True)
+                                  if isinstance(key, ast.Constant) and key.value == "settings"), None)
+                if isinstance(named, ast.Tuple) and text is not None:
+                    unmentioned += [f"{module_name(path)}:{node.lineno}: {item.value!r}" for item in named.elts
                                     if isinstance(item, ast.Constant) and item.value not in text]
     assert not unmentioned, unmentioned
 

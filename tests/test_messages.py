@@ -88,3 +88,26 @@ def test_warnings_of_the_packages_carry_the_gripkit_prefix(capsys) -> None:
     )
     err = capsys.readouterr().err
     assert err == "gripkit: warning: gripper1 (/dev/ttyUSB0): no stored calibration, using the nominal counts\n"
+
+
+def test_a_log_line_naming_a_setting_gets_its_flag_once(capsys, tmp_path: Path) -> None:
+    """A library log line names settings in words (`extra={"settings": ...}`); the CLI's handlers (stderr and the
+    log file) add each one's flag to the lines they write, the record stays in words."""
+    log_file = tmp_path / "gripkit.log"
+    main(["--log-file", str(log_file), "doctor", "--help"])  # the root options set up the handlers
+    capsys.readouterr()
+    records: list[logging.LogRecord] = []
+    keep = logging.Handler()
+    keep.emit = records.append  # type: ignore[method-assign]
+    logging.getLogger("gripkit").addHandler(keep)
+    try:
+        logging.getLogger("gripkit.rig.assembly").warning("lifting the limits is not needed: %s names it", "rig.toml",
+                                                          extra={"settings": ("lifting the limits",)})
+    finally:
+        logging.getLogger("gripkit").removeHandler(keep)
+    assert [r.getMessage() for r in records] == ["lifting the limits is not needed: rig.toml names it"]
+    assert capsys.readouterr().err == "gripkit: warning: lifting the limits (--no-limits) is not needed: rig.toml " \
+        "names it\n"
+    assert log_file.read_text().rstrip().endswith("WARNING gripkit.rig.assembly: lifting the limits (--no-limits) "
+                                                  "is not needed: rig.toml names it")
+    main(["--version"])  # the next tests' handlers: no log file

@@ -169,8 +169,9 @@ def open_gripper(
     )
     if calibration is None and warn_if_uncalibrated:
         log.warning(
-            "%s (%s): no stored calibration, using the %s's nominal counts; calibrate it with empty jaws "
-            "(`gripkit gripper calibrate`) so its openings and limits are exact", name, cfg.where, cfg.model
+            "%s (%s): no stored calibration, using the %s's nominal counts; calibrate it with empty jaws so its "
+            "openings and limits are exact", name, cfg.where, cfg.model,
+            extra={"settings": ("calibrate it with empty jaws",)},
         )
     return gripper
 
@@ -211,8 +212,9 @@ class NamedGripper:
         nothing then keeps its fingers off the sensors (`close` presses them together)."""
         if self.limited:
             if no_limits:
-                log.warning("--no-limits is not needed: rig file %s names the gripper at %s (agent %d), whose "
-                            "limits %s apply", self.rig_file, self.where, self.agent, _span(self.config.limits))
+                log.warning("lifting the limits is not needed: rig file %s names the gripper at %s (agent %d), "
+                            "whose limits %s apply", self.rig_file, self.where, self.agent, _span(self.config.limits),
+                            extra={"settings": ("lifting the limits",)})
             return
         stroke = f"0..{self.config.limits.max_opening_mm:g} mm"
         if not no_limits:
@@ -222,8 +224,9 @@ class NamedGripper:
                 f"draft writes, or give a rig file, or lift the limits to drive it over its whole {stroke} stroke",
                 settings=("a rig draft", "a rig file", "lift the limits"),
             )
-        log.warning("--no-limits: no rig file names the gripper at %s, so nothing limits its fingers (%s of a "
-                    "%s); keep the sensors and hands clear", self.where, stroke, self.config.model)
+        log.warning("limits lifted: no rig file names the gripper at %s, so nothing limits its fingers (%s of "
+                    "a %s); keep the sensors and hands clear", self.where, stroke, self.config.model,
+                    extra={"settings": ("limits lifted",)})
 
     def full_stroke(self) -> GripperConfig:
         """The config with the model's whole envelope (calibration drives the fingers to both ends)."""
@@ -254,9 +257,13 @@ def name_gripper(
     if (port is None) == (tcp is None):
         raise UsageError("name the gripper with either a serial port or a TCP address; the device listing shows the "
                          "ports", settings=("a serial port", "a TCP address", "the device listing"))
-    if port is not None:
-        check_device_path(port, "--port")
-    address = parse_host_port(tcp, "--tcp") if tcp is not None else None
+    try:
+        if port is not None:
+            check_device_path(port, "the given serial port")
+        address = parse_host_port(tcp, "the given TCP address") if tcp is not None else None
+    except UsageError as exc:
+        exc.settings = ("the given serial port",) if port is not None else ("the given TCP address",)
+        raise
     profile = model_profile(model or "2F-85")
     named = GripperConfig(port=port, tcp=address, slave_id=slave_id, baud=baud, model=profile.model,
                           serial=serial or None, limits=whole_envelope(profile))

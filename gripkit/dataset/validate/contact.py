@@ -53,12 +53,13 @@ def warn_about_sensors(trial_dir: Path, material: str) -> None:
     try:
         trial = read_json_object(trial_dir / TRIAL_FILE, "a trial description")
     except DataError as exc:
-        log.warning("%s", exc)
+        log.warning("%s", exc, extra={"settings": exc.settings})
         return
     for finding in sensor_findings([(trial_dir, trial)], unconfirmed={material}):
         if finding.problem:
             log.warning("%s: %s; the dataset's validation reports it as a problem",
-                        finding.path.relative_to(trial_dir.parent), finding.what)
+                        finding.path.relative_to(trial_dir.parent), finding.what,
+                        extra={"settings": ("the dataset's validation",)})
 
 
 def sensor_findings(
