@@ -66,6 +66,8 @@ def test_the_config_as_run_repeats_the_run(
     """config.toml names the data and every setting: `--config` alone trains the same weights again."""
     text = (trained / "config.toml").read_text()
     assert f'"{data["wood"].resolve()}"' in text and "image_px = 48" in text and "epochs = 2" in text
+    assert text.startswith("# gripkit train: the configuration this run was trained with.\n# Repeat it with: gripkit "
+                           "train --config config.toml --out NEW_RUN"), "the command says how to repeat it"
     code, _, err = run(capsys, "train", "--config", str(trained / "config.toml"), "--out", str(tmp_path / "again"))
     assert code == 0, err
     first, again = load_weights(trained / "weights.npz"), load_weights(tmp_path / "again" / "weights.npz")
@@ -318,7 +320,8 @@ def test_a_non_finite_loss_stops_the_run_and_keeps_the_last_checkpoint(
     monkeypatch.setattr(trainer, "paper_loss", failing)
     code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(out), *FAST)
     line = one_error_line(err)
-    assert code == 6 and "diverged at epoch 2" in line and "nan" in line and f"--resume {out}" in line
+    assert code == 6 and "diverged at epoch 2" in line and "nan" in line
+    assert line.endswith(f"is kept; continue it by resuming (--resume) {out}"), line
     assert "(try a smaller learning rate (--lr) than " in line
     assert not (out / "weights.npz").exists()
     assert [p.name for p in (out / "checkpoints").iterdir()] == ["epoch_0001.pt"]
@@ -377,7 +380,7 @@ def test_ctrl_c_keeps_the_last_checkpoint_and_resume_finishes(data: dict[str, Pa
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130
     line = one_error_line(err)
-    assert f"--resume {out}" in line and "no bundle written" in line
+    assert f"continue it by resuming (--resume) {out}" in line and "no bundle written" in line
     assert not (out / "weights.npz").exists()
     kept = sorted((out / "checkpoints").glob("epoch_*.pt"))
     assert len(kept) == 1 and not list((out / "checkpoints").glob(".*.tmp"))

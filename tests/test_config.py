@@ -217,6 +217,9 @@ def test_drafted_rig_file_loads(tmp_path: Path) -> None:
     assert text.count("not a stable name") == 2
     stable = draft_rig_file(["/dev/serial/by-id/usb-FTDI_FT230X_DA1B2C3D-if00-port0"], [])
     assert "not a stable name" not in stable
+    assert text.startswith("# gripkit rig file, drafted by gripkit.rig.config. Check every value")
+    by_command = draft_rig_file([], [], drafted_by="`gripkit devices --write-rig`")
+    assert by_command.startswith("# gripkit rig file, drafted by `gripkit devices --write-rig`. Check every value")
 
 
 def test_a_rig_gripper_uses_its_stored_calibration_so_the_limits_hold(tmp_path: Path) -> None:

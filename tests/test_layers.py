@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ast
 import re
+from functools import cache
 from pathlib import Path
 
 import pytest
@@ -112,21 +113,58 @@ def test_the_dataset_imports_nothing_that_reads_or_writes_it() -> None:
     assert not found, sorted(found)
 
 
-FLAG_OR_COMMAND = re.compile(r"(?<![\w-])--[a-z]|`gripkit ")
-"""A `--flag`, or a `gripkit COMMAND` in backquotes: the command line's words."""
+LONG_OPTION = re.compile(r"(?<![\w-])--[a-z][a-z0-9-]*")
+COMMAND = "`gripkit "
 
-UNCONVERTED = {
+
+@cache
+def _gripkit_flags() -> frozenset[str]:
+    """Every long option the gripkit command line declares (both of a --x/--no-x pair), read from the CLI."""
+    import typer.main
+
+    from gripkit.cli import app
+
+    flags: set[str] = set()
+    commands = [typer.main.get_command(app)]
+    while commands:
+        command = commands.pop()
+        for param in command.params:
+            flags.update(o for o in (*getattr(param, "opts", ()), *getattr(param, "secondary_opts", ()))
+                         if o.startswith("--"))
+        commands.extend(getattr(command, "commands", {}).values())
+    return frozenset(flags)
+
+
+def names_the_command_line(text: str) -> bool:
+    """Whether a text speaks the gripkit command line's words: one of its own `--flag`s, or a `gripkit COMMAND` in
+    backquotes. Another program's flags (udevadm's --reload-rules) are not gripkit's, and what builds the options
+    from the specs (params.option's "--x/--no-x" declarations) names no flag of its own."""
+    return COMMAND in text or any(option in _gripkit_flags() for option in LONG_OPTION.findall(text))
+
+
+@pytest.mark.parametrize(("text", "counted"), [
+    ("its checkpoint is kept: continue with --resume DIR", True),
+    ("--no-limits: nothing limits its fingers", True),
+    ("choose another --out FILE", True),
+    ("--target-margin-counts", True),
+    ("a port from `gripkit devices`", True),
+    ("sudo udevadm control --reload-rules && sudo udevadm trigger", False),
+    ("/--no-", False),
+    ("---|", False),
+    ("continue it by resuming", False),
+    ("--resumed", False),
+])
+def test_the_command_lines_words_are_gripkits_own_flags_and_commands(text: str, counted: bool) -> None:
+    assert len(_gripkit_flags()) > 50 and {"--resume", "--no-limits", "--out", "--sim"} <= _gripkit_flags()
+    assert names_the_command_line(text) is counted
+
+
+UNCONVERTED: dict[str, int] = {
     # Each entry: a library module and how many of its string literals still name a flag or command, with why.
     # It may only shrink: convert a message (name the setting, pass `settings=`, map it in commands/_flags.py)
     # and lower its count; a count above what the module has left fails too, so the list never goes stale.
-    "host/udev.py": 6,  # the udev rules' comments and the sudo/udevadm command lines a user copies
-    "params.py": 1,  # the "/--no-" of a boolean's flag pair: the specs build the typer options (helper D's file)
-    "rig/config.py": 1,  # the drafted rig file's header comment: file text a user reads, naming how it was made
-    "train/config_file.py": 2,  # the saved config's header (how to repeat the run: a command line) and the
-    # "--config PATH" label its reader's refusals name
-    "train/run_folder.py": 1,  # the stopped run's note "continue with --resume DIR": commands/train.py appends it
-    # to the error's line as text, so the flag is still written here
-    "train/settings.py": 1,  # a spec's help text, shown by `train --help`, names --target-margin-counts
+    # Empty: every library message names settings (a log line's too, `extra={"settings": ...}`), and a file's
+    # text names the command that made it only as that command says (`written_by`, `drafted_by`, `repeat_with`).
 }
 
 
@@ -142,7 +180,7 @@ def _flag_literals(path: Path) -> list[str]:
     skip = _docstrings(tree)
     return [f"{path.relative_to(PACKAGE).as_posix()}:{node.lineno}: {node.value!r}" for node in ast.walk(tree)
             if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in skip
-            and FLAG_OR_COMMAND.search(node.value)]
+            and names_the_command_line(node.value)]
 
 
 def test_library_messages_name_settings_not_flags() -> None:

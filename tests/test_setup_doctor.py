@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from gripkit.commands._flags import with_flags
 from gripkit.commands.completion import materials, object_list, objects, ports_under, trials
 from gripkit.commands.doctor import written
 from gripkit.errors import UsageError
@@ -38,8 +39,9 @@ def test_rules_set_the_latency_timer_and_name_each_device_by_serial() -> None:
 
 
 def test_the_system_rules_folder_needs_root_and_says_both_ways_out(tmp_path: Path) -> None:
-    with pytest.raises(UsageError, match=r"needs root: rerun with sudo .* --out FILE"):
+    with pytest.raises(UsageError, match=r"needs root: rerun with sudo or write the rules elsewhere$") as refused:
         write_rules("x\n", Path("/etc/udev/rules.d/99-gripkit.rules"), force=False, euid=1000)
+    assert with_flags(refused.value).endswith("or write the rules elsewhere (--out FILE)"), "the CLI adds the flag"
     target = tmp_path / "99-gripkit.rules"
     write_rules("rules\n", target, force=False, euid=1000)
     assert target.read_text() == "rules\n"
@@ -52,6 +54,9 @@ def test_the_system_rules_folder_needs_root_and_says_both_ways_out(tmp_path: Pat
 def test_setup_udev_prints_or_writes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "setup", "udev", "--dry-run")
     assert code == 0 and LATENCY_RULE in out.splitlines()
+    assert out.startswith("# gripkit: udev rules for a bi-manual Robotiq 2F + GelSight Mini rig (written by "
+                          "`gripkit setup udev`)."), "the command names itself in the file it writes"
+    assert "(written by gripkit.host.udev)." in udev_rules([], []), "called from Python: the module wrote it"
     code, out, _ = run(capsys, "setup", "udev", "--out", tmp_path / "g.rules")
     assert code == 0 and LATENCY_RULE in (tmp_path / "g.rules").read_text() and "sudo cp" in out
     code, _, err = run(capsys, "setup", "udev", "--out", tmp_path / "missing" / "g.rules")

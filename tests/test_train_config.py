@@ -89,8 +89,20 @@ def test_a_bad_config_given_to_train_changes_nothing(tmp_path: Path, capsys: pyt
     config = tmp_path / "config.toml"
     config.write_text('datasets = ["/nowhere"]\nlearning_rate = 0.1\n')
     code, _, err = run(capsys, "train", "--config", str(config), "--out", str(tmp_path / "run"))
-    assert code == 2 and "unknown key learning_rate" in one_error_line(err)
+    assert code == 2 and f"config file (--config) {config}: unknown key learning_rate" in one_error_line(err)
     assert not (tmp_path / "run").exists()
+
+
+def test_a_resumed_runs_own_config_is_named_as_its_file_not_as_a_flag(tmp_path: Path,
+                                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    """Only a file given as --config is named by that flag; a resumed run's own config.toml was never one."""
+    pytest.importorskip("torch")
+    run_folder = tmp_path / "run"
+    run_folder.mkdir()
+    (run_folder / "config.toml").write_text("lrr = 0.001\n")
+    code, _, err = run(capsys, "train", "--resume", str(run_folder))
+    line = one_error_line(err)
+    assert code == 2 and f"config file {run_folder / 'config.toml'}: unknown key lrr" in line and "--config" not in line
 
 
 def _metrics(model: dict[str, float], target: dict[str, float], displacement: dict[str, float]) -> dict:

@@ -1,5 +1,7 @@
-"""What a user types for each setting or step a library error names: the one place the library's terms meet
-the command line's flags. `gripkit.cli` writes them into an error's line (`with_flags`)."""
+"""What a user types for each setting or step a library line names: the one place the library's terms meet
+the command line's flags. `gripkit.cli` writes them into an error's line (`with_flags`) and its log lines, the
+commands into the report lines they print (`add_flags`: doctor's checks, validation findings, notes), and
+doctor writes a fix that is a gripkit step as the command line to copy (`command_line`)."""
 
 from __future__ import annotations
 
@@ -60,6 +62,8 @@ FLAGS: dict[str, str] = {
     "limits lifted": "--no-limits",
     "the given serial port": "--port",
     "the given TCP address": "--tcp",
+    "config file": "--config",
+    "write the rules elsewhere": "--out FILE",
     "the two-agent weights file": "--weights",
     "the single weights file": "--single-weights",
     "objects given": "--objects",

@@ -124,7 +124,7 @@ def _write_rig(path: Path, gripper_ports: list[str], sensor_serials: list[str]) 
 
     try:
         with open(path, "x") as handle:
-            handle.write(draft_rig_file(gripper_ports, sensor_serials))
+            handle.write(draft_rig_file(gripper_ports, sensor_serials, drafted_by="`gripkit devices --write-rig`"))
     except FileExistsError:
         raise UsageError(f"{path} already exists; remove it or choose another --write-rig file") from None
     except OSError as exc:

@@ -25,7 +25,7 @@ def setup_udev(
     from gripkit.commands._outputs import check_output_file
     from gripkit.host.udev import RELOAD, RULES_FILE, check_rules_path, discovered, gripper_link, write_rules
 
-    text = discovered()
+    text = discovered(written_by="`gripkit setup udev`")
     if dry_run:
         typer.echo(text, nl=False)
         return

@@ -22,6 +22,8 @@ from gripkit.console import live_display
 from gripkit.train import settings
 
 INSTALL_HINT = "pip install 'gripkit[train]'"
+REPEAT_WITH = "gripkit train --config config.toml --out NEW_RUN (options given there override these)"
+"""How a run's saved config.toml says to repeat it."""
 log = logging.getLogger("gripkit.train")
 
 
@@ -55,13 +57,13 @@ def _train(
     from gripkit.interrupts import stop_signals_as_interrupt
     from gripkit.train.config_file import config_text
     from gripkit.train.metrics import summary_lines, verdict
-    from gripkit.train.run_folder import claim_new, claim_resume
+    from gripkit.train.run_folder import ABANDON_SETTINGS, claim_new, claim_resume
 
     config, datasets = _configuration(data, out, resume, config_file, force, given)
     resolve_device(config.device)  # `--device cuda` without one: refused before any folder is touched
     claim = claim_resume(resume) if resume is not None else claim_new(out, force=force)  # type: ignore[arg-type]
     work = claim.work
-    text = config_text(config, [str(d.resolve()) for d in datasets])
+    text = config_text(config, [str(d.resolve()) for d in datasets], repeat_with=REPEAT_WITH)
     # a new run's configuration is written first; a resumed run's is rewritten with its first new epoch
     run_log = _Log(work.log, append=resume is not None,
                    first=None if resume is None else lambda: _write_atomic(work.config, text))
@@ -79,13 +81,14 @@ def _train(
                      "validation": run.metrics, "verdict": judged.to_json()})
     except KeyboardInterrupt:
         where = claim.abandon() or "no epoch had finished"
-        raise Interrupted(f"training stopped by the user; no bundle written; {where}") from None
+        raise Interrupted(f"training stopped by the user; no bundle written; {where}",
+                          settings=ABANDON_SETTINGS) from None
     except GripkitError as exc:
         where = claim.abandon()
         if isinstance(exc, UsageError) and not claim.replacing:
             where = None  # refused input: nothing of the folder was touched, so nothing to say about it
         reworded = type(exc)(f"{exc}; {where}" if where else str(exc))
-        reworded.settings = exc.settings  # the flags the CLI adds to the line
+        reworded.settings = (*exc.settings, *ABANDON_SETTINGS)  # the flags the CLI adds to the line
         raise reworded from None
     except BaseException:
         claim.abandon()
@@ -152,7 +155,11 @@ def _configuration(
         datasets = list(stored) if not data else list(data)
         values = {**base, **given}
     else:
-        base, stored = read_config(config_file) if config_file is not None else ({}, [])
+        try:
+            base, stored = read_config(config_file) if config_file is not None else ({}, [])
+        except UsageError as exc:
+            exc.settings = ("config file",)  # given as --config (a resumed run's own file is not)
+            raise
         datasets = list(data) if data else stored
         values = {**base, **given}
     if not datasets:

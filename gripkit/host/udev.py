@@ -33,12 +33,13 @@ def sensor_link(serial: str) -> str:
     return f"/dev/gripkit-mini-{serial}"
 
 
-def udev_rules(adapters: Sequence[tuple[str, str]], sensors: Sequence[tuple[str, str]]) -> str:
+def udev_rules(adapters: Sequence[tuple[str, str]], sensors: Sequence[tuple[str, str]], *,
+               written_by: str = "gripkit.host.udev") -> str:
     """The rules file: the latency rule, then one link rule per adapter (path, USB serial) and per sensor
     (GelSight serial, by-id link path). A device whose name udev could not match safely is left out, with a
-    comment saying which."""
+    comment saying which. Its header names what wrote it, as the caller says (the command: its command line)."""
     lines = [
-        "# gripkit: udev rules for a bi-manual Robotiq 2F + GelSight Mini rig (written by `gripkit setup udev`).",
+        f"# gripkit: udev rules for a bi-manual Robotiq 2F + GelSight Mini rig (written by {written_by}).",
         f"# Load them: {RELOAD} (or replug the adapters and sensors).",
         "",
         "# FTDI adapters (Robotiq's is an FT-X, 0403:6015): latency timer 1 ms instead of 16 ms.",
@@ -52,7 +53,7 @@ def udev_rules(adapters: Sequence[tuple[str, str]], sensors: Sequence[tuple[str,
         else:
             lines.append(f"# skipped {path}: its USB serial {serial!r} cannot be matched safely")
     if not adapters:
-        lines.append("# (no FTDI adapter was plugged in: plug them in and run `gripkit setup udev` again)")
+        lines.append("# (no FTDI adapter was plugged in: plug them in and write the rules again)")
     lines += ["", "# GelSight Minis: a stable name per sensor's streaming node (video index 0, not the metadata node)."]
     for serial, link in sensors:
         id_serial = Path(link).name.removeprefix("usb-").removesuffix("-video-index0")
@@ -62,18 +63,19 @@ def udev_rules(adapters: Sequence[tuple[str, str]], sensors: Sequence[tuple[str,
         else:
             lines.append(f"# skipped sensor {serial}: its by-id name {Path(link).name!r} cannot be matched safely")
     if not sensors:
-        lines.append("# (no GelSight Mini was plugged in: plug them in and run `gripkit setup udev` again)")
+        lines.append("# (no GelSight Mini was plugged in: plug them in and write the rules again)")
     return "\n".join(lines) + "\n"
 
 
-def discovered(sysfs_root: Path = Path("/sys"), dev_root: Path = Path("/dev")) -> str:
-    """The rules for what is plugged in now; the roots are parameters so tests can use a fake tree."""
+def discovered(sysfs_root: Path = Path("/sys"), dev_root: Path = Path("/dev"), *,
+               written_by: str = "gripkit.host.udev") -> str:
+    """The rules for what is plugged in now (`udev_rules`); the roots are parameters so tests can use a fake tree."""
     from gripkit.drivers.gelsight.sensor import find_sensors
     from gripkit.drivers.serial_ports import list_serial_ports
 
     adapters = [(p.path, p.serial_number or "") for p in list_serial_ports(sysfs_root) if p.is_ftdi]
     sensors = find_sensors(dev_root / "v4l" / "by-id", sysfs_dir=sysfs_root / "class" / "video4linux")
-    return udev_rules(adapters, [(s.serial, str(s.path)) for s in sensors])
+    return udev_rules(adapters, [(s.serial, str(s.path)) for s in sensors], written_by=written_by)
 
 
 def check_rules_path(path: Path, *, euid: int | None = None) -> None:
@@ -82,14 +84,15 @@ def check_rules_path(path: Path, *, euid: int | None = None) -> None:
     euid = os.geteuid() if euid is None else euid
     needs_root = path.resolve().is_relative_to("/etc")
     if needs_root and euid != 0:
-        raise UsageError(f"writing {path} needs root: rerun with sudo (`sudo gripkit setup udev`) "
-                         "or write the rules elsewhere with --out FILE")
+        raise UsageError(f"writing {path} needs root: rerun with sudo or write the rules elsewhere",
+                         settings=("write the rules elsewhere",))
 
 
 def write_rules(text: str, path: Path, *, force: bool, euid: int | None = None) -> None:
-    """Write the rules file atomically, replacing one there only with `force` (the command checks its --out
-    first, in its own words)."""
+    """Write the rules file atomically, replacing one there only with `force` (the command checks its output
+    file first, in its own words)."""
     check_rules_path(path, euid=euid)
     if path.parent.is_dir() and not os.access(path.parent, os.W_OK):  # no temporary file could be made beside it
-        raise UsageError(f"cannot write {path}: permission denied; rerun with sudo or choose another --out FILE")
+        raise UsageError(f"cannot write {path}: permission denied; rerun with sudo or write the rules elsewhere",
+                         settings=("write the rules elsewhere",))
     write_text(path, text, overwrite=force, error=UsageError)

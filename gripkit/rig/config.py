@@ -281,12 +281,14 @@ def parse_host_port(text: object, where: str) -> tuple[str, int]:
     raise ConfigError(f"{where} must be 'HOST:PORT', got {text!r}")
 
 
-def draft_rig_file(gripper_ports: list[str], sensor_serials: list[str]) -> str:
-    """A rig file to edit, filled with the first two gripper ports and sensors found (placeholders otherwise)."""
+def draft_rig_file(gripper_ports: list[str], sensor_serials: list[str], *,
+                   drafted_by: str = "gripkit.rig.config") -> str:
+    """A rig file to edit, filled with the first two gripper ports and sensors found (placeholders otherwise);
+    its header names what drafted it, as the caller says (the command: its command line)."""
     ports = [gripper_ports[i] if i < len(gripper_ports) else f"/dev/SET-ME-agent{i + 1}-port" for i in (0, 1)]
     serials = [sensor_serials[i] if i < len(sensor_serials) else f"XXXX-XXX{i + 1}" for i in (0, 1)]
     lines = [
-        "# gripkit rig file, drafted by `gripkit devices --write-rig`. Check every value before use:",
+        f"# gripkit rig file, drafted by {drafted_by}. Check every value before use:",
         "# agent order is fixed by training; agent 1 must be the same physical gripper and sensor every run.",
         "",
         "[rig]",

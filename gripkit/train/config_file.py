@@ -21,15 +21,14 @@ from gripkit.train.settings import TrainConfig, declared
 DATASETS_KEY = "datasets"
 MAX_BYTES = 64 * 1024
 """A configuration is a few dozen lines: a larger file (or /dev/zero) is not one."""
-HEADER = (
-    "# gripkit train: the configuration this run was trained with.\n"
-    "# Repeat it with: gripkit train --config config.toml --out NEW_RUN (options given there override these)\n"
-)
+HEADER = "# gripkit train: the configuration this run was trained with.\n"
 
 
-def config_text(config: TrainConfig, datasets: list[str]) -> str:
-    """The TOML text of `config` and its datasets (absolute paths, so the file works from any folder)."""
-    lines = [HEADER, f"{DATASETS_KEY} = [{', '.join(_toml(d) for d in datasets)}]"]
+def config_text(config: TrainConfig, datasets: list[str], *, repeat_with: str = "") -> str:
+    """The TOML text of `config` and its datasets (absolute paths, so the file works from any folder); its
+    header says how to repeat the run if the caller says (the command: its command line)."""
+    header = HEADER + (f"# Repeat it with: {repeat_with}\n" if repeat_with else "")
+    lines = [header, f"{DATASETS_KEY} = [{', '.join(_toml(d) for d in datasets)}]"]
     for spec in declared():
         value = getattr(config, spec.name)
         if value is not None:
@@ -47,7 +46,7 @@ def _toml(value: Any) -> str:
 
 def read_config(path: Path) -> tuple[dict[str, Any], list[Path]]:
     """The settings a config file gives (only the keys it has) and its datasets; `UsageError` naming the key."""
-    where = f"--config {path}"
+    where = f"config file {path}"
     text = _read_text(path, where)
     try:
         data = tomllib.loads(text)

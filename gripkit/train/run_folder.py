@@ -102,6 +102,10 @@ class _Lock:
             self._fd = None
 
 
+ABANDON_SETTINGS = ("resuming",)
+"""What `RunClaim.abandon`'s note names, for the command that adds it to its line."""
+
+
 class RunClaim:
     """The folder a run writes in, held for the run: `finish()` once the bundle is written (with --force,
     the swap into place), `abandon()` on any stop or failure."""
@@ -149,7 +153,7 @@ class RunClaim:
             shutil.rmtree(self.work.path, ignore_errors=True)
             return f"the run in {self.target.path} is untouched (the new run that was to replace it is removed)"
         if _has_checkpoint(self.work):
-            return f"its checkpoint in {self.work.checkpoints} is kept: continue with --resume {self.work.path}"
+            return f"its checkpoint in {self.work.checkpoints} is kept; continue it by resuming {self.work.path}"
         if self._created:
             shutil.rmtree(self.work.path, ignore_errors=True)
         elif self._new:  # an empty folder given as --out: back to empty

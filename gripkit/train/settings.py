@@ -106,7 +106,7 @@ class TrainConfig:
     dt: float = setting(float(PAPER_CONSTANTS["dt"]), "MPC period: the control rate it will run at (paper: 10 Hz).",
                         low=1e-4, high=10.0, unit="s")
     target_rule: str = setting(
-        TargetRule.MARGIN.value, "margin: every frame's target is the slippage opening less --target-margin-counts "
+        TargetRule.MARGIN.value, "margin: every frame's target is the slippage opening less the target margin in "
         "gripper counts (inside the holding region); paper: the slippage opening itself, as the paper labels.",
         choices=tuple(r.value for r in TargetRule))
     target_margin_counts: float = setting(
