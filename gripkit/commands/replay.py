@@ -102,6 +102,7 @@ def _demo_predictions(recorded: Trial) -> TrialPredictions | None:
     """A trial recorded on the simulated rig is run through the shipped demo weights when none are given (a
     trial from a real rig is not: they were trained on simulated frames). They are an extra here, so a trial
     they cannot run over is still summarised, with a warning."""
+    from gripkit.commands._flags import with_flags
     from gripkit.control.bundle.shipped import announce_demo, demo_weights_path
     from gripkit.control.defaults import ControllerKind
     from gripkit.errors import GripkitError
@@ -112,7 +113,7 @@ def _demo_predictions(recorded: Trial) -> TrialPredictions | None:
     try:
         return predict_over_trial(recorded, path)
     except GripkitError as exc:
-        log.warning(f"the demo weights did not run over {recorded.name}: {exc}")
+        log.warning(f"the demo weights did not run over {recorded.name}: {with_flags(exc)}")
         return None
 
 
