@@ -305,9 +305,10 @@ def test_the_rig_files_link_settings_are_the_light_specs_the_options_use() -> No
     assert transport.SerialAddress("/dev/ttyUSB0").baud == bus.BAUD.default
 
 
-def test_evaluate_settings_are_checked_and_name_their_flags() -> None:
+def test_evaluate_settings_are_checked_and_name_their_fields() -> None:
     """`Settings` takes its defaults from the specs its options are built from, and a refused value names the
-    option (a library caller, like benches/bench_table3.py, is checked as the command line is)."""
+    setting (a library caller, like benches/bench_table3.py, is checked as the command line is; the command checks
+    its own flags first, test_evaluate.py)."""
     from gripkit.evaluate.defaults import JOBS, RUNS, SEED
     from gripkit.evaluate.plan import Settings
     from gripkit.sim.latency import FRAME_LATENCY_MS
@@ -315,9 +316,10 @@ def test_evaluate_settings_are_checked_and_name_their_flags() -> None:
     settings = Settings(objects=("banana",), controllers=(), parts=frozenset(), weights={})
     assert (settings.runs, settings.seed, settings.jobs, settings.frame_latency_ms) == (
         RUNS.default, SEED.default, JOBS.default, FRAME_LATENCY_MS.default)
-    for change, words in (({"runs": 0}, "--runs must be a whole number in 1..1000, got 0"),
-                          ({"hold_s": 0.0}, "--hold must be a number > 0 and <= 86400 s, got 0.0"),
-                          ({"frame_latency_ms": 401.0}, "--frame-latency-ms must be a number in 0..400 ms, got 401.0")):
+    for change, words in (({"runs": 0}, "evaluation setting runs must be a whole number in 1..1000, got 0"),
+                          ({"hold_s": 0.0}, "evaluation setting hold_s must be a number > 0 and <= 86400 s, got 0.0"),
+                          ({"frame_latency_ms": 401.0},
+                           "evaluation setting frame_latency_ms must be a number in 0..400 ms, got 401.0")):
         with pytest.raises(UsageError) as caught:
             Settings(objects=("banana",), controllers=(), parts=frozenset(), weights={}, **change)
         assert str(caught.value) == words

@@ -48,16 +48,19 @@ class Check:
 
     def line(self, detail: str | None = None, fix: str | None = None) -> str:
         """The report's line; the CLI passes the detail and fix it has written its flags and commands into."""
-        detail = self.detail if detail is None else detail
-        fix = (self.fix.words() if isinstance(self.fix, Step) else self.fix) if fix is None else fix
+        detail, fix = self._written(detail, fix)
         if self.ok:
             return f"ok       {self.name}: {detail}"
         return f"problem  {self.name}: {detail}" + (f"; fix: {fix}" if fix else "")
 
     def to_json(self, detail: str | None = None, fix: str | None = None) -> dict[str, object]:
-        detail = self.detail if detail is None else detail
-        fix = (self.fix.words() if isinstance(self.fix, Step) else self.fix) if fix is None else fix
+        detail, fix = self._written(detail, fix)
         return {"check": self.name, "ok": self.ok, "detail": detail, "fix": fix or None}
+
+    def _written(self, detail: str | None, fix: str | None) -> tuple[str, str]:
+        """The detail and fix as given, else in the library's words."""
+        words = self.fix.words() if isinstance(self.fix, Step) else self.fix
+        return self.detail if detail is None else detail, words if fix is None else fix
 
 
 def _session_groups() -> frozenset[str]:
