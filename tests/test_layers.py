@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ast
 import re
+from functools import cache
 from pathlib import Path
 
 import pytest
@@ -113,38 +114,58 @@ def test_the_dataset_imports_nothing_that_reads_or_writes_it() -> None:
     assert not found, sorted(found)
 
 
-FLAG_OR_COMMAND = re.compile(r"(?<![\w-])--[a-z]|`gripkit ")
-"""A `--flag`, or a `gripkit COMMAND` in backquotes: the command line's words."""
+LONG_OPTION = re.compile(r"(?<![\w-])--[a-z][a-z0-9-]*")
+COMMAND = "`gripkit "
 
-UNCONVERTED = {
+
+@cache
+def _gripkit_flags() -> frozenset[str]:
+    """Every long option the gripkit command line declares (both of a --x/--no-x pair), read from the CLI."""
+    import typer.main
+
+    from gripkit.cli import app
+
+    flags: set[str] = set()
+    commands = [typer.main.get_command(app)]
+    while commands:
+        command = commands.pop()
+        for param in command.params:
+            flags.update(o for o in (*getattr(param, "opts", ()), *getattr(param, "secondary_opts", ()))
+                         if o.startswith("--"))
+        commands.extend(getattr(command, "commands", {}).values())
+    return frozenset(flags)
+
+
+def names_the_command_line(text: str) -> bool:
+    """Whether a text speaks the gripkit command line's words: one of its own `--flag`s, or a `gripkit COMMAND` in
+    backquotes. Another program's flags (udevadm's --reload-rules) are not gripkit's, and what builds the options
+    from the specs (params.option's "--x/--no-x" declarations) names no flag of its own."""
+    return COMMAND in text or any(option in _gripkit_flags() for option in LONG_OPTION.findall(text))
+
+
+@pytest.mark.parametrize(("text", "counted"), [
+    ("its checkpoint is kept: continue with --resume DIR", True),
+    ("--no-limits: nothing limits its fingers", True),
+    ("choose another --out FILE", True),
+    ("--target-margin-counts", True),
+    ("a port from `gripkit devices`", True),
+    ("sudo udevadm control --reload-rules && sudo udevadm trigger", False),
+    ("/--no-", False),
+    ("---|", False),
+    ("continue it by resuming", False),
+    ("--resumed", False),
+])
+def test_the_command_lines_words_are_gripkits_own_flags_and_commands(text: str, counted: bool) -> None:
+    assert len(_gripkit_flags()) > 50 and {"--resume", "--no-limits", "--out", "--sim"} <= _gripkit_flags()
+    assert names_the_command_line(text) is counted
+
+
+UNCONVERTED: dict[str, int] = {
     # Each entry: a library module and how many of its string literals still name a flag or command, with why.
     # It may only shrink: convert a message (name the setting, pass `settings=`, map it in commands/_flags.py)
     # and lower its count; a count above what the module has left fails too, so the list never goes stale.
-    "control/defaults.py": 1,  # "--controller": the default label of `ControllerKind.parse`, which commands call
-    "dataset/reader.py": 1,  # `dataset info`'s labels note names `gripkit train --target-rule paper`: a note the
-    # command prints as text, not an error, so nothing adds the command to it yet
-    "dataset/validate/__init__.py": 2,  # validation notes say what --resume does to a killed collection's leftovers;
-    "dataset/validate/sub_trial.py": 3,  # they are report lines (printed by `dataset validate`, quoted by pack and
-    "dataset/validate/trial.py": 1,  # export as "first: ..."), which carry no settings yet
-    "dataset/validate/contact.py": 1,  # a log warning during collection: log records carry no settings
-    "drivers/base.py": 2,  # the drivers' activate/--reset/calibrate/`gripkit devices` hints also reach users
-    "drivers/robotiq/calibration.py": 2,  # through doctor's check lines and tick logs, which print the message
-    "drivers/robotiq/driver.py": 5,  # without the CLI's printer: converting them needs those paths to add the
-    "drivers/robotiq/transport.py": 2,  # flags too (not done in time)
-    "evaluate/plan.py": 4,  # evaluate's Settings check themselves on construction naming the command's flags
-    # (--weights, --single-weights; --hold and --grasp-timeout, whose names are not the settings'): the mapping
-    # belongs in commands/evaluate.py, the settings' errors carrying their names (not done in this pass)
-    "host/doctor.py": 9,  # doctor's fixes are whole command lines a user copies (`gripkit devices --write-rig ...`)
-    "host/udev.py": 6,  # the udev rules' comments and the sudo/udevadm command lines a user copies
-    "params.py": 1,  # the "/--no-" of a boolean's flag pair: the specs build the typer options (helper D's file)
-    "rig/assembly.py": 5,  # three log warnings (--no-limits, `gripkit gripper calibrate`): log records carry no
-    # settings; and the "--port"/"--tcp" labels handed to rig/config.py's path checks, whose errors name them
-    "rig/config.py": 1,  # the drafted rig file's header comment: file text a user reads, naming how it was made
-    "train/config_file.py": 2,  # the saved config's header (how to repeat the run: a command line) and the
-    # "--config PATH" label its reader's refusals name
-    "train/run_folder.py": 1,  # the stopped run's note "continue with --resume DIR": commands/train.py appends it
-    # to the error's line as text, so the flag is still written here
-    "train/settings.py": 1,  # a spec's help text, shown by `train --help`, names --target-margin-counts
+    # Empty: every library message names settings (a log line's too, `extra={"settings": ...}`), and a file's
+    # text names the command that made it only as that command says (`written_by`, `drafted_by`, `repeat_with`).
 }
 
 
@@ -160,7 +181,7 @@ def _flag_literals(path: Path) -> list[str]:
     skip = _docstrings(tree)
     return [f"{path.relative_to(PACKAGE).as_posix()}:{node.lineno}: {node.value!r}" for node in ast.walk(tree)
             if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in skip
-            and FLAG_OR_COMMAND.search(node.value)]
+            and names_the_command_line(node.value)]
 
 
 def test_library_messages_name_settings_not_flags() -> None:
@@ -193,11 +214,15 @@ def test_the_cli_adds_the_flag_of_each_setting_an_error_names() -> None:
 
 
 def _named_settings(path: Path) -> set[str]:
-    """The settings a module's errors name: `settings=(...)` and `..._SETTINGS = (...)`, as string constants."""
+    """The settings a module's errors and log lines name: `settings=(...)`, `..._SETTINGS = (...)` and a log
+    record's `extra={"settings": (...)}`, as string constants."""
     tuples = []
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.keyword) and node.arg in ("settings", "note_settings"):
             tuples.append(node.value)
+        elif isinstance(node, ast.Dict):
+            tuples += [value for key, value in zip(node.keys, node.values, strict=True)
+                       if isinstance(key, ast.Constant) and key.value == "settings"]
         elif isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id.endswith("_SETTINGS")
                                                   for t in node.targets):
             tuples.append(node.value)
@@ -215,16 +240,23 @@ def _text(node: ast.expr) -> str | None:
 
 
 def test_each_error_names_its_settings_word_for_word() -> None:
-    """The CLI adds a flag beside the setting's mention: an error naming a setting its message lacks gets none."""
+    """The CLI adds a flag beside the setting's mention: an error naming a setting its message lacks gets none.
+    An error's message (or a log line's) is its first argument; a report line (a doctor `Check`) names them in any
+    of its texts."""
     unmentioned = []
     for path in PACKAGE.rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if not isinstance(node, ast.Call) or not node.args:
                 continue
+            texts = [_text(arg) for arg in node.args]
+            text = "\n".join(t for t in texts if t is not None) if texts[0] is not None else None
             for keyword in node.keywords:
-                text = _text(node.args[0])
-                if keyword.arg == "settings" and isinstance(keyword.value, ast.Tuple) and text is not None:
-                    unmentioned += [f"{module_name(path)}:{node.lineno}: {item.value!r}" for item in keyword.value.elts
+                named = keyword.value if keyword.arg == "settings" else None
+                if keyword.arg == "extra" and isinstance(keyword.value, ast.Dict):  # a log record's
+                    named = next((value for key, value in zip(keyword.value.keys, keyword.value.values, strict=True)
+                                  if isinstance(key, ast.Constant) and key.value == "settings"), None)
+                if isinstance(named, ast.Tuple) and text is not None:
+                    unmentioned += [f"{module_name(path)}:{node.lineno}: {item.value!r}" for item in named.elts
                                     if isinstance(item, ast.Constant) and item.value not in text]
     assert not unmentioned, unmentioned
 

@@ -1,5 +1,7 @@
-"""What a user types for each setting or step a library error names: the one place the library's terms meet
-the command line's flags. `gripkit.cli` writes them into an error's line (`with_flags`)."""
+"""What a user types for each setting or step a library line names: the one place the library's terms meet
+the command line's flags. `gripkit.cli` writes them into an error's line (`with_flags`) and its log lines, the
+commands into the report lines they print (`add_flags`: doctor's checks, validation findings, notes), and
+doctor writes a fix that is a gripkit step as the command line to copy (`command_line`)."""
 
 from __future__ import annotations
 
@@ -47,17 +49,50 @@ FLAGS: dict[str, str] = {
     "the LeRobot format": "--format lerobot",
     "the robomimic format": "--format robomimic",
     "a tick log": "`gripkit run-controller --log FILE`",
+    "activate it": "`gripkit gripper activate`",
+    "activating it with a reset": "`gripkit gripper activate --reset`",
+    "calibrate it again": "`gripkit gripper calibrate`",
+    "calibrate it again with empty jaws": "`gripkit gripper calibrate`",
+    "calibrate the gripper": "`gripkit gripper calibrate`",
+    "list the devices": "`gripkit devices`",
+    "write the udev rules": "`gripkit setup udev`",
+    "the rig draft's file": "--write-rig FILE",
+    "calibrate it with empty jaws": "`gripkit gripper calibrate`",
+    "lifting the limits": "--no-limits",
+    "limits lifted": "--no-limits",
+    "the given serial port": "--port",
+    "the given TCP address": "--tcp",
+    "config file": "--config",
+    "write the rules elsewhere": "--out FILE",
+    "the two-agent weights file": "--weights",
+    "the single weights file": "--single-weights",
+    "objects given": "--objects",
+    "controllers given": "--controllers",
 }
 """Setting or step, word for word as a library message names it -> the flag or command that sets or runs it."""
 
 
 def with_flags(error: GripkitError) -> str:
     """The error's line with each named setting's flag beside its first mention: "... (--flag) ..."."""
-    line = str(error)
-    for setting in error.settings:
+    return add_flags(str(error), error.settings)
+
+
+def add_flags(line: str, settings: tuple[str, ...]) -> str:
+    """Any library line (an error's, a doctor check's, a validation report's) with each setting it names
+    followed by its flag at its first mention; a setting with no flag, or not in the line, adds nothing."""
+    for setting in settings:
         flag = FLAGS.get(setting)
         at = line.find(setting)
         if flag is not None and at >= 0:
             end = at + len(setting)
             line = f"{line[:end]} ({flag}){line[end:]}"
     return line
+
+
+def command_line(step: str, given: tuple[tuple[str, str], ...] = ()) -> str:
+    """A step the library names (a key of `FLAGS` whose value is a `gripkit ...` command) given settings with
+    their values, as the command line a user copies: ("calibrate the gripper", (("a serial port", "/dev/x"),))
+    -> "gripkit gripper calibrate --port /dev/x". Each setting's flag is the first word of its `FLAGS` value."""
+    words = [FLAGS[step].strip("`")]
+    words += [f"{FLAGS[setting].split()[0]} {value}" for setting, value in given]
+    return " ".join(words)
