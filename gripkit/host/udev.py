@@ -45,27 +45,37 @@ def udev_rules(adapters: Sequence[tuple[str, str]], sensors: Sequence[tuple[str,
         "# FTDI adapters (Robotiq's is an FT-X, 0403:6015): latency timer 1 ms instead of 16 ms.",
         LATENCY_RULE,
     ]
-    lines += ["", "# Grippers: a stable name per RS-485 adapter, by its USB serial."]
-    for path, serial in adapters:
-        if SAFE_NAME.fullmatch(serial or ""):
-            lines.append(f'SUBSYSTEM=="tty", ATTRS{{idVendor}}=="0403", ATTRS{{serial}}=="{serial}", '
-                         f'SYMLINK+="{gripper_link(serial).removeprefix("/dev/")}"')
-        else:
-            lines.append(f"# skipped {path}: its USB serial {serial!r} cannot be matched safely")
-    if not adapters:
-        lines.append("# (no FTDI adapter was plugged in: plug them in and write the rules again)")
-    lines += ["", "# GelSight Minis: a stable name per sensor's streaming node (video index 0, not the metadata node)."]
-    for serial, link in sensors:
-        id_serial = Path(link).name.removeprefix("usb-").removesuffix("-video-index0")
-        if SAFE_NAME.fullmatch(serial) and SAFE_NAME.fullmatch(id_serial):
-            lines.append(f'SUBSYSTEM=="video4linux", ENV{{ID_SERIAL}}=="{id_serial}", ATTR{{index}}=="0", '
-                         f'SYMLINK+="{sensor_link(serial).removeprefix("/dev/")}"')
-        else:
-            lines.append(f"# skipped sensor {serial}: its by-id name {Path(link).name!r} cannot be matched safely")
-    if not sensors:
-        lines.append("# (no GelSight Mini was plugged in: plug them in and write the rules again)")
+    lines += _section("# Grippers: a stable name per RS-485 adapter, by its USB serial.",
+                      [_adapter_rule(path, serial) for path, serial in adapters],
+                      "# (no FTDI adapter was plugged in: plug them in and write the rules again)")
+    lines += _section("# GelSight Minis: a stable name per sensor's streaming node (video index 0, not the metadata "
+                      "node).",
+                      [_sensor_rule(serial, link) for serial, link in sensors],
+                      "# (no GelSight Mini was plugged in: plug them in and write the rules again)")
     return "\n".join(lines) + "\n"
 
+
+
+def _section(title: str, rules: list[str], if_none: str) -> list[str]:
+    """A blank line, the section's comment, then its rules (or the note that nothing of its kind was plugged in)."""
+    return ["", title, *(rules or [if_none])]
+
+
+def _adapter_rule(path: str, serial: str) -> str:
+    """The link rule of one RS-485 adapter, or the comment saying why it is left out."""
+    if SAFE_NAME.fullmatch(serial or ""):
+        return (f'SUBSYSTEM=="tty", ATTRS{{idVendor}}=="0403", ATTRS{{serial}}=="{serial}", '
+                f'SYMLINK+="{gripper_link(serial).removeprefix("/dev/")}"')
+    return f"# skipped {path}: its USB serial {serial!r} cannot be matched safely"
+
+
+def _sensor_rule(serial: str, link: str) -> str:
+    """The link rule of one GelSight Mini's streaming node, or the comment saying why it is left out."""
+    id_serial = Path(link).name.removeprefix("usb-").removesuffix("-video-index0")
+    if SAFE_NAME.fullmatch(serial) and SAFE_NAME.fullmatch(id_serial):
+        return (f'SUBSYSTEM=="video4linux", ENV{{ID_SERIAL}}=="{id_serial}", ATTR{{index}}=="0", '
+                f'SYMLINK+="{sensor_link(serial).removeprefix("/dev/")}"')
+    return f"# skipped sensor {serial}: its by-id name {Path(link).name!r} cannot be matched safely"
 
 def discovered(sysfs_root: Path = Path("/sys"), dev_root: Path = Path("/dev"), *,
                written_by: str = "gripkit.host.udev") -> str:

@@ -18,7 +18,7 @@ import contextlib
 import fcntl
 import os
 import shutil
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 from enum import Enum
 from pathlib import Path
 
@@ -46,29 +46,19 @@ class RunState(Enum):
     """A folder holding files a run does not write: never replaced."""
 
 
+def _member(name: str) -> property:
+    """A run folder's file or folder `name`, as a path."""
+    return property(lambda folder: folder.path / name, doc=f"The run's {name}.")
+
+
 @dataclass(frozen=True)
 class RunFolder:
     path: Path
-
-    @property
-    def weights(self) -> Path:
-        return self.path / WEIGHTS
-
-    @property
-    def config(self) -> Path:
-        return self.path / CONFIG
-
-    @property
-    def log(self) -> Path:
-        return self.path / LOG
-
-    @property
-    def plot(self) -> Path:
-        return self.path / PLOT
-
-    @property
-    def checkpoints(self) -> Path:
-        return self.path / CHECKPOINTS
+    weights = _member(WEIGHTS)
+    config = _member(CONFIG)
+    log = _member(LOG)
+    plot = _member(PLOT)
+    checkpoints = _member(CHECKPOINTS)
 
     def state(self) -> RunState:
         if not self.path.is_dir():
@@ -107,18 +97,19 @@ ABANDON_SETTINGS = ("resuming",)
 """What `RunClaim.abandon`'s note names, for the command that adds it to its line."""
 
 
+@dataclass
 class RunClaim:
     """The folder a run writes in, held for the run: `finish()` once the bundle is written (with --force,
     the swap into place), `abandon()` on any stop or failure."""
 
-    def __init__(
-        self, target: RunFolder, work: RunFolder, locks: list[_Lock], *, created: bool, new: bool = True
-    ) -> None:
-        self.target = target
-        self.work = work
-        self._locks = locks
-        self._created = created
-        self._new = new
+    target: RunFolder
+    work: RunFolder
+    locks: list[_Lock]
+    _: KW_ONLY
+    created: bool
+    """The run made the folder (a new one goes again if it stops before its first epoch)."""
+    new: bool = True
+    """A new run, not one resumed."""
 
     @property
     def replacing(self) -> bool:
@@ -148,9 +139,9 @@ class RunClaim:
             return f"the run in {self.target.path} is untouched (the new run that was to replace it is removed)"
         if _has_checkpoint(self.work):
             return f"its checkpoint in {self.work.checkpoints} is kept; continue it by resuming {self.work.path}"
-        if self._created:
+        if self.created:
             shutil.rmtree(self.work.path, ignore_errors=True)
-        elif self._new:  # an empty folder given as --out: back to empty
+        elif self.new:  # an empty folder given as --out: back to empty
             for name in (CONFIG, LOG, PLOT, LOCK):
                 with contextlib.suppress(OSError):
                     (self.work.path / name).unlink()
@@ -159,9 +150,9 @@ class RunClaim:
         return None
 
     def _release(self) -> None:
-        for lock in self._locks:
+        for lock in self.locks:
             lock.release()
-        self._locks.clear()
+        self.locks.clear()
 
 
 def _has_checkpoint(folder: RunFolder) -> bool:
