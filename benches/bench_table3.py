@@ -19,23 +19,23 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from gripkit.control.defaults import CONTROLLERS
 from gripkit.control.loop import DEFAULT_GRASP_TIMEOUT_S, DEFAULT_HOLD_S
-from gripkit.evaluate.defaults import DEFAULT_OBJECTS
+from gripkit.evaluate.defaults import DEFAULT_OBJECTS, RUNS, SEED, VARY
 from gripkit.evaluate.plan import Settings, make_specs
 from gripkit.evaluate.pool import run_all
-from gripkit.evaluate.runs import CONTROLLERS
 from gripkit.evaluate.table import Summary, markdown
 from gripkit.sim.variation import parse_vary
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=10, help="runs per object and controller (10)")
+    parser.add_argument("--runs", type=int, default=RUNS.default, help=f"{RUNS.help} ({RUNS.default})")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (2)")
     parser.add_argument("--hold", type=float, default=DEFAULT_HOLD_S, help="hold, s (15, the paper's)")
     parser.add_argument("--grasp-timeout", type=float, default=DEFAULT_GRASP_TIMEOUT_S)
-    parser.add_argument("--vary", default="all", help="all, none or a list of parts")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--vary", default=VARY.default, help=VARY.help)
+    parser.add_argument("--seed", type=int, default=SEED.default, help=SEED.help)
     args = parser.parse_args()
     settings = Settings(objects=DEFAULT_OBJECTS, controllers=CONTROLLERS, runs=args.runs, seed=args.seed,
                         parts=parse_vary(args.vary), hold_s=args.hold, grasp_timeout_s=args.grasp_timeout,

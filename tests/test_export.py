@@ -103,7 +103,7 @@ def test_split_by_trial_is_seeded_per_material_and_never_empty_or_total() -> Non
     assert len(split_by_trial(two, seed=0, val_fraction=0.01).val_trials) == 1  # at least one of two
     assert len(split_by_trial(two, seed=0, val_fraction=0.9).train_trials) == 1  # never all of them
     assert split_by_trial(material_of, seed=0, val_fraction=0.0).val_trials == ()  # 0 asks for no validation
-    held = split_by_trial(material_of, seed=0, val_material="foam")
+    held = split_by_trial(material_of, seed=0, val_fraction=0.2, val_material="foam")
     assert {material_of[t] for t in held.val_trials} == {"foam"} and "foam" not in {material_of[t] for t in
                                                                                      held.train_trials}
 
@@ -121,7 +121,7 @@ def test_split_by_trial_is_seeded_per_material_and_never_empty_or_total() -> Non
 )
 def test_split_by_trial_refuses_what_cannot_be_had(material_of: dict, kwargs: dict, message: str) -> None:
     with pytest.raises(UsageError, match=message):
-        split_by_trial(material_of, seed=0, **kwargs)
+        split_by_trial(material_of, seed=0, **{"val_fraction": 0.2, **kwargs})
 
 
 def test_the_export_validates_the_trials_training_would(root: Path, tmp_path: Path) -> None:
@@ -144,7 +144,7 @@ def test_nominal_fps_is_the_recorded_sensor_rate_else_the_minis(root: Path) -> N
 def test_export_refuses_a_dataset_with_problems_and_writes_nothing(root: Path, tmp_path: Path) -> None:
     next((root / "trial_004").glob("sub_3_*/2_*_f02.png")).write_bytes(b"not a png")
     with pytest.raises(DataError, match=r"1 validation problem\(s\), first: trial_004/sub_3_"):
-        export_robomimic(root, tmp_path / "rm.hdf5")
+        export_robomimic(root, tmp_path / "rm.hdf5", valid_fraction=0.2, seed=0)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "small.toml"]
 
 
@@ -291,7 +291,7 @@ def test_a_one_sensor_import_exports_one_image_and_one_value_per_agent(tree: Pat
     src = tree
     import_letac(src, tmp_path / "one")
     subs = _complete_sub_trials(tmp_path / "one")
-    written = export_robomimic(tmp_path / "one", tmp_path / "one.hdf5", valid_fraction=0.0)
+    written = export_robomimic(tmp_path / "one", tmp_path / "one.hdf5", valid_fraction=0.0, seed=0)
     assert written.episodes == len(subs) and written.frames == sum(len(s.frames) for _, s in subs)
     with h5py.File(tmp_path / "one.hdf5", "r") as h5:
         demo = h5["data/demo_0"]

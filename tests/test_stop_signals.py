@@ -134,6 +134,23 @@ def test_an_ignored_signal_stays_ignored() -> None:
         signal.signal(signal.SIGHUP, previous)
 
 
+def _wait_until_caught(process: subprocess.Popen[str], timeout_s: float = 60.0) -> None:
+    """Until gripkit's entry point has taken the stop signals (SIGTERM's and SIGHUP's bits in /proc/PID/status
+    SigCgt: Python itself catches only SIGINT), or the process has ended. Before that, a signal ends the
+    interpreter before any gripkit code has run, which no code of ours can help."""
+    taken = [s for s in (signal.SIGTERM, signal.SIGHUP) if signal.getsignal(s) is not signal.SIG_IGN]  # inherited
+    deadline = time.monotonic() + timeout_s
+    while process.poll() is None and time.monotonic() < deadline:
+        try:
+            status = Path(f"/proc/{process.pid}/status").read_text()
+        except OSError:
+            return
+        caught = next((line.split()[1] for line in status.splitlines() if line.startswith("SigCgt:")), "0")
+        if all(int(caught, 16) >> (signum - 1) & 1 for signum in taken):
+            return
+        time.sleep(0.002)
+
+
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT], ids=["TERM", "HUP", "INT"])
 @pytest.mark.parametrize("after_s", [0.1, 0.2, 0.3])
 def test_a_stop_signal_while_a_command_starts_is_one_line_and_130(tmp_path: Path, signum, after_s) -> None:
@@ -144,7 +161,9 @@ def test_a_stop_signal_while_a_command_starts_is_one_line_and_130(tmp_path: Path
         [*GRIPKIT, "sim", "snapshot", "--object", "wood_block", "--width", "30", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
-    time.sleep(after_s)
+    started = time.monotonic()
+    _wait_until_caught(process)  # a loaded machine may take longer than after_s just to start Python
+    time.sleep(max(0.0, after_s - (time.monotonic() - started)))
     process.send_signal(signum)
     stdout, stderr = process.communicate(timeout=60)
     if process.returncode == 0:

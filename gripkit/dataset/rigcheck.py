@@ -68,6 +68,7 @@ def mm_per_count(rig: Any, agents: int) -> tuple[float | None, ...]:
     counts), the 2F-85's nominal where the description lacks them (formats 1 and 2, hand-edited files); None for a
     gripper of an unknown model."""
     from gripkit.dataset.labels import NOMINAL_MM_PER_COUNT
+    from gripkit.drivers.robotiq.bus import DEFAULT_MODEL
     from gripkit.drivers.robotiq.codec import PROFILES
 
     listed = table_or_empty(rig).get("agents")
@@ -76,7 +77,7 @@ def mm_per_count(rig: Any, agents: int) -> tuple[float | None, ...]:
     for index in range(agents):
         gripper = table_or_empty(table_or_empty(listed[index] if index < len(listed) else None).get("gripper"))
         calibration = table_or_empty(gripper.get("calibration"))
-        profile = PROFILES.get(str(gripper.get("model", "2F-85")).upper())
+        profile = PROFILES.get(str(gripper.get("model", DEFAULT_MODEL)).upper())
         ends = (calibration.get("counts_open"), calibration.get("counts_closed"))
         if profile is None:
             counts.append(None)

@@ -36,10 +36,11 @@ class Split:
 
 
 def split_by_trial(
-    material_of: Mapping[str, str], *, seed: int, val_fraction: float = 0.2, val_material: str | None = None
+    material_of: Mapping[str, str], *, seed: int, val_fraction: float, val_material: str | None = None
 ) -> Split:
     """A seeded split of each material's trials (`material_of`: trial name → material): round(fraction × its
-    trials), at least one of two or more, never all; a fraction of 0 validates nothing. With `val_material`,
+    trials), at least one of two or more, never all; a fraction of 0 validates nothing (the fraction and seed are
+    the caller's settings: training's, or the export's). With `val_material`,
     that whole material validates and none of it trains.
 
     What cannot be had is refused, never clamped: a fraction outside 0..1, a validation asked for (fraction

@@ -34,7 +34,7 @@ ENV_NAME = "gripkit-slippage"
 
 
 def export_robomimic(
-    root: Path, out: Path, *, valid_fraction: float = 0.2, seed: int = 0, force: bool = False
+    root: Path, out: Path, *, valid_fraction: float, seed: int, force: bool = False
 ) -> Written:
     """Write the dataset at `root` as the robomimic file `out` (atomically, replacing what is there only with
     `force`); split train/valid by trial. `out` is claimed from the start: a second run writing it is refused."""

@@ -251,6 +251,7 @@ def name_gripper(
     (`GripperConfig.is_gripper`). A `model` or `serial` contradicting the matching entry is refused (counts
     would map to the wrong millimetres, limits included); an explicit `rig_file` that names no such gripper too.
     """
+    from gripkit.drivers.robotiq.bus import DEFAULT_MODEL
     from gripkit.drivers.robotiq.codec import model_profile, whole_envelope
     from gripkit.rig.config import check_device_path, parse_host_port
 
@@ -264,7 +265,7 @@ def name_gripper(
     except UsageError as exc:
         exc.settings = ("the given serial port",) if port is not None else ("the given TCP address",)
         raise
-    profile = model_profile(model or "2F-85")
+    profile = model_profile(model or DEFAULT_MODEL)
     named = GripperConfig(port=port, tcp=address, slave_id=slave_id, baud=baud, model=profile.model,
                           serial=serial or None, limits=whole_envelope(profile))
     path = rig_file_if_any(rig_file, cwd=cwd)

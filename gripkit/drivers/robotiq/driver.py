@@ -30,7 +30,7 @@ from typing import Any
 from gripkit.clock import Clock, RealClock
 from gripkit.closing import ClosedOnExit
 from gripkit.drivers.base import Gripper, GripperLimits, GripperStatus, ObjectState
-from gripkit.drivers.robotiq.bus import DEFAULT_BAUD, DEFAULT_FORCE_PCT
+from gripkit.drivers.robotiq.bus import DEFAULT_BAUD, DEFAULT_FORCE_PCT, DEFAULT_MODEL
 from gripkit.drivers.robotiq.calibration import CalibrationStore, calibration_key, default_calibration_path
 from gripkit.drivers.robotiq.codec import (
     GOBJ_AT_TARGET,
@@ -135,7 +135,7 @@ class RobotiqGripper(Gripper, ClosedOnExit):
         address: GripperAddress,
         *,
         slave_id: int = 9,
-        model: str = "2F-85",
+        model: str = DEFAULT_MODEL,
         name: str = "gripper",
         limits: GripperLimits | None = None,
         calibration: Calibration | None = None,
