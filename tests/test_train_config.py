@@ -204,3 +204,16 @@ def test_a_run_off_a_terminal_prints_its_progress(
     assert epochs and epochs[0].startswith("gripkit: note: epoch 1/3: train loss ")  # the first is always best
     assert all("elapsed" in line and "ETA" in line for line in epochs)
     assert sum(" epoch " in line for line in log_file.read_text().splitlines()) == 3  # every epoch in the file
+
+
+def test_the_trainer_names_a_bad_setting_and_the_command_its_flag(capsys: pytest.CaptureFixture[str]) -> None:
+    """The library speaks of settings (the trainer checks a config again, whoever made it); `gripkit train`
+    checks its options first and names the flag."""
+    from gripkit.cli import main
+
+    with pytest.raises(UsageError, match=r"^training setting lr must be a number in 1e-12\.\.10, got 0$"):
+        TrainConfig(lr=0).check()
+    with pytest.raises(SystemExit) as stopped:
+        main(["train", "nowhere", "--out", "nowhere-run", "--lr", "0"])
+    assert stopped.value.code == 2
+    assert "--lr must be a number in 1e-12..10, got 0" in capsys.readouterr().err

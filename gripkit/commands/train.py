@@ -140,7 +140,7 @@ def _configuration(
             raise UsageError(f"--resume {resume}: not a training run's folder (no {CONFIG})")
         base, stored = read_config(resume / CONFIG)
         candidate = settings.TrainConfig(**{**base, **given})
-        candidate.check()  # a bad value is named as such before it is compared
+        params.check_group(candidate)  # a bad value is named by its flag before it is compared
         theirs, mine = settings.TrainConfig(**base).identity(), candidate.identity()
         changed = next((name for name in theirs if theirs[name] != mine[name]), None)
         if changed is not None:
@@ -165,7 +165,7 @@ def _configuration(
     if not datasets:
         raise UsageError("no dataset given: name one or more dataset folders or .h5 packs (or a --config with some)")
     config = settings.TrainConfig(**values)
-    config.check()
+    params.check_group(config)  # each bad value named by its flag (the trainer checks again in the settings' words)
     return config, datasets
 
 

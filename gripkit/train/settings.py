@@ -141,8 +141,9 @@ class TrainConfig:
         return Augment(self.augment)
 
     def check(self) -> None:
-        """Every value in its range; `UsageError` naming the option otherwise."""
-        check_group(self)
+        """Every value in its range; `UsageError` naming the setting otherwise (`gripkit train` checks its flags
+        first)."""
+        check_group(self, lambda name: f"training setting {name}")
 
     def to_json(self) -> dict[str, Any]:
         out = asdict(self)
