@@ -59,10 +59,12 @@ def test_printable_line_keeps_text_and_escapes_the_rest() -> None:
 
 def test_help_loads_nothing_heavy() -> None:
     """`gripkit --help` stays light: a package face that loads its whole package (the dataset's did, through the
-    target rule's names the train options read) brings numpy and the writer into every `--help`."""
+    target rule's names the train options read) brings numpy and the writer into every `--help`; the protocol
+    module (collect's widths), the bounded reader (completion) and the atomic write (`--dpi`) are a command's."""
     code = (
         "import atexit, sys\n"
-        "heavy = ('numpy', 'onnxruntime', 'osqp', 'torch', 'h5py', 'cv2', 'gripkit.dataset.writer')\n"
+        "heavy = ('numpy', 'onnxruntime', 'osqp', 'torch', 'h5py', 'cv2', 'gripkit.dataset.writer',\n"
+        "         'gripkit.dataset.protocol', 'gripkit.files.safe_read', 'gripkit.files.atomic')\n"
         "atexit.register(lambda: print('loaded:', sorted(m for m in heavy if m in sys.modules)))\n"
         "from gripkit.cli import main\n"
         "main(['--help'])\n"

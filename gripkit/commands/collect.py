@@ -12,12 +12,13 @@ import typer
 from gripkit import params
 from gripkit.collect import settings
 from gripkit.commands.view import DISPLAY_CONNECT_HELP, DISPLAY_HELP, DISPLAY_SAVE_HELP
-from gripkit.dataset.protocol import MaterialPreset
+from gripkit.dataset.widths import INITIAL_WIDTH, SLIP_OPENING
 
 if TYPE_CHECKING:
     from gripkit.collect.session import CollectionRequest, Review
+    from gripkit.dataset.protocol import MaterialPreset
 
-PRESET_WIDTHS = {name: params.spec_of(MaterialPreset, name) for name in ("initial_width_mm", "slip_opening_mm")}
+PRESET_WIDTHS = {spec.name: spec for spec in (INITIAL_WIDTH, SLIP_OPENING)}
 """--initial-width and --slip-width override the material preset's widths: the preset's specs check them."""
 MEASURED = "Measured on this rig (overrides the preset): "
 

@@ -18,14 +18,14 @@ from typing import Any
 import typer
 
 from gripkit.errors import GripkitError
-from gripkit.files.safe_read import MIB, FileKind, read_toml
-
-_TOML = FileKind("a presets file", MIB, GripkitError)
 
 
 def _toml_keys(path: Path | Any, table: str | None = None) -> list[str]:
+    from gripkit.files.safe_read import MIB, FileKind, read_toml  # on Tab only: `--help` does not pay for it
+
     try:  # a file given on the command line by the bounded reader: a FIFO must not hang the shell's Tab
-        data = read_toml(path, _TOML) if isinstance(path, Path) else tomllib.loads(path.read_text(encoding="utf-8"))
+        kind = FileKind("a presets file", MIB, GripkitError)
+        data = read_toml(path, kind) if isinstance(path, Path) else tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError, GripkitError):
         return []
     if table is not None:

@@ -16,9 +16,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from gripkit.dataset.widths import INITIAL_WIDTH, MAX_WIDTH_MM, SLIP_OPENING, width
 from gripkit.errors import ConfigError, UsageError
 from gripkit.files.safe_read import MIB, FileKind, load_toml, read_text
-from gripkit.params import param, read_table
+from gripkit.params import field_of, param, read_table
 
 EMPTY_MATERIAL = "empty"
 """The material with nothing between the fingers: it runs the protocol's [empty] routine and never slips."""
@@ -27,8 +28,6 @@ _MATERIAL_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 
 MAX_SPEED_MM_S = 250.0
 """No Robotiq 2F is faster (a 2F-140: 250 mm/s); the rig's limits then apply."""
-MAX_WIDTH_MM = 300.0
-"""No 2F opens wider (a 2F-140: 140 mm); the rig's limits then apply."""
 
 
 def _speed(help: str) -> Any:  # noqa: A002
@@ -39,8 +38,8 @@ def _settle(help: str) -> Any:  # noqa: A002
     return param(help=help, unit="s", low=0, high=60)
 
 
-def _width(help: str, **rule: Any) -> Any:  # noqa: A002
-    return param(help=help, unit="mm", low=0, high=MAX_WIDTH_MM, low_open=True, **rule)
+def _width(help: str) -> Any:  # noqa: A002
+    return field_of(width("", help))
 
 
 @dataclass(frozen=True)
@@ -159,8 +158,8 @@ class MaterialPreset:
 
     name: str
     description: str = param(help="What the material is.")
-    initial_width_mm: float = _width("The initial contact width.")
-    slip_opening_mm: float = _width("The slippage opening.")
+    initial_width_mm: float = field_of(INITIAL_WIDTH)
+    slip_opening_mm: float = field_of(SLIP_OPENING)
     sim_object: str | None = param(None, "The catalog object the simulated rig grasps.", optional=True)
     provisional: bool = param(False, "Widths not yet measured on this rig.")
     grasp_check: bool = param(True, "Confirm contact before a trial records.")

@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from gripkit.errors import UsageError
-from gripkit.files.atomic import atomic_path
 from gripkit.params import Param
 
 if TYPE_CHECKING:
@@ -66,6 +65,8 @@ def save_figure(figure: Figure, path: Path, *, dpi: int = DEFAULT_DPI) -> Path:
     if not path.parent.is_dir():
         raise UsageError(f"cannot write plot {path}: folder {path.parent} does not exist")
     metadata = {"png": {"Software": None}, "pdf": {"CreationDate": None}, "svg": {"Date": None}}[fmt]
+    from gripkit.files.atomic import atomic_path  # when a figure is saved, not when `--help` builds `--dpi`
+
     with atomic_path(path, overwrite=True, error=UsageError) as temporary:
         figure.savefig(temporary, format=fmt, dpi=dpi, metadata=metadata)
     return path
