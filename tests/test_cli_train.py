@@ -427,6 +427,27 @@ def test_a_forced_run_killed_between_its_renames_gets_the_old_run_back(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
+def test_a_run_moved_aside_by_a_replacement_still_finishing_is_left_alone(
+    trained: Path, data: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """Between a finishing --force run's two renames its lock travels with the old run: another command meets it
+    held and is refused, rather than putting the old run back under the finishing one."""
+    import fcntl
+
+    out = tmp_path / "run"
+    shutil.copytree(trained, out)
+    aside = tmp_path / ".run.replaced"
+    os.replace(out, aside)
+    fd = os.open(aside / ".lock", os.O_RDWR | os.O_CREAT, 0o644)  # the finishing run's claim
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        code, _, err = run(capsys, "train", str(data["wood"]), "--out", str(out), *FAST)
+    finally:
+        os.close(fd)
+    assert code == 2 and "another gripkit train is running" in one_error_line(err)
+    assert aside.is_dir() and not out.exists()
+
+
 def test_two_runs_in_one_folder_are_refused(data: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "w"
     proc = _cli("train", str(data["wood"]), "--out", str(out), "--batch-size", "32", "--image-px", "48",

@@ -198,10 +198,14 @@ def test_staging_restores_an_old_export_a_killed_run_had_moved_aside(tmp_path: P
     aside = tmp_path / ".export.replaced"  # killed between its two renames: the old export sits aside
     aside.mkdir()
     (aside / "old.txt").write_text("weeks of work")
-    with pytest.raises(RuntimeError, match="stop"), staged(out) as tmp:
-        tmp.mkdir()
-        raise RuntimeError("stop")
+    with pytest.raises(DataError, match="already exists .an earlier export's, put back.; choose to replace it"), \
+            staged(out) as tmp:
+        tmp.mkdir()  # never reached: without force the export is refused before it writes
     assert (out / "old.txt").read_text() == "weeks of work" and not aside.exists()
+    with staged(out, force=True) as tmp:  # replacing it is asked for: the new export takes its place
+        tmp.mkdir()
+        (tmp / "new.txt").write_text("new")
+    assert (out / "new.txt").read_text() == "new" and sorted(p.name for p in tmp_path.iterdir()) == ["export"]
 
 
 def test_output_folder_rules(tmp_path: Path) -> None:

@@ -210,6 +210,15 @@ def test_the_cli_adds_the_flag_of_each_setting_an_error_names() -> None:
     assert with_flags(error) == ("out: already a dataset; continue it by resuming (--resume) or choose another "
                                  "output folder (--out)")
     assert with_flags(UsageError("a setting no flag sets", settings=("no such setting",))) == "a setting no flag sets"
+    from gripkit.commands._flags import add_flags, command_line
+
+    assert add_flags("start over without resuming, or keep it by resuming", ("resuming", "without resuming")) == (
+        "start over without resuming (no --resume), or keep it by resuming (--resume)")  # the longer one first
+    assert add_flags("resuming continues it; resuming again", ("resuming", "resuming")) == (
+        "resuming (--resume) continues it; resuming again")  # a setting named twice gets its flag once
+    assert add_flags("preresuming is no mention", ("resuming",)) == "preresuming is no mention"  # whole words
+    assert command_line("the device listing", (("the given serial port", "/dev/my port"),)) == (
+        "gripkit devices --port '/dev/my port'")
     assert all(flag.startswith(("--", "no --", "without --", "`gripkit ")) for flag in FLAGS.values())
 
 

@@ -105,9 +105,9 @@ def test_a_log_line_naming_a_setting_gets_its_flag_once(capsys, tmp_path: Path) 
                                                           extra={"settings": ("lifting the limits",)})
     finally:
         logging.getLogger("gripkit").removeHandler(keep)
+        main(["--version"])  # the next tests' handlers: no log file, whatever the asserts below say
     assert [r.getMessage() for r in records] == ["lifting the limits is not needed: rig.toml names it"]
     assert capsys.readouterr().err == "gripkit: warning: lifting the limits (--no-limits) is not needed: rig.toml " \
         "names it\n"
     assert log_file.read_text().rstrip().endswith("WARNING gripkit.rig.assembly: lifting the limits (--no-limits) "
                                                   "is not needed: rig.toml names it")
-    main(["--version"])  # the next tests' handlers: no log file

@@ -134,7 +134,7 @@ def test_an_ignored_signal_stays_ignored() -> None:
         signal.signal(signal.SIGHUP, previous)
 
 
-def _wait_until_caught(process: subprocess.Popen[str], timeout_s: float = 60.0) -> None:
+def _wait_until_caught(process: subprocess.Popen[str], timeout_s: float = 10.0) -> None:
     """Until gripkit's entry point has taken the stop signals (SIGTERM's and SIGHUP's bits in /proc/PID/status
     SigCgt: Python itself catches only SIGINT), or the process has ended. Before that, a signal ends the
     interpreter before any gripkit code has run, which no code of ours can help."""

@@ -42,6 +42,16 @@ def test_a_swap_killed_between_its_renames_is_undone_by_the_next_run(tmp_path: P
     assert restore_replaced(out) is False  # nothing aside: nothing to do
 
 
+def test_a_swap_never_deletes_an_old_folder_a_stopped_swap_left_aside(tmp_path: Path) -> None:
+    """Its caller did not put it back first (`restore_replaced`): refused, and both folders stay."""
+    out = tmp_path / "out"
+    folder(replaced_path(out), "weeks of work")
+    with pytest.raises(FileExistsError, match="waits aside"):
+        swap_into_place(folder(tmp_path / "new", "new"), out)
+    assert (replaced_path(out) / "data.txt").read_text() == "weeks of work"
+    assert (tmp_path / "new" / "data.txt").read_text() == "new" and not out.exists()
+
+
 def test_an_old_folder_aside_is_never_restored_over_a_new_one(tmp_path: Path) -> None:
     """The kill came after both renames: the new folder is in place and the aside one is only a leftover."""
     out = folder(tmp_path / "out", "new")

@@ -5,6 +5,8 @@ doctor writes a fix that is a gripkit step as the command line to copy (`command
 
 from __future__ import annotations
 
+import re
+
 from gripkit.errors import GripkitError
 
 FLAGS: dict[str, str] = {
@@ -79,13 +81,19 @@ def with_flags(error: GripkitError) -> str:
 
 def add_flags(line: str, settings: tuple[str, ...]) -> str:
     """Any library line (an error's, a doctor check's, a validation report's) with each setting it names
-    followed by its flag at its first mention; a setting with no flag, or not in the line, adds nothing."""
-    for setting in settings:
+    followed by its flag, once, at its first mention as whole words; a setting with no flag, or not in the line,
+    adds nothing. Longer settings claim their words first, so "without resuming" is not read as "resuming"."""
+    claimed: list[tuple[int, int, str]] = []
+    for setting in sorted(dict.fromkeys(settings), key=len, reverse=True):
         flag = FLAGS.get(setting)
-        at = line.find(setting)
-        if flag is not None and at >= 0:
-            end = at + len(setting)
-            line = f"{line[:end]} ({flag}){line[end:]}"
+        if flag is None:
+            continue
+        for found in re.finditer(rf"(?<![\w-]){re.escape(setting)}(?![\w-])", line):
+            if not any(start < found.end() and found.start() < end for start, end, _ in claimed):
+                claimed.append((found.start(), found.end(), flag))
+                break
+    for _, end, flag in sorted(claimed, reverse=True):
+        line = f"{line[:end]} ({flag}){line[end:]}"
     return line
 
 
@@ -93,6 +101,8 @@ def command_line(step: str, given: tuple[tuple[str, str], ...] = ()) -> str:
     """A step the library names (a key of `FLAGS` whose value is a `gripkit ...` command) given settings with
     their values, as the command line a user copies: ("calibrate the gripper", (("a serial port", "/dev/x"),))
     -> "gripkit gripper calibrate --port /dev/x". Each setting's flag is the first word of its `FLAGS` value."""
+    import shlex  # a doctor fix, not every command's start
+
     words = [FLAGS[step].strip("`")]
-    words += [f"{FLAGS[setting].split()[0]} {value}" for setting, value in given]
+    words += [f"{FLAGS[setting].split()[0]} {shlex.quote(value)}" for setting, value in given]
     return " ".join(words)

@@ -158,7 +158,7 @@ def _configuration(
         try:
             base, stored = read_config(config_file) if config_file is not None else ({}, [])
         except UsageError as exc:
-            exc.settings = ("config file",)  # given as --config (a resumed run's own file is not)
+            exc.settings = (*exc.settings, "config file")  # given as --config (a resumed run's own file is not)
             raise
         datasets = list(data) if data else stored
         values = {**base, **given}

@@ -48,9 +48,11 @@ def staged(out: Path, *, force: bool = False) -> Iterator[Path]:
 
 def _staged(out: Path, force: bool) -> Iterator[Path]:
     tmp = out.with_name(f".{out.name}.partial")
-    restore_replaced(out)  # an earlier run was killed between its two renames: its old export goes back
-    remove(tmp)  # what an earlier killed run left: ours by its name, and ours by the claim
     try:
+        if restore_replaced(out) and not force:  # a run killed between its renames: its old export is back
+            raise DataError(f"{out}: already exists (an earlier export's, put back); choose to replace it",
+                            settings=("replace it",))
+        remove(tmp)  # what an earlier killed run left: ours by its name, and ours by the claim
         yield tmp
         check_stop()
         if not tmp.exists():

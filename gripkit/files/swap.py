@@ -9,6 +9,7 @@ run before it looks at the place) puts it back. Stdlib only.
 
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 from pathlib import Path
@@ -37,8 +38,10 @@ def swap_into_place(new: Path, path: Path) -> None:
     """Give `new` the name `path`. Anything at `path` is moved aside first, comes back if the rename fails, and is
     deleted once `new` is in place; the rename is made durable. `OSError`s propagate: the caller words them."""
     aside = replaced_path(path)
-    remove(aside)  # a finished earlier swap's leftover (a stopped one's was restored before the place was read)
     replacing = _present(path)
+    if _present(aside) and not replacing:  # a stopped swap's old output, not put back: never deleted here
+        raise FileExistsError(errno.EEXIST, f"the output it replaced waits aside in {aside}; put it back first")
+    remove(aside)  # a finished earlier swap's leftover: the output it replaced, already replaced
     if replacing:
         os.replace(path, aside)
     try:

@@ -263,7 +263,7 @@ def name_gripper(
             check_device_path(port, "the given serial port")
         address = parse_host_port(tcp, "the given TCP address") if tcp is not None else None
     except UsageError as exc:
-        exc.settings = ("the given serial port",) if port is not None else ("the given TCP address",)
+        exc.settings = (*exc.settings, "the given serial port" if port is not None else "the given TCP address")
         raise
     profile = model_profile(model or DEFAULT_MODEL)
     named = GripperConfig(port=port, tcp=address, slave_id=slave_id, baud=baud, model=profile.model,

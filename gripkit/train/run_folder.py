@@ -24,7 +24,7 @@ from pathlib import Path
 
 from gripkit.errors import DataError, UsageError
 from gripkit.files.atomic import is_temporary
-from gripkit.files.swap import restore_replaced, swap_into_place
+from gripkit.files.swap import replaced_path, restore_replaced, swap_into_place
 
 WEIGHTS = "weights.npz"
 CONFIG = "config.toml"
@@ -159,9 +159,23 @@ def _has_checkpoint(folder: RunFolder) -> bool:
     return folder.checkpoints.is_dir() and any(p.suffix == ".pt" for p in folder.checkpoints.iterdir())
 
 
+def _restore_stopped_swap(out: Path) -> None:
+    """A --force run killed between its two renames: the run it replaced comes back. Not while the run that moved
+    it aside still holds it (its lock went with the folder): that one is finishing, not stopped."""
+    aside = replaced_path(out)
+    if not aside.is_dir() or out.exists() or out.is_symlink():
+        return
+    _Lock(aside, "the output folder").release()  # refused, in one line, while that run holds it
+    try:
+        restore_replaced(out)
+    except OSError as exc:
+        raise DataError(f"the output folder {out}: cannot put back the run a stopped replacement had moved aside "
+                        f"to {aside} ({exc.strerror or exc})", settings=("the output folder",)) from None
+
+
 def claim_new(out: Path, *, force: bool) -> RunClaim:
     """The folder a new run trains in: OUT itself, or with `force` over an existing run a staging folder."""
-    restore_replaced(out)  # a --force run killed between its two renames: the run it replaced comes back
+    _restore_stopped_swap(out)
     if out.suffix.lower() == ".npz":
         raise UsageError(
             f"the output folder {out} names a file: a run writes a folder (its bundle is "
@@ -212,7 +226,7 @@ def claim_new(out: Path, *, force: bool) -> RunClaim:
 def claim_resume(folder: Path) -> RunClaim:
     """The folder of the run to continue: it must be a run's, with its configuration."""
     run = RunFolder(folder)
-    restore_replaced(folder)
+    _restore_stopped_swap(folder)
     if not folder.is_dir():
         raise UsageError(f"the run to resume {folder}: no such run folder", settings=("the run to resume",))
     state = run.state()

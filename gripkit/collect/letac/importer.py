@@ -111,7 +111,12 @@ def import_letac(src: Path, out: Path, *, force: bool = False, progress: Progres
     src, out = Path(src), Path(out)
     check_import_destination(src, out, force=force)  # before the claim: a missing folder is named as such
     with OutputLock(out):  # a second import into the same --out is refused before it touches anything
-        if restore_replaced(out):  # a forced import killed between its renames: the old dataset is back
+        try:
+            restored = restore_replaced(out)  # a forced import killed between its renames: the old dataset is back
+        except OSError as exc:
+            raise DataError(f"{out}: cannot put back the dataset a stopped import had moved aside "
+                            f"({exc.strerror or exc})") from None
+        if restored:
             check_import_destination(src, out, force=force)
         return _import_claimed(src, out, force, progress, started)
 
