@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 from collections import defaultdict
@@ -214,7 +215,8 @@ def test_connect_streams_to_a_viewer_elsewhere(tmp_path: Path, capsys) -> None:
     port, received = free_port(), tmp_path / "received.rrd"
     quiet = {**os.environ, "RUST_LOG": "off"}
     viewer = subprocess.Popen([viewer_program(), "--port", str(port), "--save", str(received)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=quiet)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=quiet,
+                              start_new_session=True)  # `rerun` runs the native viewer as its child: one group
     try:
         for _ in range(300):  # the viewer takes a few seconds to listen on a loaded machine
             try:
@@ -228,7 +230,7 @@ def test_connect_streams_to_a_viewer_elsewhere(tmp_path: Path, capsys) -> None:
         assert f"sent to {url}" in stdout
     finally:
         time.sleep(1)  # what was flushed is written by the viewer
-        viewer.terminate()
+        os.killpg(viewer.pid, signal.SIGTERM)  # the wrapper and the viewer it started, or the viewer outlives CI
         viewer.wait(10)
     rows = read_rrd(received)
     assert rows["/agent1/tactile"] and len(rows["/agent2/tactile"]) == len(rows["/agent1/tactile"])
