@@ -22,10 +22,10 @@ MATERIALS = ("wood", "gel", "foam", "hard_rubber", "dowel", "soft_rod", "bag", "
 shape of the simulated world is trained on (docs/simulator.md). The five test objects never enter training."""
 KINDS = {"two-agent": "two_agent.npz", "single": "single.npz"}
 PACKAGE_DIR = Path(__file__).resolve().parent.parent / "gripkit" / "control" / "bundle" / "demo"
-TRAIN_ARGS = ("--threads", "1")
-"""The command's defaults (docs/training.md: measured on real frames split by trial) except one torch thread, so
-that the same seed gives the same weights. Builds under today's simulated world held 22-30 of 50 test runs in
-closed loop, whatever the image size (64 or 112 px), the trials (8 or 16) or the collection seed (docs/table3.md)."""
+TRAIN_ARGS = ("--threads", "1", "--image-px", "64")
+"""The command's defaults (docs/training.md; the encoder fed the frame minus the sensor's no-contact reference)
+except one torch thread, so that the same seed gives the same weights, and 64 px, the size at which the closed
+loop was measured input against input (docs/training.md, "The encoder's input, judged in closed loop")."""
 
 
 def gripkit(work: Path, *args: str) -> None:

@@ -42,7 +42,7 @@ def test_train_writes_a_run_folder_the_runtime_loads(trained: Path, data: dict[s
     assert bundle.dt == pytest.approx(0.1) and bundle.image_size == (48, 48)
     assert card["sensor_serials"] == ["SIM1-0001", "SIM2-0002"]
     assert card["backbone"] == "small" and card["epochs"] == 2 and card["seed"] == 0 and card["exported_epoch"] == 2
-    assert card["device"]["type"] == "cpu" and card["preprocessing"] == {"input": "frame"}
+    assert card["device"]["type"] == "cpu" and card["preprocessing"] == {"input": "difference"}
     split = card["split"]
     assert split["val_trials"] and not set(split["val_trials"]) & set(split["train_trials"])
     assert len(split["val_trials"]) + len(split["train_trials"]) == 6  # whole trials, never frames
@@ -539,7 +539,7 @@ def test_frozen_resnet_features_are_cached_and_reused(
 ) -> None:
     cache, out = tmp_path / "cache", tmp_path / "w"
     args = ["train", str(data["wood"]), "--backbone", "resnet18", "--backbone-weights", str(resnet18_file),
-            "--cache", str(cache), "--out", str(out), *FAST]
+            "--cache", str(cache), "--out", str(out), "--input", "frame", *FAST]  # the frames themselves are cached
     main(args)
     shards = sorted(cache.rglob("shard_*.npz"))
     assert shards

@@ -75,8 +75,9 @@ class TrainConfig:
         None, f"Network input side in px (default {DEFAULT_IMAGE_PX['small']} small, 224 ResNet).",
         low=32, high=1024, optional=True, unit="px")
     input: str = setting(
-        EncoderInput.FRAME.value, "Encoder input: frame, or difference (the frame minus the sensor's no-contact "
-        "reference).", choices=tuple(e.value for e in EncoderInput))
+        EncoderInput.DIFFERENCE.value, "Encoder input: difference (the frame minus the sensor's no-contact "
+        "reference: it holds unseen objects, docs/training.md), or frame (the paper's).",
+        choices=tuple(e.value for e in EncoderInput))
     fed_velocity: str = setting(
         FedVelocity.MEASURED.value, f"Velocity fed in training: measured, or random (U(±{RANDOM_VELOCITY_MM_S:g}) "
         "mm/s, LeTac-MPC's).", choices=tuple(e.value for e in FedVelocity))
