@@ -60,3 +60,28 @@ def test_an_old_folder_aside_is_never_restored_over_a_new_one(tmp_path: Path) ->
     assert (out / "data.txt").read_text() == "new"
     swap_into_place(folder(tmp_path / "newer", "newer"), out)  # the next swap clears the leftover
     assert (out / "data.txt").read_text() == "newer" and not replaced_path(out).exists()
+
+
+def test_a_restore_that_fails_is_one_line_naming_what_it_was_doing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """The old output cannot be put back (a read-only folder, say): the command that met it says so in one line,
+    exit 2 or 1, and the old output stays aside, untouched."""
+    from gripkit.cli import main
+    from gripkit.files import swap
+
+    out = tmp_path / "ds"
+    folder(replaced_path(out), "weeks of work")
+
+    def refused(src: object, dst: object) -> None:
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(swap.os, "replace", refused)
+    (tmp_path / "src").mkdir()
+    for args in (["dataset", "import-letac", str(tmp_path / "src"), "--out", str(out)],
+                 ["train", str(tmp_path / "src"), "--out", str(out)]):
+        with pytest.raises(SystemExit) as stopped:
+            main(args)
+        err = capsys.readouterr().err
+        assert stopped.value.code != 0 and len(err.strip().splitlines()) == 1, err
+        assert "cannot put back" in err and "Permission denied" in err and "Traceback" not in err, err
+    assert (replaced_path(out) / "data.txt").read_text() == "weeks of work" and not out.exists()
