@@ -13,7 +13,7 @@ from pathlib import Path
 from gripkit.dataset.lock import OutputLock
 from gripkit.errors import DataError, UsageError
 from gripkit.files.atomic import write_failed
-from gripkit.files.swap import remove, restore_replaced, swap_into_place
+from gripkit.files.swap import occupied, remove, restore_replaced, swap_into_place
 from gripkit.interrupts import check_stop
 
 
@@ -58,7 +58,7 @@ def _staged(out: Path, force: bool) -> Iterator[Path]:
         if not tmp.exists():
             raise DataError(f"{out}: the export wrote nothing")
         _fsync(tmp)
-        if (out.exists() or out.is_symlink()) and not force:
+        if occupied(out) and not force:
             raise DataError(f"{out}: appeared while this export was written; not replaced (choose to replace it)",
                             settings=("replace it",))
         swap_into_place(tmp, out)  # only now, with the new export complete

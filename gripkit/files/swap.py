@@ -28,7 +28,7 @@ def restore_replaced(path: Path) -> bool:
     """Undo a swap killed between its renames: with nothing at `path` and its replaced one aside, put that back.
     True if it did."""
     aside = replaced_path(path)
-    if _present(aside) and not _present(path):
+    if occupied(aside) and not occupied(path):
         os.replace(aside, path)
         return True
     return False
@@ -38,8 +38,8 @@ def swap_into_place(new: Path, path: Path) -> None:
     """Give `new` the name `path`. Anything at `path` is moved aside first, comes back if the rename fails, and is
     deleted once `new` is in place; the rename is made durable. `OSError`s propagate: the caller words them."""
     aside = replaced_path(path)
-    replacing = _present(path)
-    if _present(aside) and not replacing:  # a stopped swap's old output, not put back: never deleted here
+    replacing = occupied(path)
+    if occupied(aside) and not replacing:  # a stopped swap's old output, not put back: never deleted here
         raise FileExistsError(errno.EEXIST, f"the output it replaced waits aside in {aside}; put it back first")
     remove(aside)  # a finished earlier swap's leftover: the output it replaced, already replaced
     if replacing:
@@ -66,5 +66,6 @@ def remove(path: Path) -> None:
             pass
 
 
-def _present(path: Path) -> bool:
+def occupied(path: Path) -> bool:
+    """Something is at `path`: a file, a folder, or a link (even a dangling one)."""
     return path.exists() or path.is_symlink()

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from gripkit.errors import DataError, UsageError
 from gripkit.files.atomic import is_temporary
-from gripkit.files.swap import replaced_path, restore_replaced, swap_into_place
+from gripkit.files.swap import occupied, replaced_path, restore_replaced, swap_into_place
 
 WEIGHTS = "weights.npz"
 CONFIG = "config.toml"
@@ -163,7 +163,7 @@ def _restore_stopped_swap(out: Path) -> None:
     """A --force run killed between its two renames: the run it replaced comes back. Not while the run that moved
     it aside still holds it (its lock went with the folder): that one is finishing, not stopped."""
     aside = replaced_path(out)
-    if not aside.is_dir() or out.exists() or out.is_symlink():
+    if not aside.is_dir() or occupied(out):
         return
     _Lock(aside, "the output folder").release()  # refused, in one line, while that run holds it
     try:

@@ -64,7 +64,7 @@ from gripkit.dataset.lock import OutputLock
 from gripkit.dataset.protocol import EMPTY_MATERIAL
 from gripkit.errors import DataError
 from gripkit.files.atomic import fsync_folder
-from gripkit.files.swap import restore_replaced, swap_into_place
+from gripkit.files.swap import occupied, restore_replaced, swap_into_place
 from gripkit.interrupts import check_stop, deferred_stop
 
 SOURCE = "letac-mpc import"
@@ -365,7 +365,7 @@ def _dataset_json(
 def _move_into_place(tmp: Path, out: Path, force: bool) -> None:
     """Rename the finished dataset to --out; a dataset it replaces (with `force`) is moved aside first and
     deleted only once the new one is in place (`files.swap`)."""
-    if (out.exists() or out.is_symlink()) and not force:
+    if occupied(out) and not force:
         raise DataError(f"{out}: appeared during the import; choose another output folder",
                         settings=("another output folder",))
     try:
